@@ -1,0 +1,37 @@
+# The real arm: four Dynamixel XL330-M288-T on a U2D2 (see docs/real_arm.md).
+# Used by `python -m hardware.record`; override any key on its command line, e.g. arm.port=/dev/ttyUSB1.
+arm:
+  port: /dev/ttyUSB0          # U2D2 serial device (Windows: COM3, macOS: /dev/tty.usbserial-XXXX)
+  baudrate: 57600             # the XL330 factory default; 1000000 is faster once set in Dynamixel Wizard
+  ids: [1, 2, 3, 4]           # base yaw, shoulder, elbow, wrist
+  joint_names: [base_yaw, shoulder, elbow, wrist]
+  offsets: [0, 0, 0, 0]       # ticks: reading at the zero pose minus 2048 (python -m hardware.calibrate)
+  directions: [1, 1, 1, 1]    # -1 where the servo turns the other way than the simulator's joint
+  limits:                     # radians, never commanded outside (the simulator's are ±pi/2)
+    - [-1.5708, 1.5708]
+    - [-1.5708, 1.5708]
+    - [-1.5708, 1.5708]
+    - [-1.5708, 1.5708]
+  rest: [0.0, 0.0, 0.0, 0.0]  # pose taken at the end of a recording, before torque off
+  model_number: 1200          # XL330-M288; null skips the check
+  retries: 3                  # extra tries per failed packet
+  settle_tol: 0.02            # rad (about 13 ticks)
+  settle_timeout: 3.0         # s
+  poll_interval: 0.01         # s
+camera:
+  source: 0                   # device index, /dev/videoN, or a video file to replay
+  capture_size: [640, 480]
+  exposure: null              # fixed exposure in driver units (V4L2: 100 us); null keeps auto exposure
+  timeout: 2.0                # s without a frame -> TimeoutError
+  flush: 2                    # stale frames dropped after each move
+  crop: true                  # centre square crop before resizing
+record:
+  resolution: 100             # square frame side stored on disk
+  seed: 0                     # pose sequence; resuming needs the same seed
+  validity: sim               # sim: skip poses the simulator says collide | none
+  settle_delay: 0.1           # s to let the arm stop swinging after it reached the goal
+  min_frame_interval: 0.0     # s, wall clock, between frames (pacing)
+  white_wall: true            # recorded in front of a plain white wall (enables background compositing)
+sim:                          # only with --sim
+  speed: 6.0                  # rad/s
+  variant: intact

@@ -1,0 +1,275 @@
+"""The on-disk recording format: append-only, crash-safe, validated on read.
+
+A recording is a folder::
+
+    manifest.json     format, version, joint names, resolution, seed, arm and camera configuration, sessions
+    joints.csv        index, q0..q{n-1} (measured, rad), goal0..goal{n-1} (commanded, rad), timestamp (unix s)
+    frames/000000.png one RGB frame per row, resolution × resolution
+
+Frame i is written atomically (temporary file, fsync, rename) *before* row i is appended and fsynced, so a
+row never exists without its frame. A killed recorder leaves at most a truncated last line and an orphan
+frame or temporary file; :class:`RecordingWriter` repairs both when it resumes. :func:`read_recording`
+refuses anything else with a one-line error naming the file.
+"""
+
+from __future__ import annotations
+
+import datetime
+import io
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from PIL import Image
+
+from selfmodel.io import atomic_write_bytes, atomic_write_json
+
+FORMAT = "selfmodel-recording"
+VERSION = 1
+MANIFEST, JOINTS, FRAMES = "manifest.json", "joints.csv", "frames"
+# manifest keys that must agree when a recording is resumed
+RESUME_KEYS = ("format", "version", "joint_names", "resolution", "seed", "source")
+
+
+def csv_header(n_joints: int) -> list[str]:
+    return ["index", *(f"q{j}" for j in range(n_joints)), *(f"goal{j}" for j in range(n_joints)), "timestamp"]
+
+
+def frame_name(index: int) -> str:
+    return f"{index:06d}.png"
+
+
+def encode_png(frame: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    Image.fromarray(frame, "RGB").save(buf, format="PNG", compress_level=1)
+    return buf.getvalue()
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+@dataclass
+class Recording:
+    """A validated recording. Arrays: ``q`` and ``goal`` (N, n_joints) float32 rad, ``timestamp`` (N,)."""
+
+    path: Path
+    manifest: dict[str, Any]
+    q: np.ndarray
+    goal: np.ndarray
+    timestamp: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.q)
+
+    @property
+    def resolution(self) -> int:
+        return int(self.manifest["resolution"])
+
+    def frame_path(self, index: int) -> Path:
+        return self.path / FRAMES / frame_name(index)
+
+    def load_frame(self, index: int) -> np.ndarray:
+        """Frame ``index``: (H, W, 3) uint8 RGB; ValueError naming the file if corrupt or the wrong size."""
+        path = self.frame_path(index)
+        try:
+            with Image.open(path) as im:
+                im.load()
+                frame = np.asarray(im.convert("RGB") if im.mode != "RGB" else im)
+        except FileNotFoundError:
+            raise FileNotFoundError(f"missing frame {path} (row {index} of {self.path / JOINTS})") from None
+        except (OSError, SyntaxError, ValueError) as e:
+            raise ValueError(f"corrupt image {path}: {e}") from None
+        expected = (self.resolution, self.resolution, 3)
+        if frame.shape != expected:
+            raise ValueError(f"image {path} has shape {frame.shape}; manifest.json says {expected}")
+        return frame
+
+    def load_frames(self) -> np.ndarray:
+        """All frames, (N, H, W, 3) uint8."""
+        out = np.empty((len(self), self.resolution, self.resolution, 3), np.uint8)
+        for i in range(len(self)):
+            out[i] = self.load_frame(i)
+        return out
+
+
+def read_manifest(path: Path) -> dict[str, Any]:
+    file = path / MANIFEST
+    if not path.is_dir():
+        raise FileNotFoundError(f"recording folder {path} does not exist")
+    if not file.is_file():
+        raise FileNotFoundError(f"{file} is missing: {path} is not a recording")
+    try:
+        manifest = json.loads(file.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"{file} is not valid JSON: {e}") from None
+    if manifest.get("format") != FORMAT or manifest.get("version") != VERSION:
+        raise ValueError(
+            f"{file} has format {manifest.get('format')!r} version {manifest.get('version')!r}; "
+            f"expected {FORMAT!r} version {VERSION}"
+        )
+    for key in ("joint_names", "resolution"):
+        if key not in manifest:
+            raise ValueError(f"{file} lacks the key {key!r}")
+    return manifest
+
+
+def _parse_rows(file: Path, n_joints: int) -> tuple[np.ndarray, bool]:
+    """Complete rows of joints.csv as (N, 2n+2) float64, and whether a truncated last line was dropped."""
+    if not file.is_file():
+        raise FileNotFoundError(f"{file} is missing")
+    text = file.read_text()
+    lines = text.split("\n")
+    truncated = lines[-1] != ""
+    body = lines[1:-1] if not truncated else lines[1:]
+    header = lines[0].split(",") if lines[0] else []
+    expected = csv_header(n_joints)
+    if header != expected:
+        n_cols = sum(1 for h in header if h.startswith("q") and h[1:].isdigit())
+        raise ValueError(
+            f"{file} header has {n_cols} joint columns ({','.join(header)}); manifest.json says {n_joints} "
+            f"joints, header must be {','.join(expected)}"
+        )
+    if truncated and len(lines) == 1:
+        raise ValueError(f"{file} header line is truncated")
+    rows = []
+    for k, line in enumerate(body):
+        lineno = k + 2
+        fields = line.split(",")
+        if truncated and k == len(body) - 1:  # no newline: the append was interrupted, whatever it holds
+            return np.asarray(rows, np.float64).reshape(-1, len(expected)), True
+        if len(fields) != len(expected):
+            raise ValueError(f"{file} line {lineno} has {len(fields)} fields, expected {len(expected)}")
+        try:
+            values = [float(f) for f in fields]
+        except ValueError:
+            raise ValueError(f"{file} line {lineno} is not numeric: {line!r}") from None
+        if not all(np.isfinite(values)) or values[0] != k:
+            raise ValueError(
+                f"{file} line {lineno} has index {fields[0]} or a non-finite value; expected index {k}"
+            )
+        rows.append(values)
+    return np.asarray(rows, np.float64).reshape(-1, len(expected)), False
+
+
+def read_recording(path: str | os.PathLike) -> Recording:
+    """Open and validate a recording (manifest, joint table, every frame file present; frames decode lazily).
+
+    Raises FileNotFoundError or ValueError, one line naming the file, for a missing or corrupt part.
+    """
+    path = Path(path)
+    manifest = read_manifest(path)
+    n = len(manifest["joint_names"])
+    file = path / JOINTS
+    rows, truncated = _parse_rows(file, n)
+    if truncated:
+        raise ValueError(
+            f"{file} line {len(rows) + 2} is truncated (the recorder was interrupted); resume it with "
+            f"`python -m hardware.record --out {path} ...` to repair the recording"
+        )
+    for i in range(len(rows)):
+        frame = path / FRAMES / frame_name(i)
+        if not frame.is_file():
+            raise FileNotFoundError(f"missing frame {frame} (row {i} of {file})")
+    return Recording(
+        path=path,
+        manifest=manifest,
+        q=rows[:, 1 : 1 + n].astype(np.float32),
+        goal=rows[:, 1 + n : 1 + 2 * n].astype(np.float32),
+        timestamp=rows[:, -1].copy(),
+    )
+
+
+class RecordingWriter:
+    """Creates a recording, or resumes one after the last complete row.
+
+    Args:
+        path: the recording folder.
+        manifest: at least ``joint_names``, ``resolution``, ``seed``, ``source``; ``format``/``version`` are
+            added. When resuming, the keys in :data:`RESUME_KEYS` must match the stored manifest.
+    """
+
+    def __init__(self, path: str | os.PathLike, manifest: dict[str, Any]) -> None:
+        self.path = Path(path)
+        self.n_joints = len(manifest["joint_names"])
+        self.resolution = int(manifest["resolution"])
+        new = {"format": FORMAT, "version": VERSION, **manifest}
+        session = {"started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
+        if (self.path / MANIFEST).exists():
+            stored = read_manifest(self.path)
+            for key in RESUME_KEYS:
+                if stored.get(key) != new.get(key):
+                    raise ValueError(
+                        f"cannot resume {self.path}: {key} is {new.get(key)!r} now but "
+                        f"{stored.get(key)!r} in {MANIFEST}; use another --out or the same settings"
+                    )
+            self.manifest = stored
+            self._count = self._repair()
+        else:
+            if self.path.exists() and any(self.path.iterdir()):
+                raise ValueError(f"{self.path} exists and is not a recording; choose an empty or new --out")
+            (self.path / FRAMES).mkdir(parents=True, exist_ok=True)
+            self.manifest = {**new, "sessions": []}
+            atomic_write_bytes(self.path / JOINTS, (",".join(csv_header(self.n_joints)) + "\n").encode())
+            self._count = 0
+        session["start_index"] = self._count
+        self.manifest["sessions"] = [*self.manifest.get("sessions", []), session]
+        atomic_write_json(self.path / MANIFEST, self.manifest)
+        self._csv = open(self.path / JOINTS, "a", encoding="utf-8")  # noqa: SIM115 - kept open for appends
+
+    def _repair(self) -> int:
+        """Drop a truncated last line and stale temporary files; return the number of complete rows."""
+        file = self.path / JOINTS
+        rows, truncated = _parse_rows(file, self.n_joints)
+        if truncated:
+            data = file.read_bytes()
+            with open(file, "r+b") as f:
+                f.truncate(data.rfind(b"\n") + 1)
+                f.flush()
+                os.fsync(f.fileno())
+        (self.path / FRAMES).mkdir(exist_ok=True)
+        for tmp in (self.path / FRAMES).glob(".*.tmp"):
+            tmp.unlink()
+        n = len(rows)
+        if n and not (self.path / FRAMES / frame_name(n - 1)).is_file():
+            raise FileNotFoundError(f"missing frame {self.path / FRAMES / frame_name(n - 1)} (row {n - 1})")
+        return n
+
+    def __len__(self) -> int:
+        return self._count
+
+    def append(self, q: np.ndarray, goal: np.ndarray, frame: np.ndarray, timestamp: float) -> int:
+        """Write the next frame, then its row; return its index."""
+        q, goal = np.asarray(q, np.float64), np.asarray(goal, np.float64)
+        if q.shape != (self.n_joints,) or goal.shape != (self.n_joints,):
+            raise ValueError(f"q and goal must have shape ({self.n_joints},), got {q.shape} and {goal.shape}")
+        if frame.shape != (self.resolution, self.resolution, 3) or frame.dtype != np.uint8:
+            raise ValueError(
+                f"frame must be ({self.resolution}, {self.resolution}, 3) uint8, "
+                f"got {frame.shape} {frame.dtype}"
+            )
+        i = self._count
+        atomic_write_bytes(self.path / FRAMES / frame_name(i), encode_png(frame))
+        _fsync_dir(self.path / FRAMES)  # the rename must be durable before the row that points at it
+        values = [str(i), *(f"{v:.9g}" for v in q), *(f"{v:.9g}" for v in goal), f"{timestamp:.6f}"]
+        self._csv.write(",".join(values) + "\n")
+        self._csv.flush()
+        os.fsync(self._csv.fileno())
+        self._count += 1
+        return i
+
+    def close(self) -> None:
+        self._csv.close()
+
+    def __enter__(self) -> RecordingWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
