@@ -1,0 +1,33 @@
+"""The simulated 4-DOF arm (MuJoCo): renders, masks, depth and exact ground truth per joint configuration."""
+
+import os
+
+# Headless rendering: MuJoCo picks its GL backend when it is first imported.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from sim.arm import (  # noqa: E402
+    DEFAULT_CAMERA,
+    JOINT_LIMITS,
+    WORKSPACE_CENTER,
+    WORKSPACE_RADIUS,
+    ArmSimulator,
+    RenderOutput,
+    check_joint_angles,
+    sample_valid_poses,
+)
+from sim.camera import CameraSpec  # noqa: E402
+from sim.variants import VARIANTS, variant_xml  # noqa: E402
+
+__all__ = [
+    "DEFAULT_CAMERA",
+    "JOINT_LIMITS",
+    "VARIANTS",
+    "WORKSPACE_CENTER",
+    "WORKSPACE_RADIUS",
+    "ArmSimulator",
+    "CameraSpec",
+    "RenderOutput",
+    "check_joint_angles",
+    "sample_valid_poses",
+    "variant_xml",
+]
