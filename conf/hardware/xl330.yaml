@@ -8,10 +8,10 @@ arm:
   offsets: [0, 0, 0, 0]       # ticks: reading at the zero pose minus 2048 (python -m hardware.calibrate)
   directions: [1, 1, 1, 1]    # -1 where the servo turns the other way than the simulator's joint
   limits:                     # radians, never commanded outside (the simulator's are ±pi/2)
-    - [-1.5708, 1.5708]
-    - [-1.5708, 1.5708]
-    - [-1.5708, 1.5708]
-    - [-1.5708, 1.5708]
+    - [-1.5707963, 1.5707963]
+    - [-1.5707963, 1.5707963]
+    - [-1.5707963, 1.5707963]
+    - [-1.5707963, 1.5707963]
   rest: [0.0, 0.0, 0.0, 0.0]  # pose taken at the end of a recording, before torque off
   model_number: 1200          # XL330-M288; null skips the check
   retries: 3                  # extra tries per failed packet
