@@ -36,8 +36,8 @@ def _check_complete(path: Path, n: int, seed: int, bus: SimArmBus) -> None:
 
 def test_sim_recording_killed_with_sigkill_resumes_without_lost_or_duplicated_frames(tmp_path):
     out = tmp_path / "rec"
-    cmd = [sys.executable, "-m", "hardware.record", "--sim", "--out", str(out), "--frames", "20", "--no-progress",
-           "record.resolution=32", "record.seed=11", "record.min_frame_interval=0.05"]
+    cmd = [sys.executable, "-m", "hardware.record", "--sim", "--out", str(out), "--frames", "20",
+           "--no-progress", "record.resolution=32", "record.seed=11", "record.min_frame_interval=0.05"]
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 60

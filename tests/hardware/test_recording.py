@@ -97,5 +97,6 @@ def test_resume_refuses_other_settings_and_foreign_folders(tmp_path):
     with pytest.raises(ValueError, match="not a recording"):
         RecordingWriter(tmp_path / "other", MANIFEST_BASE)
     shutil.rmtree(tmp_path / "other")
-    with RecordingWriter(tmp_path / "r", MANIFEST_BASE) as w, pytest.raises(ValueError, match="frame must be"):
+    writer = RecordingWriter(tmp_path / "r", MANIFEST_BASE)
+    with writer as w, pytest.raises(ValueError, match="frame must be"):
         w.append(np.zeros(4), np.zeros(4), np.zeros((9, 8, 3), np.uint8), 0.0)
