@@ -82,7 +82,7 @@ class Recording:
         try:
             with Image.open(path) as im:
                 im.load()
-                frame = np.asarray(im.convert("RGB") if im.mode != "RGB" else im)
+                frame = np.array(im.convert("RGB") if im.mode != "RGB" else im)
         except FileNotFoundError:
             raise FileNotFoundError(f"missing frame {path} (row {index} of {self.path / JOINTS})") from None
         except (OSError, SyntaxError, ValueError) as e:
