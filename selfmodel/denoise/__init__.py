@@ -1,0 +1,24 @@
+"""Differentiable denoisers, (B, C, H, W) in [0, 1] → same: Wiener, median, Non-Local Means, auto routing."""
+
+from selfmodel.denoise.base import DENOISERS, Identity, check_denoiser_name
+from selfmodel.denoise.estimate import estimate_blur_sigma, estimate_noise_sigma, impulse_fraction
+from selfmodel.denoise.median import Median, median_blend, median_filter
+from selfmodel.denoise.nlm import NLM, nlm
+from selfmodel.denoise.wiener import Wiener, gaussian_psf, wiener_deconvolve
+
+__all__ = [
+    "DENOISERS",
+    "NLM",
+    "Identity",
+    "Median",
+    "Wiener",
+    "check_denoiser_name",
+    "estimate_blur_sigma",
+    "estimate_noise_sigma",
+    "gaussian_psf",
+    "impulse_fraction",
+    "median_blend",
+    "median_filter",
+    "nlm",
+    "wiener_deconvolve",
+]

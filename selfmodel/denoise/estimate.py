@@ -1,0 +1,168 @@
+"""Blind estimates of a corruption's level from the image itself (used by blind Wiener, NLM and the detector).
+
+- :func:`estimate_noise_sigma`: Gaussian noise σ (0–255) from the median absolute deviation of the finest
+  Haar diagonal (HH) coefficients (Donoho's estimator, as ``skimage.restoration.estimate_sigma``), on 2×2
+  blocks that are not clipped: clipping at 0 or 1 shrinks the noise and would bias the estimate low.
+- :func:`impulse_fraction`: salt-and-pepper density p from pixels that are exactly 0 or 1 in every channel and
+  differ strongly from their 3×3 median, normalised by where such an impulse would be visible at all.
+- :func:`estimate_blur_sigma`: Gaussian blur σ (pixels) by re-blurring (Zhuo & Sim, Pattern Recognition
+  2011): at an edge blurred by s, the gradient maximum falls by R = G(s) / G(sqrt(s² + r²)) after a known
+  extra blur r; R is inverted through a table computed on a step edge blurred as ``selfmodel.corrupt`` does.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import torch
+import torch.nn.functional as F
+
+from selfmodel.corrupt import default_kernel_size, gaussian_blur
+from selfmodel.denoise.base import check_image
+from selfmodel.denoise.median import median_filter
+
+_MAD = 0.6744897501960817
+_MIN_BLOCKS = 64
+
+
+def _masked_median(v: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+    return torch.nanmedian(torch.where(valid, v, torch.full_like(v, float("nan"))), dim=1).values
+
+
+def estimate_noise_sigma(x: torch.Tensor) -> torch.Tensor:
+    """Gaussian noise standard deviation of each image, in 0–255 units.
+
+    Args:
+        x: (B, C, H, W) in [0, 1] (H, W >= 4).
+
+    Returns:
+        (B,) float tensor (no gradient).
+    """
+    check_image(x)
+    x = x.detach().float()
+    B, C, H, W = x.shape
+    x = x[..., : H // 2 * 2, : W // 2 * 2]
+    a, b = x[..., 0::2, 0::2], x[..., 0::2, 1::2]
+    c, d = x[..., 1::2, 0::2], x[..., 1::2, 1::2]
+    hh = ((a - b - c + d) / 2).abs().reshape(B, -1)
+    mean = ((a + b + c + d) / 4).reshape(B, -1)
+    blocks = torch.stack([a, b, c, d]).reshape(4, B, -1)
+    unclipped = ((blocks > 0) & (blocks < 1)).all(dim=0)
+    enough = unclipped.sum(dim=1) >= _MIN_BLOCKS
+    sigma0 = torch.where(
+        enough, _masked_median(hh, unclipped), _masked_median(hh, torch.ones_like(unclipped))
+    )
+    sigma0 = sigma0.nan_to_num(0.0) / _MAD
+    # Unclipped blocks within ~2σ of a bound are still a biased draw (the clipped ones are missing): keep the
+    # blocks whose mean is far from both bounds. Where none are (white background, black robot), the unclipped
+    # blocks sit on a bound and are half-normal, whose HH spread is sqrt(1 - 2/π) ≈ 0.6 of σ.
+    sigma, ok = sigma0, torch.zeros_like(enough)
+    for _ in range(2):
+        margin = (2.0 * sigma)[:, None]
+        far = unclipped & (mean > margin) & (mean < 1 - margin)
+        ok = far.sum(dim=1) >= _MIN_BLOCKS
+        refined = _masked_median(hh, far).nan_to_num(0.0) / _MAD
+        sigma = torch.where(ok, refined, torch.where(enough, sigma0 / 0.6, sigma0))
+    return sigma * 255.0
+
+
+def impulse_fraction(x: torch.Tensor, threshold: float = 0.3) -> torch.Tensor:
+    """Estimated salt-and-pepper density p of each image.
+
+    A pixel is an impulse when all its channels are exactly 0 (pepper) or exactly 1 (salt) and its grey value
+    differs from the 3×3 median of the grey image by more than ``threshold``. Pepper is invisible on black and
+    salt on white, so the count is divided by half the area where each kind would show.
+
+    Args:
+        x: (B, C, H, W) in [0, 1].
+
+    Returns:
+        (B,) float tensor in [0, 1] (no gradient).
+    """
+    check_image(x)
+    x = x.detach().float()
+    grey = x.mean(dim=1, keepdim=True)
+    med = median_filter(grey, 3)
+    pepper = (x == 0).all(dim=1, keepdim=True) & (med - grey > threshold)
+    salt = (x == 1).all(dim=1, keepdim=True) & (grey - med > threshold)
+    n = (pepper | salt).flatten(1).sum(dim=1).float()
+    visible = 0.5 * ((med > threshold).flatten(1).sum(1) + (med < 1 - threshold).flatten(1).sum(1)).float()
+    return (n / visible.clamp_min(1.0)).clamp(0.0, 1.0)
+
+
+def _gradient_magnitude(g: torch.Tensor) -> torch.Tensor:
+    gp = F.pad(g, (1, 1, 1, 1), mode="replicate")
+    gx = (gp[..., 1:-1, 2:] - gp[..., 1:-1, :-2]) / 2
+    gy = (gp[..., 2:, 1:-1] - gp[..., :-2, 1:-1]) / 2
+    return torch.sqrt(gx**2 + gy**2)
+
+
+_REBLUR = 1.5
+_SIGMA_GRID = torch.linspace(0.0, 6.0, 121)
+
+
+@functools.lru_cache(maxsize=1)
+def _ratio_table() -> tuple[torch.Tensor, torch.Tensor]:
+    """R(s) = max gradient of a step blurred by s / after a further blur by r, for s on the grid."""
+    n = 64
+    step = torch.zeros(1, 1, 40, n)
+    offsets, ratios = [0.0, 0.5], []
+    for s in _SIGMA_GRID.tolist():
+        r_s = []
+        for off in offsets:  # an edge on a pixel boundary and one through a pixel centre (anti-aliased)
+            e = step.clone()
+            e[..., n // 2 :] = 1.0
+            if off:
+                e[..., n // 2] = off
+            b1 = gaussian_blur(e, s) if s > 0 else e
+            b2 = gaussian_blur(b1, _REBLUR)
+            r_s.append(float(_gradient_magnitude(b1).amax() / _gradient_magnitude(b2).amax()))
+        ratios.append(sum(r_s) / len(r_s))
+    return _SIGMA_GRID.clone(), torch.tensor(ratios)
+
+
+def _invert_ratio(r: torch.Tensor) -> torch.Tensor:
+    grid, table = _ratio_table()  # table decreases with sigma
+    t = table.flip(0)
+    g = grid.flip(0)
+    r = r.clamp(float(t[0]), float(t[-1]))
+    idx = torch.searchsorted(t, r).clamp(1, len(t) - 1)
+    lo, hi = t[idx - 1], t[idx]
+    w = ((r - lo) / (hi - lo).clamp_min(1e-12)).clamp(0, 1)
+    return g[idx - 1] + w * (g[idx] - g[idx - 1])
+
+
+def estimate_blur_sigma(x: torch.Tensor, quantile: float = 0.3, min_contrast: float = 0.15) -> torch.Tensor:
+    """Gaussian blur σ of each image in pixels (0 for a sharp image), from its strongest edges.
+
+    Edge points are 3×3 maxima of the grey gradient magnitude above ``min_contrast`` × its maximum over the
+    image's strong edges; each gives a σ through the re-blur ratio, and the ``quantile``-th of those is kept
+    (the sharpest edges bound the camera blur; smooth texture in clutter only ever looks blurrier).
+
+    Args:
+        x: (B, C, H, W) in [0, 1], noise-free or nearly (noise makes edges look sharp).
+
+    Returns:
+        (B,) float tensor (no gradient); 0 where the image has no edges.
+    """
+    check_image(x)
+    x = x.detach().float()
+    grey = x.mean(dim=1, keepdim=True)
+    g1 = _gradient_magnitude(grey)
+    g2 = _gradient_magnitude(gaussian_blur(grey, _REBLUR, default_kernel_size(_REBLUR)))
+    peak = g1 == F.max_pool2d(g1, 3, stride=1, padding=1)
+    top = torch.quantile(g1.flatten(1), 0.995, dim=1).view(-1, 1, 1, 1)
+    edges = peak & (g1 > (min_contrast * top).clamp_min(0.02))
+    edges[..., :3, :] = False
+    edges[..., -3:, :] = False
+    edges[..., :, :3] = False
+    edges[..., :, -3:] = False
+    ratio = g1 / g2.clamp_min(1e-6)
+    out = []
+    for b in range(x.shape[0]):
+        r = ratio[b][edges[b]]
+        if r.numel() == 0:
+            out.append(torch.tensor(0.0))
+            continue
+        out.append(_invert_ratio(torch.quantile(r, 1.0 - quantile)))
+    return torch.stack(out)

@@ -1,0 +1,175 @@
+"""Non-Local Means (Buades et al. 2005), batched and vectorised in torch, differentiable in h and the input.
+
+``x̂(p) = Σ_s w_s(p) x(p + s) / Σ_s w_s(p)`` over the shifts s of the search window, with
+``w_s(p) = exp(-max(d²_s(p) - 2σ², 0) / h²)`` and d²_s(p) the mean squared difference of the patches around
+p and p + s (over the patch pixels and the channels). Subtracting 2σ², the expected distance of two patches of
+pure noise, is scikit-image's ``denoise_nl_means(sigma=...)`` convention. The loop runs over shifts, not
+pixels: each shift is a few whole-image tensor operations, the patch sum an integral image; a shift and its
+opposite share one patch distance (d²_{-s}(p) = d²_s(p - s)), so only half of them are computed.
+h and σ are in 0–255 units, like the noise levels in the configs.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from selfmodel.denoise.base import check_image
+from selfmodel.denoise.estimate import estimate_noise_sigma
+
+
+def _check_odd(name: str, v: int) -> int:
+    if isinstance(v, bool) or int(v) != v or v < 1 or v % 2 == 0:
+        raise ValueError(f"{name} must be an odd integer >= 1, got {v}")
+    return int(v)
+
+
+def _per_image(v: torch.Tensor | float, B: int, like: torch.Tensor, name: str) -> torch.Tensor:
+    t = torch.as_tensor(v, dtype=like.dtype, device=like.device).reshape(-1)
+    if t.numel() not in (1, B):
+        raise ValueError(f"{name} must be a scalar or have one value per image ({B}), got {t.numel()} values")
+    if (t.detach() < 0).any() or not torch.isfinite(t.detach()).all():
+        raise ValueError(f"{name} must be finite and >= 0, got {t.detach().tolist()}")
+    return t.expand(B).reshape(B, 1, 1, 1)
+
+
+def _box_sum(d: torch.Tensor, p: int) -> torch.Tensor:
+    """Sum over p×p windows (valid region) of a (N, 1, h, w) tensor, by running sums (integral image)."""
+    if p == 1:
+        return d
+    c = F.pad(d, (1, 0, 1, 0)).cumsum_(-1).cumsum_(-2)
+    return c[..., p:, p:] - c[..., :-p, p:] - c[..., p:, :-p] + c[..., :-p, :-p]
+
+
+def _nlm_chunk(
+    x: torch.Tensor, h: torch.Tensor, var2: torch.Tensor, patch_size: int, search_size: int
+) -> torch.Tensor:
+    B, C, H, W = x.shape
+    pr, sr = patch_size // 2, search_size // 2
+    R = pr + 2 * sr  # a distance computed for +s is reused at p - s: the region grows by sr on each side
+    if min(H, W) <= R:
+        raise ValueError(
+            f"NLM patch_size {patch_size} + search_size {search_size} too large for {(H, W)} images"
+        )
+    grad = torch.is_grad_enabled() and (x.requires_grad or h.requires_grad)
+    xp = F.pad(x, (R, R, R, R), mode="reflect")
+    # exp(-max(d² - 2σ², 0) / h²) = exp(min(a - b·S, 0)) with S the patch sum of squared differences.
+    scale = 1.0 / ((h**2).clamp_min(1e-12) * (C * patch_size**2))
+    offset = var2 / (h**2).clamp_min(1e-12)
+    # Patch distances on the region of centres grown by sr on each side (pixel p - s' for |s'| <= sr).
+    He, We = H + 2 * sr, W + 2 * sr
+    centre = xp[..., sr : sr + He + 2 * pr, sr : sr + We + 2 * pr]
+    acc = x.clone()  # the zero shift: weight exp(0) = 1 (skimage keeps it too)
+    wsum = torch.ones((B, 1, H, W), dtype=x.dtype, device=x.device)
+    shifts = [(dy, dx) for dy in range(0, sr + 1) for dx in range(-sr, sr + 1) if (dy, dx) > (0, 0)]
+    for dy, dx in shifts:
+        other = xp[..., sr + dy : sr + dy + He + 2 * pr, sr + dx : sr + dx + We + 2 * pr]
+        diff = other - centre
+        sq = diff * diff if grad else diff.mul_(diff)
+        S = _box_sum(sq.sum(dim=1, keepdim=True), patch_size)  # (B, 1, He, We): between q and q + s
+        w = torch.exp(torch.clamp_max(offset - S * scale, 0.0))
+        # +s at pixel p: q = p, neighbour x(p + s); -s at p: q = p - s (same distance), neighbour x(p - s).
+        w_pos = w[..., sr : sr + H, sr : sr + W]
+        w_neg = w[..., sr - dy : sr - dy + H, sr - dx : sr - dx + W]
+        n_pos = xp[..., R + dy : R + dy + H, R + dx : R + dx + W]
+        n_neg = xp[..., R - dy : R - dy + H, R - dx : R - dx + W]
+        if grad:
+            acc = acc + w_pos * n_pos + w_neg * n_neg
+            wsum = wsum + w_pos + w_neg
+        else:
+            acc.addcmul_(w_pos, n_pos).addcmul_(w_neg, n_neg)
+            wsum.add_(w_pos).add_(w_neg)
+    return acc / wsum
+
+
+def nlm(
+    x: torch.Tensor,
+    h: torch.Tensor | float,
+    patch_size: int = 5,
+    search_size: int = 13,
+    sigma: torch.Tensor | float | None = None,
+) -> torch.Tensor:
+    """Non-Local Means of each image.
+
+    Args:
+        x: (B, C, H, W) noisy image in [0, 1].
+        h: filtering strength in 0–255 units (scalar or (B,)); ~0.6–0.8 σ is a good choice. Differentiable.
+        patch_size: odd patch side (5 = 5×5 patches).
+        search_size: odd side of the search window (13 = shifts of up to ±6 px).
+        sigma: noise σ in 0–255 units (scalar or (B,)) subtracted from the patch distances as 2σ²;
+            ``None`` estimates it per image (:func:`selfmodel.denoise.estimate.estimate_noise_sigma`); 0 turns
+            the offset off (textbook NLM).
+
+    Returns:
+        (B, C, H, W) in [0, 1].
+    """
+    check_image(x)
+    patch_size = _check_odd("NLM patch_size", patch_size)
+    search_size = _check_odd("NLM search_size", search_size)
+    B = x.shape[0]
+    h_t = _per_image(h, B, x, "NLM h") / 255.0
+    if (h_t.detach() == 0).any():
+        raise ValueError(f"NLM h must be > 0, got {torch.as_tensor(h).tolist()}")
+    s_t = estimate_noise_sigma(x).to(x.dtype) if sigma is None else sigma
+    s_t = _per_image(s_t, B, x, "NLM sigma") / 255.0
+    var2 = 2.0 * s_t.detach() ** 2
+    if torch.is_grad_enabled() and (x.requires_grad or h_t.requires_grad):
+        return _nlm_chunk(x, h_t, var2, patch_size, search_size)
+    # Without autograd, a few images at a time keep every per-shift tensor in cache.
+    H, W = x.shape[-2:]
+    n = max(1, 40_000 // (H * W))
+    parts = [
+        _nlm_chunk(x[i : i + n], h_t[i : i + n], var2[i : i + n], patch_size, search_size)
+        for i in range(0, B, n)
+    ]
+    return torch.cat(parts)
+
+
+class NLM(nn.Module):
+    """``denoise=nlm``: Non-Local Means with h = ``h_factor`` × σ (σ given or estimated per image).
+
+    Args:
+        h_factor: h / σ, stored as a log parameter (learnable, for task-aware tuning).
+        sigma: noise σ (0–255) if known; ``None`` estimates it per image.
+        patch_size, search_size: odd sides (see :func:`nlm`).
+        min_sigma: images whose σ (given or estimated) is below this are returned unchanged.
+
+    Input (B, C, H, W) in [0, 1] → output of the same shape in [0, 1].
+    """
+
+    def __init__(
+        self,
+        h_factor: float = 0.6,
+        sigma: float | None = None,
+        patch_size: int = 5,
+        search_size: int = 13,
+        min_sigma: float = 2.0,
+    ) -> None:
+        super().__init__()
+        if not float(h_factor) > 0:
+            raise ValueError(f"denoise.h_factor must be > 0, got {h_factor}")
+        if sigma is not None and not float(sigma) >= 0:
+            raise ValueError(f"denoise.sigma must be >= 0 or null (estimated), got {sigma}")
+        self.log_h_factor = nn.Parameter(torch.tensor(float(h_factor)).log())
+        self.sigma = None if sigma is None else float(sigma)
+        self.patch_size = _check_odd("denoise.patch_size", patch_size)
+        self.search_size = _check_odd("denoise.search_size", search_size)
+        self.min_sigma = float(min_sigma)
+
+    @property
+    def h_factor(self) -> torch.Tensor:
+        return self.log_h_factor.exp()
+
+    def forward(self, x: torch.Tensor, sigma: torch.Tensor | None = None) -> torch.Tensor:
+        """Denoise ``x``; ``sigma`` (B,) in 0–255 overrides the configured/estimated σ (used by ``auto``)."""
+        check_image(x)
+        if sigma is None:
+            sigma = estimate_noise_sigma(x) if self.sigma is None else torch.full((x.shape[0],), self.sigma)
+        sigma = torch.as_tensor(sigma, dtype=x.dtype, device=x.device).reshape(-1).expand(x.shape[0])
+        keep = sigma < self.min_sigma
+        if bool(keep.all()):
+            return x
+        s = sigma.clamp_min(self.min_sigma)
+        out = nlm(x, self.h_factor * s, self.patch_size, self.search_size, s)
+        return torch.where(keep.view(-1, 1, 1, 1), x, out)

@@ -1,0 +1,184 @@
+"""Wiener deconvolution in the frequency domain (torch.fft), differentiable in the input, the PSF and K.
+
+``X̂ = H* / (|H|² + K |Λ|²) · Y`` with H the PSF's transfer function and Λ either 1 (the paper's constant
+noise-to-signal ratio S_n/S_i = K) or the discrete Laplacian (scikit-image's ``restoration.wiener`` default).
+An FFT treats the image as periodic: without care the borders ring. The default ``boundary="symmetric"``
+mirrors the image into a 2H × 2W periodic image that is continuous everywhere, so there is nothing to ring.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from selfmodel.corrupt import default_kernel_size
+from selfmodel.denoise.base import check_image
+from selfmodel.denoise.estimate import estimate_blur_sigma
+
+_BOUNDARIES = ("symmetric", "reflect", "periodic")
+_REGS = ("none", "laplacian")
+
+
+def gaussian_psf(sigma: torch.Tensor | float, kernel_size: int | None = None) -> torch.Tensor:
+    """Normalised Gaussian PSFs, differentiable in sigma.
+
+    Args:
+        sigma: scalar or (B,) standard deviations in pixels (> 0).
+        kernel_size: odd side; default ``2 * ceil(3 * max sigma) + 1``.
+
+    Returns:
+        (B, 1, k, k) PSFs each summing to 1 (B = 1 for a scalar sigma).
+    """
+    s = torch.as_tensor(sigma, dtype=torch.float32).reshape(-1)
+    if (s.detach() <= 0).any() or not torch.isfinite(s.detach()).all():
+        raise ValueError(f"PSF sigma must be finite and > 0, got {s.detach().tolist()}")
+    k = default_kernel_size(float(s.detach().max())) if kernel_size is None else int(kernel_size)
+    if k < 1 or k % 2 == 0:
+        raise ValueError(f"kernel_size must be an odd integer >= 1, got {kernel_size}")
+    i = torch.arange(k, dtype=s.dtype, device=s.device) - k // 2
+    g = torch.exp(-(i[None] ** 2) / (2 * s[:, None] ** 2))
+    g = g / g.sum(dim=1, keepdim=True)
+    return (g[:, :, None] * g[:, None, :]).unsqueeze(1)
+
+
+def _transfer(kernel: torch.Tensor, shape: tuple[int, int]) -> torch.Tensor:
+    """rfft2 of a (N, 1, kh, kw) kernel zero-padded to ``shape`` with its centre moved to the origin."""
+    kh, kw = kernel.shape[-2:]
+    H, W = shape
+    if kh > H or kw > W:
+        raise ValueError(f"PSF of size {(kh, kw)} larger than the (padded) image {(H, W)}")
+    padded = F.pad(kernel, (0, W - kw, 0, H - kh))
+    padded = torch.roll(padded, shifts=(-(kh // 2), -(kw // 2)), dims=(-2, -1))
+    return torch.fft.rfft2(padded)
+
+
+def _laplacian(dtype: torch.dtype, device) -> torch.Tensor:
+    lap = torch.zeros(1, 1, 3, 3, dtype=dtype, device=device)
+    lap[..., 1, 1] = 4.0
+    lap[..., 0, 1] = lap[..., 2, 1] = lap[..., 1, 0] = lap[..., 1, 2] = -1.0
+    return lap
+
+
+def wiener_deconvolve(
+    x: torch.Tensor,
+    psf: torch.Tensor,
+    k: torch.Tensor | float,
+    reg: str = "none",
+    boundary: str = "symmetric",
+    clip: bool = True,
+) -> torch.Tensor:
+    """Wiener deconvolution ``H* / (|H|² + K |Λ|²)`` of each channel.
+
+    Args:
+        x: (B, C, H, W) blurred image in [0, 1].
+        psf: (kh, kw) one PSF for all, or (B, 1, kh, kw) one per image (odd sides, centred).
+        k: noise-to-signal ratio K > 0 (S_n / S_i), scalar or (B,) tensor; differentiable.
+        reg: "none" (Λ = 1, the paper's formula) or "laplacian" (scikit-image's default regulariser).
+        boundary: "symmetric" (mirror to 2H × 2W, no ringing), "reflect" (reflect-pad by the PSF size) or
+            "periodic" (plain FFT, identical to ``skimage.restoration.wiener``).
+        clip: clamp the result to [0, 1].
+
+    Returns:
+        (B, C, H, W) restored image.
+    """
+    check_image(x)
+    if reg not in _REGS:
+        raise ValueError(f"reg must be one of {list(_REGS)}, got {reg!r}")
+    if boundary not in _BOUNDARIES:
+        raise ValueError(f"boundary must be one of {list(_BOUNDARIES)}, got {boundary!r}")
+    if psf.ndim == 2:
+        psf = psf[None, None]
+    if psf.ndim != 4 or psf.shape[1] != 1 or psf.shape[0] not in (1, x.shape[0]):
+        raise ValueError(f"psf must be (kh, kw) or ({x.shape[0]}, 1, kh, kw), got {tuple(psf.shape)}")
+    k_t = torch.as_tensor(k, dtype=x.dtype, device=x.device)
+    if (k_t.detach() <= 0).any():
+        raise ValueError(f"Wiener K must be > 0, got {k_t.detach().tolist()}")
+    k_t = k_t.reshape(-1, 1, 1, 1) if k_t.ndim else k_t
+    B, C, H, W = x.shape
+    psf = psf.to(x.dtype)
+    if boundary == "symmetric":
+        xp = torch.cat([x, x.flip(-1)], dim=-1)
+        xp = torch.cat([xp, xp.flip(-2)], dim=-2)
+    elif boundary == "reflect":
+        ph, pw = min(psf.shape[-2], H - 1), min(psf.shape[-1], W - 1)
+        xp = F.pad(x, (pw, pw, ph, ph), mode="reflect")
+    else:
+        xp = x
+    Hp, Wp = xp.shape[-2:]
+    Hf = _transfer(psf, (Hp, Wp))  # (1 or B, 1, Hp, Wp//2+1)
+    denom = Hf.real**2 + Hf.imag**2
+    if reg == "laplacian":
+        L = _transfer(_laplacian(x.dtype, x.device), (Hp, Wp))
+        denom = denom + k_t * (L.real**2 + L.imag**2)
+    else:
+        denom = denom + k_t
+    out = torch.fft.irfft2(torch.conj(Hf) / denom * torch.fft.rfft2(xp), s=(Hp, Wp))
+    if boundary == "symmetric":
+        out = out[..., :H, :W]
+    elif boundary == "reflect":
+        out = out[..., ph : ph + H, pw : pw + W]
+    return out.clamp(0.0, 1.0) if clip else out
+
+
+class Wiener(nn.Module):
+    """``denoise=wiener``: Wiener deconvolution of a Gaussian blur, with a learnable K (and PSF sigma).
+
+    Args:
+        sigma: PSF standard deviation in pixels; ``None`` = blind: estimated per image from its edges
+            (:func:`selfmodel.denoise.estimate.estimate_blur_sigma`).
+        kernel_size: PSF side (odd); ``None`` = 2ceil(3σ)+1.
+        k: initial noise-to-signal ratio K (> 0), stored as log K (a parameter).
+        reg: "none" or "laplacian" (see :func:`wiener_deconvolve`).
+        boundary: see :func:`wiener_deconvolve`.
+        min_sigma: in blind mode, images whose estimated blur is below this are returned unchanged.
+
+    Input (B, C, H, W) in [0, 1] → output of the same shape in [0, 1].
+    """
+
+    def __init__(
+        self,
+        sigma: float | None = None,
+        kernel_size: int | None = None,
+        k: float = 1e-3,
+        reg: str = "none",
+        boundary: str = "symmetric",
+        min_sigma: float = 0.3,
+    ) -> None:
+        super().__init__()
+        if sigma is not None and (not math.isfinite(float(sigma)) or float(sigma) <= 0):
+            raise ValueError(f"denoise.sigma must be > 0 or null (blind), got {sigma}")
+        if not float(k) > 0:
+            raise ValueError(f"denoise.k must be > 0, got {k}")
+        if kernel_size is not None and (int(kernel_size) < 1 or int(kernel_size) % 2 == 0):
+            raise ValueError(f"denoise.kernel_size must be an odd integer >= 1, got {kernel_size}")
+        if reg not in _REGS:
+            raise ValueError(f"denoise.reg must be one of {list(_REGS)}, got {reg!r}")
+        if boundary not in _BOUNDARIES:
+            raise ValueError(f"denoise.boundary must be one of {list(_BOUNDARIES)}, got {boundary!r}")
+        self.blind = sigma is None
+        self.log_sigma = nn.Parameter(torch.tensor(math.log(float(sigma) if sigma else 1.0)))
+        self.log_sigma.requires_grad_(not self.blind)
+        self.log_k = nn.Parameter(torch.tensor(math.log(float(k))))
+        self.kernel_size = None if kernel_size is None else int(kernel_size)
+        self.reg, self.boundary, self.min_sigma = reg, boundary, float(min_sigma)
+
+    @property
+    def k(self) -> torch.Tensor:
+        return self.log_k.exp()
+
+    def forward(self, x: torch.Tensor, sigma: torch.Tensor | None = None) -> torch.Tensor:
+        """Deconvolve ``x``; ``sigma`` (B,) overrides the PSF sigma per image (used by ``denoise=auto``)."""
+        check_image(x)
+        if sigma is None:
+            sigma = estimate_blur_sigma(x) if self.blind else self.log_sigma.exp().expand(x.shape[0])
+        sigma = torch.as_tensor(sigma, dtype=x.dtype, device=x.device).reshape(-1).expand(x.shape[0])
+        keep = sigma.detach() < self.min_sigma
+        if bool(keep.all()):
+            return x
+        s = torch.where(keep, torch.ones_like(sigma), sigma)
+        psf = gaussian_psf(s, self.kernel_size)
+        out = wiener_deconvolve(x, psf, self.k, self.reg, self.boundary)
+        return torch.where(keep.view(-1, 1, 1, 1), x, out)
