@@ -18,3 +18,4 @@ motion_cue: false
 progress: true
 mask_threshold: 0.35   # robot = every channel below this (segment=color's default)
 camera: null           # CameraSpec fields of the real camera, e.g. {position: [1, 0, 0], fovy_deg: 42}
+workspace_radius: null # metres; null: the simulated arm's (sim.arm.WORKSPACE_RADIUS)

@@ -72,7 +72,10 @@ class RecordedDataModule(SimDataModule):
         mask_threshold: colour-threshold level for the ``mask`` key (a pixel is robot when every channel is
             below it).
         camera: ``sim.camera.CameraSpec`` fields of the camera that took the frames (the self-model casts its
-            rays from it); None: the camera stored by a simulated recording, else FFKSM's default camera.
+            rays from it); None: FFKSM's camera (1 m in front of the shoulder, vertical FOV 42°), which is
+            also the simulated recordings' camera.
+        workspace_radius: radius (m) of a sphere around the shoulder holding the arm; None: the simulated
+            arm's (``sim.arm.WORKSPACE_RADIUS``), right for an arm printed to the same dimensions.
         seed, background, noise, batch_size, eval_batch_size, num_workers, val_subset, motion_cue, progress:
             as for :class:`SimDataModule`.
     """
@@ -96,6 +99,7 @@ class RecordedDataModule(SimDataModule):
         progress: bool = True,
         mask_threshold: float = 0.35,
         camera: dict | None = None,
+        workspace_radius: float | None = None,
     ) -> None:
         super().__init__(
             variant="intact", resolution=resolution, n_train=n_train, n_val=n_val, n_test=n_test, seed=seed,
@@ -119,6 +123,9 @@ class RecordedDataModule(SimDataModule):
                                strict=True))
         self.mask_threshold = mask_threshold
         self._camera_fields = camera
+        if workspace_radius is not None and workspace_radius <= 0:
+            raise ValueError(f"data.workspace_radius must be > 0 metres, got {workspace_radius}")
+        self._workspace_radius = workspace_radius
         self.split_indices: dict[str, np.ndarray] = {}
 
     @property
@@ -132,6 +139,15 @@ class RecordedDataModule(SimDataModule):
         if self._camera_fields is not None:
             return CameraSpec(**{**self._camera_fields, "resolution": self.resolution})
         return CameraSpec(resolution=self.resolution)
+
+    @property
+    def workspace_radius(self) -> float:
+        """Metres around the shoulder that hold the whole arm (the self-model samples rays inside it)."""
+        if self._workspace_radius is not None:
+            return float(self._workspace_radius)
+        from sim.arm import WORKSPACE_RADIUS
+
+        return float(WORKSPACE_RADIUS)
 
     def render_spec(self, split: str) -> dict:
         return {"recording": str(self.path), "resolution": self.resolution, "seed": self.seed, "split": split,

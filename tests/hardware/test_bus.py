@@ -135,3 +135,12 @@ def test_wrong_model_is_refused_and_mode_is_set(arm_config, fake):
 def test_missing_port_is_a_clear_error():
     with pytest.raises(FileNotFoundError, match="/dev/ttyNOPE"):
         DynamixelBus(ArmConfig(port="/dev/ttyNOPE"))
+
+
+def test_calibrate_reads_the_offsets_of_the_zero_pose():
+    from hardware.calibrate import measure_offsets
+
+    with FakeDynamixelBus(positions=(2148, 2048, 1998, 3072)) as other:
+        cfg = ArmConfig(port=other.port, baudrate=1_000_000, offsets=(7, 7, 7, 7), directions=(-1, 1, 1, 1))
+        assert measure_offsets(cfg) == [100, 0, -50, 1024]
+        assert other.torque() == [False] * 4
