@@ -4,6 +4,9 @@ import os
 
 # Headless rendering: MuJoCo picks its GL backend when it is first imported.
 os.environ.setdefault("MUJOCO_GL", "egl")
+# Single-threaded llvmpipe: as fast for 100x100 frames, and a process forked after rendering (DataLoader
+# workers) can still render; with worker threads Mesa hangs in the child. Read when the first context opens.
+os.environ.setdefault("LP_NUM_THREADS", "0")
 
 from sim.arm import (  # noqa: E402
     DEFAULT_CAMERA,

@@ -10,7 +10,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 
 import mujoco
@@ -35,6 +35,9 @@ DEFAULT_CAMERA = CameraSpec()
 
 # Renderers inherited through fork belong to the parent's GL context: keep them alive, never close them here.
 _INHERITED_RENDERERS: list[OffscreenRenderer] = []
+# The process that first opened a GL context. Mesa's worker threads do not survive fork, so a forked child
+# of it can only render when llvmpipe runs single-threaded (LP_NUM_THREADS=0, the default sim/ sets).
+_GL_PID: int | None = None
 
 Rng = int | np.random.Generator
 
@@ -185,15 +188,21 @@ class ArmSimulator:
         w = self.model.body_weldid
         return not (w[b1] == self._parent_weld[b2] or w[b2] == self._parent_weld[b1])
 
-    def is_valid(self, q: object) -> bool:
-        """False when two non-adjacent movable links touch, or a movable link touches the ground or base
-        (the turret, which sits on the base, may touch it)."""
+    def _forbidden_contacts(self, q: object) -> Iterator[tuple[int, int]]:
         self._pose(q, collisions=True)
         body = self.model.geom_bodyid
         for c in self.data.contact[: self.data.ncon]:
             if self._bad_contact(int(body[c.geom1]), int(body[c.geom2])):
-                return False
-        return True
+                yield int(c.geom1), int(c.geom2)
+
+    def collisions(self, q: object) -> list[tuple[str, str]]:
+        """Names of the geom pairs in a forbidden contact at ``q``: two non-adjacent movable links, or a
+        movable link and the ground or base (the turret, which sits on the base, may touch it)."""
+        return [(self.model.geom(a).name, self.model.geom(b).name) for a, b in self._forbidden_contacts(q)]
+
+    def is_valid(self, q: object) -> bool:
+        """True when ``q`` has no forbidden contact (see :meth:`collisions`)."""
+        return next(self._forbidden_contacts(q), None) is None
 
     def sample_valid_poses(self, n: int, rng: Rng = 0) -> np.ndarray:
         """(n, 4) float32 poses drawn uniformly within ``JOINT_LIMITS``, invalid ones rejected."""
@@ -238,7 +247,13 @@ class ArmSimulator:
 
     # -- rendering ---------------------------------------------------------------------------------------
     def _get_renderer(self) -> OffscreenRenderer:
+        global _GL_PID
         pid = os.getpid()
+        if _GL_PID not in (None, pid) and os.environ.get("LP_NUM_THREADS") != "0":
+            raise RuntimeError(
+                f"process {pid} was forked after its parent rendered and LP_NUM_THREADS="
+                f"{os.environ.get('LP_NUM_THREADS')!r}, so Mesa would hang: use LP_NUM_THREADS=0 or 'spawn'"
+            )
         if self._renderer is not None and self._renderer_pid != pid:
             _INHERITED_RENDERERS.append(self._renderer)
             self._renderer = None
@@ -252,6 +267,7 @@ class ArmSimulator:
                     f"MuJoCo found no OpenGL context (MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}): set "
                     "MUJOCO_GL=egl or osmesa before anything imports mujoco (importing sim first does)"
                 ) from err
+            _GL_PID = pid
             self._renderer_pid = pid
         return self._renderer
 
