@@ -19,6 +19,8 @@ SUPPORTED = (SPHERE, CAPSULE, CYLINDER, BOX)
 
 # Points closer than this (metres) to another geom's boundary count as on it.
 _ON_SURFACE_TOL = 1e-9
+# How far (metres) a sample is pushed along its outward normal to ask whether another geom lies beyond it.
+_NUDGE = 1e-6
 
 
 def _check_type(gtype: int) -> None:
@@ -98,6 +100,24 @@ def signed_distance(gtype: int, size: np.ndarray, p: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.maximum(d, 0.0), axis=1) + np.minimum(d.max(axis=1), 0.0)
 
 
+def surface_normal(gtype: int, size: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """(N, 3) outward unit normals at local-frame points (N, 3) lying on one geom's surface."""
+    _check_type(gtype)
+    if gtype == SPHERE:
+        n = p.copy()
+    elif gtype == CAPSULE:
+        n = p.copy()
+        n[:, 2] -= np.clip(p[:, 2], -size[1], size[1])
+    elif gtype == CYLINDER:
+        on_cap = np.abs(p[:, 2]) >= size[1] - _ON_SURFACE_TOL
+        n = np.where(on_cap[:, None], [0.0, 0.0, 1.0] * np.sign(p), p * [1.0, 1.0, 0.0])
+    else:
+        axis = np.argmax(np.abs(p) - np.asarray(size[:3]), axis=1)
+        n = np.zeros_like(p)
+        n[np.arange(len(p)), axis] = np.sign(p[np.arange(len(p)), axis])
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
 def sample_union_surface(
     types: np.ndarray,
     sizes: np.ndarray,
@@ -108,8 +128,10 @@ def sample_union_surface(
 ) -> np.ndarray:
     """(n, 3) world points uniform by area on the outer surface of the union of posed geoms.
 
-    Points on one geom that lie inside another are rejected and redrawn, and a face shared by two geoms
-    keeps only one geom's samples, so the density is uniform on the union's boundary.
+    A sample on one geom is rejected (and redrawn) when another geom lies just beyond it along its outward
+    normal: that drops parts hidden inside other geoms and faces where two geoms meet inside the union.
+    Where two geoms' faces coincide on the outside, only the first geom keeps its samples. The density is
+    then uniform on the union's boundary.
 
     Args:
         types: (G,) MuJoCo geom types; sizes: (G, 3); xpos: (G, 3) world centres; xmat: (G, 3, 3)
@@ -127,12 +149,14 @@ def sample_union_surface(
             k = int((which == g).sum())
             local = sample_surface(int(types[g]), sizes[g], k, rng)
             world = xpos[g] + local @ xmat[g].T
+            pushed = world + _NUDGE * surface_normal(int(types[g]), sizes[g], local) @ xmat[g].T
             keep = np.ones(k, dtype=bool)
             for o in range(len(types)):
                 if o == g:
                     continue
+                beyond = signed_distance(int(types[o]), sizes[o], (pushed - xpos[o]) @ xmat[o]) < 0
                 d = signed_distance(int(types[o]), sizes[o], (world - xpos[o]) @ xmat[o])
-                keep &= ~((d < -_ON_SURFACE_TOL) | ((np.abs(d) <= _ON_SURFACE_TOL) & (o < g)))
+                keep &= ~(beyond | ((np.abs(d) <= _ON_SURFACE_TOL) & (o < g)))
             chunks.append(world[keep])
             have += int(keep.sum())
     pts = np.concatenate(chunks)
