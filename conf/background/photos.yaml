@@ -1,0 +1,5 @@
+# scikit-image's bundled real photographs (astronaut, coffee, chelsea, ...): a held-out TEST background that
+# needs no folder. Never train on it.
+_target_: selfmodel.data.backgrounds.SamplePhotoBackground
+min_crop: 0.35
+flip: true
