@@ -1,0 +1,30 @@
+"""How the runner builds the learned segmenter (``model=segmenter``, see ``selfmodel.kinds``)."""
+
+from __future__ import annotations
+
+from hydra.utils import instantiate
+
+from selfmodel.segment.module import SegmenterModule
+
+
+def build_segmenter(cfg, datamodule, trained: dict | None = None) -> SegmenterModule:
+    """The :class:`SegmenterModule` of ``cfg.model.module``; weights from ``trained`` (a checkpoint) if given.
+
+    Raises ValueError when the network wants a motion cue the data does not provide.
+    """
+    module: SegmenterModule = instantiate(cfg.model.module)
+    if not isinstance(module, SegmenterModule):
+        raise ValueError(f"model.module must build a SegmenterModule, got {type(module).__name__}")
+    if module.uses_reference and not getattr(datamodule, "motion_cue", False):
+        raise ValueError(
+            f"model.module.motion={module.net.motion} needs reference frames: set data.motion_cue=true"
+        )
+    if trained is not None:
+        hp = trained.get("hyper_parameters", {})
+        mismatch = {
+            k: (hp.get(k), module.hparams[k]) for k in module.net_config() if hp.get(k) != module.hparams[k]
+        }
+        if mismatch:
+            raise ValueError(f"checkpoint network {mismatch} (checkpoint, config) differs from model.module")
+        module.load_state_dict(trained["state_dict"])
+    return module

@@ -1,0 +1,89 @@
+"""``segment=learned``: the trained segmenter loaded from a checkpoint, as a plain nn.Module.
+
+``LearnedSegmenter(ckpt_path)`` rebuilds the network from the hyperparameters the checkpoint holds, so it
+needs nothing but the file written by ``python train.py model=segmenter``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from selfmodel.segment.module import NET_KEYS
+from selfmodel.segment.net import SegmenterNet, logits_to_mask
+
+# key under which the project's runner stores {"kind": ..., "config": ...} in every checkpoint
+CHECKPOINT_META_KEY = "selfmodel"
+
+
+def load_segmenter_net(ckpt_path: str | os.PathLike) -> SegmenterNet:
+    """The :class:`SegmenterNet` of a segmenter checkpoint, weights loaded, in eval mode.
+
+    Raises:
+        FileNotFoundError: no file at ``ckpt_path``.
+        ValueError: the file is not a readable checkpoint, or holds another model.
+    """
+    path = Path(ckpt_path).expanduser()
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"segment.ckpt_path {path} does not exist (train one: python train.py model=segmenter)"
+        )
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # noqa: BLE001 - any unpickling failure means the same to the user
+        raise ValueError(
+            f"segment.ckpt_path {path} is not a readable checkpoint ({type(err).__name__})"
+        ) from err
+    if not isinstance(ckpt, dict):
+        raise ValueError(f"segment.ckpt_path {path} is not a Lightning checkpoint")
+    meta = ckpt.get(CHECKPOINT_META_KEY)
+    if isinstance(meta, dict) and meta.get("kind") not in (None, "segmenter"):
+        raise ValueError(f"segment.ckpt_path {path} holds a '{meta['kind']}' model, not a segmenter")
+    hparams = ckpt.get("hyper_parameters") or {}
+    state = ckpt.get("state_dict") or {}
+    net_state = {k[len("net.") :]: v for k, v in state.items() if k.startswith("net.")}
+    if not all(k in hparams for k in NET_KEYS) or not net_state:
+        raise ValueError(
+            f"segment.ckpt_path {path} is not a segmenter checkpoint (no segmenter network inside)"
+        )
+    net = SegmenterNet(**{k: hparams[k] for k in NET_KEYS})
+    try:
+        net.load_state_dict(net_state)
+    except RuntimeError as err:
+        raise ValueError(
+            f"segment.ckpt_path {path}: weights do not fit the segmenter network ({err})"
+        ) from err
+    return net.eval()
+
+
+class LearnedSegmenter(nn.Module):
+    """A trained segmenter: ``forward(image, reference=None) -> (B, 1, H, W)`` mask in {0, 1}.
+
+    Args:
+        ckpt_path: checkpoint written by ``python train.py model=segmenter``.
+    """
+
+    def __init__(self, ckpt_path: str | os.PathLike) -> None:
+        super().__init__()
+        self.ckpt_path = str(ckpt_path)
+        self.net = load_segmenter_net(ckpt_path)
+        for p in self.net.parameters():
+            p.requires_grad_(False)
+
+    @property
+    def uses_reference(self) -> bool:
+        return self.net.motion != "none"
+
+    def train(self, mode: bool = True) -> LearnedSegmenter:
+        # inference only: keep BatchNorm on its running statistics even inside a training loop
+        super().train(mode)
+        self.net.eval()
+        return self
+
+    @torch.no_grad()
+    def forward(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
+        """Mask (B, 1, H, W) for image (B, 3, H, W) in [0, 1]; ``reference`` is required with a motion cue."""
+        return logits_to_mask(self.net(image, reference))

@@ -1,0 +1,137 @@
+"""The learned segmenter as a LightningModule (``model=segmenter``).
+
+Trained on the sample dict of ``selfmodel.data`` (``image``, ``mask``; ``reference`` with the motion cue):
+per-pixel cross-entropy over (background, robot), plus an optional soft-Dice term on the robot class because
+the robot covers only ~2-3 % of the pixels. Adam with an exponential learning-rate decay. The module itself
+is a segmenter: ``forward(image, reference=None) -> (B, 1, H, W)`` mask in {0, 1} (argmax of the logits).
+"""
+
+from __future__ import annotations
+
+import math
+
+import lightning as L
+import torch
+import torch.nn.functional as F
+from torchmetrics.classification import BinaryF1Score, BinaryJaccardIndex
+
+from selfmodel.segment.net import SegmenterNet, logits_to_mask
+
+NET_KEYS = ("pe_bands", "motion", "width", "depth")
+
+
+def segmentation_loss(
+    logits: torch.Tensor, mask: torch.Tensor, robot_weight: float = 1.0, dice_weight: float = 1.0
+) -> torch.Tensor:
+    """Cross-entropy (robot class weighted by ``robot_weight``) + ``dice_weight`` * (1 - soft Dice).
+
+    Args:
+        logits: (B, 2, H, W); mask: (B, 1, H, W) in {0, 1}.
+    """
+    target = mask[:, 0].long()
+    weight = torch.tensor([1.0, robot_weight], dtype=logits.dtype, device=logits.device)
+    loss = F.cross_entropy(logits, target, weight=weight)
+    if dice_weight > 0:
+        p = logits.softmax(dim=1)[:, 1]
+        t = mask[:, 0].to(p.dtype)
+        inter = (p * t).flatten(1).sum(1)
+        dice = (2 * inter + 1) / (p.flatten(1).sum(1) + t.flatten(1).sum(1) + 1)
+        loss = loss + dice_weight * (1 - dice).mean()
+    return loss
+
+
+class SegmenterModule(L.LightningModule):
+    """Learned robot segmenter.
+
+    Args:
+        pe_bands, motion, width, depth: the network (:class:`~selfmodel.segment.net.SegmenterNet`).
+        lr: initial Adam learning rate; decays exponentially to ``lr_final`` over ``decay_steps``.
+        robot_weight: cross-entropy weight of the robot class (background has 1).
+        dice_weight: weight of the soft-Dice term (0: plain cross-entropy, as in the paper).
+    """
+
+    def __init__(
+        self,
+        pe_bands: int = 4,
+        motion: str = "none",
+        width: int = 8,
+        depth: int = 3,
+        lr: float = 3e-3,
+        lr_final: float = 3e-4,
+        decay_steps: int | None = None,
+        robot_weight: float = 1.0,
+        dice_weight: float = 1.0,
+        weight_decay: float = 0.0,
+    ) -> None:
+        super().__init__()
+        if lr <= 0 or lr_final <= 0:
+            raise ValueError(f"model.lr and model.lr_final must be > 0, got {lr} and {lr_final}")
+        if robot_weight <= 0 or dice_weight < 0:
+            raise ValueError(
+                f"robot_weight must be > 0 and dice_weight >= 0, got {robot_weight}, {dice_weight}"
+            )
+        if decay_steps is not None and decay_steps < 1:
+            raise ValueError(f"decay_steps must be >= 1 or null, got {decay_steps}")
+        self.save_hyperparameters()
+        self.net = SegmenterNet(pe_bands=pe_bands, motion=motion, width=width, depth=depth)
+        self.val_iou, self.val_f1 = BinaryJaccardIndex(), BinaryF1Score()
+
+    @property
+    def uses_reference(self) -> bool:
+        return self.net.motion != "none"
+
+    def logits(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, 2, H, W) logits."""
+        return self.net(image, reference)
+
+    def forward(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, 1, H, W) mask in {0, 1} for image (B, 3, H, W) in [0, 1]."""
+        return logits_to_mask(self.net(image, reference))
+
+    def _reference(self, batch: dict) -> torch.Tensor | None:
+        if not self.uses_reference:
+            return None
+        if "reference" not in batch:
+            raise ValueError(
+                "model.module.motion is set but the batches have no 'reference': set data.motion_cue=true"
+            )
+        return batch["reference"]
+
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        logits = self.net(batch["image"], self._reference(batch))
+        loss = segmentation_loss(logits, batch["mask"], self.hparams.robot_weight, self.hparams.dice_weight)
+        self.log("train/loss", loss, prog_bar=True, batch_size=batch["image"].shape[0])
+        return loss
+
+    def validation_step(self, batch: dict, batch_idx: int) -> None:
+        logits = self.net(batch["image"], self._reference(batch))
+        loss = segmentation_loss(logits, batch["mask"], self.hparams.robot_weight, self.hparams.dice_weight)
+        pred = logits_to_mask(logits).flatten()
+        target = batch["mask"].flatten().long()
+        self.val_iou.update(pred, target)
+        self.val_f1.update(pred, target)
+        n = batch["image"].shape[0]
+        self.log("val/loss", loss, batch_size=n)
+        self.log("val/iou", self.val_iou, prog_bar=True, batch_size=n)
+        self.log("val/f1", self.val_f1, batch_size=n)
+
+    def configure_optimizers(self):
+        hp = self.hparams
+        opt = torch.optim.Adam(self.parameters(), lr=hp.lr, weight_decay=hp.weight_decay)
+        steps = hp.decay_steps
+        if steps is None:
+            max_steps = getattr(self.trainer, "max_steps", -1) if self._trainer is not None else -1
+            steps = max_steps if max_steps and max_steps > 0 else None
+        if steps is None:
+            return opt
+        rate = math.log(hp.lr_final / hp.lr) / steps
+
+        def decay(step: int) -> float:
+            return math.exp(rate * min(step, steps))
+
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, decay)
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+
+    def net_config(self) -> dict:
+        """The keyword arguments that rebuild :attr:`net`."""
+        return {k: self.hparams[k] for k in NET_KEYS}

@@ -1,0 +1,127 @@
+"""The learned segmenter's network: a compact U-Net on RGB (+ positional encoding) (+ motion cue).
+
+Input channels, concatenated in this order:
+- the RGB image, (B, 3, H, W) in [0, 1];
+- gamma(x, y) of normalised pixel coordinates (``pe_bands`` = L >= 1: 2 (1 + 2L) channels; L = 0: off);
+- optionally a motion cue from a reference frame of the same static scene with the arm elsewhere:
+  ``motion="diff"`` adds |image - reference| (3 channels), ``motion="both"`` adds the reference itself.
+
+The robot's links are ~3 px wide, so the first level stays at full resolution and the deepest level is
+1/8 of it (a ~100 px receptive field at 100x100 that sees the white base and the whole arm).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from selfmodel.encoding import pixel_coordinate_encoding
+
+MOTION_MODES = ("none", "diff", "both")
+
+
+def motion_features(image: torch.Tensor, reference: torch.Tensor, mode: str) -> torch.Tensor:
+    """Motion-cue channels for ``mode`` in {"diff", "both"}: (B, 3, H, W)."""
+    if reference.shape != image.shape:
+        raise ValueError(f"reference {tuple(reference.shape)} must match image {tuple(image.shape)}")
+    if mode == "diff":
+        return (image - reference).abs()
+    if mode == "both":
+        return reference
+    raise ValueError(f"motion mode must be 'diff' or 'both' here, got {mode!r}")
+
+
+def _conv(cin: int, cout: int, dilation: int = 1) -> list[nn.Module]:
+    return [
+        nn.Conv2d(cin, cout, 3, padding=dilation, dilation=dilation, bias=False),
+        nn.BatchNorm2d(cout),
+        nn.ReLU(inplace=True),
+    ]
+
+
+def _block(cin: int, cout: int, dilation: int = 1, convs: int = 2) -> nn.Sequential:
+    layers = _conv(cin, cout)
+    for _ in range(convs - 1):
+        layers += _conv(cout, cout, dilation)
+    return nn.Sequential(*layers)
+
+
+class SegmenterNet(nn.Module):
+    """Compact U-Net producing 2-class logits (background, robot) per pixel.
+
+    Args:
+        pe_bands: L frequency bands of the coordinate encoding; 0 turns the encoding off.
+        motion: "none" | "diff" | "both" (see the module docstring).
+        width: channels at full resolution; level k has width * 2^k.
+        depth: number of 2x downsamplings (1..4).
+    """
+
+    def __init__(self, pe_bands: int = 4, motion: str = "none", width: int = 8, depth: int = 3) -> None:
+        super().__init__()
+        if pe_bands < 0:
+            raise ValueError(f"pe_bands must be >= 0 (0 = no positional encoding), got {pe_bands}")
+        if motion not in MOTION_MODES:
+            raise ValueError(f"motion must be one of {MOTION_MODES}, got {motion!r}")
+        if width < 1:
+            raise ValueError(f"width must be >= 1, got {width}")
+        if not 1 <= depth <= 4:
+            raise ValueError(f"depth must be in 1..4, got {depth}")
+        self.pe_bands = pe_bands
+        self.motion = motion
+        self.pe_channels = 0 if pe_bands == 0 else 2 * (1 + 2 * pe_bands)
+        self.in_channels = 3 + self.pe_channels + (3 if motion != "none" else 0)
+        widths = [width * 2**k for k in range(depth + 1)]
+        self.down = nn.ModuleList([_block(self.in_channels, widths[0])])
+        for k in range(1, depth + 1):
+            self.down.append(_block(widths[k - 1], widths[k], dilation=2 if k == depth else 1))
+        # decoder: one conv per level keeps the cost of the full-resolution level low
+        self.up = nn.ModuleList(
+            [_block(widths[k + 1] + widths[k], widths[k], convs=1) for k in reversed(range(depth))]
+        )
+        self.head = nn.Conv2d(widths[0], 2, 1)
+        self._pe_cache: dict[tuple[int, int], torch.Tensor] = {}
+
+    def encoding(self, height: int, width: int, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
+        """(pe_channels, H, W) coordinate encoding, cached per size."""
+        key = (height, width)
+        if key not in self._pe_cache:
+            self._pe_cache[key] = pixel_coordinate_encoding(height, width, self.pe_bands)
+        return self._pe_cache[key].to(device=device, dtype=dtype)
+
+    def inputs(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
+        """The concatenated input tensor (B, in_channels, H, W)."""
+        if image.ndim != 4 or image.shape[1] != 3:
+            raise ValueError(f"expected an image of shape (B, 3, H, W), got {tuple(image.shape)}")
+        parts = [image]
+        b, _, h, w = image.shape
+        if self.pe_channels:
+            parts.append(self.encoding(h, w, image.device, image.dtype).expand(b, -1, -1, -1))
+        if self.motion != "none":
+            if reference is None:
+                raise ValueError(
+                    f"this segmenter uses the motion cue ({self.motion!r}): pass a reference frame"
+                )
+            parts.append(motion_features(image, reference, self.motion))
+        return torch.cat(parts, dim=1)
+
+    def forward(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
+        """Logits (B, 2, H, W) for image (B, 3, H, W) in [0, 1] and, with a motion cue, its reference."""
+        x = self.inputs(image, reference)
+        skips = []
+        for k, block in enumerate(self.down):
+            if k > 0:
+                x = F.max_pool2d(x, 2, ceil_mode=True)
+            x = block(x)
+            skips.append(x)
+        for block, skip in zip(self.up, reversed(skips[:-1]), strict=True):
+            x = F.interpolate(x, size=skip.shape[-2:], mode="bilinear", align_corners=False)
+            x = block(torch.cat([x, skip], dim=1))
+        return self.head(x)
+
+
+def logits_to_mask(logits: torch.Tensor) -> torch.Tensor:
+    """Argmax over the 2 classes: (B, 2, H, W) logits -> (B, 1, H, W) float mask in {0, 1}."""
+    if logits.ndim != 4 or logits.shape[1] != 2:
+        raise ValueError(f"expected logits of shape (B, 2, H, W), got {tuple(logits.shape)}")
+    return logits.argmax(dim=1, keepdim=True).to(logits.dtype)
