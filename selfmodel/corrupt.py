@@ -154,6 +154,8 @@ def gaussian_noise(
 class NoCorruption(nn.Module):
     """``noise=none``: returns the image unchanged."""
 
+    kind = "none"
+
     def forward(self, x: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
         _check_image(x)
         return x
@@ -161,6 +163,8 @@ class NoCorruption(nn.Module):
 
 class GaussianBlur(nn.Module):
     """``noise=blur``: :func:`gaussian_blur` with sigma (px) and odd kernel size (default 2ceil(3σ)+1)."""
+
+    kind = "blur"
 
     def __init__(self, sigma: float = 1.5, kernel_size: int | None = None) -> None:
         super().__init__()
@@ -173,6 +177,8 @@ class GaussianBlur(nn.Module):
 
 class SaltAndPepper(nn.Module):
     """``noise=sp``: :func:`salt_and_pepper` with density p in [0, 1]."""
+
+    kind = "sp"
 
     def __init__(self, p: float = 0.1) -> None:
         super().__init__()
@@ -187,6 +193,8 @@ class SaltAndPepper(nn.Module):
 
 class GaussianNoise(nn.Module):
     """``noise=gauss``: :func:`gaussian_noise` with sigma in 0–255 units."""
+
+    kind = "gauss"
 
     def __init__(self, sigma: float = 25.0) -> None:
         super().__init__()
@@ -275,3 +283,11 @@ class RandomCorruption(nn.Module):
 
     def forward(self, x: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
         return self.sample(x, generator).image
+
+
+def corruption_code(module: nn.Module) -> int:
+    """Index into ``CORRUPTIONS`` of a fixed corruption module's ``kind`` (for ``test/detect_accuracy``)."""
+    kind = getattr(module, "kind", None)
+    if kind not in CORRUPTIONS:
+        raise ValueError(f"{type(module).__name__} has no fixed corruption kind; use RandomCorruption.sample")
+    return CORRUPTIONS.index(kind)

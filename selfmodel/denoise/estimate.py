@@ -63,7 +63,10 @@ def estimate_noise_sigma(x: torch.Tensor) -> torch.Tensor:
         ok = far.sum(dim=1) >= _MIN_BLOCKS
         refined = _masked_median(hh, far).nan_to_num(0.0) / _MAD
         sigma = torch.where(ok, refined, torch.where(enough, sigma0 / 0.6, sigma0))
-    return sigma * 255.0
+    # Additive noise leaves almost no 2×2 block perfectly flat (only wholly clipped ones, 1/16 on white); a
+    # clean or blurred render on a uniform background is mostly flat: its few unclipped blocks are edges.
+    flat = ((blocks == blocks[:1]).all(dim=0)).float().mean(dim=1) > 0.5
+    return torch.where(flat, torch.zeros_like(sigma), sigma) * 255.0
 
 
 def impulse_fraction(x: torch.Tensor, threshold: float = 0.3) -> torch.Tensor:

@@ -3,7 +3,7 @@
 ``X̂ = H* / (|H|² + K |Λ|²) · Y`` with H the PSF's transfer function and Λ either 1 (the paper's constant
 noise-to-signal ratio S_n/S_i = K) or the discrete Laplacian (scikit-image's ``restoration.wiener`` default).
 An FFT treats the image as periodic: without care the borders ring. The default ``boundary="symmetric"``
-mirrors the image into a 2H × 2W periodic image that is continuous everywhere, so there is nothing to ring.
+mirrors the image into a (2H - 2) × (2W - 2) periodic image that is continuous everywhere: nothing rings.
 """
 
 from __future__ import annotations
@@ -76,9 +76,10 @@ def wiener_deconvolve(
         x: (B, C, H, W) blurred image in [0, 1].
         psf: (kh, kw) one PSF for all, or (B, 1, kh, kw) one per image (odd sides, centred).
         k: noise-to-signal ratio K > 0 (S_n / S_i), scalar or (B,) tensor; differentiable.
-        reg: "none" (Λ = 1, the paper's formula) or "laplacian" (scikit-image's default regulariser).
-        boundary: "symmetric" (mirror to 2H × 2W, no ringing), "reflect" (reflect-pad by the PSF size) or
-            "periodic" (plain FFT, identical to ``skimage.restoration.wiener``).
+        reg: "none" (Λ = 1, the paper's formula, rescaled to unit gain at DC) or "laplacian" (scikit-image's
+            default regulariser, which is 0 at DC).
+        boundary: "symmetric" (mirror to (2H-2) × (2W-2), no ringing), "reflect" (reflect-pad by the PSF
+            size) or "periodic" (plain FFT, identical to ``skimage.restoration.wiener``).
         clip: clamp the result to [0, 1].
 
     Returns:
@@ -100,8 +101,9 @@ def wiener_deconvolve(
     B, C, H, W = x.shape
     psf = psf.to(x.dtype)
     if boundary == "symmetric":
-        xp = torch.cat([x, x.flip(-1)], dim=-1)
-        xp = torch.cat([xp, xp.flip(-2)], dim=-2)
+        # Whole-sample mirror (period 2H - 2), the periodic form of the reflect border the blur itself uses.
+        xp = torch.cat([x, x.flip(-1)[..., 1:-1]], dim=-1) if W > 2 else x
+        xp = torch.cat([xp, xp.flip(-2)[..., 1:-1, :]], dim=-2) if H > 2 else xp
     elif boundary == "reflect":
         ph, pw = min(psf.shape[-2], H - 1), min(psf.shape[-1], W - 1)
         xp = F.pad(x, (pw, pw, ph, ph), mode="reflect")
@@ -115,7 +117,12 @@ def wiener_deconvolve(
         denom = denom + k_t * (L.real**2 + L.imag**2)
     else:
         denom = denom + k_t
-    out = torch.fft.irfft2(torch.conj(Hf) / denom * torch.fft.rfft2(xp), s=(Hp, Wp))
+    filt = torch.conj(Hf) / denom
+    if reg == "none":
+        # A constant K also damps the mean (gain 1 / (1 + K) at DC): rescale so flat regions keep their value.
+        dc = (filt[..., :1, :1] * Hf[..., :1, :1]).real
+        filt = filt / dc
+    out = torch.fft.irfft2(filt * torch.fft.rfft2(xp), s=(Hp, Wp))
     if boundary == "symmetric":
         out = out[..., :H, :W]
     elif boundary == "reflect":
@@ -134,6 +141,8 @@ class Wiener(nn.Module):
         reg: "none" or "laplacian" (see :func:`wiener_deconvolve`).
         boundary: see :func:`wiener_deconvolve`.
         min_sigma: in blind mode, images whose estimated blur is below this are returned unchanged.
+        sigma_scale: in blind mode the PSF σ is ``sigma_scale`` × the estimate (learnable): the edge-based
+            estimate reads thin links as sharper than they are (≈ 0.8 × the true σ on the simulated arm).
 
     Input (B, C, H, W) in [0, 1] → output of the same shape in [0, 1].
     """
@@ -146,12 +155,15 @@ class Wiener(nn.Module):
         reg: str = "none",
         boundary: str = "symmetric",
         min_sigma: float = 0.3,
+        sigma_scale: float = 1.2,
     ) -> None:
         super().__init__()
         if sigma is not None and (not math.isfinite(float(sigma)) or float(sigma) <= 0):
             raise ValueError(f"denoise.sigma must be > 0 or null (blind), got {sigma}")
         if not float(k) > 0:
             raise ValueError(f"denoise.k must be > 0, got {k}")
+        if not float(sigma_scale) > 0:
+            raise ValueError(f"denoise.sigma_scale must be > 0, got {sigma_scale}")
         if kernel_size is not None and (int(kernel_size) < 1 or int(kernel_size) % 2 == 0):
             raise ValueError(f"denoise.kernel_size must be an odd integer >= 1, got {kernel_size}")
         if reg not in _REGS:
@@ -159,8 +171,10 @@ class Wiener(nn.Module):
         if boundary not in _BOUNDARIES:
             raise ValueError(f"denoise.boundary must be one of {list(_BOUNDARIES)}, got {boundary!r}")
         self.blind = sigma is None
-        self.log_sigma = nn.Parameter(torch.tensor(math.log(float(sigma) if sigma else 1.0)))
-        self.log_sigma.requires_grad_(not self.blind)
+        if self.blind:
+            self.log_sigma_scale = nn.Parameter(torch.tensor(math.log(float(sigma_scale))))
+        else:
+            self.log_sigma = nn.Parameter(torch.tensor(math.log(float(sigma))))
         self.log_k = nn.Parameter(torch.tensor(math.log(float(k))))
         self.kernel_size = None if kernel_size is None else int(kernel_size)
         self.reg, self.boundary, self.min_sigma = reg, boundary, float(min_sigma)
@@ -169,16 +183,20 @@ class Wiener(nn.Module):
     def k(self) -> torch.Tensor:
         return self.log_k.exp()
 
-    def forward(self, x: torch.Tensor, sigma: torch.Tensor | None = None) -> torch.Tensor:
-        """Deconvolve ``x``; ``sigma`` (B,) overrides the PSF sigma per image (used by ``denoise=auto``)."""
+    def forward(self, x: torch.Tensor, estimate: torch.Tensor | None = None) -> torch.Tensor:
+        """Deconvolve ``x``. In blind mode ``estimate`` (B,) is the blur σ already estimated (by ``auto``'s
+        detector); ``None`` estimates it here. A configured σ ignores ``estimate``."""
         check_image(x)
-        if sigma is None:
-            sigma = estimate_blur_sigma(x) if self.blind else self.log_sigma.exp().expand(x.shape[0])
-        sigma = torch.as_tensor(sigma, dtype=x.dtype, device=x.device).reshape(-1).expand(x.shape[0])
-        keep = sigma.detach() < self.min_sigma
+        B = x.shape[0]
+        if self.blind:
+            est = estimate_blur_sigma(x) if estimate is None else estimate
+            est = torch.as_tensor(est, dtype=x.dtype, device=x.device).reshape(-1).expand(B)
+            keep = est.detach() < self.min_sigma
+            sigma = torch.where(keep, torch.ones_like(est), est) * self.log_sigma_scale.exp()
+        else:
+            keep = torch.zeros(B, dtype=torch.bool, device=x.device)
+            sigma = self.log_sigma.exp().expand(B)
         if bool(keep.all()):
             return x
-        s = torch.where(keep, torch.ones_like(sigma), sigma)
-        psf = gaussian_psf(s, self.kernel_size)
-        out = wiener_deconvolve(x, psf, self.k, self.reg, self.boundary)
+        out = wiener_deconvolve(x, gaussian_psf(sigma, self.kernel_size), self.k, self.reg, self.boundary)
         return torch.where(keep.view(-1, 1, 1, 1), x, out)

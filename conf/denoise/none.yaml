@@ -1,0 +1,2 @@
+# No filter.
+_target_: selfmodel.denoise.Identity

@@ -1,0 +1,10 @@
+# Wiener deconvolution H*/(|H|^2 + K) of a Gaussian PSF. sigma: PSF sigma in pixels, null = blind (estimated
+# per image from its edges). k: noise-to-signal ratio (learnable, log-parameterised).
+_target_: selfmodel.denoise.Wiener
+sigma: null
+kernel_size: null
+k: 0.001
+reg: none            # none (paper) | laplacian (scikit-image's default)
+boundary: symmetric  # symmetric (mirror, no ringing) | reflect | periodic (plain FFT)
+min_sigma: 0.3
+sigma_scale: 1.2    # blind mode: PSF sigma = sigma_scale x estimate (learnable)

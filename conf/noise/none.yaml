@@ -1,0 +1,2 @@
+# No corruption: the clean render (after the background).
+_target_: selfmodel.corrupt.NoCorruption

@@ -1,0 +1,90 @@
+"""Image-restoration metrics: PSNR and SSIM (torchmetrics), and what the robot's shape keeps after denoising.
+
+The morphology measure is the one the self-model sees: threshold the restored image with FFKSM's colour rule
+(:func:`selfmodel.segment.color.color_threshold_mask`) and compare the mask with the ground truth by IoU, F1
+and the F1 of the boundary (boundary pixels matched within a tolerance, as in the BSDS/DAVIS contour measure).
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torchmetrics.functional.image import peak_signal_noise_ratio, structural_similarity_index_measure
+
+from selfmodel.metrics.mask import mask_f1, mask_iou
+from selfmodel.segment.color import color_threshold_mask
+
+
+def _check_pair(pred: torch.Tensor, target: torch.Tensor, name: str = "image") -> None:
+    if pred.ndim != 4 or pred.shape != target.shape:
+        raise ValueError(
+            f"{name}s must be (B, C, H, W) of one shape, got {tuple(pred.shape)} and {tuple(target.shape)}"
+        )
+
+
+def psnr(pred: torch.Tensor, target: torch.Tensor, data_range: float = 1.0) -> torch.Tensor:
+    """Per-image PSNR in dB of (B, C, H, W) images in [0, data_range]; returns (B,)."""
+    _check_pair(pred, target)
+    return peak_signal_noise_ratio(
+        pred.float(), target.float(), data_range=data_range, reduction="none", dim=(1, 2, 3)
+    )
+
+
+def ssim(pred: torch.Tensor, target: torch.Tensor, data_range: float = 1.0) -> torch.Tensor:
+    """Per-image SSIM (Gaussian window 11, σ 1.5, Wang et al. 2004) of (B, C, H, W) images; returns (B,)."""
+    _check_pair(pred, target)
+    return structural_similarity_index_measure(
+        pred.float(), target.float(), data_range=data_range, reduction="none"
+    )
+
+
+def mask_boundary(mask: torch.Tensor) -> torch.Tensor:
+    """Inner boundary of (B, 1, H, W) binary masks: pixels with a 4-neighbour outside (mask − erosion)."""
+    m = (mask > 0.5).float()
+    # Erosion by a 3×3 cross; outside the image counts as inside so the frame is no boundary.
+    p = F.pad(m, (1, 1, 1, 1), mode="replicate")
+    eroded = torch.minimum(
+        torch.minimum(p[..., 1:-1, :-2], p[..., 1:-1, 2:]), torch.minimum(p[..., :-2, 1:-1], p[..., 2:, 1:-1])
+    )
+    return (m * (1 - torch.minimum(eroded, m))) > 0.5
+
+
+def boundary_f1(pred_mask: torch.Tensor, gt_mask: torch.Tensor, tolerance: int = 2) -> torch.Tensor:
+    """F1 of mask boundaries: a boundary pixel matches if the other boundary is within ``tolerance`` px.
+
+    Args:
+        pred_mask, gt_mask: (B, 1, H, W) masks (thresholded at 0.5).
+        tolerance: match radius in pixels (a (2t+1)² square, Chebyshev distance), >= 0.
+
+    Returns:
+        (B,) float: 1 when both boundaries are empty, 0 when exactly one is.
+    """
+    _check_pair(pred_mask, gt_mask, "mask")
+    if isinstance(tolerance, bool) or int(tolerance) != tolerance or tolerance < 0:
+        raise ValueError(f"tolerance must be an integer >= 0 (pixels), got {tolerance}")
+    t = int(tolerance)
+    bp, bg = mask_boundary(pred_mask).float(), mask_boundary(gt_mask).float()
+    near_g = F.max_pool2d(bg, 2 * t + 1, stride=1, padding=t) if t else bg
+    near_p = F.max_pool2d(bp, 2 * t + 1, stride=1, padding=t) if t else bp
+    n_p, n_g = bp.flatten(1).sum(1), bg.flatten(1).sum(1)
+    precision = (bp * near_g).flatten(1).sum(1) / n_p.clamp_min(1)
+    recall = (bg * near_p).flatten(1).sum(1) / n_g.clamp_min(1)
+    f1 = 2 * precision * recall / (precision + recall).clamp_min(1e-12)
+    both_empty = (n_p == 0) & (n_g == 0)
+    return torch.where(both_empty, torch.ones_like(f1), f1)
+
+
+def colour_threshold_scores(
+    image: torch.Tensor, gt_mask: torch.Tensor, threshold: float = 0.35, tolerance: int = 2
+) -> dict[str, torch.Tensor]:
+    """Score the FFKSM colour-threshold mask of ``image`` (B, 3, H, W) against ``gt_mask`` (B, 1, H, W).
+
+    Returns:
+        ``{"iou", "f1"}`` over all pixels of the batch (scalars) and ``"boundary_f1"``, the mean over images.
+    """
+    pred = color_threshold_mask(image, threshold)
+    return {
+        "iou": mask_iou(pred, gt_mask),
+        "f1": mask_f1(pred, gt_mask),
+        "boundary_f1": boundary_f1(pred, gt_mask, tolerance).mean(),
+    }

@@ -1,0 +1,57 @@
+import torch
+
+from selfmodel.corrupt import CORRUPTIONS, gaussian_blur, gaussian_noise, salt_and_pepper
+from selfmodel.denoise.detect import AutoDenoiser, detect_accuracy, detect_corruption
+from selfmodel.metrics.image import psnr
+from tests.denoise._images import robot_like
+
+GRID = [("none", 0)] + [("blur", s) for s in (1.5, 3.0)] + [("sp", p) for p in (0.02, 0.1, 0.3)]
+GRID += [("gauss", s) for s in (10.0, 25.0, 50.0)]
+
+
+def _corrupt(x, kind, level, seed):
+    g = torch.Generator().manual_seed(seed)
+    if kind == "blur":
+        return gaussian_blur(x, level)
+    if kind == "sp":
+        return salt_and_pepper(x, level, g)
+    if kind == "gauss":
+        return gaussian_noise(x, level, g)
+    return x
+
+
+def test_detector_names_corruption_on_held_out_images():
+    # Held out: seeds never used while the thresholds were chosen; white and cluttered backgrounds.
+    hits, total = 0, 0
+    for clutter in (False, True):
+        x, _ = robot_like(3, clutter=clutter, seed=100 + clutter, size=64)
+        for i, (kind, level) in enumerate(GRID):
+            y = (_corrupt(x, kind, level, i) * 255).round() / 255  # 8-bit like a camera
+            det = detect_corruption(y)
+            hits += int((det.kind == CORRUPTIONS.index(kind)).sum())
+            total += x.shape[0]
+            if kind == "sp":
+                assert (det.level - level).abs().max() < 0.35 * level
+            if kind == "gauss":
+                assert (det.level - level).abs().max() < 0.3 * level
+    assert hits / total >= 0.95
+
+
+def test_auto_routes_each_image_to_its_filter():
+    x, _ = robot_like(4, clutter=True, seed=7, size=64)
+    kinds = ["none", "blur", "sp", "gauss"]
+    y = torch.cat(
+        [
+            _corrupt(x[i : i + 1], k, {"none": 0, "blur": 1.5, "sp": 0.1, "gauss": 25}[k], i)
+            for i, k in enumerate(kinds)
+        ]
+    )
+    auto = AutoDenoiser()
+    out = auto(y)
+    assert auto.last_detection.kind.tolist() == [0, 1, 2, 3]
+    assert detect_accuracy(auto.last_detection.kind, torch.arange(4)) == 1.0
+    assert torch.equal(out[0], y[0])  # clean image untouched
+    gain = psnr(out, x) - psnr(y, x)
+    assert (gain[1:] > 1.0).all()
+    # Routing inside a batch gives what each filter gives alone.
+    assert torch.allclose(out[2:3], auto.median(y[2:3]))

@@ -1,0 +1,103 @@
+import pytest
+import torch
+import torch.nn.functional as F
+from skimage.restoration import wiener as sk_wiener
+
+from selfmodel.corrupt import gaussian_blur, gaussian_kernel2d, gaussian_noise, salt_and_pepper
+from selfmodel.denoise import NLM, Median, Wiener, median_filter, nlm, wiener_deconvolve
+from selfmodel.denoise.estimate import estimate_blur_sigma, estimate_noise_sigma, impulse_fraction
+from selfmodel.metrics.image import psnr
+from tests.denoise._images import robot_like
+
+
+def test_wiener_undoes_known_psf():
+    x, _ = robot_like(2, clutter=True, seed=1)
+    x = x.double()
+    y = gaussian_blur(x, 1.0)
+    out = wiener_deconvolve(y, gaussian_kernel2d(1.0, dtype=torch.float64), 1e-9)
+    assert psnr(out, x).min() > 60 and psnr(y, x).max() < 30
+
+
+def test_wiener_matches_skimage_periodic_laplacian():
+    x = torch.rand(1, 1, 24, 28, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
+    psf = gaussian_kernel2d(1.2, 7, torch.float64)
+    ours = wiener_deconvolve(x, psf, 0.01, reg="laplacian", boundary="periodic", clip=False).clamp(-1, 1)
+    ref = sk_wiener(x[0, 0].numpy(), psf.numpy(), 0.01)
+    assert abs(ours[0, 0].numpy() - ref).max() < 1e-10
+
+
+def test_blind_wiener_estimates_sigma():
+    x, _ = robot_like(2, clutter=False, seed=2)
+    est = estimate_blur_sigma(gaussian_blur(x, 2.0))
+    assert ((est > 1.3) & (est < 2.4)).all()
+    assert (estimate_blur_sigma(x) < 0.4).all()
+    y = gaussian_blur(x, 2.0)
+    assert (psnr(Wiener()(y), x) > psnr(y, x) + 2).all()
+
+
+def test_median_exact_and_removes_isolated_impulses():
+    g = torch.Generator().manual_seed(0)
+    x = torch.rand(2, 3, 15, 17, generator=g)
+    for k in (3, 5, 7, 9):
+        r = k // 2
+        p = F.pad(x, (r, r, r, r), mode="reflect")
+        ref = F.unfold(p.reshape(6, 1, 15 + 2 * r, 17 + 2 * r), k).median(1).values.reshape(x.shape)
+        assert torch.equal(median_filter(x, k), ref)
+    flat = torch.full((1, 3, 20, 20), 0.4)
+    noisy = flat.clone()
+    noisy[..., 3, 5] = 1.0
+    noisy[..., 10, 12] = 0.0
+    noisy[..., 0, 0] = 1.0  # a corner impulse: the reflect border does not copy it into its own window
+    assert torch.equal(median_filter(noisy, 3), flat)
+    assert torch.equal(Median(3)(noisy), flat)  # blend 1 is the plain median exactly
+
+
+def test_nlm_lowers_error_at_sigma_25():
+    x, _ = robot_like(2, clutter=True, seed=3)
+    y = gaussian_noise(x, 25.0, torch.Generator().manual_seed(0))
+    assert (psnr(nlm(y, 15.0, 5, 11, 25.0), x) > psnr(y, x) + 4).all()
+    est = estimate_noise_sigma(y)
+    assert ((est > 22) & (est < 28)).all()
+    assert (psnr(NLM()(y), x) > psnr(y, x) + 4).all()
+
+
+def test_impulse_fraction_estimates_p():
+    x, _ = robot_like(2, clutter=True, seed=4)
+    p = impulse_fraction(salt_and_pepper(x, 0.1, torch.Generator().manual_seed(0)))
+    assert ((p > 0.08) & (p < 0.12)).all()
+    assert (impulse_fraction(x) < 0.002).all()
+
+
+def test_gradients_reach_every_tunable_parameter():
+    x, _ = robot_like(1, clutter=True, seed=5, size=32)
+    x = x.requires_grad_()
+    for m, y in (
+        (Wiener(sigma=1.5), gaussian_blur(x, 1.5)),
+        (Wiener(), gaussian_blur(x, 1.5)),
+        (Median(3, blend=0.7), salt_and_pepper(x, 0.1, torch.Generator().manual_seed(0))),
+        (NLM(sigma=20.0, search_size=7), gaussian_noise(x, 20.0, torch.Generator().manual_seed(0))),
+    ):
+        x.grad = None
+        m(y).square().mean().backward()
+        for name, p in m.named_parameters():
+            assert p.grad is not None and p.grad.abs() > 0, (type(m).__name__, name)
+        assert x.grad is not None and x.grad.abs().sum() > 0
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda: Median(4), "median kernel_size must be an odd integer >= 1, got 4"),
+        (lambda: Median(3, blend=1.5), r"denoise.blend must be in \[0, 1\]"),
+        (lambda: Wiener(sigma=-1.0), "denoise.sigma must be > 0 or null"),
+        (lambda: Wiener(k=0.0), "denoise.k must be > 0"),
+        (lambda: Wiener(reg="tv"), "denoise.reg must be one of"),
+        (lambda: NLM(patch_size=4), "denoise.patch_size must be an odd integer"),
+        (lambda: NLM(h_factor=-1), "denoise.h_factor must be > 0"),
+        (lambda: nlm(torch.rand(1, 3, 16, 16), -3.0), "NLM h must be finite and >= 0"),
+    ],
+)
+def test_invalid_filter_parameters(make, match):
+    with pytest.raises(ValueError, match=match) as e:
+        make()
+    assert "\n" not in str(e.value)
