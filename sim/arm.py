@@ -10,7 +10,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import mujoco
@@ -39,6 +39,7 @@ _INHERITED_RENDERERS: list[OffscreenRenderer] = []
 # of it can only render when llvmpipe runs single-threaded (LP_NUM_THREADS=0, the default sim/ sets).
 _GL_PID: int | None = None
 
+# Randomness: an int seed or a numpy Generator; a torch.Generator is accepted too (see numpy_rng).
 Rng = int | np.random.Generator
 
 
@@ -138,6 +139,10 @@ class ArmSimulator:
         weld = m.body_weldid
         self._parent_weld = weld[m.body_parentid]
         self._static_body = ~movable_body
+        nb = m.nbody
+        self._forbidden = np.array(
+            [[self._bad_contact(a, b) for b in range(nb)] for a in range(nb)], dtype=bool
+        )
         self._scene_option = mujoco.MjvOption()
         self._scene_option.geomgroup[:] = [1, 1, 1, 0, 0, 0]
         self._scene_option.sitegroup[:] = 0
@@ -150,12 +155,16 @@ class ArmSimulator:
         self.__init__(state["variant"], state["resolution"], state["camera"])
 
     # -- kinematics and ground truth ----------------------------------------------------------------------
-    def _pose(self, q: object, collisions: bool = False) -> None:
+    def _pose(self, q: object, stage: str = "kinematics") -> None:
+        """Set ``q`` and compute frames (``kinematics``), plus contacts (``collision``), or everything
+        rendering needs (``render``: mj_forward, without which cameras and lights are not placed)."""
         self.data.qpos[:] = check_joint_angles(q)
-        if collisions:
+        if stage == "render":
             mujoco.mj_forward(self.model, self.data)
-        else:
-            mujoco.mj_kinematics(self.model, self.data)
+            return
+        mujoco.mj_kinematics(self.model, self.data)
+        if stage == "collision":
+            mujoco.mj_collision(self.model, self.data)
 
     def end_effector(self, q: object) -> np.ndarray:
         """(3,) float32 world position (m) of the ``ee_tip`` site."""
@@ -188,21 +197,26 @@ class ArmSimulator:
         w = self.model.body_weldid
         return not (w[b1] == self._parent_weld[b2] or w[b2] == self._parent_weld[b1])
 
-    def _forbidden_contacts(self, q: object) -> Iterator[tuple[int, int]]:
-        self._pose(q, collisions=True)
-        body = self.model.geom_bodyid
-        for c in self.data.contact[: self.data.ncon]:
-            if self._bad_contact(int(body[c.geom1]), int(body[c.geom2])):
-                yield int(c.geom1), int(c.geom2)
+    def _forbidden_contacts(self, q: object) -> np.ndarray:
+        """(K, 2) geom ids of the contacts at ``q`` that make it invalid."""
+        self._pose(q, "collision")
+        if self.data.ncon == 0:
+            return np.zeros((0, 2), dtype=np.int64)
+        geoms = np.asarray(self.data.contact.geom).reshape(-1, 2)
+        bodies = self.model.geom_bodyid[geoms]
+        return geoms[self._forbidden[bodies[:, 0], bodies[:, 1]]]
 
     def collisions(self, q: object) -> list[tuple[str, str]]:
         """Names of the geom pairs in a forbidden contact at ``q``: two non-adjacent movable links, or a
         movable link and the ground or base (the turret, which sits on the base, may touch it)."""
-        return [(self.model.geom(a).name, self.model.geom(b).name) for a, b in self._forbidden_contacts(q)]
+        return [
+            (self.model.geom(int(a)).name, self.model.geom(int(b)).name)
+            for a, b in self._forbidden_contacts(q)
+        ]
 
     def is_valid(self, q: object) -> bool:
         """True when ``q`` has no forbidden contact (see :meth:`collisions`)."""
-        return next(self._forbidden_contacts(q), None) is None
+        return len(self._forbidden_contacts(q)) == 0
 
     def sample_valid_poses(self, n: int, rng: Rng = 0) -> np.ndarray:
         """(n, 4) float32 poses drawn uniformly within ``JOINT_LIMITS``, invalid ones rejected."""
@@ -235,7 +249,6 @@ class ArmSimulator:
             parent = m.body_parentid[b]
             if self._static_body[parent]:
                 root = b if root is None else root
-                reach[b] = 0.0
             else:
                 reach[b] = reach[parent] + float(np.linalg.norm(m.body_pos[b]))
         radius = 0.0
@@ -273,7 +286,7 @@ class ArmSimulator:
 
     def render(self, q: object) -> RenderOutput:
         """Render one pose from the camera; see :class:`RenderOutput` for the arrays."""
-        self._pose(q, collisions=True)
+        self._pose(q, "render")
         rgb, geom_id, depth = self._get_renderer().render(self.data)
         geometry = geom_id >= 0
         robot = self._is_movable[np.maximum(geom_id, 0)] & geometry

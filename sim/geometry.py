@@ -140,10 +140,16 @@ def sample_union_surface(
     if len(types) == 0:
         raise ValueError("no geoms to sample a surface from")
     areas = np.array([surface_area(int(t), s) for t, s in zip(types, sizes, strict=True)])
+    # Only geoms whose bounding spheres meet can hide or share each other's surface.
+    rb = np.array([bounding_radius(int(t), s) for t, s in zip(types, sizes, strict=True)])
+    gap = np.linalg.norm(xpos[:, None] - xpos[None], axis=-1) - rb[:, None] - rb[None]
+    neighbours = [
+        [o for o in range(len(types)) if o != g and gap[g, o] <= 2 * _NUDGE] for g in range(len(types))
+    ]
     chunks: list[np.ndarray] = []
     have = 0
     while have < n:
-        batch = max(64, int((n - have) * 1.5))
+        batch = int((n - have) * 1.6) + 64
         which = rng.choice(len(types), size=batch, p=areas / areas.sum())
         for g in np.unique(which):
             k = int((which == g).sum())
@@ -151,9 +157,7 @@ def sample_union_surface(
             world = xpos[g] + local @ xmat[g].T
             pushed = world + _NUDGE * surface_normal(int(types[g]), sizes[g], local) @ xmat[g].T
             keep = np.ones(k, dtype=bool)
-            for o in range(len(types)):
-                if o == g:
-                    continue
+            for o in neighbours[g]:
                 beyond = signed_distance(int(types[o]), sizes[o], (pushed - xpos[o]) @ xmat[o]) < 0
                 d = signed_distance(int(types[o]), sizes[o], (world - xpos[o]) @ xmat[o])
                 keep &= ~(beyond | ((np.abs(d) <= _ON_SURFACE_TOL) & (o < g)))
@@ -163,12 +167,23 @@ def sample_union_surface(
     return pts[rng.permutation(len(pts))[:n]]
 
 
+def bounding_radius(gtype: int, size: np.ndarray) -> float:
+    """Radius (m) of the smallest sphere about the geom's centre that holds it."""
+    _check_type(gtype)
+    if gtype == SPHERE:
+        return float(size[0])
+    if gtype == CAPSULE:
+        return float(size[0] + size[1])
+    if gtype == CYLINDER:
+        return math.hypot(size[0], size[1])
+    return float(np.linalg.norm(size[:3]))
+
+
 def max_local_extent(gtype: int, size: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> float:
     """Largest distance from the parent body's origin to any point of a geom placed at pos/quat."""
     _check_type(gtype)
     if gtype != BOX:
-        r = size[0] + (size[1] if gtype in (CAPSULE, CYLINDER) else 0.0)
-        return float(np.linalg.norm(pos) + (math.hypot(size[0], size[1]) if gtype == CYLINDER else r))
+        return float(np.linalg.norm(pos)) + bounding_radius(gtype, size)
     signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
     rot = np.zeros(9)
     mujoco.mju_quat2Mat(rot, np.asarray(quat, dtype=np.float64))
