@@ -1,0 +1,170 @@
+"""Task-aware tuning: fit a denoiser's parameters (Wiener K, NLM h, median blend, …) by gradient so that what
+the self-model needs survives, the robot's silhouette under FFKSM's colour threshold, not only pixel error.
+
+The hard threshold ``max_c x < t`` has no gradient, so the loss uses its soft form
+``sigmoid((t - max_c x) / τ)`` against the ground-truth mask, with binary cross-entropy weighted up near the
+mask boundary, a soft Dice term, and a small pixel MSE that keeps the image itself plausible.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+from dataclasses import dataclass, field
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from selfmodel.io import atomic_write_bytes
+from selfmodel.metrics.image import mask_boundary
+
+
+def soft_colour_mask(x: torch.Tensor, threshold: float = 0.35, tau: float = 0.03) -> torch.Tensor:
+    """Differentiable colour-threshold mask: (B, 3, H, W) in [0, 1] → (B, 1, H, W) in (0, 1)."""
+    if not 0.0 < threshold < 1.0:
+        raise ValueError(f"threshold must be in (0, 1), got {threshold}")
+    if not tau > 0:
+        raise ValueError(f"tau must be > 0, got {tau}")
+    return torch.sigmoid((threshold - x.amax(dim=1, keepdim=True)) / tau)
+
+
+def boundary_weights(mask: torch.Tensor, width: int = 2, weight: float = 4.0) -> torch.Tensor:
+    """1 plus ``weight`` within ``width`` px of the (B, 1, H, W) mask's boundary (inside or out)."""
+    b = mask_boundary(mask).float()
+    near = F.max_pool2d(b, 2 * width + 1, stride=1, padding=width) if width > 0 else b
+    return 1.0 + weight * near
+
+
+def morphology_loss(
+    denoised: torch.Tensor,
+    clean: torch.Tensor,
+    gt_mask: torch.Tensor,
+    threshold: float = 0.35,
+    tau: float = 0.03,
+    pixel_weight: float = 0.1,
+) -> torch.Tensor:
+    """Boundary-weighted BCE + soft Dice of the soft colour mask + ``pixel_weight`` × pixel MSE (scalar)."""
+    soft = soft_colour_mask(denoised, threshold, tau).clamp(1e-6, 1 - 1e-6)
+    target = (gt_mask > 0.5).to(soft.dtype)
+    w = boundary_weights(target)
+    bce = (F.binary_cross_entropy(soft, target, reduction="none") * w).sum() / w.sum()
+    dice = 1 - (2 * (soft * target).sum() + 1) / (soft.sum() + target.sum() + 1)
+    return bce + dice + pixel_weight * F.mse_loss(denoised, clean)
+
+
+@dataclass
+class TuneResult:
+    """Fitted parameters (``state``: the tunable tensors by name) and the loss before, per step and after."""
+
+    state: dict[str, torch.Tensor]
+    loss_before: float
+    loss_after: float
+    history: list[float] = field(default_factory=list)
+
+
+def tunable_parameters(denoiser: nn.Module) -> dict[str, nn.Parameter]:
+    params = {n: p for n, p in denoiser.named_parameters() if p.requires_grad}
+    if not params:
+        raise ValueError(f"{type(denoiser).__name__} has no tunable parameters")
+    return params
+
+
+def _evaluate(denoiser, noisy, clean, mask, batch_size, kw) -> float:
+    with torch.no_grad():
+        losses = [
+            float(
+                morphology_loss(
+                    denoiser(noisy[i : i + batch_size]),
+                    clean[i : i + batch_size],
+                    mask[i : i + batch_size],
+                    **kw,
+                )
+            )
+            * len(noisy[i : i + batch_size])
+            for i in range(0, len(noisy), batch_size)
+        ]
+    return sum(losses) / len(noisy)
+
+
+def tune_denoiser(
+    denoiser: nn.Module,
+    noisy: torch.Tensor,
+    clean: torch.Tensor,
+    gt_mask: torch.Tensor,
+    steps: int = 50,
+    lr: float = 0.05,
+    batch_size: int = 8,
+    generator: torch.Generator | None = None,
+    threshold: float = 0.35,
+    tau: float = 0.03,
+    pixel_weight: float = 0.1,
+) -> TuneResult:
+    """Fit ``denoiser``'s parameters in place with Adam on :func:`morphology_loss`.
+
+    Args:
+        denoiser: a module ``forward(x) -> x'`` with at least one parameter that requires grad.
+        noisy, clean: (N, 3, H, W) corrupted images and their clean versions, in [0, 1].
+        gt_mask: (N, 1, H, W) ground-truth robot masks.
+        steps, lr, batch_size: optimisation; each step draws a random minibatch from ``generator``.
+
+    Returns:
+        :class:`TuneResult` (the loss before/after is over all N images).
+    """
+    if (
+        noisy.shape != clean.shape
+        or noisy.ndim != 4
+        or gt_mask.shape != (noisy.shape[0], 1, *noisy.shape[2:])
+    ):
+        raise ValueError(
+            f"expected noisy/clean (N, 3, H, W) and gt_mask (N, 1, H, W), got {tuple(noisy.shape)}, "
+            f"{tuple(clean.shape)}, {tuple(gt_mask.shape)}"
+        )
+    if steps < 1 or batch_size < 1 or not lr > 0:
+        raise ValueError(f"steps and batch_size must be >= 1 and lr > 0, got {steps}, {batch_size}, {lr}")
+    kw = {"threshold": threshold, "tau": tau, "pixel_weight": pixel_weight}
+    params = tunable_parameters(denoiser)
+    before = _evaluate(denoiser, noisy, clean, gt_mask, batch_size, kw)
+    opt = torch.optim.Adam(params.values(), lr=lr)
+    history = []
+    for _ in range(steps):
+        idx = torch.randperm(noisy.shape[0], generator=generator)[:batch_size]
+        loss = morphology_loss(denoiser(noisy[idx]), clean[idx], gt_mask[idx], **kw)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        history.append(float(loss.detach()))
+    after = _evaluate(denoiser, noisy, clean, gt_mask, batch_size, kw)
+    state = {n: p.detach().clone() for n, p in params.items()}
+    return TuneResult(state, before, after, history)
+
+
+def save_tuned(path: str | os.PathLike, denoiser: nn.Module, result: TuneResult | None = None) -> None:
+    """Write the denoiser's tunable parameters (and the tuning losses) atomically with ``torch.save``."""
+    payload = {
+        "class": f"{type(denoiser).__module__}.{type(denoiser).__qualname__}",
+        "state": {n: p.detach().cpu().clone() for n, p in tunable_parameters(denoiser).items()},
+    }
+    if result is not None:
+        payload.update(loss_before=result.loss_before, loss_after=result.loss_after, history=result.history)
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def load_tuned(path: str | os.PathLike, denoiser: nn.Module) -> nn.Module:
+    """Load parameters written by :func:`save_tuned` into ``denoiser`` (same class); returns it."""
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"no tuned denoiser parameters at {path}")
+    payload = torch.load(path, map_location="cpu", weights_only=True)
+    cls = f"{type(denoiser).__module__}.{type(denoiser).__qualname__}"
+    if payload.get("class") != cls:
+        raise ValueError(f"{path} holds parameters of {payload.get('class')}, not {cls}")
+    params = tunable_parameters(denoiser)
+    missing = set(params) - set(payload["state"])
+    if missing:
+        raise ValueError(f"{path} lacks parameters {sorted(missing)} of {cls}")
+    with torch.no_grad():
+        for n, p in params.items():
+            p.copy_(payload["state"][n])
+    return denoiser

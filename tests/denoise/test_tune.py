@@ -1,0 +1,40 @@
+import pytest
+import torch
+
+from selfmodel.corrupt import gaussian_noise, salt_and_pepper
+from selfmodel.denoise import NLM, Median
+from selfmodel.denoise.tune import load_tuned, morphology_loss, save_tuned, soft_colour_mask, tune_denoiser
+from tests.denoise._images import robot_like
+
+
+def test_soft_mask_approaches_the_threshold():
+    x = torch.tensor([0.0, 0.3, 0.4, 1.0]).view(1, 1, 1, 4).expand(1, 3, 1, 4)
+    m = soft_colour_mask(x, 0.35, 0.01)
+    assert m[0, 0, 0, 0] > 0.99 and m[0, 0, 0, 1] > 0.9 and m[0, 0, 0, 2] < 0.1 and m[0, 0, 0, 3] < 1e-6
+
+
+def test_tuning_lowers_the_morphology_loss_and_round_trips(tmp_path):
+    clean, mask = robot_like(6, clutter=True, seed=11, size=32)
+    noisy = salt_and_pepper(clean, 0.2, torch.Generator().manual_seed(0))
+    med = Median(3, blend=0.2)  # start far from the plain median
+    res = tune_denoiser(
+        med, noisy, clean, mask, steps=30, lr=0.05, batch_size=6, generator=torch.Generator().manual_seed(0)
+    )
+    assert res.loss_after < res.loss_before
+    assert float(med.blend) > 0.5
+    path = tmp_path / "tuned.pt"
+    save_tuned(path, med, res)
+    other = load_tuned(path, Median(3, blend=0.2))
+    assert torch.equal(other.blend, med.blend)
+    with pytest.raises(ValueError, match="holds parameters of"):
+        load_tuned(path, NLM())
+    with pytest.raises(FileNotFoundError):
+        load_tuned(tmp_path / "missing.pt", med)
+
+
+def test_nlm_h_gets_a_gradient_from_the_loss():
+    clean, mask = robot_like(2, clutter=False, seed=12, size=32)
+    noisy = gaussian_noise(clean, 30.0, torch.Generator().manual_seed(0))
+    m = NLM(sigma=30.0, search_size=7)
+    morphology_loss(m(noisy), clean, mask).backward()
+    assert m.log_h_factor.grad is not None and m.log_h_factor.grad != 0
