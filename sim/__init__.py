@@ -19,7 +19,7 @@ from sim.arm import (  # noqa: E402
     sample_valid_poses,
 )
 from sim.camera import CameraSpec  # noqa: E402
-from sim.variants import VARIANTS, variant_xml  # noqa: E402
+from sim.variants import VARIANTS, source_fingerprint, variant_xml  # noqa: E402
 
 __all__ = [
     "DEFAULT_CAMERA",
@@ -32,5 +32,6 @@ __all__ = [
     "RenderOutput",
     "check_joint_angles",
     "sample_valid_poses",
+    "source_fingerprint",
     "variant_xml",
 ]

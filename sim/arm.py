@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from sim.camera import CameraSpec
-from sim.geometry import max_local_extent, sample_union_surface
+from sim.geometry import max_local_extent, sample_union_surface, signed_distance
 from sim.render_gl import OffscreenRenderer
 from sim.variants import check_variant, load_model
 
@@ -190,6 +190,19 @@ class ArmSimulator:
             gen,
         )
         return pts.astype(np.float32)
+
+    def inside(self, q: object, points: object) -> np.ndarray:
+        """(N,) bool: which world points (N, 3), in metres, lie inside or on a movable link at ``q``."""
+        pts = np.asarray(points, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise ValueError(f"points must have shape (N, 3), got {pts.shape}")
+        self._pose(q)
+        m, d = self.model, self.data
+        out = np.zeros(len(pts), dtype=bool)
+        for g in self.movable_geom_ids:
+            local = (pts - d.geom_xpos[g]) @ d.geom_xmat[g].reshape(3, 3)
+            out |= signed_distance(int(m.geom_type[g]), m.geom_size[g], local) <= 0
+        return out
 
     def _bad_contact(self, b1: int, b2: int) -> bool:
         if self._static_body[b1] and self._static_body[b2]:

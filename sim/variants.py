@@ -9,6 +9,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -113,6 +114,18 @@ def variant_xml(variant: str = "intact") -> str:
     if variant != "intact":
         root.set("model", f"{root.get('model', 'arm')}_{variant}")
     return ET.tostring(root, encoding="unicode")
+
+
+def source_fingerprint() -> str:
+    """A short hash of everything that decides what the simulator renders: arm.xml and every sim/*.py.
+
+    Render caches keyed on it are invalidated by any change to the model, the variants or the renderer.
+    """
+    digest = hashlib.sha256()
+    for path in [ARM_XML, *sorted(ARM_XML.parent.glob("*.py"))]:
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
 
 
 def load_model(variant: str = "intact") -> mujoco.MjModel:

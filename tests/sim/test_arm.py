@@ -122,6 +122,17 @@ def test_contact_rule(arm):
     assert bad(body["link1"], body["base"]) and bad(body["end_effector"], body["world"])
 
 
+def test_inside(arm):
+    q = np.array([0.0, math.pi / 2, 0.0, 0.0])  # link1 along +x
+    pts = [[0.05, 0, 0], [0.05, 0.018, 0], [0.05, 0.02, 0], [0, 0, 0.05], [0.5, 0, 0]]
+    np.testing.assert_array_equal(arm.inside(q, pts), [True, True, False, False, False])
+    centres = arm.data.geom_xpos[arm.movable_geom_ids].copy()
+    assert arm.inside(q, centres).all()
+    assert not arm.inside(q, centres + [0, 0.1, 0]).any()
+    with pytest.raises(ValueError, match="shape"):
+        arm.inside(q, [0, 0, 0])
+
+
 def test_sample_valid_poses():
     a = sample_valid_poses(40, rng=7)
     assert a.shape == (40, 4) and a.dtype == np.float32

@@ -4,7 +4,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from sim import VARIANTS, WORKSPACE_RADIUS, ArmSimulator, variant_xml
+from sim import VARIANTS, WORKSPACE_RADIUS, ArmSimulator, source_fingerprint, variant_xml
 
 REST = np.zeros(4)
 BENT = math.radians(30)
@@ -34,6 +34,10 @@ def test_variants_are_edits_of_one_source():
         # Same joints and camera; only link geometry differs.
         assert [j.get("name") for j in root.iter("joint")] == [j.get("name") for j in intact.iter("joint")]
         assert root.find(".//camera").attrib == intact.find(".//camera").attrib
+
+
+def test_source_fingerprint_is_stable():
+    assert source_fingerprint() == source_fingerprint() and len(source_fingerprint()) == 16
 
 
 def test_end_effector_at_rest(sims):
