@@ -1,9 +1,11 @@
-"""Differentiable denoisers, (B, C, H, W) in [0, 1] → same: Wiener, median, Non-Local Means, auto routing."""
+"""Differentiable denoisers, (B, C, H, W) in [0, 1] → same: Wiener, median, Non-Local Means, auto routing.
+
+The NLM function is `selfmodel.denoise.nlm.nlm` (not re-exported: the name would hide the module)."""
 
 from selfmodel.denoise.base import DENOISERS, Identity, check_denoiser_name
 from selfmodel.denoise.estimate import estimate_blur_sigma, estimate_noise_sigma, impulse_fraction
 from selfmodel.denoise.median import Median, median_blend, median_filter
-from selfmodel.denoise.nlm import NLM, nlm
+from selfmodel.denoise.nlm import NLM
 from selfmodel.denoise.wiener import Wiener, gaussian_psf, wiener_deconvolve
 
 __all__ = [
@@ -19,6 +21,5 @@ __all__ = [
     "impulse_fraction",
     "median_blend",
     "median_filter",
-    "nlm",
     "wiener_deconvolve",
 ]

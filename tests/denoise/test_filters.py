@@ -4,8 +4,9 @@ import torch.nn.functional as F
 from skimage.restoration import wiener as sk_wiener
 
 from selfmodel.corrupt import gaussian_blur, gaussian_kernel2d, gaussian_noise, salt_and_pepper
-from selfmodel.denoise import NLM, Median, Wiener, median_filter, nlm, wiener_deconvolve
+from selfmodel.denoise import NLM, Median, Wiener, median_filter, wiener_deconvolve
 from selfmodel.denoise.estimate import estimate_blur_sigma, estimate_noise_sigma, impulse_fraction
+from selfmodel.denoise.nlm import nlm
 from selfmodel.metrics.image import psnr
 from tests.denoise._images import robot_like
 
