@@ -1,0 +1,33 @@
+# Main config. Each group is an axis of the study:
+#   data (where frames come from), model (what is trained), noise (corruption), background,
+#   denoise, segment (the image-to-mask pipeline), trainer, logger; pipeline and experiment are presets.
+defaults:
+  - data: sim
+  - model: ffksm
+  - noise: none
+  - background: white
+  - denoise: none
+  - segment: color
+  - trainer: default
+  - logger: csv
+  - pipeline: null
+  - experiment: null
+  - _self_
+
+seed: 0
+# train.py: resume from this checkpoint; evaluate.py: the checkpoint to score.
+ckpt_path: null
+task_name: ${model.kind}
+
+paths:
+  output_dir: ${hydra:runtime.output_dir}
+  cache_dir: ${oc.env:SELFMODEL_CACHE,${hydra:runtime.cwd}/.cache}
+
+hydra:
+  run:
+    dir: outputs/${task_name}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

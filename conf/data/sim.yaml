@@ -1,0 +1,16 @@
+# The simulated 4-DOF arm (sim/arm.xml). Renders are cached under paths.cache_dir; backgrounds and
+# corruptions are applied per sample on the fly.
+_target_: selfmodel.data.sim.SimDataModule
+variant: intact        # intact | short_link | bent_link | no_end_effector
+resolution: 100        # square image side, pixels
+n_train: 8000
+n_val: 2000
+n_test: 2000
+seed: ${seed}
+cache_dir: ${paths.cache_dir}/renders
+batch_size: 32         # poses per training step
+eval_batch_size: 32
+num_workers: 0
+val_subset: 64         # validation during training on the first 64 val poses
+motion_cue: false
+progress: true

@@ -1,0 +1,32 @@
+# The FFKSM self-model, sized for a CPU (FFKSM itself: width 128, 64 samples; see experiment=paper).
+kind: ffksm
+module:
+  _target_: selfmodel.ffksm.module.FFKSMModule
+  field:
+    width: 64
+    num_frequencies: 10
+    virtual_frame_prior: true
+    density_bias: 0.02
+  renderer:
+    num_samples: 24
+    workspace_radius: null   # null: the simulator's workspace sphere
+    mode: ffksm              # ffksm (sum of alpha * visibility) | nerf (transmittance)
+    clamp: true
+  rays_per_image: 256
+  focus_fraction: 0.5
+  focus_dilation: 4
+  warmup_steps: 200
+  warmup_crop: 0.5
+  lr: 3.0e-3
+  lr_final: 1.0e-4
+  decay_steps: ${trainer.max_steps}
+  collapse_patience: 50
+  eval_coarse_to_fine: true
+  train_pipeline: false
+  seed: ${seed}
+evaluation:
+  n_3d_poses: 50           # test poses scored in 3-D (voxel grid + surface points)
+  voxel_resolution: 48
+  density_threshold: 0.5   # alpha = 1 - exp(-relu(sigma)) above this is occupied
+  n_surface_points: 2000
+  n_picture_poses: 8

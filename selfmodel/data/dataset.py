@@ -1,0 +1,105 @@
+"""A dataset over clean renders that composites a background and corrupts each frame on the fly.
+
+Every random choice of sample i in epoch e comes from its own generator (seed, split, i, e), so a test set is
+identical across runs and machines, and the training set sees fresh backgrounds and noise every epoch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import torch
+from torch import nn
+from torch.utils.data import Dataset, Sampler
+
+from selfmodel.data.cache import RenderSet
+from selfmodel.data.seeding import sample_generator
+
+BACKGROUND_STREAM, NOISE_STREAM, REFERENCE_STREAM, REFERENCE_NOISE_STREAM = 0, 1, 2, 3
+
+
+class EpochSampler(Sampler):
+    """Yields (index, epoch) pairs; shuffled per epoch from the seed when ``shuffle``.
+
+    Lightning calls ``set_epoch`` at the start of every training epoch.
+    """
+
+    def __init__(self, n: int, shuffle: bool, seed: int) -> None:
+        self.n, self.shuffle, self.seed, self.epoch = n, shuffle, seed, 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __iter__(self) -> Iterator[tuple[int, int]]:
+        if self.shuffle:
+            g = torch.Generator().manual_seed(self.seed * 1000 + self.epoch)
+            order = torch.randperm(self.n, generator=g).tolist()
+        else:
+            order = range(self.n)
+        for i in order:
+            yield (i, self.epoch if self.shuffle else 0)
+
+
+class CompositedDataset(Dataset):
+    """Samples of the architecture's sample dict from a :class:`RenderSet`.
+
+    Args:
+        renders: the clean renders of one split.
+        split: ``train``, ``val`` or ``test`` (enters the per-sample seed).
+        background: object with ``sample(generator, H, W) -> (3, H, W)``; None keeps the white background.
+        noise: module ``noise(x, generator)`` on (1, 3, H, W); None leaves frames clean.
+        motion_cue: also return ``reference``, the same scene with the arm in another pose.
+    """
+
+    def __init__(
+        self,
+        renders: RenderSet,
+        split: str,
+        seed: int,
+        background=None,
+        noise: nn.Module | None = None,
+        motion_cue: bool = False,
+    ) -> None:
+        self.renders, self.split, self.seed = renders, split, seed
+        self.background, self.noise, self.motion_cue = background, noise, motion_cue
+
+    def __len__(self) -> int:
+        return len(self.renders)
+
+    def _frame(self, j: int, bg: torch.Tensor | None) -> torch.Tensor:
+        rgb = torch.from_numpy(np.ascontiguousarray(self.renders.rgb[j])).permute(2, 0, 1).float() / 255.0
+        if bg is None:
+            return rgb
+        geom = torch.from_numpy(self.renders.geometry_mask[j])[None]
+        return torch.where(geom, rgb, bg)
+
+    def _corrupt(self, x: torch.Tensor, g: torch.Generator) -> torch.Tensor:
+        if self.noise is None:
+            return x
+        return self.noise(x[None], generator=g)[0].clamp(0.0, 1.0)
+
+    def __getitem__(self, item: int | tuple[int, int]) -> dict:
+        i, epoch = item if isinstance(item, tuple) else (item, 0)
+        gen = lambda stream: sample_generator(self.seed, self.split, i, epoch, stream)  # noqa: E731
+        h, w = self.renders.rgb.shape[1:3]
+        bg = None
+        if self.background is not None:
+            bg = self.background.sample(gen(BACKGROUND_STREAM), h, w).float()
+        clean = self._frame(i, bg)
+        sample = {
+            "q": torch.from_numpy(self.renders.q[i]).float(),
+            "image": self._corrupt(clean, gen(NOISE_STREAM)),
+            "clean": clean,
+            "mask": torch.from_numpy(self.renders.robot_mask[i])[None].float(),
+            "ee": torch.from_numpy(self.renders.ee[i]).float(),
+            "index": i,
+        }
+        if self.motion_cue:
+            n = len(self.renders)
+            j = (i + 1 + int(torch.randint(0, max(n - 1, 1), (1,), generator=gen(REFERENCE_STREAM)))) % n
+            sample["reference"] = self._corrupt(self._frame(j, bg), gen(REFERENCE_NOISE_STREAM))
+        return sample

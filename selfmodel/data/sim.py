@@ -1,0 +1,185 @@
+"""The simulated arm as a LightningDataModule: valid poses, renders cached on disk, frames made on the fly."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from torch.utils.data import DataLoader
+
+from selfmodel.data.cache import RenderSet, load_or_build
+from selfmodel.data.dataset import CompositedDataset, EpochSampler
+from selfmodel.data.seeding import sample_seed
+
+SPLIT_NAMES = ("train", "val", "test")
+
+
+def _check_count(name: str, value: int, minimum: int) -> int:
+    if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
+        raise ValueError(f"data.{name} must be an integer >= {minimum}, got {value!r}")
+    return value
+
+
+def render_poses(simulator, q: np.ndarray, progress: bool = True, label: str = "rendering") -> RenderSet:
+    """Render every pose of ``q`` (N, 4) with ``simulator``; a progress bar while it runs."""
+    n = len(q)
+    h = w = simulator.resolution
+    rgb = np.empty((n, h, w, 3), np.uint8)
+    robot = np.empty((n, h, w), bool)
+    geom = np.empty((n, h, w), bool)
+    ee = np.empty((n, 3), np.float32)
+    with Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        disable=not progress,
+        transient=True,
+    ) as bar:
+        task = bar.add_task(label, total=n)
+        for k in range(n):
+            out = simulator.render(q[k])
+            rgb[k], robot[k], geom[k] = out.rgb, out.robot_mask, out.geometry_mask
+            ee[k] = simulator.end_effector(q[k])
+            bar.advance(task)
+    return RenderSet(q=q.astype(np.float32), rgb=rgb, robot_mask=robot, geometry_mask=geom, ee=ee)
+
+
+class SimDataModule(L.LightningDataModule):
+    """Frames of the simulated 4-DOF arm.
+
+    Args:
+        variant: robot variant (``intact`` or a damaged one, see ``sim.variants``).
+        resolution: square image side in pixels.
+        n_train, n_val, n_test: valid poses per split (FFKSM: 8,000 / 2,000 / 2,000).
+        seed: seeds the poses and every per-sample random stream.
+        cache_dir: where clean renders are cached (None: no cache).
+        background, noise: instantiated ``background`` and ``noise`` configs (None: white, clean).
+        val_subset: validation during training uses the first ``val_subset`` val poses (all at the end).
+        motion_cue: add a ``reference`` frame to every sample.
+    """
+
+    def __init__(
+        self,
+        variant: str = "intact",
+        resolution: int = 100,
+        n_train: int = 8000,
+        n_val: int = 2000,
+        n_test: int = 2000,
+        seed: int = 0,
+        cache_dir: str | None = ".cache/renders",
+        background=None,
+        noise=None,
+        batch_size: int = 32,
+        eval_batch_size: int = 64,
+        num_workers: int = 0,
+        val_subset: int | None = 64,
+        motion_cue: bool = False,
+        progress: bool = True,
+    ) -> None:
+        super().__init__()
+        _check_count("resolution", resolution, 8)
+        for name, value in (("n_train", n_train), ("n_val", n_val), ("n_test", n_test)):
+            _check_count(name, value, 1)
+        _check_count("batch_size", batch_size, 1)
+        self.variant, self.resolution, self.seed = variant, resolution, seed
+        self.counts = {"train": n_train, "val": n_val, "test": n_test}
+        self.cache_dir = cache_dir
+        self.background, self.noise = background, noise
+        self.batch_size, self.eval_batch_size, self.num_workers = batch_size, eval_batch_size, num_workers
+        self.val_subset, self.motion_cue, self.progress = val_subset, motion_cue, progress
+        self.renders: dict[str, RenderSet] = {}
+        self.rendered_splits: list[str] = []  # the splits this instance had to render (empty: all cached)
+        self._simulator = None
+
+    # -- the simulator -------------------------------------------------------------------------------------
+    @property
+    def simulator(self):
+        if self._simulator is None:
+            from sim.arm import ArmSimulator
+
+            self._simulator = ArmSimulator(variant=self.variant, resolution=self.resolution)
+        return self._simulator
+
+    @property
+    def camera(self):
+        return self.simulator.camera
+
+    @property
+    def workspace_radius(self) -> float:
+        return float(self.simulator.workspace[1])
+
+    def render_spec(self, split: str) -> dict:
+        from sim import source_fingerprint
+
+        sim = self.simulator
+        return {
+            "variant": self.variant,
+            "model_hash": source_fingerprint(),
+            "camera": repr(sim.camera),
+            "resolution": self.resolution,
+            "seed": self.seed,
+            "split": split,
+            "count": self.counts[split],
+        }
+
+    def poses(self, split: str) -> np.ndarray:
+        return self.simulator.sample_valid_poses(self.counts[split], rng=sample_seed(self.seed, split, 0, stream=99))
+
+    # -- Lightning hooks -----------------------------------------------------------------------------------
+    def prepare_data(self) -> None:
+        self.setup()
+
+    def setup(self, stage: str | None = None) -> None:
+        for split in SPLIT_NAMES:
+            if split in self.renders:
+                continue
+            spec = self.render_spec(split)
+            renders, built = load_or_build(
+                self.cache_dir,
+                spec,
+                lambda s=split: render_poses(self.simulator, self.poses(s), self.progress, f"rendering {s}"),
+            )
+            if built:
+                self.rendered_splits.append(split)
+            self.renders[split] = renders
+
+    def dataset(self, split: str, motion_cue: bool | None = None) -> CompositedDataset:
+        self.setup()
+        return CompositedDataset(
+            self.renders[split],
+            split,
+            self.seed,
+            background=self.background,
+            noise=self.noise,
+            motion_cue=self.motion_cue if motion_cue is None else motion_cue,
+        )
+
+    def _loader(self, dataset, batch_size: int, shuffle: bool, limit: int | None = None) -> DataLoader:
+        n = len(dataset) if limit is None else min(limit, len(dataset))
+        return DataLoader(
+            dataset,
+            batch_size=batch_size,
+            sampler=EpochSampler(n, shuffle=shuffle, seed=self.seed),
+            num_workers=self.num_workers,
+            drop_last=shuffle and len(dataset) >= batch_size,
+        )
+
+    def loader(self, split: str, batch_size: int | None = None, shuffle: bool = False) -> DataLoader:
+        """A loader over a whole split in a fixed order (epoch 0), e.g. for scoring."""
+        return self._loader(self.dataset(split), batch_size or self.eval_batch_size, shuffle)
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader(self.dataset("train"), self.batch_size, shuffle=True)
+
+    def val_dataloader(self) -> DataLoader:
+        return self._loader(self.dataset("val"), self.eval_batch_size, shuffle=False, limit=self.val_subset)
+
+    def test_dataloader(self) -> DataLoader:
+        return self._loader(self.dataset("test"), self.eval_batch_size, shuffle=False)
+
+    @property
+    def cache_path(self) -> Path | None:
+        return Path(self.cache_dir) if self.cache_dir else None

@@ -1,0 +1,56 @@
+"""Build an FFKSMModule from the config (or from a checkpoint) and the datamodule's camera."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from selfmodel.ffksm.module import FFKSMModule, MaskPipeline
+from selfmodel.ffksm.rays import PinholeCamera
+
+
+def pinhole_from_spec(spec) -> PinholeCamera:
+    """Convert a ``sim.camera.CameraSpec`` (or anything with the same fields) to the self-model's camera."""
+    fx, fy, cx, cy = spec.intrinsics()
+    rot = spec.rotation()
+    return PinholeCamera(
+        position=tuple(float(v) for v in spec.position),
+        rotation=tuple(tuple(float(v) for v in row) for row in rot),
+        fx=float(fx),
+        fy=float(fy),
+        cx=float(cx),
+        cy=float(cy),
+        height=int(spec.resolution),
+        width=int(spec.resolution),
+        near=float(spec.near),
+        far=float(spec.far),
+    )
+
+
+def build_pipeline(cfg: DictConfig) -> MaskPipeline:
+    from selfmodel.runner import instantiate_optional
+
+    denoiser = instantiate_optional(cfg.get("denoise"))
+    segmenter = instantiate_optional(cfg.get("segment"))
+    return MaskPipeline(denoiser=denoiser, segmenter=segmenter)
+
+
+def build_ffksm(cfg: DictConfig, datamodule, trained: dict | None = None) -> FFKSMModule:
+    """The self-model for ``datamodule``'s camera, with the pipeline of ``cfg``.
+
+    With ``trained`` (a checkpoint loaded by the runner) the network layout comes from the checkpoint's own
+    config and its field weights are restored; the camera and the pipeline are the current run's.
+    """
+    model_cfg = cfg.model if trained is None else OmegaConf.create(trained["selfmodel"]["config"]["model"])
+    module_cfg = OmegaConf.to_container(model_cfg.module, resolve=True)
+    renderer = module_cfg.setdefault("renderer", {})
+    if renderer.get("workspace_radius") is None:
+        renderer["workspace_radius"] = float(datamodule.workspace_radius)
+    camera = dataclasses.asdict(pinhole_from_spec(datamodule.camera))
+    module = instantiate(module_cfg, camera=camera, pipeline=build_pipeline(cfg), _convert_="all")
+    if trained is not None:
+        field_state = {k[len("field.") :]: v for k, v in trained["state_dict"].items() if k.startswith("field.")}
+        module.field.load_state_dict(field_state)
+    return module

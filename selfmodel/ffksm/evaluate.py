@@ -1,0 +1,121 @@
+"""Score a trained self-model on the test poses: mask MSE beside the NN and random baselines, 3-D morphology,
+the end-effector, and pictures. Always against the simulator's clean ground truth, whatever the pipeline saw."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from rich.progress import track
+
+from selfmodel.ffksm.module import FFKSMModule
+from selfmodel.metrics.mask import mask_f1, mask_iou, mask_mse
+from selfmodel.metrics.shape import chamfer_l2, links_occupancy, voxel_grid, voxel_iou
+
+
+@torch.no_grad()
+def pipeline_masks(module: FFKSMModule, loader) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The masks the pipeline makes for every frame of ``loader`` (what the self-model learned from).
+
+    Returns:
+        q (N, 4), pipeline masks (N, 1, H, W) bool, ground-truth masks (N, 1, H, W) bool.
+    """
+    qs, masks, gts = [], [], []
+    for batch in loader:
+        qs.append(batch["q"])
+        masks.append(module.pipeline(batch["image"], batch.get("reference")).bool())
+        gts.append(batch["mask"].bool())
+    return torch.cat(qs), torch.cat(masks), torch.cat(gts)
+
+
+def nearest_pose_indices(train_q: torch.Tensor, test_q: torch.Tensor) -> torch.Tensor:
+    """For each test pose, the index of the closest training pose in joint space (Euclidean)."""
+    return torch.cdist(test_q, train_q).argmin(dim=1)
+
+
+@torch.no_grad()
+def predicted_occupancy(module: FFKSMModule, q: torch.Tensor, points: torch.Tensor, threshold: float) -> torch.Tensor:
+    """Which of ``points`` (N, 3) the field says are inside the body at pose ``q`` (4,): alpha > threshold."""
+    occ = []
+    for s in range(0, len(points), 200_000):
+        sigma, _ = module.field(points[None, s : s + 200_000], q[None])
+        occ.append((1 - torch.exp(-torch.relu(sigma[0]))) > threshold)
+    return torch.cat(occ)
+
+
+def evaluate_morphology(module: FFKSMModule, datamodule, q: torch.Tensor, ee: torch.Tensor, ecfg) -> dict:
+    """3-D errors on the first ``n_3d_poses`` test poses (needs the simulator's ground truth)."""
+    sim = datamodule.simulator
+    radius = float(datamodule.workspace_radius)
+    grid = voxel_grid(radius, int(ecfg.voxel_resolution))
+    rows = {"chamfer_l2": [], "point_mse": [], "voxel_iou": [], "ee_error_m": [], "empty": []}
+    examples = []
+    n = min(int(ecfg.n_3d_poses), len(q))
+    for k in track(range(n), description="3-D morphology", transient=True):
+        qk = q[k]
+        occ = predicted_occupancy(module, qk, grid, float(ecfg.density_threshold))
+        gt_occ = torch.from_numpy(links_occupancy(sim, qk.numpy(), grid.numpy()))
+        surface = torch.from_numpy(sim.surface_points(qk.numpy(), int(ecfg.n_surface_points), rng=k))
+        pred_pts = grid[occ]
+        chamfer, point_mse = chamfer_l2(pred_pts, surface)
+        rows["chamfer_l2"].append(chamfer)
+        rows["point_mse"].append(point_mse)
+        rows["voxel_iou"].append(voxel_iou(occ, gt_occ))
+        rows["empty"].append(float(len(pred_pts) == 0))
+        # The predicted end-effector: the occupied point farthest from the shoulder (the origin).
+        tip = pred_pts[pred_pts.norm(dim=1).argmax()] if len(pred_pts) else torch.zeros(3)
+        rows["ee_error_m"].append(float((tip - ee[k]).norm()))
+        if k < 2:
+            examples.append((pred_pts.numpy(), surface.numpy()))
+    out = {f"test/{key}": float(np.mean(v)) for key, v in rows.items() if key != "empty"}
+    out["test/empty_prediction_frac"] = float(np.mean(rows["empty"]))
+    out["test/n_3d_poses"] = n
+    return out, examples
+
+
+def evaluate_ffksm(module: FFKSMModule, datamodule, out_dir: Path, cfg) -> dict:
+    """All test metrics of the self-model, pictures into ``out_dir``; returns flat ``test/...`` keys."""
+    from selfmodel.ffksm import figures
+
+    out_dir = Path(out_dir)
+    module.eval()
+    ecfg = cfg.model.evaluation
+    train_q, train_masks, train_gt = pipeline_masks(module, datamodule.loader("train", batch_size=256))
+    test_q, test_gt, test_ee, preds = [], [], [], []
+    for batch in track(datamodule.test_dataloader(), description="rendering test poses", transient=True):
+        test_q.append(batch["q"])
+        test_gt.append(batch["mask"])
+        test_ee.append(batch["ee"])
+        preds.append(module.render_images(batch["q"]))
+    q, gt, ee, pred = torch.cat(test_q), torch.cat(test_gt), torch.cat(test_ee), torch.cat(preds)
+    nn_idx = nearest_pose_indices(train_q, q)
+    g = torch.Generator().manual_seed(int(cfg.seed))
+    rand_idx = torch.randint(0, len(train_q), (len(q),), generator=g)
+    mse = mask_mse(pred, gt)
+    nn_mse = mask_mse(train_masks[nn_idx].float(), gt)
+    rand_mse = mask_mse(train_masks[rand_idx].float(), gt)
+    metrics = {
+        "test/mask_mse": float(mse.mean()),
+        "test/mask_mse_std": float(mse.std()),
+        "test/nn_mask_mse": float(nn_mse.mean()),
+        "test/random_mask_mse": float(rand_mse.mean()),
+        "test/mask_mse_ratio_nn": float(mse.mean() / nn_mse.mean().clamp_min(1e-12)),
+        "test/iou": float(mask_iou(pred, gt)),
+        "test/f1": float(mask_f1(pred, gt)),
+        # How good the masks the self-model learned from were (1.0 on a white background without noise).
+        "test/train_mask_iou": float(mask_iou(train_masks.float(), train_gt.float())),
+        "test/robot_pixel_frac": float(gt.mean()),
+        "test/n_poses": len(q),
+    }
+    examples = []
+    if hasattr(datamodule, "simulator") and np.isfinite(ee.numpy()).all():
+        morph, examples = evaluate_morphology(module, datamodule, q, ee, ecfg)
+        metrics.update(morph)
+    n_pic = int(ecfg.n_picture_poses)
+    figures.mask_grid(gt[:n_pic], pred[:n_pic], out_dir / "test_masks.png")
+    if examples:
+        figures.body_scatter(examples, out_dir / "test_body_3d.png")
+    figures.training_curves(out_dir, out_dir / "training_curves.png")
+    return metrics
+

@@ -1,0 +1,118 @@
+"""The FFKSM field: (query point, joint angles) -> (density, visibility).
+
+Layout as in FFKSM: a coordinate encoder on the positional encoding of xyz, a kinematic encoder on the
+positional encoding of the joint angles, and a prediction network on their concatenation. With the
+virtual-frame prior the first two joints (yaw about z, pitch about y, both through the origin) are not learned:
+the query points are rotated into the frame after those joints, and only joints 2 and 3 enter the kinematic
+encoder.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from selfmodel.encoding import encoded_dim, positional_encoding
+
+
+def rotate_into_virtual_frame(points: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+    """Express world points in the frame that joints 0 (yaw, z) and 1 (pitch, y) carry.
+
+    Args:
+        points: (P, N, 3) world points, grouped by pose.
+        q: (P, 4) joint angles, radians.
+    Returns:
+        (P, N, 3) points p' = R_y(q1)^T R_z(q0)^T p.
+    """
+    c0, s0 = torch.cos(q[:, 0])[:, None], torch.sin(q[:, 0])[:, None]
+    c1, s1 = torch.cos(q[:, 1])[:, None], torch.sin(q[:, 1])[:, None]
+    x, y, z = points.unbind(-1)
+    # Undo the yaw.
+    xa = c0 * x + s0 * y
+    ya = -s0 * x + c0 * y
+    # Undo the pitch about y.
+    xb = c1 * xa - s1 * z
+    zb = s1 * xa + c1 * z
+    return torch.stack([xb, ya, zb], dim=-1)
+
+
+class FFKSMField(nn.Module):
+    """The self-model's networks.
+
+    Args:
+        width: hidden width (128 in FFKSM; 64 is the CPU default).
+        num_frequencies: positional-encoding octaves for points and joints (10 in FFKSM, identity included).
+        virtual_frame_prior: rotate query points by joints 0 and 1 instead of learning them.
+        density_bias: initial bias of the density output. Slightly positive keeps the density ReLU alive at
+            the start; much larger makes every ray's sum of 24+ samples saturate, and the first large gradient
+            step then kills the ReLU everywhere (the collapse to an all-black model).
+    """
+
+    def __init__(
+        self,
+        width: int = 128,
+        num_frequencies: int = 10,
+        virtual_frame_prior: bool = True,
+        density_bias: float = 0.02,
+        joint_scale: float = 2.0 / math.pi,
+    ) -> None:
+        super().__init__()
+        self.num_frequencies = num_frequencies
+        self.virtual_frame_prior = virtual_frame_prior
+        self.joint_scale = joint_scale
+        n_joints = 2 if virtual_frame_prior else 4
+        coord_in = encoded_dim(3, num_frequencies)
+        kin_in = encoded_dim(n_joints, num_frequencies)
+        self.coord_encoder = nn.Sequential(nn.Linear(coord_in, width), nn.ReLU(), nn.Linear(width, width))
+        self.kin_encoder = nn.Sequential(nn.Linear(kin_in, width), nn.ReLU(), nn.Linear(width, width))
+        self.trunk = nn.Linear(2 * width, width)
+        self.head = nn.Sequential(nn.ReLU(), nn.Linear(width, 32), nn.ReLU(), nn.Linear(32, 2))
+        with torch.no_grad():
+            self.head[-1].bias[0] = density_bias
+
+    # -- pieces -------------------------------------------------------------------------------------------
+    def kinematic_input(self, q: torch.Tensor) -> torch.Tensor:
+        joints = q[:, 2:] if self.virtual_frame_prior else q
+        return positional_encoding(joints * self.joint_scale, self.num_frequencies)
+
+    def pose_bias(self, q: torch.Tensor) -> torch.Tensor:
+        """The kinematic half of the trunk's first layer, once per pose: (P, width)."""
+        width = self.trunk.out_features
+        w_kin = self.trunk.weight[:, width:]
+        return self.kin_encoder(self.kinematic_input(q)) @ w_kin.T + self.trunk.bias
+
+    def query_points(self, points: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        return rotate_into_virtual_frame(points, q) if self.virtual_frame_prior else points
+
+    # -- forward ------------------------------------------------------------------------------------------
+    def forward(self, points: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Density and visibility logits.
+
+        Args:
+            points: (P, N, 3) world points for P poses.
+            q: (P, 4) joint angles, radians.
+        Returns:
+            sigma (P, N) raw density, vis (P, N) visibility logit.
+        """
+        width = self.trunk.out_features
+        x = positional_encoding(self.query_points(points, q), self.num_frequencies)
+        # The coordinate encoder's last linear layer and the trunk's coordinate half are two linear maps in a
+        # row: apply them as one (exact), and add the per-pose kinematic term computed once per pose.
+        lin1, lin2 = self.coord_encoder[0], self.coord_encoder[2]
+        w_coord = self.trunk.weight[:, :width]
+        fused_w = w_coord @ lin2.weight
+        fused_b = lin2.bias @ w_coord.T
+        h = torch.relu(x @ lin1.weight.T + lin1.bias)
+        h = h @ fused_w.T + fused_b + self.pose_bias(q)[:, None, :]
+        out = self.head(h)
+        return out[..., 0], out[..., 1]
+
+    def forward_reference(self, points: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The same function written plainly (concatenate, then layer by layer); for tests."""
+        x = positional_encoding(self.query_points(points, q), self.num_frequencies)
+        c = self.coord_encoder(x)
+        k = self.kin_encoder(self.kinematic_input(q))[:, None, :].expand(-1, points.shape[1], -1)
+        out = self.head(self.trunk(torch.cat([c, k], dim=-1)))
+        return out[..., 0], out[..., 1]

@@ -1,0 +1,217 @@
+"""The FFKSM self-model as a LightningModule: learns q -> silhouette from the masks the pipeline produces."""
+
+from __future__ import annotations
+
+import math
+
+import lightning as L
+import torch
+from torch import nn
+
+from selfmodel.ffksm.field import FFKSMField
+from selfmodel.ffksm.rays import PinholeCamera, dilate_masks, sample_pixels
+from selfmodel.ffksm.render import SilhouetteRenderer
+from selfmodel.metrics.mask import mask_mse
+
+
+class MaskPipeline(nn.Module):
+    """The image-to-mask path in front of the self-model: denoiser, then segmenter.
+
+    Both are optional; without a segmenter the ground-truth-free colour threshold is the caller's job.
+    """
+
+    def __init__(self, denoiser: nn.Module | None = None, segmenter: nn.Module | None = None) -> None:
+        super().__init__()
+        self.denoiser = denoiser if denoiser is not None else nn.Identity()
+        if segmenter is None:
+            from selfmodel.segment.color import ColorThresholdSegmenter
+
+            segmenter = ColorThresholdSegmenter()
+        self.segmenter = segmenter
+
+    def forward(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
+        if not torch.isfinite(image).all():
+            raise ValueError("input images contain NaN or infinite values; expected finite values in [0, 1]")
+        den = self.denoiser(image)
+        ref = self.denoiser(reference) if reference is not None else None
+        return self.segmenter(den, reference=ref)
+
+
+class FFKSMModule(L.LightningModule):
+    """Trains the FFKSM field on batches of (q, image) across many poses.
+
+    Each step draws ``rays_per_image`` rays from each of the batch's poses: a ``focus_fraction`` of them from
+    the mask dilated by ``focus_dilation`` px and the rest uniform, importance-weighted so that the loss is an
+    unbiased estimate of the full-image pixel MSE. The first ``warmup_steps`` use unweighted, robot-biased rays
+    from the central crop (the FFKSM centre-crop warm-up), which with the positive density bias keeps the model
+    from collapsing to all black; a monitor re-arms the density bias if it collapses anyway.
+
+    Args:
+        camera: ``PinholeCamera`` fields (position, rotation, fx, fy, cx, cy, height, width, near, far).
+        field: ``FFKSMField`` arguments.
+        renderer: ``SilhouetteRenderer`` arguments.
+        pipeline: the image-to-mask path (denoiser, segmenter); not trained unless ``train_pipeline``.
+    """
+
+    def __init__(
+        self,
+        camera: dict,
+        field: dict | None = None,
+        renderer: dict | None = None,
+        rays_per_image: int = 256,
+        focus_fraction: float = 0.5,
+        focus_dilation: int = 4,
+        warmup_steps: int = 200,
+        warmup_crop: float = 0.5,
+        lr: float = 3e-3,
+        lr_final: float = 1e-4,
+        decay_steps: int = 3000,
+        collapse_patience: int = 50,
+        render_chunk_points: int = 400_000,
+        eval_coarse_to_fine: bool = True,
+        coarse_threshold: float = 0.02,
+        coarse_dilation: int = 3,
+        pipeline: MaskPipeline | None = None,
+        train_pipeline: bool = False,
+        seed: int = 0,
+    ) -> None:
+        super().__init__()
+        if not 0.0 <= focus_fraction <= 1.0:
+            raise ValueError(f"model.focus_fraction must be in [0, 1], got {focus_fraction}")
+        if rays_per_image < 1:
+            raise ValueError(f"model.rays_per_image must be >= 1, got {rays_per_image}")
+        self.save_hyperparameters(ignore=["pipeline"])
+        self.cam = PinholeCamera(**camera)
+        self.field = FFKSMField(**(field or {}))
+        self.renderer = SilhouetteRenderer(near=self.cam.near, far=self.cam.far, **(renderer or {}))
+        self.pipeline = pipeline if pipeline is not None else MaskPipeline()
+        self.train_pipeline = train_pipeline
+        origins, dirs = self.cam.rays()
+        self.register_buffer("ray_origins", origins, persistent=False)
+        self.register_buffer("ray_dirs", dirs, persistent=False)
+        self.register_buffer("centre_region", self._centre_region(warmup_crop), persistent=False)
+        self._generator: torch.Generator | None = None
+        self._low_steps = 0
+
+    # -- helpers -------------------------------------------------------------------------------------------
+    def _centre_region(self, crop: float) -> torch.Tensor:
+        h, w = self.cam.height, self.cam.width
+        ch, cw = max(1, int(round(h * crop))), max(1, int(round(w * crop)))
+        region = torch.zeros(h, w, dtype=torch.bool)
+        region[(h - ch) // 2 : (h - ch) // 2 + ch, (w - cw) // 2 : (w - cw) // 2 + cw] = True
+        return region.flatten()
+
+    @property
+    def generator(self) -> torch.Generator:
+        if self._generator is None:
+            self._generator = torch.Generator(device=self.device).manual_seed(self.hparams.seed)
+        return self._generator
+
+    def masks_from_images(self, batch: dict) -> torch.Tensor:
+        """The pipeline's masks for a batch (what the self-model learns from)."""
+        with torch.set_grad_enabled(self.train_pipeline and self.training):
+            return self.pipeline(batch["image"], batch.get("reference"))
+
+    def render_rays(self, q: torch.Tensor, idx: torch.Tensor, jitter: bool) -> torch.Tensor:
+        """Silhouette values at pixel indices ``idx`` (P, R) of poses ``q`` (P, 4).
+
+        Jittered (training) renders are not clamped, so that saturated rays still carry a gradient.
+        """
+        o = self.ray_origins[idx]
+        d = self.ray_dirs[idx]
+        gen = self.generator if jitter else None
+        return self.renderer(self.field, q, o, d, generator=gen, jitter=jitter, clamp=False if jitter else None)
+
+    @torch.no_grad()
+    def render_images(self, q: torch.Tensor, coarse_to_fine: bool | None = None) -> torch.Tensor:
+        """Full silhouettes (P, 1, H, W) for poses ``q``, chunked to bound memory.
+
+        With ``coarse_to_fine`` (default: the ``eval_coarse_to_fine`` hyper-parameter) every second pixel of
+        every second row is rendered first; full resolution is then rendered only within
+        ``coarse_dilation`` px of where the coarse pass saw any silhouette (>= ``coarse_threshold``), and the
+        rest is 0. Links are >= 2 px wide, so a 2-px lattice cannot step over them.
+        """
+        hp = self.hparams
+        h, w = self.cam.height, self.cam.width
+        n = h * w
+        use_c2f = hp.eval_coarse_to_fine if coarse_to_fine is None else coarse_to_fine
+        out = torch.zeros(len(q), n, device=q.device)
+        if not use_c2f:
+            self._render_pixels(q, torch.ones(len(q), n, dtype=torch.bool, device=q.device), out)
+            return out.reshape(len(q), 1, h, w)
+        lattice = torch.zeros(h, w, dtype=torch.bool, device=q.device)
+        lattice[::2, ::2] = True
+        coarse = torch.zeros_like(out)
+        self._render_pixels(q, lattice.flatten().expand(len(q), -1), coarse)
+        seen = (coarse.reshape(len(q), 1, h, w) >= hp.coarse_threshold).float()
+        region = dilate_masks(seen, hp.coarse_dilation).reshape(len(q), n) & ~lattice.flatten()[None]
+        out = coarse
+        self._render_pixels(q, region, out)
+        return out.reshape(len(q), 1, h, w)
+
+    def _render_pixels(self, q: torch.Tensor, which: torch.Tensor, out: torch.Tensor) -> None:
+        """Render the pixels where ``which`` (P, H*W) is True into ``out`` (P, H*W), in bounded chunks."""
+        budget = max(1, self.hparams.render_chunk_points // self.renderer.num_samples)  # rays per chunk
+        for p in range(len(q)):
+            idx = which[p].nonzero().squeeze(1)
+            for r0 in range(0, idx.numel(), budget):
+                part = idx[None, r0 : r0 + budget]
+                out[p, part[0]] = self.render_rays(q[p : p + 1], part, jitter=False)[0]
+
+    # -- training ------------------------------------------------------------------------------------------
+    def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        hp = self.hparams
+        q = batch["q"]
+        masks = self.masks_from_images(batch)
+        warm = self.global_step < hp.warmup_steps
+        idx, weights = sample_pixels(
+            masks,
+            hp.rays_per_image,
+            focus_fraction=hp.focus_fraction,
+            dilation=hp.focus_dilation,
+            generator=self.generator,
+            weighted=not warm,
+            region=self.centre_region if warm else None,
+        )
+        target = torch.gather(masks.flatten(1), 1, idx)
+        pred = self.render_rays(q, idx, jitter=True)
+        loss = (weights * (pred - target) ** 2).mean()
+        self._guard_collapse(pred.detach(), target)
+        self.log("train/loss", loss, prog_bar=True, batch_size=len(q))
+        self.log("train/rays_per_step", float(idx.numel()), batch_size=len(q))
+        return loss
+
+    def _guard_collapse(self, pred: torch.Tensor, target: torch.Tensor) -> None:
+        """Re-arm the density bias if the model predicts black on robot rays for too long."""
+        on_robot = target > 0.5
+        if not on_robot.any():
+            return
+        if float(pred[on_robot].mean()) < 1e-3:
+            self._low_steps += 1
+        else:
+            self._low_steps = 0
+        if self._low_steps >= self.hparams.collapse_patience:
+            with torch.no_grad():
+                bias = self.field.head[-1].bias
+                bias[0] = max(float(bias[0]), 0.0) + 0.05
+            self._low_steps = 0
+            self.log("train/collapse_resets", 1.0, reduce_fx="sum")
+
+    def validation_step(self, batch: dict, batch_idx: int) -> None:
+        pred = self.render_images(batch["q"])
+        masks = self.masks_from_images(batch)
+        n = len(batch["q"])
+        self.log("val/mask_mse", mask_mse(pred, masks).mean(), prog_bar=True, batch_size=n)
+        self.log("val/gt_mask_mse", mask_mse(pred, batch["mask"]).mean(), batch_size=n)
+
+    def configure_optimizers(self):
+        hp = self.hparams
+        params = list(self.field.parameters())
+        if self.train_pipeline:
+            params += [p for p in self.pipeline.parameters() if p.requires_grad]
+        opt = torch.optim.Adam(params, lr=hp.lr)
+        gamma = math.log(hp.lr_final / hp.lr) / max(1, hp.decay_steps)
+        sched = torch.optim.lr_scheduler.LambdaLR(
+            opt, lambda step: math.exp(gamma * min(step, hp.decay_steps))
+        )
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}

@@ -1,0 +1,88 @@
+import math
+
+import torch
+
+from selfmodel.ffksm.field import FFKSMField, rotate_into_virtual_frame
+from selfmodel.ffksm.rays import PinholeCamera, sample_pixels, sphere_segment, stratified_depths
+from selfmodel.ffksm.render import SilhouetteRenderer, ffksm_composite, nerf_composite
+
+
+def test_ffksm_layout_has_the_peer_parameter_count():
+    field = FFKSMField(width=128, num_frequencies=10, virtual_frame_prior=True)
+    assert sum(p.numel() for p in field.parameters()) == 83_810
+
+
+def test_fused_forward_equals_the_plain_network():
+    torch.manual_seed(0)
+    for prior in (True, False):
+        field = FFKSMField(width=32, num_frequencies=4, virtual_frame_prior=prior)
+        pts = torch.randn(3, 50, 3) * 0.2
+        q = (torch.rand(3, 4) - 0.5) * math.pi
+        s1, v1 = field(pts, q)
+        s2, v2 = field.forward_reference(pts, q)
+        torch.testing.assert_close(s1, s2, atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(v1, v2, atol=1e-5, rtol=1e-5)
+
+
+def test_virtual_frame_undoes_yaw_then_pitch():
+    p = torch.tensor([[[0.0, 0.0, 0.1]]])
+    # Yaw 90 deg then pitch 90 deg about the rotated y: the link's z axis ends up along world y.
+    q = torch.tensor([[math.pi / 2, math.pi / 2, 0.0, 0.0]])
+    c0, s0 = math.cos(q[0, 0]), math.sin(q[0, 0])
+    c1, s1 = math.cos(q[0, 1]), math.sin(q[0, 1])
+    rz = torch.tensor([[c0, -s0, 0], [s0, c0, 0], [0, 0, 1.0]])
+    ry = torch.tensor([[c1, 0, s1], [0, 1.0, 0], [-s1, 0, c1]])
+    world = (rz @ ry @ p[0, 0]).reshape(1, 1, 3)
+    torch.testing.assert_close(rotate_into_virtual_frame(world, q), p, atol=1e-6, rtol=0)
+
+
+def test_camera_rays_hit_the_projected_pixels():
+    cam = PinholeCamera.look_at((1, 0, 0), (0, 0, 0), (0, 0, 1), 42.0, 100, 100)
+    assert abs(cam.fx - 130.25) < 0.01
+    o, d = cam.rays()
+    pts = o + d * 0.9
+    uv = cam.project(pts)
+    cols, rows = torch.meshgrid(torch.arange(100) + 0.5, torch.arange(100) + 0.5, indexing="xy")
+    torch.testing.assert_close(uv, torch.stack([cols.flatten(), rows.flatten()], -1).float(), atol=1e-3, rtol=0)
+    # The image top row looks up (+z); the camera on +x looking at -x has +y on its right.
+    assert d[0, 2] > 0 and d[0, 1] < 0
+
+
+def test_sphere_segment_and_stratified_depths():
+    o = torch.tensor([[1.0, 0, 0], [1.0, 0, 0]])
+    d = torch.tensor([[-1.0, 0, 0], [0, 0, 1.0]])
+    t0, t1, hit = sphere_segment(o, d, torch.zeros(3), 0.3, 0.6, 1.4)
+    assert hit.tolist() == [True, False]
+    assert abs(t0[0] - 0.7) < 1e-6 and abs(t1[0] - 1.3) < 1e-6
+    t = stratified_depths(t0[:1], t1[:1], 6, jitter=False)
+    assert torch.all(torch.diff(t) > 0) and t.min() > 0.7 and t.max() < 1.3
+
+
+def test_importance_weights_make_an_unbiased_full_image_mean():
+    g = torch.Generator().manual_seed(0)
+    masks = torch.zeros(4, 1, 20, 20)
+    masks[:, :, 5:8, 3:15] = 1
+    loss = torch.rand(4, 400, generator=g) + masks.flatten(1) * 3  # any per-pixel loss
+    est = []
+    for _ in range(300):
+        idx, w = sample_pixels(masks, 64, 0.5, 2, generator=g)
+        est.append((w * torch.gather(loss, 1, idx)).mean())
+    torch.testing.assert_close(torch.stack(est).mean(), loss.mean(), atol=0.02, rtol=0.02)
+
+
+def test_composites_stay_in_unit_interval():
+    sigma = torch.randn(5, 16) * 5
+    vis = torch.randn(5, 16)
+    assert ffksm_composite(sigma, vis).min() >= 0 and ffksm_composite(sigma, vis).max() <= 1
+    t = torch.linspace(0.7, 1.3, 16).expand(5, 16)
+    op = nerf_composite(sigma, t)
+    assert op.min() >= 0 and op.max() <= 1 + 1e-6
+
+
+def test_renderer_skips_rays_outside_the_workspace():
+    field = FFKSMField(width=16, num_frequencies=2)
+    r = SilhouetteRenderer(num_samples=8, workspace_radius=0.3)
+    o = torch.tensor([[[1.0, 0, 0], [1.0, 0, 0]]])
+    d = torch.tensor([[[-1.0, 0, 0], [0, 0, 1.0]]])
+    out = r(field, torch.zeros(1, 4), o, d, jitter=False)
+    assert out[0, 1] == 0 and out[0, 0] > 0

@@ -1,0 +1,25 @@
+"""Train a model of the study (default: the FFKSM self-model on the simulated arm) and score it.
+
+    python train.py                          # FFKSM on the simulated arm, white background, clean images
+    python train.py noise=sp noise.p=0.1     # ... under salt-and-pepper noise
+    python train.py -m noise=blur,sp,gauss   # a sweep
+"""
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("LP_NUM_THREADS", "0")  # single-threaded Mesa: forked workers do not hang
+
+import hydra  # noqa: E402
+from omegaconf import DictConfig  # noqa: E402
+
+from selfmodel.cli import run_entry  # noqa: E402
+
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="config")
+def main(cfg: DictConfig) -> float | None:
+    return run_entry("train", cfg)
+
+
+if __name__ == "__main__":
+    main()
