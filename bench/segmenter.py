@@ -77,7 +77,8 @@ def main() -> None:
     steps = args.max_steps
     module = SegmenterModule(
         pe_bands=args.pe_bands,
-        motion=args.motion,
+        motion_cue=args.motion != "none",
+        motion_input=args.motion if args.motion != "none" else "diff",
         width=args.width,
         depth=args.depth,
         lr=args.lr,

@@ -1,43 +1,56 @@
+# @package _global_
 # The learned segmenter: RGB + positional encoding (+ motion cue) -> robot mask.
 # `python train.py model=segmenter` trains it on the simulated arm over every clutter family and every
 # corruption at random levels; the checkpoint then serves `segment=learned segment.ckpt_path=PATH`.
+# Global package, because it also sets what the model trains on (clutter, random corruptions, motion cue).
+# Held-out testing: `python evaluate.py model=segmenter ckpt_path=PATH background=images background.dir=DIR`.
 defaults:
   - override /background: clutter
   - override /noise: random
-  - override /trainer: default
-kind: segmenter
-module:
-  _target_: selfmodel.segment.module.SegmenterModule
-  pe_bands: 4            # L frequency bands of gamma(x, y); 0 turns the positional encoding off
-  motion: none           # none | diff (|image - reference|) | both (the reference frame itself); needs data.motion_cue=true
-  width: 8               # channels at full resolution (x2 per level)
-  depth: 3               # 2x downsamplings
-  lr: 3.0e-3
-  lr_final: 3.0e-4
-  decay_steps: ${trainer.max_steps}
-  robot_weight: 1.0      # cross-entropy weight of the robot class
-  dice_weight: 1.0       # + soft Dice on the robot class (0: plain cross-entropy, as in the paper)
-  weight_decay: 0.0
-evaluation:
-  max_batches: null      # limit the configured test split (null: all of it)
-  n_poses: 100           # test poses per grid condition
-  denoise: null          # denoiser for the grid's corrupted conditions (null: the run's `denoise`)
-  grid:                  # held-out conditions: backgrounds never used in training x corruptions
-    backgrounds:
-      photos:
-        _target_: selfmodel.data.backgrounds.SamplePhotoBackground
-      clutter_unseen:
-        _target_: selfmodel.data.backgrounds.ProceduralBackground
-        families: mixed
-        seed_offset: 1
-    corruptions:
-      clean: null
-      blur:
-        _target_: selfmodel.corrupt.GaussianBlur
-        sigma: 1.5
-      sp:
-        _target_: selfmodel.corrupt.SaltAndPepper
-        p: 0.1
-      gauss:
-        _target_: selfmodel.corrupt.GaussianNoise
-        sigma: 25.0
+
+data:
+  motion_cue: ${model.motion_cue}
+  batch_size: 16
+trainer:
+  max_steps: 20000
+  max_time: "00:00:28:00"
+  val_check_interval: 1000
+model:
+  kind: segmenter
+  motion_cue: false        # also feed a frame of the same scene with the arm elsewhere (data.reference)
+  module:
+    _target_: selfmodel.segment.module.SegmenterModule
+    pe_bands: 4            # L frequency bands of gamma(x, y); 0 turns the positional encoding off
+    motion_cue: ${model.motion_cue}
+    motion_input: diff     # diff: |image - reference| | both: the reference frame itself
+    width: 8               # channels at full resolution (x2 per level)
+    depth: 3               # 2x downsamplings
+    lr: 3.0e-3
+    lr_final: 3.0e-4
+    decay_steps: ${trainer.max_steps}
+    robot_weight: 1.0      # cross-entropy weight of the robot class
+    dice_weight: 1.0       # + soft Dice on the robot class (0: plain cross-entropy, as in the paper)
+    weight_decay: 0.0
+  evaluation:
+    max_batches: null      # limit the configured test split (null: all of it)
+    n_poses: 100           # test poses per grid condition
+    denoise: null          # denoiser for the grid's corrupted conditions (null: the run's `denoise`)
+    grid:                  # held-out conditions (backgrounds never used in training) x corruptions
+      backgrounds:
+        photos:
+          _target_: selfmodel.data.backgrounds.SamplePhotoBackground
+        clutter_unseen:
+          _target_: selfmodel.data.backgrounds.ProceduralBackground
+          families: mixed
+          seed_offset: 1
+      corruptions:
+        clean: null
+        blur:
+          _target_: selfmodel.corrupt.GaussianBlur
+          sigma: 1.5
+        sp:
+          _target_: selfmodel.corrupt.SaltAndPepper
+          p: 0.1
+        gauss:
+          _target_: selfmodel.corrupt.GaussianNoise
+          sigma: 25.0

@@ -16,9 +16,7 @@ def build_segmenter(cfg, datamodule, trained: dict | None = None) -> SegmenterMo
     if not isinstance(module, SegmenterModule):
         raise ValueError(f"model.module must build a SegmenterModule, got {type(module).__name__}")
     if module.uses_reference and not getattr(datamodule, "motion_cue", False):
-        raise ValueError(
-            f"model.module.motion={module.net.motion} needs reference frames: set data.motion_cue=true"
-        )
+        raise ValueError("model.motion_cue needs reference frames: set data.motion_cue=true")
     if trained is not None:
         hp = trained.get("hyper_parameters", {})
         mismatch = {

@@ -12,7 +12,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from selfmodel.segment.module import NET_KEYS
+from selfmodel.segment.module import NET_KEYS, net_kwargs
 from selfmodel.segment.net import SegmenterNet, logits_to_mask
 
 # key under which the project's runner stores {"kind": ..., "config": ...} in every checkpoint
@@ -49,7 +49,7 @@ def load_segmenter_net(ckpt_path: str | os.PathLike) -> SegmenterNet:
         raise ValueError(
             f"segment.ckpt_path {path} is not a segmenter checkpoint (no segmenter network inside)"
         )
-    net = SegmenterNet(**{k: hparams[k] for k in NET_KEYS})
+    net = SegmenterNet(**net_kwargs(hparams))
     try:
         net.load_state_dict(net_state)
     except RuntimeError as err:

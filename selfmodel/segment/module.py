@@ -17,7 +17,18 @@ from torchmetrics.classification import BinaryF1Score, BinaryJaccardIndex
 
 from selfmodel.segment.net import SegmenterNet, logits_to_mask
 
-NET_KEYS = ("pe_bands", "motion", "width", "depth")
+NET_KEYS = ("pe_bands", "motion_cue", "motion_input", "width", "depth")
+
+
+def net_kwargs(hparams) -> dict:
+    """SegmenterNet keyword arguments from the module's hyperparameters."""
+    motion = hparams["motion_input"] if hparams["motion_cue"] else "none"
+    return {
+        "pe_bands": hparams["pe_bands"],
+        "motion": motion,
+        "width": hparams["width"],
+        "depth": hparams["depth"],
+    }
 
 
 def segmentation_loss(
@@ -44,7 +55,9 @@ class SegmenterModule(L.LightningModule):
     """Learned robot segmenter.
 
     Args:
-        pe_bands, motion, width, depth: the network (:class:`~selfmodel.segment.net.SegmenterNet`).
+        pe_bands, width, depth: the network (:class:`~selfmodel.segment.net.SegmenterNet`).
+        motion_cue: feed a reference frame (the batches need ``reference``: ``data.motion_cue=true``).
+        motion_input: how: "diff" (|image - reference|) or "both" (the reference frame itself).
         lr: initial Adam learning rate; decays exponentially to ``lr_final`` over ``decay_steps``.
         robot_weight: cross-entropy weight of the robot class (background has 1).
         dice_weight: weight of the soft-Dice term (0: plain cross-entropy, as in the paper).
@@ -53,7 +66,8 @@ class SegmenterModule(L.LightningModule):
     def __init__(
         self,
         pe_bands: int = 4,
-        motion: str = "none",
+        motion_cue: bool = False,
+        motion_input: str = "diff",
         width: int = 8,
         depth: int = 3,
         lr: float = 3e-3,
@@ -70,10 +84,12 @@ class SegmenterModule(L.LightningModule):
             raise ValueError(
                 f"robot_weight must be > 0 and dice_weight >= 0, got {robot_weight}, {dice_weight}"
             )
+        if motion_input not in ("diff", "both"):
+            raise ValueError(f"model.module.motion_input must be 'diff' or 'both', got {motion_input!r}")
         if decay_steps is not None and decay_steps < 1:
             raise ValueError(f"decay_steps must be >= 1 or null, got {decay_steps}")
         self.save_hyperparameters()
-        self.net = SegmenterNet(pe_bands=pe_bands, motion=motion, width=width, depth=depth)
+        self.net = SegmenterNet(**net_kwargs(self.hparams))
         self.val_iou, self.val_f1 = BinaryJaccardIndex(), BinaryF1Score()
 
     @property
@@ -93,7 +109,7 @@ class SegmenterModule(L.LightningModule):
             return None
         if "reference" not in batch:
             raise ValueError(
-                "model.module.motion is set but the batches have no 'reference': set data.motion_cue=true"
+                "model.motion_cue is set but the batches have no 'reference': set data.motion_cue=true"
             )
         return batch["reference"]
 
@@ -133,5 +149,5 @@ class SegmenterModule(L.LightningModule):
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
 
     def net_config(self) -> dict:
-        """The keyword arguments that rebuild :attr:`net`."""
+        """The hyperparameters that define :attr:`net` (see :func:`net_kwargs`)."""
         return {k: self.hparams[k] for k in NET_KEYS}

@@ -36,6 +36,15 @@ class _Frames(Dataset):
         return item
 
 
+@pytest.fixture(autouse=True)
+def _one_thread():
+    # tiny convolutions: one thread avoids OpenMP spin-waiting on a busy 2-core machine (6x faster here)
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 def _fit(module: SegmenterModule, data: Dataset, steps: int) -> None:
     trainer = L.Trainer(
         accelerator="cpu",
@@ -70,7 +79,7 @@ def test_tiny_segmenter_overfits_cluttered_images_and_beats_color():
 
 def test_checkpoint_round_trip_and_clear_errors(tmp_path):
     data = _Frames(2, reference=True)
-    module = SegmenterModule(pe_bands=1, motion="diff", width=4, depth=1)
+    module = SegmenterModule(pe_bands=1, motion_cue=True, width=4, depth=1)
     trainer = L.Trainer(
         accelerator="cpu",
         max_steps=2,
