@@ -12,6 +12,7 @@ The thresholds are the smallest levels worth filtering: an image below all three
 
 from __future__ import annotations
 
+import inspect
 from typing import NamedTuple
 
 import torch
@@ -92,9 +93,10 @@ class AutoDenoiser(nn.Module):
 
     Args:
         wiener, median, nlm: the filters (defaults: blind :class:`Wiener`, 3×3 :class:`Median`, :class:`NLM`).
-            ``wiener`` and ``nlm`` must accept ``forward(x, sigma)`` with a (B,) level when ``pass_level``.
+            Any ``forward(x)`` module fits (e.g. the IFT-SVM switching median or guided NLM); one whose
+            ``forward`` takes a second argument gets the detector's (B,) level there.
         detector: a :class:`CorruptionDetector` (default thresholds if ``None``).
-        pass_level: hand the estimated level to Wiener and NLM (else they estimate it themselves).
+        pass_level: hand the estimated level to the filters that take it (else they estimate it themselves).
 
     ``forward(x)`` returns the restored (B, C, H, W) image; the last :class:`Detection` is kept in
     ``self.last_detection`` (for ``test/detect_accuracy``), and :meth:`route` returns both.
@@ -115,6 +117,7 @@ class AutoDenoiser(nn.Module):
         self.detector = detector if detector is not None else CorruptionDetector()
         self.identity = Identity()
         self.pass_level = bool(pass_level)
+        self._takes_level = {name: _takes_level(getattr(self, name)) for name in ("wiener", "nlm")}
         self.last_detection: Detection | None = None
 
     def route(self, x: torch.Tensor) -> tuple[torch.Tensor, Detection]:
@@ -126,10 +129,10 @@ class AutoDenoiser(nn.Module):
             if idx.numel() == 0:
                 continue
             xs = x[idx]
-            if code == BLUR:
-                ys = self.wiener(xs, det.level[idx]) if self.pass_level else self.wiener(xs)
-            elif code == GAUSS:
-                ys = self.nlm(xs, det.level[idx]) if self.pass_level else self.nlm(xs)
+            if code in (BLUR, GAUSS):
+                name = "wiener" if code == BLUR else "nlm"
+                f = getattr(self, name)
+                ys = f(xs, det.level[idx]) if self.pass_level and self._takes_level[name] else f(xs)
             elif code == SP:
                 ys = self.median(xs)
             else:
@@ -142,6 +145,12 @@ class AutoDenoiser(nn.Module):
         y, det = self.route(x)
         self.last_detection = det
         return y
+
+
+def _takes_level(module: nn.Module) -> bool:
+    params = list(inspect.signature(module.forward).parameters.values())
+    positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
+    return len(positional) >= 2 or any(p.kind == p.VAR_POSITIONAL for p in params)
 
 
 def detect_accuracy(pred_kind: torch.Tensor, true_kind: torch.Tensor) -> float:

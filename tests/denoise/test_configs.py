@@ -1,0 +1,70 @@
+from pathlib import Path
+
+import pytest
+import torch
+from hydra.utils import instantiate
+from omegaconf import OmegaConf
+
+from selfmodel.corrupt import GaussianBlur, GaussianNoise, NoCorruption, RandomCorruption, SaltAndPepper
+from selfmodel.denoise import NLM, Identity, Median, Wiener, check_denoiser_name
+from selfmodel.denoise.base import check_image
+from selfmodel.denoise.detect import AutoDenoiser
+
+CONF = Path(__file__).resolve().parents[2] / "conf"
+
+
+@pytest.mark.parametrize(
+    ("name", "override", "cls", "attr", "value"),
+    [
+        ("sp", {"p": 0.1}, SaltAndPepper, "p", 0.1),
+        ("blur", {"sigma": 2}, GaussianBlur, "sigma", 2.0),
+        ("gauss", {"sigma": 25}, GaussianNoise, "sigma", 25.0),
+        ("none", {}, NoCorruption, None, None),
+        ("random", {}, RandomCorruption, None, None),
+    ],
+)
+def test_noise_configs_take_the_documented_overrides(name, override, cls, attr, value):
+    cfg = OmegaConf.merge(OmegaConf.load(CONF / "noise" / f"{name}.yaml"), override)
+    m = instantiate(cfg)
+    assert isinstance(m, cls)
+    if attr:
+        assert getattr(m, attr) == value
+    assert m(torch.rand(1, 3, 16, 16), torch.Generator().manual_seed(0)).shape == (1, 3, 16, 16)
+
+
+def test_noise_config_rejects_bad_level():
+    cfg = OmegaConf.merge(OmegaConf.load(CONF / "noise" / "sp.yaml"), {"p": 2.0})
+    with pytest.raises(Exception, match=r"noise.p must be in \[0, 1\], got 2.0"):
+        instantiate(cfg)
+
+
+@pytest.mark.parametrize(
+    ("name", "cls"),
+    [("none", Identity), ("wiener", Wiener), ("median", Median), ("nlm", NLM), ("auto", AutoDenoiser)],
+)
+def test_denoise_configs_instantiate(name, cls):
+    m = instantiate(OmegaConf.load(CONF / "denoise" / f"{name}.yaml"))
+    assert isinstance(m, cls)
+    x = torch.rand(2, 3, 32, 32)
+    assert m(x).shape == x.shape
+
+
+class _PlainFilter(torch.nn.Module):
+    def forward(self, x):
+        check_image(x)
+        return x * 0.5
+
+
+def test_auto_accepts_filters_without_a_level_argument():
+    auto = AutoDenoiser(nlm=_PlainFilter())
+    x = torch.full((1, 3, 32, 32), 0.5) + 0.1 * torch.randn(
+        1, 3, 32, 32, generator=torch.Generator().manual_seed(0)
+    )
+    out = auto(x.clamp(0, 1))
+    assert auto.last_detection.kind.item() == 3 and torch.allclose(out, x.clamp(0, 1) * 0.5)
+
+
+def test_unknown_filter_name():
+    assert check_denoiser_name("nlm") == "nlm"
+    with pytest.raises(ValueError, match="unknown denoiser 'bm3d'; allowed: none, wiener"):
+        check_denoiser_name("bm3d")
