@@ -11,6 +11,8 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+from selfmodel.denoise.median import median_filter
+
 #: Names of the guided-NLM features, in channel order of :func:`nlm_features`.
 NLM_FEATURES = (
     "std_low",
@@ -59,21 +61,6 @@ def gradient_magnitude(x: torch.Tensor) -> torch.Tensor:
     gx = F.conv2d(xp, k.expand(C, 1, 3, 3), groups=C)
     gy = F.conv2d(xp, k.T.expand(C, 1, 3, 3), groups=C)
     return (gx * gx + gy * gy).add(1e-12).sqrt()
-
-
-def estimate_sigma(x: torch.Tensor) -> torch.Tensor:
-    """Gaussian noise std in [0, 1] units per image, from the MAD of the finest diagonal Haar detail (Donoho).
-
-    Args:
-        x: (B, C, H, W) in [0, 1], H, W ≥ 2.
-
-    Returns:
-        (B,) estimates (pooled over channels).
-    """
-    H, W = x.shape[-2] // 2 * 2, x.shape[-1] // 2 * 2
-    x = x[..., :H, :W]
-    hh = (x[..., 0::2, 0::2] - x[..., 0::2, 1::2] - x[..., 1::2, 0::2] + x[..., 1::2, 1::2]) / 2
-    return hh.flatten(1).abs().median(dim=1).values / 0.6745
 
 
 def grey(x: torch.Tensor) -> torch.Tensor:
@@ -138,13 +125,6 @@ def nlm_features(
     return torch.cat(feats, dim=1)
 
 
-def _median(x: torch.Tensor, size: int) -> torch.Tensor:
-    r = size // 2
-    patches = F.unfold(F.pad(x, (r, r, r, r), mode="reflect"), size)  # (B, C*size², H*W)
-    B, C, H, W = x.shape
-    return patches.view(B, C, size * size, H * W).median(dim=2).values.view(B, C, H, W)
-
-
 def impulse_features(x: torch.Tensor) -> torch.Tensor:
     """Features telling salt-and-pepper impulses from image pixels, per pixel (shared by the channels).
 
@@ -162,8 +142,8 @@ def impulse_features(x: torch.Tensor) -> torch.Tensor:
     ext = torch.minimum(x.amin(dim=1, keepdim=True), 1 - x.amax(dim=1, keepdim=True))
     near_extreme = torch.sigmoid((0.02 - ext) * 200.0)
     feats = [
-        (g - _median(g, 3)).abs(),
-        (g - _median(g, 5)).abs(),
+        (g - median_filter(g, 3)).abs(),
+        (g - median_filter(g, 5)).abs(),
         (g - neighbours).abs(),
         local_std(g, 3),
         ext,

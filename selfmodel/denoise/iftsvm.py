@@ -22,6 +22,8 @@ from torch import nn
 from selfmodel.io import atomic_write_bytes
 
 MODEL_ID = "iftsvm-v1"
+#: Where ``fit_guided`` ships the fitted guided filters; ``weights="default"`` means a file in here.
+WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 _KERNELS = ("linear", "rbf")
 
 
@@ -300,12 +302,13 @@ def save_fitted(module: nn.Module, path: str | Path, name: str, config: dict) ->
     return atomic_write_bytes(path, buf.getvalue())
 
 
-def load_fitted(module: nn.Module, path: str | Path, name: str) -> None:
+def load_fitted(module: nn.Module, path: str | Path, name: str, default_file: str) -> None:
     """Load a file written by :func:`save_fitted` into ``module`` (which must have ``configure(config)``).
 
-    Raises FileNotFoundError when the file is missing and ValueError when it holds another model.
+    ``path="default"`` is ``WEIGHTS_DIR / default_file`` (the shipped model). Raises FileNotFoundError when
+    the file is missing and ValueError when it holds another model.
     """
-    path = Path(path)
+    path = WEIGHTS_DIR / default_file if str(path) == "default" else Path(path)
     if not path.is_file():
         raise FileNotFoundError(
             f"fitted model file {str(path)!r} not found; create it with "

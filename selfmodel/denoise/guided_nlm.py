@@ -1,0 +1,155 @@
+"""IFT-SVM-guided Non-Local Means (``denoise=nlm_iftsvm``, DESIGN 3.4 and 6).
+
+NLM runs at two strengths, h = ``h_low``·σ (keeps detail) and h = ``h_high``·σ (smooths more). Per pixel, an
+:class:`~selfmodel.denoise.iftsvm.IFTSVM` trained on simulated robot images decides from neighbourhood
+features (:func:`selfmodel.denoise.features.nlm_features`) which output is locally better; its soft output
+p₊ (class +1 = "the weak filter wins") becomes the blend weight w = sigmoid(sharpness·logit(p₊) + bias), and
+the output is w·low + (1 − w)·high. ``sharpness`` and ``bias`` are parameters (fitted at training time,
+tunable by gradient).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from selfmodel.denoise.base import check_image
+from selfmodel.denoise.estimate import estimate_noise_sigma
+from selfmodel.denoise.features import flatten_features, nlm_features, sure_map
+from selfmodel.denoise.iftsvm import IFTSVM, load_fitted
+from selfmodel.denoise.nlm import nlm
+
+DEFAULT_FILE = "nlm_iftsvm.pt"
+MODEL_NAME = "nlm_iftsvm-v1"
+PROBE_SEED = 1234
+_EPS_FRACTION = 0.05
+
+
+def _checked_sigma(x: torch.Tensor, sigma: float | None) -> torch.Tensor:
+    """(B,) noise std in [0, 1] units: the given one (0–255 units) or the per-image estimate."""
+    if sigma is None:
+        return estimate_noise_sigma(x).to(x.dtype).clamp_min(1.0) / 255.0
+    if not sigma > 0:
+        raise ValueError(f"sigma must be > 0 (0-255 units) or None to estimate it, got {sigma}")
+    return torch.full((x.shape[0],), sigma / 255.0, dtype=x.dtype, device=x.device)
+
+
+class NLMPair(nn.Module):
+    """The two NLM outputs, their windowed SUREs and the per-pixel features for one batch.
+
+    ``forward(x, sigma=None)`` with x (B, C, H, W) in [0, 1] and sigma in 0–255 units (None: estimated)
+    returns a dict with ``low``, ``high`` (B, C, H, W), ``sure_low``, ``sure_high`` (B, 1, H, W), ``features``
+    (B, F, H, W) and ``sigma`` (B,) in [0, 1] units. The SURE divergence probe is a fixed-seed Rademacher
+    field, so the features are deterministic.
+    """
+
+    def __init__(
+        self,
+        h_low: float = 0.5,
+        h_high: float = 0.8,
+        patch_size: int = 5,
+        search_size: int = 11,
+        sure_window: int = 9,
+        feature_window: int = 5,
+    ) -> None:
+        super().__init__()
+        if not 0 < h_low < h_high:
+            raise ValueError(f"need 0 < h_low < h_high, got h_low={h_low}, h_high={h_high}")
+        if sure_window < 9 or sure_window % 2 == 0:
+            raise ValueError(f"sure_window must be odd and >= 9, got {sure_window}")
+        self.h_low, self.h_high = h_low, h_high
+        self.patch_size, self.search_size = patch_size, search_size
+        self.sure_window, self.feature_window = sure_window, feature_window
+
+    def _nlm(self, x: torch.Tensor, h: torch.Tensor, sigma: torch.Tensor) -> torch.Tensor:
+        # nlm takes h and sigma in 0–255 units.
+        return nlm(x, h * 255.0, self.patch_size, self.search_size, sigma * 255.0)
+
+    def forward(self, x: torch.Tensor, sigma: float | None = None) -> dict[str, torch.Tensor]:
+        s = _checked_sigma(x, sigma)
+        low = self._nlm(x, self.h_low * s, s)
+        high = self._nlm(x, self.h_high * s, s)
+        g = torch.Generator(device="cpu").manual_seed(PROBE_SEED)
+        probe = torch.randint(0, 2, x.shape, generator=g).to(x) * 2 - 1
+        eps = _EPS_FRACTION * s
+        with torch.no_grad():
+            xp = x + eps.view(-1, 1, 1, 1) * probe
+            low_p = self._nlm(xp, self.h_low * s, s)
+            high_p = self._nlm(xp, self.h_high * s, s)
+        sure_low = sure_map(x, low, low_p, probe, eps, s, self.sure_window)
+        sure_high = sure_map(x, high, high_p, probe, eps, s, self.sure_window)
+        feats = nlm_features(x, low, high, sure_low, sure_high, s, self.feature_window)
+        return {
+            "low": low,
+            "high": high,
+            "sure_low": sure_low,
+            "sure_high": sure_high,
+            "features": feats,
+            "sigma": s,
+        }
+
+
+def blend_weight(p: torch.Tensor, sharpness: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+    """w = sigmoid(sharpness · logit(p) + bias), p in [0, 1] (clamped away from 0 and 1)."""
+    p = p.clamp(1e-4, 1 - 1e-4)
+    return torch.sigmoid(sharpness * torch.log(p / (1 - p)) + bias)
+
+
+def guided_nlm(
+    x: torch.Tensor,
+    pair: NLMPair,
+    svm: IFTSVM,
+    sharpness: torch.Tensor,
+    bias: torch.Tensor,
+    sigma: float | None = None,
+) -> torch.Tensor:
+    """IFT-SVM-guided NLM of x (B, C, H, W) in [0, 1] -> same; sigma in 0–255 units or None (estimated)."""
+    out = pair(x, sigma)
+    B, _, H, W = x.shape
+    p = svm.predict_proba(flatten_features(out["features"])).view(B, 1, H, W)
+    w = blend_weight(p, sharpness, bias)
+    return (w * out["low"] + (1 - w) * out["high"]).clamp(0.0, 1.0)
+
+
+class IFTSVMGuidedNLM(nn.Module):
+    """``denoise=nlm_iftsvm``: forward(x (B, 3, H, W) in [0, 1]) -> same, differentiable in x, sharpness,
+    bias.
+
+    Args:
+        weights: fitted model file written by ``python -m selfmodel.denoise.fit_guided``, "default" for the
+            shipped one, None for an unfitted module (to fit). The file fixes the NLM settings the classifier
+            was trained with.
+        sigma: noise std in 0–255 units, None to estimate it per image.
+    """
+
+    def __init__(self, weights: str | None = "default", sigma: float | None = None) -> None:
+        super().__init__()
+        if sigma is not None and not sigma > 0:
+            raise ValueError(f"denoise.sigma must be > 0 (0-255 units) or null, got {sigma}")
+        self.sigma = sigma
+        self.pair = NLMPair()
+        self.svm = IFTSVM()
+        self.sharpness = nn.Parameter(torch.tensor(1.0))
+        self.bias = nn.Parameter(torch.tensor(0.0))
+        if weights is not None:
+            load_fitted(self, weights, MODEL_NAME, DEFAULT_FILE)
+
+    def pair_config(self) -> dict:
+        p = self.pair
+        return {
+            "h_low": p.h_low,
+            "h_high": p.h_high,
+            "patch_size": p.patch_size,
+            "search_size": p.search_size,
+            "sure_window": p.sure_window,
+            "feature_window": p.feature_window,
+        }
+
+    def configure(self, config: dict) -> None:
+        self.pair = NLMPair(**config)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        check_image(x)
+        if not self.svm.fitted:
+            raise ValueError("IFTSVMGuidedNLM has no fitted classifier: pass weights=PATH or fit it first")
+        return guided_nlm(x, self.pair, self.svm, self.sharpness, self.bias, self.sigma)
