@@ -1,4 +1,4 @@
-"""IFT-SVM-guided NLM and the IF-SVM switching median: quality against their baselines, persistence, gradients."""
+"""IFT-SVM-guided NLM and the IF-SVM switching median: beat their baselines, persist, pass gradients."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from selfmodel.denoise.fit_guided import (
     robot_scenes,
     save_nlm_guide,
 )
-from selfmodel.denoise.guided import IFTSVMGuidedNLM, IFTSVMSwitchingMedian, WEIGHTS_DIR, save_fitted
+from selfmodel.denoise.guided import WEIGHTS_DIR, IFTSVMGuidedNLM, IFTSVMSwitchingMedian, save_fitted
 from selfmodel.denoise.median import median_filter
 from selfmodel.denoise.nlm import nlm
 from selfmodel.denoise.switching_median import MODEL_NAME as MEDIAN_MODEL
