@@ -23,14 +23,33 @@ def print_metrics(metrics: dict, out_dir: str) -> None:
     Console().print(table)
 
 
+USER_ERRORS = (ValueError, FileNotFoundError, OmegaConfBaseException)
+
+
+def user_error(err: BaseException) -> BaseException | None:
+    """The user-facing error behind ``err``: Hydra wraps a constructor's ValueError in an
+    InstantiationException; unwrap it so the message names the value, not the call site."""
+    seen = err
+    while seen is not None:
+        if isinstance(seen, USER_ERRORS) and type(seen).__module__.split(".")[0] != "hydra":
+            return seen
+        seen = seen.__cause__ or seen.__context__
+    return None
+
+
 def run_entry(command: str, cfg: DictConfig) -> float | None:
     """Run ``train`` or ``evaluate``; user errors end the process with one line and exit code 2."""
+    from hydra.errors import InstantiationException
+
     from selfmodel import runner
 
     try:
         metrics = getattr(runner, command)(cfg)
-    except (ValueError, FileNotFoundError, OmegaConfBaseException) as err:
-        print(f"error: {err}", file=sys.stderr)
+    except (ValueError, FileNotFoundError, OmegaConfBaseException, InstantiationException) as err:
+        cause = user_error(err)
+        if cause is None:
+            raise
+        print(f"error: {cause}", file=sys.stderr)
         sys.exit(2)
     print_metrics(metrics, cfg.paths.output_dir)
     value = metrics.get(cfg.get("optimized_metric", "test/mask_mse"))

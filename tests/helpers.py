@@ -1,0 +1,48 @@
+"""Composing the project's Hydra config in tests, as the entry points do."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+from hydra.core.global_hydra import GlobalHydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, open_dict
+
+CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")
+
+# Small but real: 32x32 frames, a few poses, a few steps.
+TINY = [
+    "data.resolution=32",
+    "data.n_train=40",
+    "data.n_val=8",
+    "data.n_test=8",
+    "data.batch_size=8",
+    "data.val_subset=4",
+    "data.progress=false",
+    "trainer.max_steps=6",
+    "trainer.val_check_interval=3",
+    "trainer.log_every_n_steps=1",
+    "trainer.enable_progress_bar=false",
+    "model.module.rays_per_image=32",
+    "model.module.warmup_steps=2",
+    "model.module.field.width=16",
+    "model.module.field.num_frequencies=4",
+    "model.module.renderer.num_samples=8",
+    "model.evaluation.n_3d_poses=2",
+    "model.evaluation.voxel_resolution=16",
+    "model.evaluation.n_surface_points=200",
+    "model.evaluation.n_picture_poses=2",
+]
+
+
+def compose_config(out_dir: Path, cache_dir: Path, overrides: list[str] = ()) -> DictConfig:
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        cfg = compose(config_name="config", overrides=list(overrides), return_hydra_config=True)
+    HydraConfig().set_config(cfg)
+    with open_dict(cfg):
+        cfg.paths.output_dir = str(out_dir)
+        cfg.paths.cache_dir = str(cache_dir)
+        del cfg["hydra"]
+    return cfg
