@@ -25,13 +25,14 @@ PROBE_SEED = 1234
 _EPS_FRACTION = 0.05
 
 
-def _checked_sigma(x: torch.Tensor, sigma: float | None) -> torch.Tensor:
-    """(B,) noise std in [0, 1] units: the given one (0–255 units) or the per-image estimate."""
+def _checked_sigma(x: torch.Tensor, sigma: float | torch.Tensor | None) -> torch.Tensor:
+    """(B,) noise std in [0, 1] units: the given one (0–255, scalar or (B,)) or the per-image estimate."""
     if sigma is None:
         return estimate_noise_sigma(x).to(x.dtype).clamp_min(1.0) / 255.0
-    if not sigma > 0:
-        raise ValueError(f"sigma must be > 0 (0-255 units) or None to estimate it, got {sigma}")
-    return torch.full((x.shape[0],), sigma / 255.0, dtype=x.dtype, device=x.device)
+    s = torch.as_tensor(sigma, dtype=x.dtype, device=x.device).detach().reshape(-1)
+    if s.numel() not in (1, x.shape[0]) or not bool((s > 0).all()):
+        raise ValueError(f"sigma must be > 0 (0-255 units), a scalar or one per image, got {s.tolist()}")
+    return s.expand(x.shape[0]) / 255.0
 
 
 class NLMPair(nn.Module):
@@ -65,7 +66,7 @@ class NLMPair(nn.Module):
         # nlm takes h and sigma in 0–255 units.
         return nlm(x, h * 255.0, self.patch_size, self.search_size, sigma * 255.0)
 
-    def forward(self, x: torch.Tensor, sigma: float | None = None) -> dict[str, torch.Tensor]:
+    def forward(self, x: torch.Tensor, sigma: float | torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         s = _checked_sigma(x, sigma)
         low = self._nlm(x, self.h_low * s, s)
         high = self._nlm(x, self.h_high * s, s)
@@ -101,7 +102,7 @@ def guided_nlm(
     svm: IFTSVM,
     sharpness: torch.Tensor,
     bias: torch.Tensor,
-    sigma: float | None = None,
+    sigma: float | torch.Tensor | None = None,
 ) -> torch.Tensor:
     """IFT-SVM-guided NLM of x (B, C, H, W) in [0, 1] -> same; sigma in 0–255 units or None (estimated)."""
     out = pair(x, sigma)
@@ -148,8 +149,10 @@ class IFTSVMGuidedNLM(nn.Module):
     def configure(self, config: dict) -> None:
         self.pair = NLMPair(**config)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, sigma: torch.Tensor | None = None) -> torch.Tensor:
+        """Denoise x (B, C, H, W) in [0, 1]; ``sigma`` (B,) in 0–255 overrides the configured/estimated σ."""
         check_image(x)
         if not self.svm.fitted:
             raise ValueError("IFTSVMGuidedNLM has no fitted classifier: pass weights=PATH or fit it first")
-        return guided_nlm(x, self.pair, self.svm, self.sharpness, self.bias, self.sigma)
+        s = self.sigma if sigma is None else sigma
+        return guided_nlm(x, self.pair, self.svm, self.sharpness, self.bias, s)
