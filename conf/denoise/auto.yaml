@@ -16,5 +16,5 @@ median:
   kernel_size: 3
 nlm:
   _target_: selfmodel.denoise.NLM
-  h_factor: 0.6
+  h_factor: 0.7
   sigma: null

@@ -7,4 +7,4 @@ k: 0.001
 reg: none            # none (paper) | laplacian (scikit-image's default)
 boundary: symmetric  # symmetric (mirror, no ringing) | reflect | periodic (plain FFT)
 min_sigma: 0.3
-sigma_scale: 1.2    # blind mode: PSF sigma = sigma_scale x estimate (learnable)
+sigma_scale: 1.25   # blind mode: PSF sigma = sigma_scale x estimate (learnable)

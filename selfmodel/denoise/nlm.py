@@ -140,7 +140,7 @@ class NLM(nn.Module):
 
     def __init__(
         self,
-        h_factor: float = 0.6,
+        h_factor: float = 0.7,
         sigma: float | None = None,
         patch_size: int = 5,
         search_size: int = 13,

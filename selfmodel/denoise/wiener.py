@@ -142,7 +142,8 @@ class Wiener(nn.Module):
         boundary: see :func:`wiener_deconvolve`.
         min_sigma: in blind mode, images whose estimated blur is below this are returned unchanged.
         sigma_scale: in blind mode the PSF σ is ``sigma_scale`` × the estimate (learnable): the edge-based
-            estimate reads thin links as sharper than they are (≈ 0.8 × the true σ on the simulated arm).
+            estimate reads thin links as sharper than they are (≈ 0.8 × the true σ on the simulated arm;
+            1.25 is the least-squares fit there).
 
     Input (B, C, H, W) in [0, 1] → output of the same shape in [0, 1].
     """
@@ -155,7 +156,7 @@ class Wiener(nn.Module):
         reg: str = "none",
         boundary: str = "symmetric",
         min_sigma: float = 0.3,
-        sigma_scale: float = 1.2,
+        sigma_scale: float = 1.25,
     ) -> None:
         super().__init__()
         if sigma is not None and (not math.isfinite(float(sigma)) or float(sigma) <= 0):
