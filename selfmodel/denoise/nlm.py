@@ -35,11 +35,27 @@ def _per_image(v: torch.Tensor | float, B: int, like: torch.Tensor, name: str) -
 
 
 def _box_sum(d: torch.Tensor, p: int) -> torch.Tensor:
-    """Sum over p×p windows (valid region) of a (N, 1, h, w) tensor, by running sums (integral image)."""
+    """Sum over p×p windows (valid region) of a (N, 1, h, w) tensor: separable running adds of shifted views
+    (faster here than an integral image or a convolution for patch sides up to ~9)."""
     if p == 1:
         return d
-    c = F.pad(d, (1, 0, 1, 0)).cumsum_(-1).cumsum_(-2)
-    return c[..., p:, p:] - c[..., :-p, p:] - c[..., p:, :-p] + c[..., :-p, :-p]
+    h, w = d.shape[-2:]
+    r = d[..., :, 0 : w - p + 1] + d[..., :, 1 : w - p + 2]
+    for i in range(2, p):
+        r = r.add_(d[..., :, i : w - p + 1 + i]) if not r.requires_grad else r + d[..., :, i : w - p + 1 + i]
+    o = r[..., 0 : h - p + 1, :] + r[..., 1 : h - p + 2, :]
+    for i in range(2, p):
+        o = o.add_(r[..., i : h - p + 1 + i, :]) if not o.requires_grad else o + r[..., i : h - p + 1 + i, :]
+    return o
+
+
+def _channel_sum(d: torch.Tensor) -> torch.Tensor:
+    if d.shape[1] == 1:
+        return d
+    out = d[:, 0:1] + d[:, 1:2]
+    for c in range(2, d.shape[1]):
+        out = out + d[:, c : c + 1]
+    return out
 
 
 def _nlm_chunk(
@@ -67,7 +83,7 @@ def _nlm_chunk(
         other = xp[..., sr + dy : sr + dy + He + 2 * pr, sr + dx : sr + dx + We + 2 * pr]
         diff = other - centre
         sq = diff * diff if grad else diff.mul_(diff)
-        S = _box_sum(sq.sum(dim=1, keepdim=True), patch_size)  # (B, 1, He, We): between q and q + s
+        S = _box_sum(_channel_sum(sq), patch_size)  # (B, 1, He, We): between q and q + s
         w = torch.exp(torch.clamp_max(offset - S * scale, 0.0))
         # +s at pixel p: q = p, neighbour x(p + s); -s at p: q = p - s (same distance), neighbour x(p - s).
         w_pos = w[..., sr : sr + H, sr : sr + W]
