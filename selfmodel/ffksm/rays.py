@@ -191,20 +191,11 @@ def sample_pixels(
         region_idx = region.nonzero().squeeze(1)
         pick = torch.randint(0, region_idx.numel(), (b, n_uniform), generator=generator, device=masks.device)
         uni = region_idx[pick]
-    # Focus part: pick uniformly among the focus pixels of each image via random keys.
+    # Focus part: uniform among each image's focus pixels (images without any fall back to uniform draws).
     if n_focus > 0:
-        keys = torch.rand(b, n, generator=generator, device=masks.device)
-        keys = torch.where(focus, keys, torch.full_like(keys, 2.0))
-        # Sample with replacement: draw n_focus ranks below each image's focus count.
-        ranks = torch.rand(b, n_focus, generator=generator, device=masks.device)
-        ranks = (ranks * focus_count.clamp_min(1)[:, None]).long()
-        order = keys.argsort(dim=1)
-        foc = torch.gather(order, 1, ranks)
-        # Images without any focus pixel fall back to uniform draws.
-        no_focus = focus_count == 0
-        if no_focus.any():
-            foc[no_focus] = torch.randint(0, n, (int(no_focus.sum()), n_focus), generator=generator,
-                                          device=masks.device)
+        probs = focus.float()
+        probs[focus_count == 0] = 1.0
+        foc = torch.multinomial(probs, n_focus, replacement=True, generator=generator)
     else:
         foc = torch.empty(b, 0, dtype=torch.long, device=masks.device)
     idx = torch.cat([uni, foc], dim=1)

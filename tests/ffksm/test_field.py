@@ -80,7 +80,7 @@ def test_composites_stay_in_unit_interval():
 
 
 def test_renderer_skips_rays_outside_the_workspace():
-    field = FFKSMField(width=16, num_frequencies=2)
+    field = FFKSMField(width=16, num_frequencies=2, density_bias=1.0)
     r = SilhouetteRenderer(num_samples=8, workspace_radius=0.3)
     o = torch.tensor([[[1.0, 0, 0], [1.0, 0, 0]]])
     d = torch.tensor([[[-1.0, 0, 0], [0, 0, 1.0]]])
