@@ -16,6 +16,8 @@ from torch.utils.data import Dataset, Sampler
 from selfmodel.data.cache import RenderSet
 from selfmodel.data.seeding import sample_generator
 
+# Index of each corruption in selfmodel.corrupt.CORRUPTIONS (kept here so data does not import the filters).
+CORRUPTION_CODES = {"none": 0, "blur": 1, "sp": 2, "gauss": 3}
 BACKGROUND_STREAM, NOISE_STREAM, REFERENCE_STREAM, REFERENCE_NOISE_STREAM = 0, 1, 2, 3
 
 
@@ -77,10 +79,15 @@ class CompositedDataset(Dataset):
         geom = torch.from_numpy(self.renders.geometry_mask[j])[None]
         return torch.where(geom, rgb, bg)
 
-    def _corrupt(self, x: torch.Tensor, g: torch.Generator) -> torch.Tensor:
+    def _corrupt(self, x: torch.Tensor, g: torch.Generator) -> tuple[torch.Tensor, int]:
+        """The corrupted frame and the index (into ``selfmodel.corrupt.CORRUPTIONS``) of what was applied."""
         if self.noise is None:
-            return x
-        return self.noise(x[None], generator=g)[0].clamp(0.0, 1.0)
+            return x, 0
+        if hasattr(self.noise, "sample"):  # a corruption drawn per sample reports what it drew
+            out = self.noise.sample(x[None], generator=g)
+            return out.image[0].clamp(0.0, 1.0), int(out.kind[0])
+        kind = getattr(self.noise, "kind", "none")
+        return self.noise(x[None], generator=g)[0].clamp(0.0, 1.0), CORRUPTION_CODES.get(kind, -1)
 
     def __getitem__(self, item: int | tuple[int, int]) -> dict:
         i, epoch = item if isinstance(item, tuple) else (item, 0)
@@ -90,9 +97,11 @@ class CompositedDataset(Dataset):
         if self.background is not None:
             bg = self.background.sample(gen(BACKGROUND_STREAM), h, w).float()
         clean = self._frame(i, bg)
+        image, noise_kind = self._corrupt(clean, gen(NOISE_STREAM))
         sample = {
             "q": torch.from_numpy(self.renders.q[i]).float(),
-            "image": self._corrupt(clean, gen(NOISE_STREAM)),
+            "image": image,
+            "noise_kind": noise_kind,
             "clean": clean,
             "mask": torch.from_numpy(self.renders.robot_mask[i])[None].float(),
             "ee": torch.from_numpy(self.renders.ee[i]).float(),
@@ -101,5 +110,5 @@ class CompositedDataset(Dataset):
         if self.motion_cue:
             n = len(self.renders)
             j = (i + 1 + int(torch.randint(0, max(n - 1, 1), (1,), generator=gen(REFERENCE_STREAM)))) % n
-            sample["reference"] = self._corrupt(self._frame(j, bg), gen(REFERENCE_NOISE_STREAM))
+            sample["reference"] = self._corrupt(self._frame(j, bg), gen(REFERENCE_NOISE_STREAM))[0]
         return sample
