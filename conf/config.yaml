@@ -18,6 +18,8 @@ seed: 0
 # train.py: resume from this checkpoint; evaluate.py: the checkpoint to score.
 ckpt_path: null
 task_name: ${model.kind}
+# The value train.py returns to Hydra (for sweepers that optimise).
+optimized_metric: test/mask_mse
 
 paths:
   output_dir: ${hydra:runtime.output_dir}
@@ -27,7 +29,11 @@ hydra:
   run:
     dir: outputs/${task_name}/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
+    # Re-run a sweep with the same hydra.sweep.dir to fill in only the jobs that are missing or failed.
     dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra.job.num}
+    subdir: ${job_dirname:${hydra.job.override_dirname}}
   job:
     chdir: false
+    config:
+      override_dirname:
+        exclude_keys: [hydra.sweep.dir, hydra/launcher, hydra.launcher.n_jobs]

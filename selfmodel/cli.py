@@ -1,16 +1,39 @@
-"""Shared body of the entry points: run, print the headline metrics, turn bad input into one clear line."""
+"""Shared body of the entry points: run, print the headline metrics, turn bad input into one clear line.
+
+In a sweep (Hydra multirun) a job that fails writes ``error.json`` into its folder and the sweep goes on; a job
+whose folder already holds ``metrics.json`` for the same resolved config is skipped, so re-running a sweep with
+the same ``hydra.sweep.dir`` fills in only what is missing.
+"""
 
 from __future__ import annotations
 
+import hashlib
+import json
 import sys
+import traceback
+from pathlib import Path
 
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 from rich.console import Console
 from rich.table import Table
 
+from selfmodel.io import atomic_write_json
+
+def job_dirname(override_dirname: str, max_len: int = 120) -> str:
+    """A sweep job's folder name: its overrides when short, else a stable hash of them (file names are
+    limited to 255 bytes; .hydra/overrides.yaml in the folder always lists the overrides in full)."""
+    if override_dirname and len(override_dirname) <= max_len and "/" not in override_dirname:
+        return override_dirname
+    return "job-" + hashlib.sha1(override_dirname.encode()).hexdigest()[:12]
+
+
+if not OmegaConf.has_resolver("job_dirname"):
+    OmegaConf.register_new_resolver("job_dirname", job_dirname)
+
 HEADLINE = ("test/mask_mse", "test/nn_mask_mse", "test/random_mask_mse", "test/mask_mse_ratio_nn",
             "test/iou", "test/f1", "test/psnr", "test/boundary_f1", "test/chamfer_l2", "test/ee_error_m")
+USER_ERRORS = (ValueError, FileNotFoundError, OmegaConfBaseException)
 
 
 def print_metrics(metrics: dict, out_dir: str) -> None:
@@ -21,9 +44,6 @@ def print_metrics(metrics: dict, out_dir: str) -> None:
     for k in keys:
         table.add_row(k, f"{metrics[k]:.5g}")
     Console().print(table)
-
-
-USER_ERRORS = (ValueError, FileNotFoundError, OmegaConfBaseException)
 
 
 def user_error(err: BaseException) -> BaseException | None:
@@ -37,20 +57,49 @@ def user_error(err: BaseException) -> BaseException | None:
     return None
 
 
-def run_entry(command: str, cfg: DictConfig) -> float | None:
-    """Run ``train`` or ``evaluate``; user errors end the process with one line and exit code 2."""
-    from hydra.errors import InstantiationException
+def finished_metrics(cfg: DictConfig, out_dir: Path) -> dict | None:
+    """The metrics of an earlier run of exactly this config in ``out_dir``, if it finished."""
+    from selfmodel.runner import same_run_config
 
+    metrics = out_dir / "metrics.json"
+    if not (metrics.is_file() and same_run_config(cfg, out_dir)):
+        return None
+    return json.loads(metrics.read_text())
+
+
+def run_entry(command: str, cfg: DictConfig, in_sweep: bool = False) -> float | None:
+    """Run ``train`` or ``evaluate``.
+
+    Outside a sweep, user errors end the process with one line and exit code 2. In a sweep every failure is
+    recorded in the job's ``error.json`` and the next job runs.
+    """
     from selfmodel import runner
 
+    out_dir = Path(cfg.paths.output_dir)
+    if in_sweep and (done := finished_metrics(cfg, out_dir)) is not None:
+        print(f"{out_dir}: already finished, skipped")
+        return _objective(cfg, done)
     try:
         metrics = getattr(runner, command)(cfg)
-    except (ValueError, FileNotFoundError, OmegaConfBaseException, InstantiationException) as err:
+    except Exception as err:  # noqa: BLE001 - sorted below into user errors, sweep records and real bugs
         cause = user_error(err)
+        if in_sweep:
+            atomic_write_json(out_dir / "error.json", {
+                "type": type(cause or err).__name__,
+                "error": str(cause or err),
+                "traceback": traceback.format_exc(),
+            })
+            print(f"error in {out_dir}: {cause or err} (recorded in error.json; the sweep goes on)", file=sys.stderr)
+            return None
         if cause is None:
             raise
         print(f"error: {cause}", file=sys.stderr)
         sys.exit(2)
+    (out_dir / "error.json").unlink(missing_ok=True)
     print_metrics(metrics, cfg.paths.output_dir)
-    value = metrics.get(cfg.get("optimized_metric", "test/mask_mse"))
+    return _objective(cfg, metrics)
+
+
+def _objective(cfg: DictConfig, metrics: dict) -> float | None:
+    value = metrics.get(cfg.get("optimized_metric") or "test/mask_mse")
     return float(value) if isinstance(value, (int, float)) else None

@@ -46,6 +46,19 @@ def build_datamodule(cfg: DictConfig):
     return instantiate(cfg.data, background=background, noise=noise)
 
 
+def _without_paths(resolved: dict) -> dict:
+    return {k: v for k, v in resolved.items() if k != "paths"}
+
+
+def same_run_config(cfg: DictConfig, out_dir: Path) -> bool:
+    """True when ``out_dir`` holds a run of exactly ``cfg`` (output paths aside)."""
+    path = out_dir / "config_resolved.yaml"
+    if not path.is_file():
+        return False
+    before = OmegaConf.to_container(OmegaConf.load(path), resolve=False)
+    return _without_paths(before) == _without_paths(OmegaConf.to_container(cfg, resolve=True))
+
+
 def write_run_config(cfg: DictConfig, out_dir: Path) -> dict:
     resolved = OmegaConf.to_container(cfg, resolve=True)
     atomic_write_text(out_dir / "config_resolved.yaml", OmegaConf.to_yaml(resolved))
@@ -80,6 +93,12 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     """Fit the configured model, score it on the test split and write ``metrics.json``."""
     started = time.time()
     out_dir = Path(cfg.paths.output_dir)
+    ckpt_dir = out_dir / "checkpoints"
+    # An interrupted run of the same config in the same folder (a sweep re-run) resumes from its checkpoint.
+    interrupted = ckpt_dir / "last.ckpt"
+    resume = cfg.get("ckpt_path")
+    if resume is None and interrupted.is_file() and same_run_config(cfg, out_dir):
+        resume = str(interrupted)
     resolved = write_run_config(cfg, out_dir)
     kind = get_kind(cfg.model.kind)
     L.seed_everything(cfg.seed, workers=True)
@@ -89,16 +108,15 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     dm.setup()
     module = kind.build(cfg, dm)
     loggers = build_loggers(cfg.get("logger"))
-    ckpt_dir = out_dir / "checkpoints"
     callbacks = [
         ConfigInCheckpoint(cfg.model.kind, resolved),
         L.pytorch.callbacks.ModelCheckpoint(dirpath=ckpt_dir, save_last=True, save_top_k=0,
                                             every_n_train_steps=500),
-        L.pytorch.callbacks.LearningRateMonitor(logging_interval="step"),
     ]
+    if loggers:
+        callbacks.append(L.pytorch.callbacks.LearningRateMonitor(logging_interval="step"))
     trainer: L.Trainer = instantiate(cfg.trainer, logger=loggers or False, callbacks=callbacks,
                                      default_root_dir=str(out_dir))
-    resume = cfg.get("ckpt_path")
     if resume is not None:
         load_checkpoint(resume, cfg.model.kind)
     fit_started = time.time()
