@@ -6,7 +6,16 @@ import torch
 from torch import nn
 
 #: Filters ``denoise=`` accepts (config names); ``auto`` routes to the others.
-DENOISERS: tuple[str, ...] = ("none", "wiener", "median", "nlm", "median_iftsvm", "nlm_iftsvm", "auto")
+DENOISERS: tuple[str, ...] = (
+    "none",
+    "wiener",
+    "median",
+    "nlm",
+    "median_iftsvm",
+    "nlm_iftsvm",
+    "matched",
+    "auto",
+)
 
 
 def check_image(x: torch.Tensor) -> None:
