@@ -1,0 +1,111 @@
+import math
+
+import pytest
+
+from selfmodel.report import figures as F
+from selfmodel.report import tables as T
+from selfmodel.report.gather import gather
+from tests.report.fake_sweep import SEGMENTER_METRICS, ffksm_metrics, paper_sweep, write_job
+
+
+@pytest.fixture
+def df(tmp_path):
+    return gather(paper_sweep(tmp_path))
+
+
+def series(ax) -> dict[str, tuple[list, list]]:
+    """label -> (x, y) of every errorbar line of an axes."""
+    return {c.get_label(): (list(c.lines[0].get_xdata()), list(c.lines[0].get_ydata())) for c in ax.containers
+            if hasattr(c, "has_xerr")}
+
+
+def hlines(ax) -> dict[str, float]:
+    return {line.get_label(): line.get_ydata()[0] for line in ax.get_lines()
+            if not line.get_label().startswith("_")}
+
+
+def test_main_table_ratios_to_clean(df):
+    table = T.main_table(df)
+    assert list(table["pipeline"]) == ["ffksm", "ffksm", "ours", "ours"]
+    assert list(table["noise"]) == ["none", "sp", "none", "sp"]
+    assert table["vs_clean"].tolist() == pytest.approx([1.0, 4.0, 1.0, 1.125])
+    assert table["mask_mse"].tolist() == pytest.approx([0.005, 0.02, 0.0048, 0.0054])
+    assert "mask_mse_std" not in table  # one job per cell
+    assert "chamfer_l2" not in table  # no job wrote it
+
+
+def test_seeds_are_averaged_with_std(tmp_path):
+    for seed, mse in ((0, 0.004), (1, 0.006)):
+        write_job(tmp_path / f"c{seed}", seed=seed, pipeline="ffksm", metrics=ffksm_metrics(mse))
+    write_job(tmp_path / "n", noise="sp", level=0.2, pipeline="ffksm", metrics=ffksm_metrics(0.015))
+    table = T.main_table(gather(tmp_path))
+    assert table["n"].tolist() == [2, 1]
+    assert table["mask_mse"].tolist() == pytest.approx([0.005, 0.015])
+    assert table["mask_mse_std"].iloc[0] == pytest.approx(math.sqrt(2) * 0.001)
+    assert table["vs_clean"].tolist() == pytest.approx([1.0, 3.0])
+
+
+def test_segmentation_and_mask_tables(df):
+    seg = T.segmentation_table(df).set_index(["background", "corruption"])
+    assert seg.loc[("photos", "clean"), ["color_iou", "learned_iou"]].tolist() == [0.19, 0.69]
+    assert seg.loc[("clutter_unseen", "sp"), ["color_f1", "learned_f1"]].tolist() == [0.27, 0.80]
+    assert seg.loc[("clutter (trained)", "random"), "learned_iou"] == 0.81
+    masks = T.pipeline_mask_table(df)
+    assert list(masks.columns) == ["background", "noise", "level", "ffksm", "ours"]
+    assert masks[masks["noise"] == "sp"][["ffksm", "ours"]].values.tolist() == [[0.26, 0.93]]
+
+
+def test_denoise_and_task_tables(tmp_path, df):
+    for name, psnr in (("none", 15.0), ("median", 28.0)):
+        write_job(tmp_path / f"d-{name}", model="denoise", noise="sp", level=0.1, denoise=name,
+                  metrics={"test/psnr_noisy": 15.0, "test/psnr": psnr, "test/boundary_f1": 0.7})
+    den = T.denoise_table(gather(tmp_path))
+    assert den.set_index("denoise")["psnr"].to_dict() == {"none": 15.0, "median": 28.0}
+    assert "ssim" not in den
+    tasks = T.task_table(df)
+    assert tasks["pipeline"].tolist() == ["ours", "ours"]
+    assert tasks["trajectory_error_m"].tolist() == pytest.approx([0.012, 0.015])
+
+
+def test_mask_mse_figure_lines_and_baselines(df):
+    figs = F.mask_mse_figures(df)
+    assert list(figs) == ["mask_mse_sp"]  # the failed blur job draws nothing
+    (ax,) = figs["mask_mse_sp"].axes
+    lines = series(ax)
+    assert lines["ffksm"][0] == pytest.approx([0.0, 0.1])
+    assert lines["ffksm"][1] == pytest.approx([0.005, 0.02])
+    assert lines["ours"][1] == pytest.approx([0.0048, 0.0054])
+    # Baselines come from the clean jobs (NN 0.010, random 0.030), not the noisy job's 0.030 / 0.060.
+    assert hlines(ax) == pytest.approx({"NN baseline (clean)": 0.010, "random baseline (clean)": 0.030})
+    assert ax.get_xlabel() == "salt-and-pepper p"
+    assert F.figure_png(figs["mask_mse_sp"]).startswith(b"\x89PNG")
+
+
+def test_figure_per_corruption_and_panel_per_background(tmp_path):
+    for bg in ("white", "clutter"):
+        write_job(tmp_path / f"{bg}-0", background=bg, pipeline="ours", metrics=ffksm_metrics(0.005))
+        for i, sigma in enumerate((10.0, 25.0)):
+            write_job(tmp_path / f"{bg}-g{i}", noise="gauss", level=sigma, background=bg, pipeline="ours",
+                      metrics=ffksm_metrics(0.005 + sigma / 1000))
+        write_job(tmp_path / f"{bg}-b", noise="blur", level=2.0, background=bg, pipeline="ours",
+                  metrics=ffksm_metrics(0.009))
+    figs = F.mask_mse_figures(gather(tmp_path))
+    assert list(figs) == ["mask_mse_blur", "mask_mse_gauss"]
+    axes = figs["mask_mse_gauss"].axes
+    assert [ax.get_title() for ax in axes] == ["Gaussian noise, clutter background",
+                                               "Gaussian noise, white background"]
+    assert series(axes[0])["ours"] == (pytest.approx([0, 10, 25]), pytest.approx([0.005, 0.015, 0.030]))
+
+
+def test_figures_skip_what_is_missing(tmp_path):
+    write_job(tmp_path / "seg", model="segmenter", noise="random", background="clutter",
+              metrics=SEGMENTER_METRICS)
+    df = gather(tmp_path)
+    assert F.mask_mse_figures(df) == {}
+    assert T.main_table(df).empty and T.task_table(df).empty
+    assert F.task_figure(T.task_table(df)) is None
+    fig = F.segmentation_figure(T.segmentation_table(df))
+    iou_ax = fig.axes[0]
+    heights = {c.get_label(): [round(b.get_height(), 2) for b in c] for c in iou_ax.containers}
+    # Bars sorted by background / corruption: clutter (trained) / random, clutter_unseen / sp, photos / clean.
+    assert heights == {"colour threshold": [0.31, 0.16, 0.19], "learned": [0.81, 0.67, 0.69]}
