@@ -1,9 +1,10 @@
 """Fit the IFT-SVM-guided filters on simulated robot images and save them.
 
 ``python -m selfmodel.denoise.fit_guided --out selfmodel/denoise/weights`` writes ``nlm_iftsvm.pt`` and
-``median_iftsvm.pt`` there (atomically). Training images are robot-like scenes (black links on a white base
-in front of white or procedural-clutter backgrounds, :func:`robot_scenes`) with known clean versions;
-``--report`` also scores the fitted filters against their single-filter baselines on held-out scenes.
+``median_iftsvm.pt`` there (atomically). Training images have known clean versions: renders of the simulated
+arm (:func:`arm_scenes`, sim.arm) in front of a white wall or procedural clutter, or with ``--scenes
+synthetic`` drawn robot-like scenes (:func:`robot_scenes`, no OpenGL needed). ``--report`` also scores the
+fitted filters against their single-filter baselines on held-out scenes and prints the table.
 """
 
 from __future__ import annotations

@@ -47,7 +47,7 @@ class NLMPair(nn.Module):
     def __init__(
         self,
         h_low: float = 0.5,
-        h_high: float = 0.8,
+        h_high: float = 1.0,
         patch_size: int = 5,
         search_size: int = 11,
         sure_window: int = 9,

@@ -116,6 +116,11 @@ class IFTSVM(nn.Module):
         max_iter: clipDCD step limit per QP; tol: its stopping gain.
         seed: seed of the basis subset draw.
 
+    With the RBF kernel every φ(x) has unit norm, so distances to a class centre are compressed near the
+    class radius and μ is small for most points; ν = (1 − μ)ρ then reaches μ wherever ρ is moderate, and those
+    points get s = 0. That is the published scheme; on label noise it helps with the linear kernel here more
+    than with the RBF kernel (see the tests and the fit report).
+
     After ``fit``: ``mu_``, ``rho_``, ``nu_``, ``s_`` (per training row, in input order), ``dual_alpha_``,
     ``dual_gamma_`` and their box bounds ``upper1_``/``upper2_``, and the clipDCD gradients
     ``grad1_``/``grad2_``.
