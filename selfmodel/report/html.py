@@ -86,8 +86,12 @@ def render_html(df: pd.DataFrame, pngs: dict[str, bytes], sweep_dir: str | os.Pa
     main = T.main_table(df)
     if not main.empty:
         mse_figs = [figure_html(n, b) for n, b in pngs.items() if n.startswith("mask_mse_")]
-        sections.append(_section("Self-model: mask MSE per pipeline and corruption",
-                                 table_html(main), _note(MAIN_NOTE), *mse_figs))
+        side = [f"<h3>{html.escape(title)}</h3>" + table_html(T.by_pipeline(main, value))
+                for value, title in (("mask_mse", "mask MSE by pipeline"),
+                                     ("vs_clean", "mask MSE / clean-image mask MSE by pipeline"))
+                if value in main]
+        sections.append(_section("Self-model: mask MSE per pipeline and corruption", *side, *mse_figs,
+                                 "<h3>all numbers</h3>", table_html(main), _note(MAIN_NOTE)))
     masks = T.pipeline_mask_table(df)
     if not masks.empty:
         sections.append(_section("Masks fed to the self-model (IoU against ground truth, per pipeline)",

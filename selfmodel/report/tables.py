@@ -105,6 +105,20 @@ def main_table(df: pd.DataFrame) -> pd.DataFrame:
     return table
 
 
+def by_pipeline(main: pd.DataFrame, value: str) -> pd.DataFrame:
+    """One column per pipeline: ``value`` of the main table per background x corruption x level (x any
+    other varying axis), for comparing pipelines side by side."""
+    if main.empty or value not in main:
+        return pd.DataFrame()
+    index = [c for c in main.columns if c in (*EXTRA_AXES, "background", "noise", "level")]
+    table = main.pivot_table(index=index, columns="pipeline", values=value, aggfunc="mean", dropna=False)
+    table = table.dropna(how="all").reset_index()
+    table.columns.name = None
+    pipelines = [c for c in table.columns if c not in index]
+    ordered = sorted(pipelines, key=lambda p: (PIPELINE_ORDER.index(p) if p in PIPELINE_ORDER else 99, p))
+    return sort_axes(table[[*index, *ordered]])
+
+
 def segmentation_table(df: pd.DataFrame) -> pd.DataFrame:
     """Table I: colour threshold against the learned segmenter, IoU and F1, per background and corruption.
 
@@ -135,16 +149,7 @@ def segmentation_table(df: pd.DataFrame) -> pd.DataFrame:
 def pipeline_mask_table(df: pd.DataFrame) -> pd.DataFrame:
     """IoU of the masks each pipeline fed the self-model (``test/train_mask_iou``) per background x
     corruption, one column per pipeline."""
-    rows = ok_rows(df, needs="test/train_mask_iou")
-    if rows.empty:
-        return pd.DataFrame()
-    table = rows.pivot_table(index=["background", "noise", "level"], columns="pipeline",
-                             values="test/train_mask_iou", aggfunc="mean", dropna=False)
-    table = table.dropna(how="all").reset_index()
-    table.columns.name = None
-    pipelines = [c for c in table.columns if c not in ("background", "noise", "level")]
-    ordered = sorted(pipelines, key=lambda p: (PIPELINE_ORDER.index(p) if p in PIPELINE_ORDER else 99, p))
-    return sort_axes(table[["background", "noise", "level", *ordered]])
+    return by_pipeline(main_table(df), "train_mask_iou")
 
 
 def denoise_table(df: pd.DataFrame) -> pd.DataFrame:

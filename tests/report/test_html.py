@@ -31,7 +31,8 @@ def test_report_files_and_contents(tmp_path):
     assert not re.search(r'src="(?!data:)', text)  # self-contained: nothing loaded from elsewhere
     for expected in ("<td>1.125</td>", "<td>0.0054</td>", "<td>4</td>", "CUDA out of memory", "Table I",
                      "background: photos", "<td>0.69</td>", "trajectory_error_m", "<td>0.015</td>",
-                     "5 ok", "1 failed"):
+                     "5 ok", "1 failed",
+                     "mask MSE / clean-image mask MSE by pipeline"):
         assert expected in text, expected
     results = pd.read_csv(out / "results.csv")
     assert len(results) == 6 and results["status"].value_counts().to_dict() == {"ok": 5, "failed": 1}

@@ -34,6 +34,14 @@ def test_main_table_ratios_to_clean(df):
     assert "chamfer_l2" not in table  # no job wrote it
 
 
+def test_pipelines_side_by_side(df):
+    side = T.by_pipeline(T.main_table(df), "vs_clean")
+    assert list(side.columns) == ["background", "noise", "level", "ffksm", "ours"]
+    assert side["noise"].tolist() == ["none", "sp"]
+    assert side[["ffksm", "ours"]].values.tolist() == [[1.0, 1.0], pytest.approx([4.0, 1.125])]
+    assert T.by_pipeline(T.main_table(df), "chamfer_l2").empty
+
+
 def test_seeds_are_averaged_with_std(tmp_path):
     for seed, mse in ((0, 0.004), (1, 0.006)):
         write_job(tmp_path / f"c{seed}", seed=seed, pipeline="ffksm", metrics=ffksm_metrics(mse))
