@@ -93,7 +93,7 @@ def mask_mse_figures(df: pd.DataFrame) -> dict[str, Figure]:
             ax.set_title(f"{TITLE.get(kind, kind)}, {background} background")
             ax.set_xlabel(LEVEL_LABEL.get(kind, f"{kind} level"))
             ax.set_ylabel("test mask MSE")
-            ax.set_ylim(bottom=0)
+            ax.set_ylim(0, ax.get_ylim()[1] * 1.08)  # room above the random-mask line
             ax.grid(alpha=0.3)
             ax.legend(fontsize=8)
         figures[f"mask_mse_{kind}"] = fig
