@@ -3,13 +3,14 @@
 #   denoise, segment (the image-to-mask pipeline), trainer, logger; pipeline and experiment are presets.
 defaults:
   - data: sim
-  - model: ffksm
   - noise: none
   - background: white
   - denoise: none
   - segment: color
   - trainer: default
   - logger: csv
+  # model after the axes above: a model's config may change their defaults (model=segmenter trains in clutter).
+  - model: ffksm
   - pipeline: null
   - experiment: null
   - _self_

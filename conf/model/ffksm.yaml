@@ -6,11 +6,14 @@ module:
     width: 64
     num_frequencies: 10
     virtual_frame_prior: true
-    density_bias: 0.02
+    # softplus density starting near 0.05 per sample: robust against the all-black collapse that FFKSM's relu
+    # density suffers on a CPU budget (4 seeds: softplus fitted all, relu + bias 0.02 collapsed on 2).
+    density_bias: -3.0
   renderer:
     num_samples: 24
     workspace_radius: null   # null: the simulator's workspace sphere
     mode: ffksm              # ffksm (sum of alpha * visibility) | nerf (transmittance)
+    activation: softplus     # density activation: softplus | relu (FFKSM's)
     clamp: true
   rays_per_image: 256
   focus_fraction: 0.5

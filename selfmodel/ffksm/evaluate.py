@@ -10,6 +10,7 @@ import torch
 from rich.progress import track
 
 from selfmodel.ffksm.module import FFKSMModule
+from selfmodel.ffksm.render import alpha_from_density
 from selfmodel.metrics.mask import mask_f1, mask_iou, mask_mse
 from selfmodel.metrics.shape import chamfer_l2, links_occupancy, voxel_grid, voxel_iou
 
@@ -40,7 +41,7 @@ def predicted_occupancy(module: FFKSMModule, q: torch.Tensor, points: torch.Tens
     occ = []
     for s in range(0, len(points), 200_000):
         sigma, _ = module.field(points[None, s : s + 200_000], q[None])
-        occ.append((1 - torch.exp(-torch.relu(sigma[0]))) > threshold)
+        occ.append(alpha_from_density(sigma[0], activation=module.renderer.activation) > threshold)
     return torch.cat(occ)
 
 

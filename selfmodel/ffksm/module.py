@@ -176,26 +176,36 @@ class FFKSMModule(L.LightningModule):
         target = torch.gather(masks.flatten(1), 1, idx)
         pred = self.render_rays(q, idx, jitter=True)
         loss = (weights * (pred - target) ** 2).mean()
-        self._guard_collapse(pred.detach(), target)
+        self._guard_collapse(pred.detach(), target, q, idx)
         self.log("train/loss", loss, prog_bar=True, batch_size=len(q))
         self.log("train/rays_per_step", float(idx.numel()), batch_size=len(q))
         return loss
 
-    def _guard_collapse(self, pred: torch.Tensor, target: torch.Tensor) -> None:
-        """Re-arm the density bias if the model predicts black on robot rays for too long."""
+    def _guard_collapse(self, pred: torch.Tensor, target: torch.Tensor, q: torch.Tensor, idx: torch.Tensor) -> None:
+        """Re-arm the density if the model has predicted black on robot rays for ``collapse_patience`` steps.
+
+        A relu density that is negative everywhere has no gradient and never recovers by itself. The guard
+        shifts the density output's bias so that the top decile of raw densities along the batch's robot rays
+        is slightly positive again: the field keeps its shape, and gradients flow.
+        """
         on_robot = target > 0.5
         if not on_robot.any():
             return
-        if float(pred[on_robot].mean()) < 1e-3:
-            self._low_steps += 1
-        else:
-            self._low_steps = 0
-        if self._low_steps >= self.hparams.collapse_patience:
-            with torch.no_grad():
-                bias = self.field.head[-1].bias
-                bias[0] = max(float(bias[0]), 0.0) + 0.05
-            self._low_steps = 0
-            self.log("train/collapse_resets", 1.0, reduce_fx="sum")
+        self._low_steps = self._low_steps + 1 if float(pred[on_robot].mean()) < 1e-3 else 0
+        if self._low_steps < self.hparams.collapse_patience:
+            return
+        with torch.no_grad():
+            pose, ray = on_robot.nonzero(as_tuple=True)
+            keep = torch.randperm(len(pose), generator=self.generator, device=pose.device)[:512]
+            pix = idx[pose[keep], ray[keep]]
+            o, d = self.ray_origins[pix], self.ray_dirs[pix]
+            t = torch.linspace(self.cam.near, self.cam.far, 2 * self.renderer.num_samples, device=o.device)
+            pts = o[:, None, :] + d[:, None, :] * t[None, :, None]  # (n, S, 3)
+            sigma, _ = self.field(pts, q[pose[keep]])  # each ray as its own "pose" of S points
+            shift = 0.05 - float(torch.quantile(sigma.flatten(), 0.9))
+            self.field.head[-1].bias[0] += max(shift, 0.05)
+        self._low_steps = 0
+        self.log("train/collapse_resets", 1.0, reduce_fx="sum")
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
         pred = self.render_images(batch["q"])

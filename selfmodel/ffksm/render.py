@@ -9,15 +9,30 @@ from selfmodel.ffksm.field import FFKSMField
 from selfmodel.ffksm.rays import sphere_segment, stratified_depths
 
 
-def alpha_from_density(sigma: torch.Tensor, deltas: torch.Tensor | None = None) -> torch.Tensor:
-    """alpha = 1 - exp(-relu(sigma) [* delta])."""
-    s = torch.relu(sigma)
+DENSITY_ACTIVATIONS = {"relu": torch.relu, "softplus": torch.nn.functional.softplus}
+
+
+def density(sigma: torch.Tensor, activation: str = "relu") -> torch.Tensor:
+    """Non-negative density from the raw output: FFKSM's relu, or softplus, whose gradient never vanishes
+    (a field whose density relu is inactive everywhere gets no gradient again: the all-black collapse)."""
+    if activation not in DENSITY_ACTIVATIONS:
+        raise ValueError(f"density activation must be one of {list(DENSITY_ACTIVATIONS)}, got {activation!r}")
+    return DENSITY_ACTIVATIONS[activation](sigma)
+
+
+def alpha_from_density(
+    sigma: torch.Tensor, deltas: torch.Tensor | None = None, activation: str = "relu"
+) -> torch.Tensor:
+    """alpha = 1 - exp(-act(sigma) [* delta]) with act = relu (FFKSM) or softplus."""
+    s = density(sigma, activation)
     if deltas is not None:
         s = s * deltas
     return 1.0 - torch.exp(-s)
 
 
-def ffksm_composite(sigma: torch.Tensor, vis_logit: torch.Tensor, clamp: bool = True) -> torch.Tensor:
+def ffksm_composite(
+    sigma: torch.Tensor, vis_logit: torch.Tensor, clamp: bool = True, activation: str = "relu"
+) -> torch.Tensor:
     """FFKSM's renderer: pixel = sum over samples of alpha * visibility (clamped to [0, 1] by default).
 
     Args:
@@ -25,17 +40,19 @@ def ffksm_composite(sigma: torch.Tensor, vis_logit: torch.Tensor, clamp: bool = 
     Returns:
         (...,) silhouette values.
     """
-    pixel = (alpha_from_density(sigma) * torch.sigmoid(vis_logit)).sum(-1)
+    pixel = (alpha_from_density(sigma, activation=activation) * torch.sigmoid(vis_logit)).sum(-1)
     return pixel.clamp(0.0, 1.0) if clamp else pixel
 
 
-def nerf_composite(sigma: torch.Tensor, depths: torch.Tensor, density_scale: float = 100.0) -> torch.Tensor:
+def nerf_composite(
+    sigma: torch.Tensor, depths: torch.Tensor, density_scale: float = 100.0, activation: str = "relu"
+) -> torch.Tensor:
     """NeRF-style opacity: sum of alpha_s * T_s with transmittance T_s = prod_{j<s} (1 - alpha_j).
 
     ``density_scale`` converts the field's density to per-metre units; the result is the ray's opacity in [0, 1].
     """
     deltas = torch.diff(depths, dim=-1, append=depths[..., -1:] + (depths[..., -1:] - depths[..., -2:-1]))
-    alpha = alpha_from_density(sigma, deltas * density_scale)
+    alpha = alpha_from_density(sigma, deltas * density_scale, activation)
     trans = torch.cumprod(torch.cat([torch.ones_like(alpha[..., :1]), 1.0 - alpha[..., :-1] + 1e-10], -1), -1)
     return (alpha * trans).sum(-1)
 
@@ -47,6 +64,7 @@ class SilhouetteRenderer(nn.Module):
         num_samples: depth samples per ray, spread over the part of the ray inside the workspace sphere.
         workspace_radius: radius of the sphere around the origin that holds every movable link.
         mode: ``ffksm`` (sum of alpha * visibility) or ``nerf`` (transmittance compositing).
+        activation: density activation, ``relu`` (FFKSM) or ``softplus`` (never loses its gradient).
     """
 
     def __init__(
@@ -58,8 +76,10 @@ class SilhouetteRenderer(nn.Module):
         mode: str = "ffksm",
         clamp: bool = True,
         density_scale: float = 100.0,
+        activation: str = "relu",
     ) -> None:
         super().__init__()
+        density(torch.zeros(1), activation)  # validates the name
         if mode not in ("ffksm", "nerf"):
             raise ValueError(f"renderer mode must be 'ffksm' or 'nerf', got {mode!r}")
         if num_samples < 2:
@@ -70,6 +90,7 @@ class SilhouetteRenderer(nn.Module):
         self.mode = mode
         self.clamp = clamp
         self.density_scale = density_scale
+        self.activation = activation
 
     def forward(
         self,
@@ -111,9 +132,10 @@ class SilhouetteRenderer(nn.Module):
         sigma = sigma.reshape(p, r_max, s)
         vis = vis.reshape(p, r_max, s)
         if self.mode == "ffksm":
-            pix = ffksm_composite(sigma, vis, clamp=self.clamp if clamp is None else clamp)
+            pix = ffksm_composite(sigma, vis, clamp=self.clamp if clamp is None else clamp,
+                                  activation=self.activation)
         else:
-            pix = nerf_composite(sigma, t, self.density_scale)
+            pix = nerf_composite(sigma, t, self.density_scale, self.activation)
         pix = pix * valid
         out = out.scatter(1, order, pix)
         return torch.where(hit, out, torch.zeros_like(out))

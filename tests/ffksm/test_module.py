@@ -12,8 +12,8 @@ from selfmodel.metrics.mask import mask_mse
 def _module(dm, **kw):
     return FFKSMModule(
         camera=dataclasses.asdict(pinhole_from_spec(dm.camera)),
-        field=dict(width=32, num_frequencies=6),
-        renderer=dict(num_samples=12, workspace_radius=dm.workspace_radius),
+        field=dict(width=32, num_frequencies=6, density_bias=-3.0),
+        renderer=dict(num_samples=12, workspace_radius=dm.workspace_radius, activation="softplus"),
         **kw,
     )
 
@@ -81,3 +81,21 @@ def test_training_step_runs_and_warmup_uses_the_centre_crop(tiny_datamodule):
     assert torch.isfinite(loss) and loss > 0
     loss.backward()
     assert all(p.grad is not None for p in m.field.parameters())
+
+
+def test_collapse_guard_revives_a_dead_density(tiny_datamodule):
+    dm = tiny_datamodule
+    m = _module(dm, warmup_steps=0, collapse_patience=3)
+    m.renderer.activation = "relu"
+    with torch.no_grad():
+        m.field.head[-1].bias[0] = -50.0  # relu(density) is 0 everywhere: no gradient can bring it back
+    q = torch.from_numpy(dm.renders["train"].q[:4])
+    gt = torch.from_numpy(dm.renders["train"].robot_mask[:4])[:, None].float()
+    idx, _ = sample_pixels(gt, 64, 0.5, 1, generator=m.generator)
+    target = torch.gather(gt.flatten(1), 1, idx)
+    m.log = lambda *a, **k: None
+    for _ in range(3):
+        pred = m.render_rays(q, idx, jitter=False)
+        assert pred.max() == 0
+        m._guard_collapse(pred, target, q, idx)
+    assert m.render_rays(q, idx, jitter=False)[target > 0.5].mean() > 1e-3
