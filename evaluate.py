@@ -1,7 +1,7 @@
 """Score a trained checkpoint, or a training-free model such as a denoiser, on the test split.
 
-    python evaluate.py ckpt_path=outputs/ffksm/.../checkpoints/last.ckpt
-    python evaluate.py model=denoise noise=sp noise.p=0.1 denoise=median
+python evaluate.py ckpt_path=outputs/ffksm/.../checkpoints/last.ckpt
+python evaluate.py model=denoise noise=sp noise.p=0.1 denoise=median
 """
 
 import os

@@ -1,8 +1,8 @@
 """Train a model of the study (default: the FFKSM self-model on the simulated arm) and score it.
 
-    python train.py                          # FFKSM on the simulated arm, white background, clean images
-    python train.py noise=sp noise.p=0.1     # ... under salt-and-pepper noise
-    python train.py -m noise=blur,sp,gauss   # a sweep
+python train.py                          # FFKSM on the simulated arm, white background, clean images
+python train.py noise=sp noise.p=0.1     # ... under salt-and-pepper noise
+python train.py -m noise=blur,sp,gauss   # a sweep
 """
 
 import os

@@ -68,7 +68,9 @@ class TimeToAccuracy(L.Callback):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--minutes", type=float, default=9.0, help="training time budget")
     parser.add_argument("--subset", type=int, default=200, help="test poses scored during training")
     parser.add_argument("--every", type=int, default=250, help="score every N steps")
@@ -92,8 +94,15 @@ def main() -> None:
     gt = torch.stack([it["mask"] for it in items])
     nn_mse = float(mask_mse(train_masks[nearest_pose_indices(train_q, q)].float(), gt).mean())
     tta = TimeToAccuracy(q, gt, nn_mse, args.every)
-    trainer = instantiate(cfg.trainer, logger=False, callbacks=[tta], enable_progress_bar=False,
-                          max_time=_timedelta(minutes=args.minutes), val_check_interval=None, limit_val_batches=0)
+    trainer = instantiate(
+        cfg.trainer,
+        logger=False,
+        callbacks=[tta],
+        enable_progress_bar=False,
+        max_time=_timedelta(minutes=args.minutes),
+        val_check_interval=None,
+        limit_val_batches=0,
+    )
     t0 = time.time()
     trainer.fit(module, datamodule=dm)
     wall = time.time() - t0 - tta.eval_seconds
@@ -108,8 +117,16 @@ def main() -> None:
         return f"{tta.reached[thr][0]:.0f} s @ {tta.reached[thr][1]}" if thr in tta.reached else "not reached"
 
     final = tta.history[-1][2] if tta.history else float("nan")
-    table.add_row(str(steps), f"{wall:.0f}", f"{rays / wall:,.0f}", f"{steps * cfg.data.batch_size / wall:,.1f}",
-                  f"{nn_mse:.5f}", f"{final:.3f}", when(1.0), when(0.5))
+    table.add_row(
+        str(steps),
+        f"{wall:.0f}",
+        f"{rays / wall:,.0f}",
+        f"{steps * cfg.data.batch_size / wall:,.1f}",
+        f"{nn_mse:.5f}",
+        f"{final:.3f}",
+        when(1.0),
+        when(0.5),
+    )
     Console().print(table)
     hist = Table(title="test-subset MSE / NN during training")
     for col in ("step", "train s", "ratio"):

@@ -4,6 +4,8 @@
 defaults:
   - data: sim
   - noise: none
+  # a named corruption and level (conf/corruption/), for sweeping type and level as one axis
+  - corruption: null
   - background: white
   - denoise: none
   - segment: color
@@ -16,6 +18,8 @@ defaults:
   - _self_
 
 seed: 0
+# CPU threads for torch (null: torch's default). Small networks on 2 cores often run faster with 1.
+num_threads: null
 # train.py: resume from this checkpoint; evaluate.py: the checkpoint to score.
 ckpt_path: null
 task_name: ${model.kind}

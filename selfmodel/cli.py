@@ -20,6 +20,7 @@ from rich.table import Table
 
 from selfmodel.io import atomic_write_json
 
+
 def job_dirname(override_dirname: str, max_len: int = 120) -> str:
     """A sweep job's folder name: its overrides when short, else a stable hash of them (file names are
     limited to 255 bytes; .hydra/overrides.yaml in the folder always lists the overrides in full)."""
@@ -31,8 +32,18 @@ def job_dirname(override_dirname: str, max_len: int = 120) -> str:
 if not OmegaConf.has_resolver("job_dirname"):
     OmegaConf.register_new_resolver("job_dirname", job_dirname)
 
-HEADLINE = ("test/mask_mse", "test/nn_mask_mse", "test/random_mask_mse", "test/mask_mse_ratio_nn",
-            "test/iou", "test/f1", "test/psnr", "test/boundary_f1", "test/chamfer_l2", "test/ee_error_m")
+HEADLINE = (
+    "test/mask_mse",
+    "test/nn_mask_mse",
+    "test/random_mask_mse",
+    "test/mask_mse_ratio_nn",
+    "test/iou",
+    "test/f1",
+    "test/psnr",
+    "test/boundary_f1",
+    "test/chamfer_l2",
+    "test/ee_error_m",
+)
 USER_ERRORS = (ValueError, FileNotFoundError, OmegaConfBaseException)
 
 
@@ -84,12 +95,18 @@ def run_entry(command: str, cfg: DictConfig, in_sweep: bool = False) -> float | 
     except Exception as err:  # noqa: BLE001 - sorted below into user errors, sweep records and real bugs
         cause = user_error(err)
         if in_sweep:
-            atomic_write_json(out_dir / "error.json", {
-                "type": type(cause or err).__name__,
-                "error": str(cause or err),
-                "traceback": traceback.format_exc(),
-            })
-            print(f"error in {out_dir}: {cause or err} (recorded in error.json; the sweep goes on)", file=sys.stderr)
+            atomic_write_json(
+                out_dir / "error.json",
+                {
+                    "type": type(cause or err).__name__,
+                    "error": str(cause or err),
+                    "traceback": traceback.format_exc(),
+                },
+            )
+            print(
+                f"error in {out_dir}: {cause or err} (recorded in error.json; the sweep goes on)",
+                file=sys.stderr,
+            )
             return None
         if cause is None:
             raise

@@ -30,12 +30,20 @@ class Kind:
 
 
 KINDS: dict[str, Kind] = {
-    "ffksm": Kind("ffksm", True, "selfmodel.ffksm.build:build_ffksm", "selfmodel.ffksm.evaluate:evaluate_ffksm"),
+    "ffksm": Kind(
+        "ffksm", True, "selfmodel.ffksm.build:build_ffksm", "selfmodel.ffksm.evaluate:evaluate_ffksm"
+    ),
     "segmenter": Kind(
-        "segmenter", True, "selfmodel.segment.build:build_segmenter", "selfmodel.segment.evaluate:evaluate_segmenter"
+        "segmenter",
+        True,
+        "selfmodel.segment.build:build_segmenter",
+        "selfmodel.segment.evaluate:evaluate_segmenter",
     ),
     "denoise": Kind(
-        "denoise", False, "selfmodel.denoise.build:build_denoiser", "selfmodel.denoise.evaluate:evaluate_denoiser"
+        "denoise",
+        False,
+        "selfmodel.denoise.build:build_denoiser",
+        "selfmodel.denoise.evaluate:evaluate_denoiser",
     ),
 }
 

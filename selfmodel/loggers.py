@@ -22,7 +22,7 @@ def build_loggers(cfg: DictConfig | None) -> list:
     if cfg is None:
         return []
     loggers = []
-    for name, node in cfg.items():
+    for node in cfg.values():
         node = OmegaConf.to_container(node, resolve=True)
         if "wandb" in str(node.get("_target_", "")).lower():
             if node.get("offline", "auto") == "auto":

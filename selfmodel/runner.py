@@ -16,8 +16,8 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from selfmodel.io import atomic_write_json, atomic_write_text
-from selfmodel.loggers import build_loggers, finish_loggers
 from selfmodel.kinds import KINDS, get_kind
+from selfmodel.loggers import build_loggers, finish_loggers
 
 CHECKPOINT_KEY = "selfmodel"
 
@@ -57,6 +57,14 @@ def same_run_config(cfg: DictConfig, out_dir: Path) -> bool:
         return False
     before = OmegaConf.to_container(OmegaConf.load(path), resolve=False)
     return _without_paths(before) == _without_paths(OmegaConf.to_container(cfg, resolve=True))
+
+
+def apply_threads(cfg: DictConfig) -> None:
+    n = cfg.get("num_threads")
+    if n is not None:
+        if int(n) < 1:
+            raise ValueError(f"num_threads must be >= 1 or null, got {n}")
+        torch.set_num_threads(int(n))
 
 
 def write_run_config(cfg: DictConfig, out_dir: Path) -> dict:
@@ -101,22 +109,27 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         resume = str(interrupted)
     resolved = write_run_config(cfg, out_dir)
     kind = get_kind(cfg.model.kind)
+    apply_threads(cfg)
     L.seed_everything(cfg.seed, workers=True)
     if not kind.trainable:
-        raise ValueError(f"model={cfg.model.kind} has nothing to train; use evaluate.py model={cfg.model.kind}")
+        raise ValueError(
+            f"model={cfg.model.kind} has nothing to train; use evaluate.py model={cfg.model.kind}"
+        )
     dm = build_datamodule(cfg)
     dm.setup()
     module = kind.build(cfg, dm)
     loggers = build_loggers(cfg.get("logger"))
     callbacks = [
         ConfigInCheckpoint(cfg.model.kind, resolved),
-        L.pytorch.callbacks.ModelCheckpoint(dirpath=ckpt_dir, save_last=True, save_top_k=0,
-                                            every_n_train_steps=500),
+        L.pytorch.callbacks.ModelCheckpoint(
+            dirpath=ckpt_dir, save_last=True, save_top_k=0, every_n_train_steps=500
+        ),
     ]
     if loggers:
         callbacks.append(L.pytorch.callbacks.LearningRateMonitor(logging_interval="step"))
-    trainer: L.Trainer = instantiate(cfg.trainer, logger=loggers or False, callbacks=callbacks,
-                                     default_root_dir=str(out_dir))
+    trainer: L.Trainer = instantiate(
+        cfg.trainer, logger=loggers or False, callbacks=callbacks, default_root_dir=str(out_dir)
+    )
     if resume is not None:
         load_checkpoint(resume, cfg.model.kind)
     fit_started = time.time()
@@ -135,12 +148,15 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     out_dir = Path(cfg.paths.output_dir)
     write_run_config(cfg, out_dir)
     kind = get_kind(cfg.model.kind)
+    apply_threads(cfg)
     L.seed_everything(cfg.seed, workers=True)
     dm = build_datamodule(cfg)
     dm.setup()
     if kind.trainable:
         if cfg.get("ckpt_path") is None:
-            raise ValueError(f"evaluate.py model={cfg.model.kind} needs ckpt_path=PATH (a checkpoint from train.py)")
+            raise ValueError(
+                f"evaluate.py model={cfg.model.kind} needs ckpt_path=PATH (a checkpoint from train.py)"
+            )
         ckpt = load_checkpoint(cfg.ckpt_path, cfg.model.kind)
         module = kind.build(cfg, dm, trained=ckpt)
     else:

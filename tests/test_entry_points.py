@@ -11,8 +11,15 @@ from tests.helpers import TINY, compose_config
 
 ROOT = Path(__file__).resolve().parents[1]
 FFKSM_KEYS = {
-    "test/mask_mse", "test/nn_mask_mse", "test/random_mask_mse", "test/mask_mse_ratio_nn",
-    "test/chamfer_l2", "test/voxel_iou", "test/ee_error_m", "test/iou", "test/f1",
+    "test/mask_mse",
+    "test/nn_mask_mse",
+    "test/random_mask_mse",
+    "test/mask_mse_ratio_nn",
+    "test/chamfer_l2",
+    "test/voxel_iou",
+    "test/ee_error_m",
+    "test/iou",
+    "test/f1",
 }
 
 
@@ -28,7 +35,7 @@ def trained_run(tmp_path_factory):
 def test_train_writes_metrics_config_and_checkpoint(trained_run):
     out, _, metrics = trained_run
     on_disk = json.loads((out / "metrics.json").read_text())
-    assert FFKSM_KEYS <= set(on_disk)
+    assert set(on_disk) >= FFKSM_KEYS
     assert on_disk["test/mask_mse"] == pytest.approx(metrics["test/mask_mse"])
     assert (out / "config_resolved.yaml").is_file()
     assert (out / "checkpoints" / "last.ckpt").is_file()
@@ -60,8 +67,13 @@ def test_a_checkpoint_of_another_model_is_refused(trained_run, tmp_path):
 
 
 def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, str(ROOT / "train.py"), *args, f"hydra.run.dir={cwd}"],
-                          capture_output=True, text=True, cwd=cwd, timeout=300)
+    return subprocess.run(
+        [sys.executable, str(ROOT / "train.py"), *args, f"hydra.run.dir={cwd}"],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=300,
+    )
 
 
 def test_out_of_range_values_fail_with_one_clear_line(tmp_path):

@@ -11,13 +11,25 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _sweep(sweep_dir: Path, cache: Path, *overrides: str) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, str(ROOT / "train.py"), "-m", *TINY, f"paths.cache_dir={cache}",
-           f"hydra.sweep.dir={sweep_dir}", "logger=none", *overrides]
+    cmd = [
+        sys.executable,
+        str(ROOT / "train.py"),
+        "-m",
+        *TINY,
+        f"paths.cache_dir={cache}",
+        f"hydra.sweep.dir={sweep_dir}",
+        "logger=none",
+        *overrides,
+    ]
     return subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=600)
 
 
 def _job(sweep: Path, override: str) -> Path:
-    found = [d for d in sweep.iterdir() if d.is_dir() and override in (d / ".hydra" / "overrides.yaml").read_text().split()]
+    found = [
+        d
+        for d in sweep.iterdir()
+        if d.is_dir() and override in (d / ".hydra" / "overrides.yaml").read_text().split()
+    ]
     assert len(found) == 1, (override, list(sweep.iterdir()))
     return found[0]
 

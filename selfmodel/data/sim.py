@@ -126,7 +126,9 @@ class SimDataModule(L.LightningDataModule):
         }
 
     def poses(self, split: str) -> np.ndarray:
-        return self.simulator.sample_valid_poses(self.counts[split], rng=sample_seed(self.seed, split, 0, stream=99))
+        return self.simulator.sample_valid_poses(
+            self.counts[split], rng=sample_seed(self.seed, split, 0, stream=99)
+        )
 
     # -- Lightning hooks -----------------------------------------------------------------------------------
     def prepare_data(self) -> None:

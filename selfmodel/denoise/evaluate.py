@@ -57,7 +57,9 @@ def evaluate_denoiser(model: nn.Module, datamodule, out_dir: Path, cfg) -> dict:
     metrics["test/f1"] = float(mask_f1(torch.cat(masks["denoised"]), gt_all))
     metrics["test/images_per_s"] = n_images / max(seconds, 1e-9)
     if kinds_pred:
-        metrics["test/detect_accuracy"] = float((torch.cat(kinds_pred) == torch.cat(kinds_true)).float().mean())
+        metrics["test/detect_accuracy"] = float(
+            (torch.cat(kinds_pred) == torch.cat(kinds_true)).float().mean()
+        )
     if example is not None:
         denoise_grid(*example, Path(out_dir) / "test_denoised.png")
     return metrics

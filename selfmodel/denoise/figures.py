@@ -18,10 +18,17 @@ def denoise_grid(clean, noisy, out, mask, gt, path: Path) -> None:
     n = len(clean)
     fig, axes = plt.subplots(4, n, figsize=(1.5 * n, 6.2), squeeze=False)
     for j in range(n):
-        err = torch.stack([(mask[j, 0] != gt[j, 0]).float(), mask[j, 0] * (mask[j, 0] == gt[j, 0]),
-                           torch.zeros_like(mask[j, 0])], -1)
-        for i, img in enumerate((clean[j].permute(1, 2, 0), noisy[j].permute(1, 2, 0), out[j].permute(1, 2, 0),
-                                 err)):
+        err = torch.stack(
+            [
+                (mask[j, 0] != gt[j, 0]).float(),
+                mask[j, 0] * (mask[j, 0] == gt[j, 0]),
+                torch.zeros_like(mask[j, 0]),
+            ],
+            -1,
+        )
+        for i, img in enumerate(
+            (clean[j].permute(1, 2, 0), noisy[j].permute(1, 2, 0), out[j].permute(1, 2, 0), err)
+        ):
             axes[i, j].imshow(img.numpy().clip(0, 1))
             axes[i, j].set_xticks([])
             axes[i, j].set_yticks([])

@@ -51,6 +51,8 @@ def build_ffksm(cfg: DictConfig, datamodule, trained: dict | None = None) -> FFK
     camera = dataclasses.asdict(pinhole_from_spec(datamodule.camera))
     module = instantiate(module_cfg, camera=camera, pipeline=build_pipeline(cfg), _convert_="all")
     if trained is not None:
-        field_state = {k[len("field.") :]: v for k, v in trained["state_dict"].items() if k.startswith("field.")}
+        field_state = {
+            k[len("field.") :]: v for k, v in trained["state_dict"].items() if k.startswith("field.")
+        }
         module.field.load_state_dict(field_state)
     return module

@@ -36,7 +36,9 @@ def nearest_pose_indices(train_q: torch.Tensor, test_q: torch.Tensor) -> torch.T
 
 
 @torch.no_grad()
-def predicted_occupancy(module: FFKSMModule, q: torch.Tensor, points: torch.Tensor, threshold: float) -> torch.Tensor:
+def predicted_occupancy(
+    module: FFKSMModule, q: torch.Tensor, points: torch.Tensor, threshold: float
+) -> torch.Tensor:
     """Which of ``points`` (N, 3) the field says are inside the body at pose ``q`` (4,): alpha > threshold."""
     occ = []
     for s in range(0, len(points), 200_000):
@@ -119,4 +121,3 @@ def evaluate_ffksm(module: FFKSMModule, datamodule, out_dir: Path, cfg) -> dict:
         figures.body_scatter(examples, out_dir / "test_body_3d.png")
     figures.training_curves(out_dir, out_dir / "training_curves.png")
     return metrics
-

@@ -58,8 +58,11 @@ def training_curves(run_dir: Path, path: Path) -> bool:
         return False
     df = pd.read_csv(files[-1])
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    for col, label in (("train/loss", "train loss (weighted rays)"), ("val/mask_mse", "val mask MSE"),
-                       ("val/gt_mask_mse", "val MSE vs ground truth")):
+    for col, label in (
+        ("train/loss", "train loss (weighted rays)"),
+        ("val/mask_mse", "val mask MSE"),
+        ("val/gt_mask_mse", "val MSE vs ground truth"),
+    ):
         if col in df and df[col].notna().any():
             d = df[["step", col]].dropna()
             ax.plot(d["step"], d[col], label=label, marker="o" if col.startswith("val") else None, ms=3)

@@ -120,7 +120,9 @@ class FFKSMModule(L.LightningModule):
         o = self.ray_origins[idx]
         d = self.ray_dirs[idx]
         gen = self.generator if jitter else None
-        return self.renderer(self.field, q, o, d, generator=gen, jitter=jitter, clamp=False if jitter else None)
+        return self.renderer(
+            self.field, q, o, d, generator=gen, jitter=jitter, clamp=False if jitter else None
+        )
 
     @torch.no_grad()
     def render_images(self, q: torch.Tensor, coarse_to_fine: bool | None = None) -> torch.Tensor:
@@ -181,7 +183,9 @@ class FFKSMModule(L.LightningModule):
         self.log("train/rays_per_step", float(idx.numel()), batch_size=len(q))
         return loss
 
-    def _guard_collapse(self, pred: torch.Tensor, target: torch.Tensor, q: torch.Tensor, idx: torch.Tensor) -> None:
+    def _guard_collapse(
+        self, pred: torch.Tensor, target: torch.Tensor, q: torch.Tensor, idx: torch.Tensor
+    ) -> None:
         """Re-arm the density if the model has predicted black on robot rays for ``collapse_patience`` steps.
 
         A relu density that is negative everywhere has no gradient and never recovers by itself. The guard

@@ -8,7 +8,6 @@ from torch import nn
 from selfmodel.ffksm.field import FFKSMField
 from selfmodel.ffksm.rays import sphere_segment, stratified_depths
 
-
 DENSITY_ACTIVATIONS = {"relu": torch.relu, "softplus": torch.nn.functional.softplus}
 
 
@@ -132,8 +131,9 @@ class SilhouetteRenderer(nn.Module):
         sigma = sigma.reshape(p, r_max, s)
         vis = vis.reshape(p, r_max, s)
         if self.mode == "ffksm":
-            pix = ffksm_composite(sigma, vis, clamp=self.clamp if clamp is None else clamp,
-                                  activation=self.activation)
+            pix = ffksm_composite(
+                sigma, vis, clamp=self.clamp if clamp is None else clamp, activation=self.activation
+            )
         else:
             pix = nerf_composite(sigma, t, self.density_scale, self.activation)
         pix = pix * valid

@@ -17,6 +17,27 @@ from selfmodel.segment.net import SegmenterNet, logits_to_mask
 
 # key under which the project's runner stores {"kind": ..., "config": ...} in every checkpoint
 CHECKPOINT_META_KEY = "selfmodel"
+# ``segment.ckpt_path=default``: the segmenter shipped with the package (trained by
+# ``python train.py model=segmenter``, then ``python -m selfmodel.segment.learned export RUN/checkpoints/last.ckpt``).
+DEFAULT_CHECKPOINT = Path(__file__).with_name("weights") / "segmenter.ckpt"
+
+
+def resolve_checkpoint(ckpt_path: str | os.PathLike) -> Path:
+    return DEFAULT_CHECKPOINT if str(ckpt_path) == "default" else Path(ckpt_path).expanduser()
+
+
+def export_segmenter(ckpt_path: str | os.PathLike, out: str | os.PathLike = DEFAULT_CHECKPOINT) -> Path:
+    """Write a minimal copy of a segmenter checkpoint (kind, config, hyper-parameters, network weights)."""
+    from selfmodel.io import atomic_write
+
+    load_segmenter_net(ckpt_path)  # refuses anything that is not a segmenter checkpoint
+    ckpt = torch.load(resolve_checkpoint(ckpt_path), map_location="cpu", weights_only=False)
+    slim = {
+        CHECKPOINT_META_KEY: ckpt.get(CHECKPOINT_META_KEY),
+        "hyper_parameters": ckpt["hyper_parameters"],
+        "state_dict": {k: v for k, v in ckpt["state_dict"].items() if k.startswith("net.")},
+    }
+    return atomic_write(out, lambda f: torch.save(slim, f))
 
 
 def load_segmenter_net(ckpt_path: str | os.PathLike) -> SegmenterNet:
@@ -26,7 +47,7 @@ def load_segmenter_net(ckpt_path: str | os.PathLike) -> SegmenterNet:
         FileNotFoundError: no file at ``ckpt_path``.
         ValueError: the file is not a readable checkpoint, or holds another model.
     """
-    path = Path(ckpt_path).expanduser()
+    path = resolve_checkpoint(ckpt_path)
     if not path.is_file():
         raise FileNotFoundError(
             f"segment.ckpt_path {path} does not exist (train one: python train.py model=segmenter)"
@@ -87,3 +108,11 @@ class LearnedSegmenter(nn.Module):
     def forward(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
         """Mask (B, 1, H, W) for image (B, 3, H, W) in [0, 1]; ``reference`` is required with a motion cue."""
         return logits_to_mask(self.net(image, reference))
+
+
+if __name__ == "__main__":
+    import sys
+
+    if len(sys.argv) not in (3, 4) or sys.argv[1] != "export":
+        sys.exit("usage: python -m selfmodel.segment.learned export CKPT [OUT]")
+    print(export_segmenter(*sys.argv[2:]))

@@ -18,11 +18,15 @@ def test_batches_follow_the_sample_contract(tiny_datamodule):
 
 def test_second_setup_reuses_the_cache_and_a_new_resolution_renders_again(tiny_datamodule, tmp_path):
     cache = tiny_datamodule.cache_dir
-    again = SimDataModule(resolution=32, n_train=48, n_val=8, n_test=12, seed=3, cache_dir=cache, progress=False)
+    again = SimDataModule(
+        resolution=32, n_train=48, n_val=8, n_test=12, seed=3, cache_dir=cache, progress=False
+    )
     again.setup()
     assert again.rendered_splits == []
     np.testing.assert_array_equal(again.renders["test"].rgb, tiny_datamodule.renders["test"].rgb)
-    other = SimDataModule(resolution=24, n_train=48, n_val=8, n_test=12, seed=3, cache_dir=cache, progress=False)
+    other = SimDataModule(
+        resolution=24, n_train=48, n_val=8, n_test=12, seed=3, cache_dir=cache, progress=False
+    )
     other.setup()
     assert other.rendered_splits == ["train", "val", "test"]
     assert other.renders["train"].rgb.shape[1:3] == (24, 24)
@@ -37,8 +41,16 @@ class _AddOne(torch.nn.Module):
 
 def test_noise_is_fixed_per_test_sample_and_fresh_per_training_epoch(tiny_datamodule):
     dm = tiny_datamodule
-    dm_noise = SimDataModule(resolution=32, n_train=48, n_val=8, n_test=12, seed=3, cache_dir=dm.cache_dir,
-                             noise=_AddOne(), progress=False)
+    dm_noise = SimDataModule(
+        resolution=32,
+        n_train=48,
+        n_val=8,
+        n_test=12,
+        seed=3,
+        cache_dir=dm.cache_dir,
+        noise=_AddOne(),
+        progress=False,
+    )
     dm_noise.setup()
     t1 = dm_noise.dataset("test")[5]["image"]
     t2 = dm_noise.dataset("test")[5]["image"]

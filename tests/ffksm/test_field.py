@@ -43,7 +43,9 @@ def test_camera_rays_hit_the_projected_pixels():
     pts = o + d * 0.9
     uv = cam.project(pts)
     cols, rows = torch.meshgrid(torch.arange(100) + 0.5, torch.arange(100) + 0.5, indexing="xy")
-    torch.testing.assert_close(uv, torch.stack([cols.flatten(), rows.flatten()], -1).float(), atol=1e-3, rtol=0)
+    torch.testing.assert_close(
+        uv, torch.stack([cols.flatten(), rows.flatten()], -1).float(), atol=1e-3, rtol=0
+    )
     # The image top row looks up (+z); the camera on +x looking at -x has +y on its right.
     assert d[0, 2] > 0 and d[0, 1] < 0
 

@@ -1,0 +1,6 @@
+# @package _global_
+# Grid cell: blur at sigma = 1.0.
+defaults:
+  - override /noise: blur
+noise:
+  sigma: 1.0

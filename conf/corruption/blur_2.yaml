@@ -1,0 +1,6 @@
+# @package _global_
+# Grid cell: blur at sigma = 2.0.
+defaults:
+  - override /noise: blur
+noise:
+  sigma: 2.0

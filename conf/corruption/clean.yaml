@@ -1,0 +1,4 @@
+# @package _global_
+# Grid cell: no corruption.
+defaults:
+  - override /noise: none

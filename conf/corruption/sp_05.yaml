@@ -1,0 +1,6 @@
+# @package _global_
+# Grid cell: sp at p = 0.05.
+defaults:
+  - override /noise: sp
+noise:
+  p: 0.05
