@@ -28,14 +28,35 @@ def color_threshold_mask(image: torch.Tensor, threshold: float = 0.35) -> torch.
     return (image.amax(dim=1, keepdim=True) < threshold).to(image.dtype)
 
 
-class ColorThresholdSegmenter(nn.Module):
-    """Module form of :func:`color_threshold_mask` (``segment=color``)."""
+def soft_color_threshold_mask(image: torch.Tensor, threshold: float = 0.35, temperature: float = 0.03) -> torch.Tensor:
+    """Differentiable colour threshold: sigmoid((threshold - max_c image) / temperature), (B, 1, H, W) in (0, 1).
 
-    def __init__(self, threshold: float = 0.35) -> None:
+    Lets a loss behind the mask (the self-model's) reach the parameters of the denoiser in front of it.
+    """
+    if not temperature > 0:
+        raise ValueError(f"temperature must be > 0, got {temperature}")
+    return torch.sigmoid((threshold - image.amax(dim=1, keepdim=True)) / temperature)
+
+
+class ColorThresholdSegmenter(nn.Module):
+    """Module form of :func:`color_threshold_mask` (``segment=color``).
+
+    Args:
+        threshold: a pixel is robot when every channel is below it.
+        temperature: > 0 makes the mask soft (:func:`soft_color_threshold_mask`) whenever gradients are being
+            recorded, for task-aware training of the denoiser through the self-model; 0 (FFKSM) is always hard.
+    """
+
+    def __init__(self, threshold: float = 0.35, temperature: float = 0.0) -> None:
         super().__init__()
         if not 0.0 < threshold < 1.0:
             raise ValueError(f"segment.threshold must be in (0, 1), got {threshold}")
+        if temperature < 0:
+            raise ValueError(f"segment.temperature must be >= 0, got {temperature}")
         self.threshold = threshold
+        self.temperature = temperature
 
     def forward(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
+        if self.temperature > 0 and torch.is_grad_enabled():
+            return soft_color_threshold_mask(image, self.threshold, self.temperature)
         return color_threshold_mask(image, self.threshold)

@@ -99,3 +99,26 @@ def test_collapse_guard_revives_a_dead_density(tiny_datamodule):
         assert pred.max() == 0
         m._guard_collapse(pred, target, q, idx)
     assert m.render_rays(q, idx, jitter=False)[target > 0.5].mean() > 1e-3
+
+
+def test_end_to_end_training_reaches_the_denoiser_parameters(tiny_datamodule):
+    from selfmodel.denoise.median import Median
+    from selfmodel.ffksm.module import MaskPipeline
+    from selfmodel.segment.color import ColorThresholdSegmenter
+
+    dm = tiny_datamodule
+    median = Median(3, blend=0.8, learn_blend=True)
+    pipe = MaskPipeline(median, ColorThresholdSegmenter(temperature=0.05))
+    m = _module(dm, warmup_steps=0, pipeline=pipe, train_pipeline=True)
+    m.log = lambda *a, **k: None
+    batch = next(iter(dm.train_dataloader()))
+    m.train()
+    loss = m.training_step(batch, 0)
+    loss.backward()
+    assert median.blend.grad is not None and median.blend.grad.abs() > 0
+    assert any(p is median.blend for g in m.configure_optimizers()["optimizer"].param_groups for p in g["params"])
+    # Without end-to-end training the pipeline is a fixed, hard preprocessing step.
+    m2 = _module(dm, warmup_steps=0, pipeline=MaskPipeline(Median(3), ColorThresholdSegmenter(temperature=0.05)))
+    m2.train()
+    masks = m2.masks_from_images(batch)
+    assert set(masks.unique().tolist()) <= {0.0, 1.0} and not masks.requires_grad
