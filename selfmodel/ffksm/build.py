@@ -51,8 +51,13 @@ def build_ffksm(cfg: DictConfig, datamodule, trained: dict | None = None) -> FFK
     camera = dataclasses.asdict(pinhole_from_spec(datamodule.camera))
     module = instantiate(module_cfg, camera=camera, pipeline=build_pipeline(cfg), _convert_="all")
     if trained is not None:
-        field_state = {
-            k[len("field.") :]: v for k, v in trained["state_dict"].items() if k.startswith("field.")
-        }
-        module.field.load_state_dict(field_state)
+        state = trained["state_dict"]
+        module.field.load_state_dict({k[len("field.") :]: v for k, v in state.items() if k.startswith("field.")})
+        # A denoiser tuned end to end with the self-model travels with it, if this run uses the same one.
+        saved = trained["selfmodel"]["config"]
+        same_denoiser = saved.get("denoise") == OmegaConf.to_container(cfg.get("denoise"), resolve=True)
+        if model_cfg.module.get("train_pipeline") and same_denoiser:
+            prefix = "pipeline.denoiser."
+            denoiser_state = {k[len(prefix) :]: v for k, v in state.items() if k.startswith(prefix)}
+            module.pipeline.denoiser.load_state_dict(denoiser_state)
     return module
