@@ -167,7 +167,7 @@ class SoftEndEffector(nn.Module):
             ``r_min`` and ``soft_end_effector`` for ``beta``, ``threshold``, ``temperature``.
     """
 
-    def __init__(self, field, radius: float, spacing: float = 0.01, slab: float | None = 0.025,
+    def __init__(self, field, radius: float, spacing: float = 0.015, slab: float | None = 0.025,
                  r_min: float = 0.05, beta: float = 200.0, threshold: float = 0.5,
                  softness: float = 0.4, activation: str = "relu") -> None:
         super().__init__()
@@ -221,10 +221,10 @@ def follow_trajectory(
     simulator,
     targets: torch.Tensor,
     steps: int = 40,
-    first_steps: int = 150,
-    lr: float = 0.05,
-    restarts: int = 8,
-    rest_weight: float = 1e-4,
+    first_steps: int = 100,
+    lr: float = 0.1,
+    restarts: int = 4,
+    rest_weight: float = 1e-5,
     rest_pose: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
     generator: torch.Generator | None = None,
 ) -> dict:

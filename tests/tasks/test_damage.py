@@ -71,16 +71,16 @@ def _fit(dm, steps: int) -> FFKSMModule:
 def test_fine_tuning_on_damaged_frames_lowers_the_damaged_error(datamodules):
     torch.manual_seed(0)
     intact, damaged = datamodules
-    model = _fit(intact, 60)
+    model = _fit(intact, 40)
     before = ground_truth_errors(model, damaged.loader("test"))
     weights = {k: v.clone() for k, v in model.state_dict().items()}
-    tuned, seconds = fine_tune(model, damaged.dataset("train"), 32, max_steps=60, batch_size=8, lr=3e-3)
+    tuned, seconds = fine_tune(model, damaged.dataset("train"), 32, max_steps=40, batch_size=8, lr=3e-3)
     after = ground_truth_errors(tuned, damaged.loader("test"))
     assert seconds > 0
     assert float(after.mean()) < float(before.mean())
     # The original is untouched: fine-tuning works on a copy.
     assert all(torch.equal(weights[k], v) for k, v in model.state_dict().items())
-    curve = recover(model, damaged.dataset("train"), damaged.loader("test"), frames=(8,), max_steps=5,
+    curve = recover(model, damaged.dataset("train"), damaged.loader("test"), frames=(8,), max_steps=2,
                     batch_size=8)
     assert curve["mse_before"] == pytest.approx(float(before.mean()), rel=1e-5)
     assert set(curve["mse_after"]) == {8} and curve["nn_mse"][8] > 0

@@ -87,7 +87,7 @@ def test_soft_estimate_has_the_gradient_of_the_moving_body():
 
 def test_soft_estimate_on_a_perfect_arm_field_sits_at_the_tip(arm):
     q = torch.from_numpy(arm.sample_valid_poses(24, rng=7)).float().requires_grad_(True)
-    est = SoftEndEffector(OracleArmField(200.0), 0.265)(q)
+    est = SoftEndEffector(OracleArmField(200.0), 0.265, spacing=0.01)(q)
     err = (est - fk(q.detach().double()).float()).norm(dim=1)
     # The farthest occupied points are the tip face (or its far edge when the last link is oblique).
     assert float(err.mean()) < 0.02

@@ -1,0 +1,16 @@
+# python -m selfmodel.tasks damage ckpt_path=PATH variant=short_link [key=value ...]  (see docs/tasks.md)
+variant: short_link           # short_link | bent_link | no_end_effector
+detect:
+  n_calibration: 64           # intact held-out frames that set the threshold
+  n_intact: 32                # intact stream before the switch (false alarms are counted here)
+  n_damaged: 32               # damaged stream after the switch
+  k: 3.0                      # threshold = mean + k * std of the calibration window means
+  window: 4                   # frames averaged per decision
+recover:
+  frames: [10, 100, 1000]     # new damaged frames to fine-tune on
+  max_steps: 200              # fine-tuning steps per count
+  batch_size: 32
+  lr: 1.0e-3
+  lr_final: 1.0e-4
+n_test: 64                    # damaged test frames the recovery is scored on
+seed: 0

@@ -1,0 +1,22 @@
+# python -m selfmodel.tasks trajectory ckpt_path=PATH [key=value ...]  (see docs/tasks.md)
+spiral:
+  centre: [0.05, 0.0, 0.17]   # metres; the helix must stay within the arm's reach (0.26 m from the shoulder)
+  radius: 0.05
+  pitch: 0.03                 # advance along the axis per turn, metres
+  turns: 2.0
+  n_waypoints: 24
+  axis: x                     # x points at the camera: circles in the image plane
+steps: 40                     # gradient steps per waypoint (warm-started from the previous one)
+first_steps: 100              # steps at the first waypoint, from `restarts` random poses
+restarts: 4
+lr: 0.1                       # Adam on the joint angles, radians; decays tenfold over each waypoint
+rest_weight: 1.0e-5           # m^2 per rad^2: resolves the arm's redundancy towards the straight pose
+estimate:                     # the differentiable end-effector (selfmodel.tasks.trajectory.SoftEndEffector)
+  spacing: 0.015              # query grid, metres (cost goes as spacing^-2)
+  slab: 0.025                 # |y| half-thickness of the query set in the frame of joints 0 and 1
+  r_min: 0.05
+  beta: 200.0                 # 1/m, soft argmax on distance from the shoulder
+  threshold: 0.5              # occupancy threshold on alpha, as in model.evaluation.density_threshold
+  softness: 0.4               # the gate opens from threshold - softness to threshold + softness
+floor_restarts: 8             # the simulator's own IK (the floor), random restarts where warm starts fail
+seed: 0
