@@ -1,20 +1,33 @@
 # Detect each image's corruption (type and level) and route it: blur -> Wiener, sp -> median, gauss -> NLM.
 # To use the IFT-SVM switching median for sp, replace the median node, e.g. with that config's node.
+# tuned_path (top level): a file from `python -m selfmodel.denoise.tune denoise=auto noise=random`; each filter
+# node also takes its own tuned_path (a file from tuning that filter alone).
 _target_: selfmodel.denoise.detect.AutoDenoiser
 pass_level: true
+tuned_path: null
 detector:
   _target_: selfmodel.denoise.detect.CorruptionDetector
   sp_threshold: 0.004
   noise_threshold: 4.0
   blur_threshold: 0.55
+  texture_whiteness: 2.0
+  texture_anisotropy: 2.0
+  chroma_threshold: 8.0
 wiener:
   _target_: selfmodel.denoise.Wiener
   sigma: null
   k: 0.001
+  sigma_scale: 1.0
+  tuned_path: null
 median:
   _target_: selfmodel.denoise.Median
   kernel_size: 3
+  tuned_path: null
 nlm:
   _target_: selfmodel.denoise.NLM
   h_factor: 0.7
   sigma: null
+  patch_size: 3
+  search_size: 13
+  h_power: 0.3
+  tuned_path: null

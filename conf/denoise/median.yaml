@@ -3,3 +3,5 @@ _target_: selfmodel.denoise.Median
 kernel_size: 3
 blend: 1.0
 learn_blend: true
+# A file written by `python -m selfmodel.denoise.tune denoise=median ...` (its blend replaces the one above).
+tuned_path: null

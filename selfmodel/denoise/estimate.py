@@ -8,6 +8,9 @@
 - :func:`estimate_blur_sigma`: Gaussian blur σ (pixels) by re-blurring (Zhuo & Sim, Pattern Recognition
   2011): at an edge blurred by s, the gradient maximum falls by R = G(s) / G(sqrt(s² + r²)) after a known
   extra blur r; R is inverted through a table computed on a step edge blurred as ``selfmodel.corrupt`` does.
+  The robot's links are thin bars, not steps: their two edges interfere and the step model reads them as
+  sharper than they are (≈ 0.7 × σ at σ = 3). A monotone calibration measured on simulated arm renders
+  (:func:`blur_calibration`) maps the step-model value back to σ.
 """
 
 from __future__ import annotations
@@ -135,7 +138,38 @@ def _invert_ratio(r: torch.Tensor) -> torch.Tensor:
     return g[idx - 1] + w * (g[idx] - g[idx - 1])
 
 
-def estimate_blur_sigma(x: torch.Tensor, quantile: float = 0.3, min_contrast: float = 0.15) -> torch.Tensor:
+#: Step-model estimate (median over renders) → true σ, from :func:`blur_calibration` on 48 white and 48 cluttered
+#: renders of the simulated arm at 100×100 (pose seeds 7 and 8, not the benchmark's), 8-bit quantised:
+#: ``python bench/denoise.py --calibrate-blur``. Below 0.15 (the floor a sharp image reads) nothing changes.
+BLUR_CALIBRATION: tuple[tuple[float, ...], tuple[float, ...]] = (
+    (0.0, 0.15, 0.417, 0.725, 1.210, 1.581, 1.860, 2.171, 2.468, 2.722),
+    (0.0, 0.15, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0),
+)
+
+
+def _calibrate(raw: torch.Tensor) -> torch.Tensor:
+    """Piecewise-linear through :data:`BLUR_CALIBRATION`, extended beyond its end with the last slope."""
+    r = torch.tensor(BLUR_CALIBRATION[0], dtype=raw.dtype)
+    t = torch.tensor(BLUR_CALIBRATION[1], dtype=raw.dtype)
+    idx = torch.searchsorted(r, raw.contiguous()).clamp(1, len(r) - 1)
+    lo, hi = r[idx - 1], r[idx]
+    return t[idx - 1] + (raw - lo) * (t[idx] - t[idx - 1]) / (hi - lo)
+
+
+def blur_calibration(clean: torch.Tensor, sigmas: tuple[float, ...], **kw) -> torch.Tensor:
+    """Median uncalibrated :func:`estimate_blur_sigma` of ``clean`` (N, C, H, W) blurred by each σ, quantised to
+    8 bits like a camera; returns (len(sigmas),). The pairs (result, sigmas) are :data:`BLUR_CALIBRATION`."""
+    check_image(clean)
+    out = []
+    for s in sigmas:
+        y = (gaussian_blur(clean, float(s)) * 255).round() / 255 if s > 0 else clean
+        out.append(estimate_blur_sigma(y, calibrated=False, **kw).median())
+    return torch.stack(out)
+
+
+def estimate_blur_sigma(
+    x: torch.Tensor, quantile: float = 0.3, min_contrast: float = 0.15, calibrated: bool = True
+) -> torch.Tensor:
     """Gaussian blur σ of each image in pixels (0 for a sharp image), from its strongest edges.
 
     Edge points are 3×3 maxima of the grey gradient magnitude above ``min_contrast`` × its maximum over the
@@ -144,6 +178,7 @@ def estimate_blur_sigma(x: torch.Tensor, quantile: float = 0.3, min_contrast: fl
 
     Args:
         x: (B, C, H, W) in [0, 1], noise-free or nearly (noise makes edges look sharp).
+        calibrated: map the step-edge value through :data:`BLUR_CALIBRATION` (the arm's thin links).
 
     Returns:
         (B,) float tensor (no gradient); 0 where the image has no edges.
@@ -168,4 +203,5 @@ def estimate_blur_sigma(x: torch.Tensor, quantile: float = 0.3, min_contrast: fl
             out.append(torch.tensor(0.0))
             continue
         out.append(_invert_ratio(torch.quantile(r, 1.0 - quantile)))
-    return torch.stack(out)
+    raw = torch.stack(out)
+    return _calibrate(raw) if calibrated else raw

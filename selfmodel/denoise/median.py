@@ -183,9 +183,13 @@ class Median(nn.Module):
         kernel_size: odd window side.
         blend: initial a; 1.0 is the plain median.
         learn_blend: make a a parameter (for task-aware tuning) or a fixed buffer.
+        tuned_path: a file written by ``python -m selfmodel.denoise.tune denoise=median`` whose blend replaces
+            the one given here.
     """
 
-    def __init__(self, kernel_size: int = 3, blend: float = 1.0, learn_blend: bool = True) -> None:
+    def __init__(
+        self, kernel_size: int = 3, blend: float = 1.0, learn_blend: bool = True, tuned_path: str | None = None
+    ) -> None:
         super().__init__()
         self.kernel_size = _check_kernel_size(kernel_size)
         if not 0.0 <= float(blend) <= 1.0:
@@ -195,6 +199,10 @@ class Median(nn.Module):
             self.blend = nn.Parameter(t)
         else:
             self.register_buffer("blend", t)
+        if tuned_path is not None:
+            from selfmodel.denoise.tune import load_tuned  # tune imports the metrics; only needed here
+
+            load_tuned(tuned_path, self)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return median_blend(x, self.kernel_size, self.blend)

@@ -102,7 +102,7 @@ def _nlm_chunk(
 def nlm(
     x: torch.Tensor,
     h: torch.Tensor | float,
-    patch_size: int = 5,
+    patch_size: int = 3,
     search_size: int = 13,
     sigma: torch.Tensor | float | None = None,
 ) -> torch.Tensor:
@@ -110,8 +110,8 @@ def nlm(
 
     Args:
         x: (B, C, H, W) noisy image in [0, 1].
-        h: filtering strength in 0–255 units (scalar or (B,)); ~0.6–0.8 σ is a good choice. Differentiable.
-        patch_size: odd patch side (5 = 5×5 patches).
+        h: filtering strength in 0–255 units (scalar or (B,)); ~0.6–0.9 σ is a good choice. Differentiable.
+        patch_size: odd patch side (3 = 3×3 patches).
         search_size: odd side of the search window (13 = shifts of up to ±6 px).
         sigma: noise σ in 0–255 units (scalar or (B,)) subtracted from the patch distances as 2σ²;
             ``None`` estimates it per image (:func:`selfmodel.denoise.estimate.estimate_noise_sigma`); 0 turns
@@ -142,14 +142,26 @@ def nlm(
     return torch.cat(parts)
 
 
+#: σ (0–255) at which h = h_factor × σ exactly; see :class:`NLM`.
+H_REFERENCE_SIGMA = 25.0
+
+
 class NLM(nn.Module):
-    """``denoise=nlm``: Non-Local Means with h = ``h_factor`` × σ (σ given or estimated per image).
+    """``denoise=nlm``: Non-Local Means with h = ``h_factor`` × σ × (25 / σ)^``h_power`` (σ given or estimated).
+
+    On the simulated arm (100×100, thin links, white or cluttered backgrounds) 3×3 patches beat 5×5 at every σ
+    (by 0.3–0.9 dB), and the best h/σ falls as σ grows (≈ 0.9 at σ = 10, 0.7 at 25, 0.5 at 50 in clutter; flat on
+    white): ``h_power`` = 0.3 follows that, 0 gives the textbook h = ``h_factor`` × σ.
 
     Args:
-        h_factor: h / σ, stored as a log parameter (learnable, for task-aware tuning).
+        h_factor: h / σ at σ = 25, stored as a log parameter (learnable, for task-aware tuning).
         sigma: noise σ (0–255) if known; ``None`` estimates it per image.
         patch_size, search_size: odd sides (see :func:`nlm`).
         min_sigma: images whose σ (given or estimated) is below this are returned unchanged.
+        h_power: how much faster than σ the strength falls off, in [0, 1] (a constant, not tuned: one noise
+            level cannot identify it).
+        tuned_path: a file written by ``python -m selfmodel.denoise.tune denoise=nlm`` whose ``h_factor``
+            replaces the one given here.
 
     Input (B, C, H, W) in [0, 1] → output of the same shape in [0, 1].
     """
@@ -158,24 +170,39 @@ class NLM(nn.Module):
         self,
         h_factor: float = 0.7,
         sigma: float | None = None,
-        patch_size: int = 5,
+        patch_size: int = 3,
         search_size: int = 13,
         min_sigma: float = 2.0,
+        h_power: float = 0.3,
+        tuned_path: str | None = None,
     ) -> None:
         super().__init__()
         if not float(h_factor) > 0:
             raise ValueError(f"denoise.h_factor must be > 0, got {h_factor}")
         if sigma is not None and not float(sigma) >= 0:
             raise ValueError(f"denoise.sigma must be >= 0 or null (estimated), got {sigma}")
+        if not 0 <= float(h_power) <= 1:
+            raise ValueError(f"denoise.h_power must be in [0, 1], got {h_power}")
+        if not float(min_sigma) > 0:
+            raise ValueError(f"denoise.min_sigma must be > 0, got {min_sigma}")
         self.log_h_factor = nn.Parameter(torch.tensor(float(h_factor)).log())
         self.sigma = None if sigma is None else float(sigma)
         self.patch_size = _check_odd("denoise.patch_size", patch_size)
         self.search_size = _check_odd("denoise.search_size", search_size)
         self.min_sigma = float(min_sigma)
+        self.h_power = float(h_power)
+        if tuned_path is not None:
+            from selfmodel.denoise.tune import load_tuned  # tune imports the metrics; only needed here
+
+            load_tuned(tuned_path, self)
 
     @property
     def h_factor(self) -> torch.Tensor:
         return self.log_h_factor.exp()
+
+    def strength(self, sigma: torch.Tensor) -> torch.Tensor:
+        """h (0–255) for noise σ (0–255, > 0), differentiable in ``h_factor``."""
+        return self.h_factor * sigma * (H_REFERENCE_SIGMA / sigma) ** self.h_power
 
     def forward(self, x: torch.Tensor, sigma: torch.Tensor | None = None) -> torch.Tensor:
         """Denoise ``x``; ``sigma`` (B,) in 0–255 overrides the configured/estimated σ (used by ``auto``)."""
@@ -187,5 +214,5 @@ class NLM(nn.Module):
         if bool(keep.all()):
             return x
         s = sigma.clamp_min(self.min_sigma)
-        out = nlm(x, self.h_factor * s, self.patch_size, self.search_size, s)
+        out = nlm(x, self.strength(s), self.patch_size, self.search_size, s)
         return torch.where(keep.view(-1, 1, 1, 1), x, out)

@@ -4,6 +4,9 @@ the self-model needs survives, the robot's silhouette under FFKSM's colour thres
 The hard threshold ``max_c x < t`` has no gradient, so the loss uses its soft form
 ``sigmoid((t - max_c x) / τ)`` against the ground-truth mask, with binary cross-entropy weighted up near the
 mask boundary, a soft Dice term, and a small pixel MSE that keeps the image itself plausible.
+
+The command (``python -m selfmodel.denoise.tune denoise=nlm noise=gauss ...``, :mod:`selfmodel.denoise.tune_cli`)
+fits a configured filter on simulated frames and writes a file that ``denoise.tuned_path=PATH`` loads.
 """
 
 from __future__ import annotations
@@ -139,11 +142,21 @@ def tune_denoiser(
     return TuneResult(state, before, after, history)
 
 
-def save_tuned(path: str | os.PathLike, denoiser: nn.Module, result: TuneResult | None = None) -> None:
-    """Write the denoiser's tunable parameters (and the tuning losses) atomically with ``torch.save``."""
+def _class_name(denoiser: nn.Module) -> str:
+    return f"{type(denoiser).__module__}.{type(denoiser).__qualname__}"
+
+
+def save_tuned(
+    path: str | os.PathLike, denoiser: nn.Module, result: TuneResult | None = None, meta: dict | None = None
+) -> None:
+    """Write the denoiser's tunable parameters (and the tuning losses) atomically with ``torch.save``.
+
+    ``meta`` (plain str/int/float/bool/list/dict values) is stored beside them, e.g. what the command was
+    run with and the scores it measured; ``meta["denoise"]`` names the filter in error messages."""
     payload = {
-        "class": f"{type(denoiser).__module__}.{type(denoiser).__qualname__}",
+        "class": _class_name(denoiser),
         "state": {n: p.detach().cpu().clone() for n, p in tunable_parameters(denoiser).items()},
+        "meta": dict(meta or {}),
     }
     if result is not None:
         payload.update(loss_before=result.loss_before, loss_after=result.loss_after, history=result.history)
@@ -152,19 +165,47 @@ def save_tuned(path: str | os.PathLike, denoiser: nn.Module, result: TuneResult 
     atomic_write_bytes(path, buf.getvalue())
 
 
-def load_tuned(path: str | os.PathLike, denoiser: nn.Module) -> nn.Module:
-    """Load parameters written by :func:`save_tuned` into ``denoiser`` (same class); returns it."""
+def read_tuned(path: str | os.PathLike) -> dict:
+    """The payload :func:`save_tuned` wrote: ``class``, ``state``, ``meta`` and the losses."""
     if not os.path.isfile(path):
         raise FileNotFoundError(f"no tuned denoiser parameters at {path}")
-    payload = torch.load(path, map_location="cpu", weights_only=True)
-    cls = f"{type(denoiser).__module__}.{type(denoiser).__qualname__}"
-    if payload.get("class") != cls:
-        raise ValueError(f"{path} holds parameters of {payload.get('class')}, not {cls}")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # noqa: BLE001 - any unpickling failure means the same thing to the user
+        raise ValueError(f"{path} is not a tuned-parameters file ({type(err).__name__})") from err
+    if not isinstance(payload, dict) or "class" not in payload or "state" not in payload:
+        raise ValueError(f"{path} is not a tuned-parameters file (written by python -m selfmodel.denoise.tune)")
+    return payload
+
+
+def load_tuned(path: str | os.PathLike, denoiser: nn.Module) -> nn.Module:
+    """Load parameters written by :func:`save_tuned` into ``denoiser`` (same class, same parameters); returns it.
+
+    Raises FileNotFoundError for a missing file and ValueError for a file of another filter."""
+    payload = read_tuned(path)
+    cls = _class_name(denoiser)
+    if payload["class"] != cls:
+        name = payload.get("meta", {}).get("denoise")
+        what = f"denoise={name} ({payload['class']})" if name else payload["class"]
+        raise ValueError(f"{path} holds parameters of {what}, not of {cls}")
     params = tunable_parameters(denoiser)
-    missing = set(params) - set(payload["state"])
-    if missing:
-        raise ValueError(f"{path} lacks parameters {sorted(missing)} of {cls}")
+    if set(params) != set(payload["state"]):
+        raise ValueError(
+            f"{path} holds parameters {sorted(payload['state'])} of {cls}, this one has {sorted(params)} "
+            "(e.g. a blind and a known-sigma Wiener differ)"
+        )
     with torch.no_grad():
         for n, p in params.items():
-            p.copy_(payload["state"][n])
+            v = payload["state"][n]
+            if v.shape != p.shape:
+                raise ValueError(f"{path}: parameter {n} has shape {tuple(v.shape)}, expected {tuple(p.shape)}")
+            p.copy_(v)
     return denoiser
+
+
+if __name__ == "__main__":
+    import sys
+
+    from selfmodel.denoise.tune_cli import main
+
+    sys.exit(main())

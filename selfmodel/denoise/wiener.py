@@ -141,9 +141,11 @@ class Wiener(nn.Module):
         reg: "none" or "laplacian" (see :func:`wiener_deconvolve`).
         boundary: see :func:`wiener_deconvolve`.
         min_sigma: in blind mode, images whose estimated blur is below this are returned unchanged.
-        sigma_scale: in blind mode the PSF σ is ``sigma_scale`` × the estimate (learnable): the edge-based
-            estimate reads thin links as sharper than they are (≈ 0.8 × the true σ on the simulated arm;
-            1.25 is the least-squares fit there).
+        sigma_scale: in blind mode the PSF σ is ``sigma_scale`` × the estimate (learnable). The estimate is
+            calibrated on simulated arm renders (:data:`selfmodel.denoise.estimate.BLUR_CALIBRATION`), so 1.0
+            is unbiased; on white a little more (1.1) gains ~0.3 dB at σ = 3, in clutter it rings.
+        tuned_path: a file written by ``python -m selfmodel.denoise.tune`` whose parameters replace the initial
+            ones (it must come from a Wiener of the same mode, blind or known σ).
 
     Input (B, C, H, W) in [0, 1] → output of the same shape in [0, 1].
     """
@@ -156,7 +158,8 @@ class Wiener(nn.Module):
         reg: str = "none",
         boundary: str = "symmetric",
         min_sigma: float = 0.3,
-        sigma_scale: float = 1.25,
+        sigma_scale: float = 1.0,
+        tuned_path: str | None = None,
     ) -> None:
         super().__init__()
         if sigma is not None and (not math.isfinite(float(sigma)) or float(sigma) <= 0):
@@ -179,6 +182,10 @@ class Wiener(nn.Module):
         self.log_k = nn.Parameter(torch.tensor(math.log(float(k))))
         self.kernel_size = None if kernel_size is None else int(kernel_size)
         self.reg, self.boundary, self.min_sigma = reg, boundary, float(min_sigma)
+        if tuned_path is not None:
+            from selfmodel.denoise.tune import load_tuned  # tune imports the metrics; only needed here
+
+            load_tuned(tuned_path, self)
 
     @property
     def k(self) -> torch.Tensor:

@@ -55,3 +55,20 @@ def test_auto_routes_each_image_to_its_filter():
     assert (gain[1:] > 1.0).all()
     # Routing inside a batch gives what each filter gives alone.
     assert torch.allclose(out[2:3], auto.median(y[2:3]))
+
+
+
+def test_fine_textures_are_less_often_noise_but_noise_on_them_is():
+    # The clutter families that read as Gaussian noise to the Haar estimator alone (no robot, no blur).
+    from selfmodel.data.backgrounds import ProceduralBackground
+    from selfmodel.denoise.estimate import estimate_noise_sigma
+
+    for fam in ("stripes", "fractal"):
+        bg = ProceduralBackground(families=fam, blur_prob=0.0)
+        g = torch.Generator().manual_seed(3)
+        x = (torch.stack([bg.sample(g, 64, 64) for _ in range(16)]).float() * 255).round() / 255
+        plain = int((estimate_noise_sigma(x) > 4.0).sum())
+        called = int((detect_corruption(x).kind == CORRUPTIONS.index("gauss")).sum())
+        assert plain >= 5 and called <= plain * 0.7, (fam, plain, called)
+        y = (gaussian_noise(x, 10.0, torch.Generator().manual_seed(1)) * 255).round() / 255
+        assert (detect_corruption(y).kind == CORRUPTIONS.index("gauss")).all(), fam

@@ -5,7 +5,14 @@ from skimage.restoration import wiener as sk_wiener
 
 from selfmodel.corrupt import gaussian_blur, gaussian_kernel2d, gaussian_noise, salt_and_pepper
 from selfmodel.denoise import NLM, Median, Wiener, median_filter, wiener_deconvolve
-from selfmodel.denoise.estimate import estimate_blur_sigma, estimate_noise_sigma, impulse_fraction
+from selfmodel.denoise.estimate import (
+    BLUR_CALIBRATION,
+    _calibrate,
+    blur_calibration,
+    estimate_blur_sigma,
+    estimate_noise_sigma,
+    impulse_fraction,
+)
 from selfmodel.denoise.nlm import nlm
 from selfmodel.metrics.image import psnr
 from tests.denoise._images import robot_like
@@ -29,11 +36,27 @@ def test_wiener_matches_skimage_periodic_laplacian():
 
 def test_blind_wiener_estimates_sigma():
     x, _ = robot_like(2, clutter=False, seed=2)
-    est = estimate_blur_sigma(gaussian_blur(x, 2.0))
-    assert ((est > 1.3) & (est < 2.4)).all()
+    raw = estimate_blur_sigma(gaussian_blur(x, 2.0), calibrated=False)  # the step-edge model alone
+    assert ((raw > 1.3) & (raw < 2.4)).all()
+    est = estimate_blur_sigma(gaussian_blur(x, 2.0))  # calibrated for the arm's thin links: reads higher
+    assert (est > raw).all() and ((est > 1.5) & (est < 2.7)).all()
     assert (estimate_blur_sigma(x) < 0.4).all()
     y = gaussian_blur(x, 2.0)
     assert (psnr(Wiener()(y), x) > psnr(y, x) + 2).all()
+
+
+def test_blur_calibration_is_monotone_and_measured_by_its_function():
+    raw, true = (torch.tensor(v) for v in BLUR_CALIBRATION)
+    assert (raw.diff() > 0).all() and (true.diff() > 0).all() and (true[raw <= 0.15] == raw[raw <= 0.15]).all()
+    r = torch.linspace(0, 4, 81)
+    c = _calibrate(r)
+    assert (c.diff() > 0).all() and torch.allclose(_calibrate(raw), true, atol=1e-6)
+    # blur_calibration re-measures the table's first column on any images: a step edge reads its own sigma.
+    step = torch.zeros(1, 3, 48, 48)
+    step[..., 24:] = 1.0
+    step = torch.cat([step, step.transpose(-1, -2)])
+    got = blur_calibration(step, (1.0, 2.0, 3.0))
+    assert torch.allclose(got, torch.tensor([1.0, 2.0, 3.0]), atol=0.25)
 
 
 def test_median_exact_and_removes_isolated_impulses():
@@ -51,6 +74,14 @@ def test_median_exact_and_removes_isolated_impulses():
     noisy[..., 0, 0] = 1.0  # a corner impulse: the reflect border does not copy it into its own window
     assert torch.equal(median_filter(noisy, 3), flat)
     assert torch.equal(Median(3)(noisy), flat)  # blend 1 is the plain median exactly
+
+
+def test_nlm_strength_follows_sigma():
+    m = NLM(h_factor=0.7, h_power=0.3)
+    s = torch.tensor([10.0, 25.0, 50.0])
+    h = m.strength(s).detach()
+    assert h[1] == pytest.approx(17.5) and (h.diff() > 0).all() and ((h / s).diff() < 0).all()
+    assert torch.allclose(NLM(h_power=0.0).strength(s).detach(), 0.7 * s)
 
 
 def test_nlm_lowers_error_at_sigma_25():
@@ -95,6 +126,7 @@ def test_gradients_reach_every_tunable_parameter():
         (lambda: Wiener(reg="tv"), "denoise.reg must be one of"),
         (lambda: NLM(patch_size=4), "denoise.patch_size must be an odd integer"),
         (lambda: NLM(h_factor=-1), "denoise.h_factor must be > 0"),
+        (lambda: NLM(h_power=2.0), r"denoise.h_power must be in \[0, 1\], got 2.0"),
         (lambda: nlm(torch.rand(1, 3, 16, 16), -3.0), "NLM h must be finite and >= 0"),
     ],
 )

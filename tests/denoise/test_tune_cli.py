@@ -1,0 +1,72 @@
+from pathlib import Path
+
+import pytest
+from hydra.utils import instantiate
+from omegaconf import OmegaConf
+
+from selfmodel.cli import user_error
+from selfmodel.denoise import NLM, Wiener
+from selfmodel.denoise.tune import read_tuned
+from selfmodel.denoise.tune_cli import main, parse_args, run
+
+CONF = Path(__file__).resolve().parents[2] / "conf"
+TINY = ["data.resolution=32", "frames=6", "test_frames=4", "steps=3", "batch_size=3"]
+
+
+@pytest.fixture()
+def workdir(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("SELFMODEL_CACHE", str(tmp_path / "cache"))
+    return tmp_path
+
+
+def _node(name: str, **kw):
+    return OmegaConf.merge(OmegaConf.load(CONF / "denoise" / f"{name}.yaml"), kw)
+
+
+def test_command_tunes_saves_and_the_config_loads_it(workdir):
+    out = workdir / "w.pt"
+    res = run(["denoise=wiener", "noise=blur", "noise.sigma=2", *TINY, f"out={out}", "lr=0.2"])
+    assert out.is_file() and res["path"] == str(out)
+    assert set(res["test"]) == {"noisy", "before", "after"}
+    for row in res["test"].values():
+        assert set(row) == {"psnr", "iou", "boundary_f1"} and 0 <= row["iou"] <= 1
+    saved = read_tuned(out)
+    assert saved["meta"]["denoise"] == "wiener" and len(saved["history"]) == 3
+    default = instantiate(_node("wiener"))
+    tuned = instantiate(_node("wiener", tuned_path=str(out)))
+    assert isinstance(tuned, Wiener)
+    assert float(tuned.k.detach()) == pytest.approx(res["params_after"]["k"], rel=1e-6)
+    assert float(tuned.k.detach()) != pytest.approx(float(default.k.detach()), rel=1e-3)  # lr 0.2 × 3 steps moves log K
+    with pytest.raises(Exception, match="holds parameters of denoise=wiener") as e:  # Hydra wraps it
+        instantiate(_node("nlm", tuned_path=str(out)))
+    assert isinstance(user_error(e.value), ValueError)
+    with pytest.raises(ValueError, match="this one has"):  # blind file into a known-sigma Wiener
+        Wiener(sigma=2.0, tuned_path=str(out))
+
+
+def test_nlm_file_round_trips_through_auto(workdir):
+    out = workdir / "n.pt"
+    run(["denoise=nlm", "noise=gauss", "noise.sigma=30", *TINY, f"out={out}", "lr=0.3"])
+    h = float(NLM(tuned_path=str(out)).h_factor.detach())
+    assert h != pytest.approx(0.7, rel=1e-3)
+    auto_cfg = OmegaConf.merge(OmegaConf.load(CONF / "denoise" / "auto.yaml"), {"nlm": {"tuned_path": str(out)}})
+    auto = instantiate(auto_cfg)
+    assert float(auto.nlm.h_factor.detach()) == pytest.approx(h)
+
+
+def test_command_errors_are_one_line(workdir, capsys):
+    assert main(["noise=sp", *TINY]) == 2
+    assert main(["denoise=matched", "noise=sp", *TINY]) == 2
+    assert main(["denoise=bm3d"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        "error: denoise= is required (e.g. denoise=nlm noise=gauss)",
+        "error: denoise=matched cannot load tuned parameters (its class takes no tuned_path)",
+        "error: bad override: In 'config': Could not find 'denoise/bm3d'",
+    ]
+    with pytest.raises(ValueError, match="steps must be an integer, got 'x'"):
+        parse_args(["steps=x"])
+    with pytest.raises(ValueError, match="steps must be > 0, got 0"):
+        parse_args(["steps=0"])
+    assert parse_args(["steps=4", "noise=sp"]) == ({**parse_args([])[0], "steps": 4}, ["noise=sp"])
