@@ -129,10 +129,12 @@ def trajectory_figure(arrays: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig = plt.figure(figsize=(10, 4.2))
+    fig = plt.figure(figsize=(11, 4.2))
+    fig.subplots_adjust(wspace=0.35)
     ax = fig.add_subplot(1, 2, 1, projection="3d")
-    for key, style, label in (("targets", "k--", "target"), ("achieved", "tab:red", "achieved (true arm)"),
-                              ("predicted", "tab:blue", "self-model estimate"), ("floor", "tab:green", "IK floor")):
+    for key, style, label in (("floor", "tab:green", "IK floor"), ("targets", "k--", "target"),
+                              ("achieved", "tab:red", "achieved (true arm)"),
+                              ("predicted", "tab:blue", "self-model estimate")):
         pts = arrays[key].numpy()
         if key == "targets":
             ax.plot(*pts.T, style, label=label, lw=1)
