@@ -1,0 +1,54 @@
+"""Every documented combination of config groups composes and instantiates (no training)."""
+
+import pytest
+from hydra.utils import instantiate
+
+from selfmodel.runner import instantiate_optional
+from tests.helpers import compose_config
+
+COMBINATIONS = [
+    [],
+    ["noise=sp", "noise.p=0.1"],
+    ["noise=blur", "noise.sigma=2"],
+    ["noise=gauss", "noise.sigma=25", "denoise=nlm_iftsvm"],
+    ["background=clutter"],
+    ["background=photos"],
+    ["pipeline=ffksm", "corruption=sp_10"],
+    ["pipeline=ffksm_denoised", "corruption=blur_2"],
+    ["pipeline=ours", "corruption=gauss_25", "background=clutter"],
+    ["denoise=auto", "noise=random"],
+    ["denoise=median_iftsvm"],
+    ["model=segmenter"],
+    ["model=denoise", "denoise=wiener"],
+    ["experiment=paper"],
+    ["logger=tensorboard"],
+    ["logger=wandb"],
+    ["trainer=ddp"],
+]
+
+
+@pytest.mark.parametrize("overrides", COMBINATIONS, ids=lambda o: " ".join(o) or "defaults")
+def test_documented_combinations_compose_and_instantiate(overrides, tmp_path):
+    cfg = compose_config(tmp_path, tmp_path, overrides)
+    for group in ("noise", "background", "denoise", "segment"):
+        instantiate_optional(cfg.get(group))
+    assert cfg.model.kind in ("ffksm", "segmenter", "denoise")
+    if cfg.model.kind != "denoise":
+        assert "_target_" in cfg.model.module
+
+
+def test_corruption_presets_set_type_and_level(tmp_path):
+    cfg = compose_config(tmp_path, tmp_path, ["corruption=sp_10"])
+    noise = instantiate(cfg.noise)
+    assert noise.kind == "sp" and noise.p == 0.1
+    cfg = compose_config(tmp_path, tmp_path, ["corruption=gauss_25"])
+    assert instantiate(cfg.noise).sigma == 25.0
+
+
+def test_model_segmenter_trains_in_clutter_under_random_corruptions_unless_told_otherwise(tmp_path):
+    cfg = compose_config(tmp_path, tmp_path, ["model=segmenter"])
+    assert cfg.background._target_.endswith("ProceduralBackground")
+    assert cfg.noise._target_.endswith("RandomCorruption")
+    cfg = compose_config(tmp_path, tmp_path, ["model=segmenter", "background=white", "noise=none"])
+    assert cfg.background._target_.endswith("WhiteBackground")
+    assert cfg.noise._target_.endswith("NoCorruption")
