@@ -6,6 +6,7 @@ detect:
   n_damaged: 32               # damaged stream after the switch
   k: 3.0                      # threshold = mean + k * std of the calibration window means
   window: 4                   # frames averaged per decision
+  metric: mse                 # mse | iou (1 - IoU: does not shrink when damage removes robot pixels)
 recover:
   frames: [10, 100, 1000]     # new damaged frames to fine-tune on
   max_steps: 200              # fine-tuning steps per count

@@ -34,16 +34,28 @@ def _check_int(name: str, value: object, minimum: int) -> int:
 
 
 # -- detection -----------------------------------------------------------------------------------------------
+def per_frame_error(pred: torch.Tensor, masks: torch.Tensor, metric: str = "mse") -> torch.Tensor:
+    """(B,) error of silhouettes (B, 1, H, W) against masks: ``mse``, or ``iou`` (1 - IoU at 0.5, which does not
+    shrink when damage removes robot pixels, as the MSE of a blurry model can)."""
+    if metric == "mse":
+        return mask_mse(pred, masks)
+    if metric == "iou":
+        p, m = (pred > 0.5).flatten(1), (masks > 0.5).flatten(1)
+        union = (p | m).sum(1).float()
+        return torch.where(union > 0, 1.0 - (p & m).sum(1).float() / union.clamp_min(1), torch.zeros_like(union))
+    raise ValueError(f"detection metric must be 'mse' or 'iou', got {metric!r}")
+
+
 @torch.no_grad()
-def frame_errors(model, loader, limit: int | None = None) -> torch.Tensor:
-    """Per-frame mask MSE (N,) of ``model.render_images(q)`` against ``model.pipeline``'s mask of each image:
-    what the robot itself can measure, with no ground truth."""
+def frame_errors(model, loader, limit: int | None = None, metric: str = "mse") -> torch.Tensor:
+    """Per-frame error (N,) of ``model.render_images(q)`` against ``model.pipeline``'s mask of each image
+    (``per_frame_error``): what the robot itself can measure, with no ground truth."""
     out, seen = [], 0
     for batch in loader:
         if limit is not None and seen >= limit:
             break
         masks = model.pipeline(batch["image"], batch.get("reference")).float()
-        out.append(mask_mse(model.render_images(batch["q"]), masks))
+        out.append(per_frame_error(model.render_images(batch["q"]), masks, metric))
         seen += len(batch["q"])
     errors = torch.cat(out) if out else torch.zeros(0)
     return errors[:limit] if limit is not None else errors
@@ -89,12 +101,13 @@ def detect_stream(intact: torch.Tensor, damaged: torch.Tensor, threshold: float,
     }
 
 
-def detect_damage(model, calibration, intact_stream, damaged_stream, k: float = 3.0, window: int = 4) -> dict:
+def detect_damage(model, calibration, intact_stream, damaged_stream, k: float = 3.0, window: int = 4,
+                  metric: str = "mse") -> dict:
     """Detection end to end from three loaders (intact held-out frames to calibrate on, then an intact and a
     damaged stream); ``detect_stream``'s outputs plus ``threshold`` and the three error arrays."""
-    cal = frame_errors(model, calibration)
-    intact = frame_errors(model, intact_stream)
-    damaged = frame_errors(model, damaged_stream)
+    cal = frame_errors(model, calibration, metric=metric)
+    intact = frame_errors(model, intact_stream, metric=metric)
+    damaged = frame_errors(model, damaged_stream, metric=metric)
     threshold = calibrate_threshold(cal, k, window)
     out = detect_stream(intact, damaged, threshold, window)
     out.update(threshold=threshold, calibration_errors=cal, intact_errors=intact, damaged_errors=damaged)

@@ -92,7 +92,7 @@ def run_damage(model, intact_dm, damaged_dm, cfg) -> tuple[dict, dict]:
     d, r = c["detect"], c["recover"]
     model.eval()
     det = detect_damage(model, intact_dm.loader("val"), intact_dm.loader("test"), damaged_dm.loader("val"),
-                        k=float(d["k"]), window=int(d["window"]))
+                        k=float(d["k"]), window=int(d["window"]), metric=str(d.get("metric", "mse")))
     rec = recover(model, damaged_dm.dataset("train"), damaged_dm.loader("test"), frames=list(r["frames"]),
                   max_steps=int(r["max_steps"]), batch_size=int(r["batch_size"]), lr=float(r["lr"]),
                   lr_final=float(r["lr_final"]), seed=int(c["seed"]))

@@ -55,6 +55,9 @@ def test_a_perfect_intact_model_detects_a_short_link_and_never_false_alarms(data
     assert out["false_alarm_rate"] == 0.0
     assert out["detected"] and out["delay_frames"] <= 2
     assert float(out["damaged_errors"].mean()) > 0.002
+    by_iou = detect_damage(oracle, intact.loader("val"), intact.loader("test"), damaged.loader("val"), window=2,
+                           metric="iou")
+    assert by_iou["false_alarm_rate"] == 0.0 and by_iou["detected"]
 
 
 def _fit(dm, steps: int) -> FFKSMModule:
