@@ -1,13 +1,21 @@
 """Benchmark: our differentiable filters beside their reference libraries on the same corrupted robot images.
 
-    .venv/bin/python bench/denoise.py            # 64 images per cell, every level
-    .venv/bin/python bench/denoise.py --quick    # 16 images, fewer levels
+    .venv/bin/python bench/denoise.py                   # 64 images per cell, every level
+    .venv/bin/python bench/denoise.py --quick           # 16 images, lowest and highest level per corruption
+    .venv/bin/python bench/denoise.py --calibrate-blur  # re-measure estimate.BLUR_CALIBRATION
 
 Images: the simulated arm (``sim.arm.ArmSimulator``) on white and on procedural clutter, quantised to 8 bits
 like a camera; synthetic dark bars when the simulator cannot render. For each corruption level it prints PSNR,
 SSIM, boundary F1 of the FFKSM colour-threshold mask, images/s over the whole batch, and ours − reference
 (dB) and ours / reference (speed); then the confusion matrix of ``denoise=auto``'s detector over the grid.
-Timings on a shared machine are indicative only; nothing here asserts them.
+Timings on a shared machine are indicative only (on an oversubscribed machine use one thread: torch's
+threads spin-wait), nothing here asserts them.
+
+What each side gets (docs/denoise.md): the references are given the true level (Wiener the true PSF, NLM the
+true σ); ours estimates σ for NLM. NLM is compared with scikit-image twice: at the settings of its docs'
+example (5×5 patches, distance 6, h = 0.8σ) and at ours (3×3 patches, distance 6 = our 13×13 search, our h);
+OpenCV at its defaults (7×7 template, 21×21 search, h = 0.75σ: its h is on 8-bit values). The blind Wiener
+is a separate row against the same known-PSF reference.
 """
 
 from __future__ import annotations
@@ -31,7 +39,7 @@ from selfmodel.metrics.image import boundary_f1, psnr, ssim
 from selfmodel.segment.color import color_threshold_mask
 
 LEVELS = {"blur": (1.0, 1.5, 2.0, 3.0), "sp": (0.02, 0.1, 0.2, 0.3), "gauss": (10.0, 25.0, 35.0, 50.0)}
-QUICK_LEVELS = {"blur": (1.5, 3.0), "sp": (0.1, 0.3), "gauss": (25.0, 50.0)}
+QUICK_LEVELS = {"blur": (1.0, 3.0), "sp": (0.02, 0.3), "gauss": (10.0, 50.0)}
 
 
 def robot_images(n: int, clutter: bool, seed: int) -> tuple[torch.Tensor, torch.Tensor, str]:
@@ -90,21 +98,23 @@ def ref_unfold_median(y: torch.Tensor, k: int = 3) -> torch.Tensor:
     return torch.nn.functional.unfold(p, k).median(dim=1).values.reshape(B, C, H, W)
 
 
-def ref_cv2_nlm(y: torch.Tensor, sigma: float, patch: int = 5, search: int = 13) -> torch.Tensor:
+def ref_cv2_nlm(y: torch.Tensor, sigma: float, patch: int = 7, search: int = 21) -> torch.Tensor:
     h = 0.75 * sigma
     u8 = [(a * 255).round().astype(np.uint8) for a in _np(y)]
     return _torch([cv2.fastNlMeansDenoisingColored(a, None, h, h, patch, search) / 255.0 for a in u8])
 
 
-def ref_sk_nlm(y: torch.Tensor, sigma: float) -> torch.Tensor:
+def ref_sk_nlm(y: torch.Tensor, sigma: float, patch: int = 5, h: float | None = None) -> torch.Tensor:
+    """scikit-image NLM with the true σ; h (0–255) defaults to its docs' 0.8σ; patch distance 6 (13×13)."""
     s = sigma / 255
+    h = 0.8 * s if h is None else h / 255
     return _torch(
         [
             denoise_nl_means(
                 a.astype(np.float64),
-                h=0.8 * s,
+                h=h,
                 sigma=s,
-                patch_size=5,
+                patch_size=patch,
                 patch_distance=6,
                 channel_axis=-1,
                 fast_mode=True,
@@ -114,10 +124,28 @@ def ref_sk_nlm(y: torch.Tensor, sigma: float) -> torch.Tensor:
     )
 
 
+def ref_sk_nlm_ours(y: torch.Tensor, sigma: float) -> torch.Tensor:
+    """scikit-image NLM at our settings: 3×3 patches and our h for the true σ."""
+    m = NLM()
+    return ref_sk_nlm(y, sigma, patch=m.patch_size, h=float(m.strength(torch.tensor(sigma)).detach()))
+
+
 def ref_sk_wiener(y: torch.Tensor, sigma: float) -> torch.Tensor:
     psf = gaussian_kernel2d(sigma).double().numpy()
     out = [np.stack([wiener(a[..., c].astype(np.float64), psf, 0.005) for c in range(3)], -1) for a in _np(y)]
     return _torch([np.clip(o, 0, 1) for o in out])
+
+
+def calibrate_blur(n: int = 48) -> None:
+    """Print :data:`selfmodel.denoise.estimate.BLUR_CALIBRATION` measured on renders the benchmark never uses."""
+    from selfmodel.denoise.estimate import BLUR_CALIBRATION, blur_calibration
+
+    sigmas = BLUR_CALIBRATION[1][2:]
+    clean = torch.cat([robot_images(n, clutter, seed=7 + clutter)[0] for clutter in (False, True)])
+    raw = blur_calibration((clean * 255).round() / 255, sigmas)
+    print("true σ:        ", ", ".join(f"{s:.3f}" for s in sigmas))
+    print("measured:      ", ", ".join(f"{float(r):.3f}" for r in raw))
+    print("in the table:  ", ", ".join(f"{r:.3f}" for r in BLUR_CALIBRATION[0][2:]))
 
 
 def timed(f, y):
@@ -134,13 +162,20 @@ def scores(out, clean, mask):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="16 images per cell and two levels per corruption")
+    ap.add_argument("--quick", action="store_true", help="16 images per cell; lowest and highest level per corruption")
     ap.add_argument("-n", type=int, default=None, help="images per cell (default 64, quick 16)")
-    ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+    ap.add_argument(
+        "--threads", type=int, default=1, help="torch and OpenCV threads (default 1: scikit-image uses one)"
+    )
     ap.add_argument("--backgrounds", default="white,clutter", help="comma list of white, clutter")
+    ap.add_argument("--calibrate-blur", action="store_true", help="measure the blind blur calibration, exit")
     args = ap.parse_args()
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    if args.calibrate_blur:
+        calibrate_blur()
+        return
+    if args.threads < 1:
+        raise ValueError(f"--threads must be >= 1, got {args.threads}")
+    torch.set_num_threads(args.threads)
     cv2.setNumThreads(torch.get_num_threads())  # same cores for both sides
     n = args.n or (16 if args.quick else 64)
     levels = QUICK_LEVELS if args.quick else LEVELS
@@ -148,8 +183,8 @@ def main() -> None:
     auto = AutoDenoiser()
     filters = {
         "blur": [
-            ("wiener (known σ)", lambda y, s: Wiener(sigma=s)(y), "skimage wiener", ref_sk_wiener),
-            ("wiener (blind)", lambda y, s: Wiener()(y), "skimage wiener", ref_sk_wiener),
+            ("wiener (known σ)", lambda y, s: Wiener(sigma=s)(y), "skimage wiener (PSF)", ref_sk_wiener),
+            ("wiener (blind)", lambda y, s: Wiener()(y), "skimage wiener (PSF)", ref_sk_wiener),
         ],
         "sp": [
             ("median 3×3", lambda y, s: Median(3)(y), "cv2.medianBlur", lambda y, s: ref_median(y)),
@@ -157,14 +192,9 @@ def main() -> None:
             ("median 3×3", lambda y, s: Median(3)(y), "unfold+median", lambda y, s: ref_unfold_median(y)),
         ],
         "gauss": [
-            ("nlm (σ estimated)", lambda y, s: NLM()(y), "cv2 fastNlMeans 5/13", ref_cv2_nlm),
-            (
-                "nlm (σ estimated)",
-                lambda y, s: NLM()(y),
-                "cv2 fastNlMeans 7/21",
-                lambda y, s: ref_cv2_nlm(y, s, 7, 21),
-            ),
-            ("nlm (σ estimated)", lambda y, s: NLM()(y), "skimage nl_means", ref_sk_nlm),
+            ("nlm (σ estimated)", lambda y, s: NLM()(y), "cv2 fastNlMeans 7/21", ref_cv2_nlm),
+            ("nlm (σ estimated)", lambda y, s: NLM()(y), "skimage nl_means 5/13", ref_sk_nlm),
+            ("nlm (σ estimated)", lambda y, s: NLM()(y), "skimage nl_means 3/13", ref_sk_nlm_ours),
         ],
     }
     confusion = torch.zeros(4, 4, dtype=torch.long)
@@ -190,6 +220,8 @@ def main() -> None:
             table.add_column(col, justify="right")
         det = detect_corruption(corrupt(clean, "none", 0, 0))
         confusion[0] += torch.bincount(det.kind, minlength=4)
+        false_alarms = {k: int((det.kind == i).sum()) for i, k in enumerate(CORRUPTIONS) if i}
+        table.caption = f"clean images the detector calls corrupted: {false_alarms} of {n}"
         for kind, lv in levels.items():
             for li, level in enumerate(lv):
                 y = corrupt(clean, kind, level, seed=li)

@@ -142,7 +142,7 @@ def _invert_ratio(r: torch.Tensor) -> torch.Tensor:
 #: renders of the simulated arm at 100×100 (pose seeds 7 and 8, not the benchmark's), 8-bit quantised:
 #: ``python bench/denoise.py --calibrate-blur``. Below 0.15 (the floor a sharp image reads) nothing changes.
 BLUR_CALIBRATION: tuple[tuple[float, ...], tuple[float, ...]] = (
-    (0.0, 0.15, 0.417, 0.725, 1.210, 1.581, 1.860, 2.171, 2.468, 2.722),
+    (0.0, 0.15, 0.423, 0.725, 1.210, 1.577, 1.856, 2.161, 2.459, 2.731),
     (0.0, 0.15, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0),
 )
 
