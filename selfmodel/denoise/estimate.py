@@ -20,7 +20,7 @@ import functools
 import torch
 import torch.nn.functional as F
 
-from selfmodel.corrupt import default_kernel_size, gaussian_blur
+from selfmodel.corrupt import default_kernel_size, gaussian_blur, gaussian_kernel1d
 from selfmodel.denoise.base import check_image
 from selfmodel.denoise.median import median_filter
 
@@ -109,22 +109,37 @@ _SIGMA_GRID = torch.linspace(0.0, 6.0, 121)
 
 @functools.lru_cache(maxsize=1)
 def _ratio_table() -> tuple[torch.Tensor, torch.Tensor]:
-    """R(s) = max gradient of a step blurred by s / after a further blur by r, for s on the grid."""
+    """R(s) = max gradient of a step blurred by s / after a further blur by r, for s on the grid.
+
+    A vertical step edge blurred as :func:`selfmodel.corrupt.gaussian_blur` does (separable, reflect border):
+    every row is the same 1-D profile, so the whole grid is one batched 1-D convolution (kernels zero-padded
+    to the largest, which changes no output) instead of hundreds of small 2-D ones."""
     n = 64
-    step = torch.zeros(1, 1, 40, n)
-    offsets, ratios = [0.0, 0.5], []
-    for s in _SIGMA_GRID.tolist():
-        r_s = []
-        for off in offsets:  # an edge on a pixel boundary and one through a pixel centre (anti-aliased)
-            e = step.clone()
-            e[..., n // 2 :] = 1.0
-            if off:
-                e[..., n // 2] = off
-            b1 = gaussian_blur(e, s) if s > 0 else e
-            b2 = gaussian_blur(b1, _REBLUR)
-            r_s.append(float(_gradient_magnitude(b1).amax() / _gradient_magnitude(b2).amax()))
-        ratios.append(sum(r_s) / len(r_s))
-    return _SIGMA_GRID.clone(), torch.tensor(ratios)
+    sig = _SIGMA_GRID.double()
+    half = default_kernel_size(float(sig.max())) // 2
+    i = torch.arange(-half, half + 1, dtype=torch.float64)
+    own = torch.tensor([default_kernel_size(float(v)) // 2 for v in sig], dtype=torch.float64)
+    taps = torch.exp(-(i[None] ** 2) / (2 * sig.clamp_min(1e-6)[:, None] ** 2)) * (i.abs()[None] <= own[:, None])
+    taps = torch.where(sig[:, None] > 0, taps, (i == 0).double()[None].expand_as(taps))
+    taps = taps / taps.sum(dim=1, keepdim=True)
+    reblur = gaussian_kernel1d(_REBLUR, default_kernel_size(_REBLUR), torch.float64)
+    ratios = torch.zeros_like(sig)
+    for off in (0.0, 0.5):  # an edge on a pixel boundary and one through a pixel centre (anti-aliased)
+        e = torch.zeros(n, dtype=torch.float64)
+        e[n // 2 :] = 1.0
+        if off:
+            e[n // 2] = off
+        e = F.pad(e.view(1, 1, n), (half, half), mode="reflect")
+        b1 = F.conv1d(e, taps.view(len(sig), 1, -1)).view(len(sig), 1, n)
+        r = len(reblur) // 2
+        b2 = F.conv1d(F.pad(b1, (r, r), mode="reflect"), reblur.view(1, 1, -1))
+
+        def grad_max(b: torch.Tensor) -> torch.Tensor:
+            bp = F.pad(b, (1, 1), mode="replicate")
+            return ((bp[..., 2:] - bp[..., :-2]) / 2).abs().amax(dim=-1).flatten()
+
+        ratios += grad_max(b1) / grad_max(b2) / 2
+    return _SIGMA_GRID.clone(), ratios.float()
 
 
 def _invert_ratio(r: torch.Tensor) -> torch.Tensor:
