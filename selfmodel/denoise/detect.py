@@ -35,7 +35,8 @@ NONE, BLUR, SP, GAUSS = (CORRUPTIONS.index(k) for k in ("none", "blur", "sp", "g
 
 class Detection(NamedTuple):
     """Per image: ``kind`` (B,) long index into ``selfmodel.corrupt.CORRUPTIONS``; ``level`` (B,) float
-    (blur σ in px, sp density p, or Gaussian σ in 0–255; 0 for none); and the three raw estimates."""
+    (blur σ in px, sp density p, or Gaussian σ in 0–255; 0 for none); the three raw estimates; and the texture
+    evidence of :func:`noise_texture_stats` (``textured`` (B,) bool, ``chroma_sigma`` (B,), NaN where unknown)."""
 
     kind: torch.Tensor
     level: torch.Tensor

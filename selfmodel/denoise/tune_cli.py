@@ -104,13 +104,17 @@ def frames(dm, split: str, n: int) -> tuple[torch.Tensor, torch.Tensor, torch.Te
 
 @torch.no_grad()
 def score(denoiser: nn.Module | None, noisy, clean, mask, batch_size: int = 16) -> dict[str, float]:
-    """PSNR and the colour-threshold mask's IoU / boundary F1 of ``denoiser(noisy)`` (None: the noisy input)."""
+    """Mean PSNR (over frames that differ from the clean one) and the colour-threshold mask's IoU (whole set)
+    and boundary F1 (mean over frames) of ``denoiser(noisy)`` (None: the noisy input)."""
     if denoiser is None:
         out = noisy
     else:
         out = torch.cat([denoiser(noisy[i : i + batch_size]) for i in range(0, len(noisy), batch_size)])
     s = colour_threshold_scores(out.clamp(0, 1), mask)
-    return {"psnr": float(psnr(out, clean).mean()), "iou": float(s["iou"]), "boundary_f1": float(s["boundary_f1"])}
+    p = psnr(out, clean)
+    p = p[torch.isfinite(p)]  # an untouched clean frame (noise=random) has infinite PSNR
+    mean_psnr = float(p.mean()) if p.numel() else float("inf")
+    return {"psnr": mean_psnr, "iou": float(s["iou"]), "boundary_f1": float(s["boundary_f1"])}
 
 
 def _params(denoiser: nn.Module) -> dict[str, float]:
