@@ -49,7 +49,14 @@ def evaluate_denoiser(model: nn.Module, datamodule, out_dir: Path, cfg) -> dict:
         masks["gt"].append(gt)
         if example is None:
             example = (clean[:6], noisy[:6], out[:6], m_out[:6], gt[:6])
-    metrics = {f"test/{k}": float(torch.cat(v).mean()) for k, v in sums.items()}
+    # Frames a random corruption left clean have infinite PSNR; average what is finite, and count those.
+    metrics = {}
+    for key, values in sums.items():
+        v = torch.cat(values)
+        finite = torch.isfinite(v)
+        metrics[f"test/{key}"] = float(v[finite].mean()) if finite.any() else float("nan")
+        if not finite.all():
+            metrics[f"test/{key}_n_identical"] = int((~finite).sum())
     gt_all = torch.cat(masks["gt"])
     metrics["test/iou_noisy"] = float(mask_iou(torch.cat(masks["noisy"]), gt_all))
     metrics["test/iou"] = float(mask_iou(torch.cat(masks["denoised"]), gt_all))

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import lightning as L
 import torch
 from torch import nn
@@ -224,8 +222,19 @@ class FFKSMModule(L.LightningModule):
         if self.train_pipeline:
             params += [p for p in self.pipeline.parameters() if p.requires_grad]
         opt = torch.optim.Adam(params, lr=hp.lr)
-        gamma = math.log(hp.lr_final / hp.lr) / max(1, hp.decay_steps)
-        sched = torch.optim.lr_scheduler.LambdaLR(
-            opt, lambda step: math.exp(gamma * min(step, hp.decay_steps))
-        )
+        ratio = hp.lr_final / hp.lr
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda step: ratio ** self.training_progress(step))
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+
+    def training_progress(self, step: int) -> float:
+        """Share of the training budget spent, in [0, 1]: steps against ``decay_steps`` or, when the trainer
+        has a time limit, time against it, whichever is further. The learning rate decays exponentially from
+        ``lr`` to ``lr_final`` over it, so a time-boxed run ends at its low rate however fast the machine is."""
+        frac = step / max(1, self.hparams.decay_steps)
+        trainer = self._trainer
+        timer = None if trainer is None else next(
+            (c for c in trainer.callbacks if type(c).__name__ == "Timer" and c._duration is not None), None
+        )
+        if timer is not None and timer.time_elapsed("train") > 0:
+            frac = max(frac, timer.time_elapsed("train") / timer._duration)
+        return min(1.0, frac)
