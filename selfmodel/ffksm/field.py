@@ -44,6 +44,7 @@ class FFKSMField(nn.Module):
     Args:
         width: hidden width (128 in FFKSM; 64 is the CPU default).
         num_frequencies: positional-encoding octaves for points and joints (10 in FFKSM, identity included).
+        joint_frequencies: octaves for the joint angles only (default: ``num_frequencies``).
         virtual_frame_prior: rotate query points by joints 0 and 1 instead of learning them.
         density_bias: initial bias of the density output. Slightly positive keeps the density ReLU alive at
             the start; much larger makes every ray's sum of 24+ samples saturate, and the first large gradient
@@ -57,14 +58,16 @@ class FFKSMField(nn.Module):
         virtual_frame_prior: bool = True,
         density_bias: float = 0.02,
         joint_scale: float = 2.0 / math.pi,
+        joint_frequencies: int | None = None,
     ) -> None:
         super().__init__()
         self.num_frequencies = num_frequencies
+        self.joint_frequencies = num_frequencies if joint_frequencies is None else joint_frequencies
         self.virtual_frame_prior = virtual_frame_prior
         self.joint_scale = joint_scale
         n_joints = 2 if virtual_frame_prior else 4
         coord_in = encoded_dim(3, num_frequencies)
-        kin_in = encoded_dim(n_joints, num_frequencies)
+        kin_in = encoded_dim(n_joints, self.joint_frequencies)
         self.coord_encoder = nn.Sequential(nn.Linear(coord_in, width), nn.ReLU(), nn.Linear(width, width))
         self.kin_encoder = nn.Sequential(nn.Linear(kin_in, width), nn.ReLU(), nn.Linear(width, width))
         self.trunk = nn.Linear(2 * width, width)
@@ -75,7 +78,7 @@ class FFKSMField(nn.Module):
     # -- pieces -------------------------------------------------------------------------------------------
     def kinematic_input(self, q: torch.Tensor) -> torch.Tensor:
         joints = q[:, 2:] if self.virtual_frame_prior else q
-        return positional_encoding(joints * self.joint_scale, self.num_frequencies)
+        return positional_encoding(joints * self.joint_scale, self.joint_frequencies)
 
     def pose_bias(self, q: torch.Tensor) -> torch.Tensor:
         """The kinematic half of the trunk's first layer, once per pose: (P, width)."""

@@ -88,3 +88,11 @@ def test_renderer_skips_rays_outside_the_workspace():
     d = torch.tensor([[[-1.0, 0, 0], [0, 0, 1.0]]])
     out = r(field, torch.zeros(1, 4), o, d, jitter=False)
     assert out[0, 1] == 0 and out[0, 0] > 0
+
+
+def test_joint_frequencies_set_the_kinematic_encoders_input_only():
+    field = FFKSMField(width=16, num_frequencies=10, joint_frequencies=4)
+    assert field.kin_encoder[0].in_features == 2 * (1 + 2 * 4)
+    assert field.coord_encoder[0].in_features == 3 * (1 + 2 * 10)
+    s, v = field(torch.randn(2, 5, 3) * 0.1, torch.zeros(2, 4))
+    assert s.shape == v.shape == (2, 5)
