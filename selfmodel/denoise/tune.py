@@ -21,15 +21,17 @@ from torch import nn
 
 from selfmodel.io import atomic_write_bytes
 from selfmodel.metrics.image import mask_boundary
+from selfmodel.segment.color import soft_color_threshold_mask
 
 
 def soft_colour_mask(x: torch.Tensor, threshold: float = 0.35, tau: float = 0.03) -> torch.Tensor:
-    """Differentiable colour-threshold mask: (B, 3, H, W) in [0, 1] → (B, 1, H, W) in (0, 1)."""
+    """Differentiable colour-threshold mask: (B, 3, H, W) in [0, 1] → (B, 1, H, W) in (0, 1).
+
+    The same soft threshold the self-model's end-to-end training uses (``segment.temperature``).
+    """
     if not 0.0 < threshold < 1.0:
         raise ValueError(f"threshold must be in (0, 1), got {threshold}")
-    if not tau > 0:
-        raise ValueError(f"tau must be > 0, got {tau}")
-    return torch.sigmoid((threshold - x.amax(dim=1, keepdim=True)) / tau)
+    return soft_color_threshold_mask(x, threshold, tau)
 
 
 def boundary_weights(mask: torch.Tensor, width: int = 2, weight: float = 4.0) -> torch.Tensor:

@@ -34,7 +34,7 @@ def soft_color_threshold_mask(image: torch.Tensor, threshold: float = 0.35, temp
     Lets a loss behind the mask (the self-model's) reach the parameters of the denoiser in front of it.
     """
     if not temperature > 0:
-        raise ValueError(f"temperature must be > 0, got {temperature}")
+        raise ValueError(f"temperature (tau) must be > 0, got {temperature}")
     return torch.sigmoid((threshold - image.amax(dim=1, keepdim=True)) / temperature)
 
 
