@@ -35,6 +35,34 @@ def positional_encoding(x: torch.Tensor, num_frequencies: int, include_input: bo
     return torch.cat(parts, dim=-1)
 
 
+def positional_encoding_linear(
+    x: torch.Tensor, num_frequencies: int, weight: torch.Tensor, bias: torch.Tensor
+) -> torch.Tensor:
+    """``F.linear(positional_encoding(x, L), weight, bias)`` without materialising the concatenation.
+
+    The identity block and the sine/cosine blocks go through two matrix products into one output, and the
+    cosines are sines shifted by pi/2, so the encoding costs one elementwise pass instead of 2 L + 1 pieces
+    and a copy. Same result up to float rounding.
+
+    Args:
+        x: (..., D) tensor.
+        weight: (F, D * (1 + 2 L)) in the column order of :func:`positional_encoding`.
+        bias: (F,).
+    Returns:
+        (..., F) tensor.
+    """
+    d = x.shape[-1]
+    flat = x.reshape(-1, d)
+    out = torch.addmm(bias, flat, weight[:, :d].T)
+    if num_frequencies > 0:
+        freqs = (2.0 ** torch.arange(num_frequencies, dtype=x.dtype, device=x.device)) * math.pi
+        phase = torch.tensor([0.0, math.pi / 2], dtype=x.dtype, device=x.device)
+        z = torch.addcmul(phase[None, None, :, None], flat[:, None, None, :], freqs[None, :, None, None])
+        waves = z.sin_() if not z.requires_grad else z.sin()  # (N, L, 2, D): sin, cos per octave
+        out = torch.addmm(out, waves.reshape(len(flat), -1), weight[:, d:].T)
+    return out.reshape(*x.shape[:-1], weight.shape[0])
+
+
 def encoded_dim(in_dim: int, num_frequencies: int, include_input: bool = True) -> int:
     """Number of channels ``positional_encoding`` produces for ``in_dim`` inputs."""
     return in_dim * (int(include_input) + 2 * num_frequencies)

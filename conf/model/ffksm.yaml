@@ -18,6 +18,7 @@ module:
     mode: ffksm              # ffksm (sum of alpha * visibility) | nerf (transmittance)
     activation: softplus     # density activation: softplus | relu (FFKSM's)
     clamp: true
+    train_clamp: none        # none (FFKSM's raw sum while training) | straight_through
   rays_per_image: 256
   focus_fraction: 0.5
   focus_dilation: 4

@@ -14,7 +14,7 @@ import math
 import torch
 from torch import nn
 
-from selfmodel.encoding import encoded_dim, positional_encoding
+from selfmodel.encoding import encoded_dim, positional_encoding, positional_encoding_linear
 
 
 def rotate_into_virtual_frame(points: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
@@ -100,16 +100,19 @@ class FFKSMField(nn.Module):
             sigma (P, N) raw density, vis (P, N) visibility logit.
         """
         width = self.trunk.out_features
-        x = positional_encoding(self.query_points(points, q), self.num_frequencies)
-        # The coordinate encoder's last linear layer and the trunk's coordinate half are two linear maps in a
-        # row: apply them as one (exact), and add the per-pose kinematic term computed once per pose.
+        p, n, _ = points.shape
         lin1, lin2 = self.coord_encoder[0], self.coord_encoder[2]
+        h = positional_encoding_linear(self.query_points(points, q), self.num_frequencies, lin1.weight, lin1.bias)
+        h = torch.relu_(h).reshape(p, n, width)
+        # The coordinate encoder's last linear layer and the trunk's coordinate half are two linear maps in a
+        # row: apply them as one (exact), with the per-pose kinematic term (computed once per pose) as the bias.
         w_coord = self.trunk.weight[:, :width]
         fused_w = w_coord @ lin2.weight
-        fused_b = lin2.bias @ w_coord.T
-        h = torch.relu(x @ lin1.weight.T + lin1.bias)
-        h = h @ fused_w.T + fused_b + self.pose_bias(q)[:, None, :]
-        out = self.head(h)
+        bias = (lin2.bias @ w_coord.T + self.pose_bias(q))[:, None, :]  # (P, 1, width)
+        h = torch.relu_(torch.baddbmm(bias, h, fused_w.T.expand(p, -1, -1))).reshape(p * n, width)
+        mid, out = self.head[1], self.head[3]
+        h = torch.relu_(torch.addmm(mid.bias, h, mid.weight.T))
+        out = torch.addmm(out.bias, h, out.weight.T).reshape(p, n, 2)
         return out[..., 0], out[..., 1]
 
     def forward_reference(self, points: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

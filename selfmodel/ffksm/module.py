@@ -113,13 +113,13 @@ class FFKSMModule(L.LightningModule):
     def render_rays(self, q: torch.Tensor, idx: torch.Tensor, jitter: bool) -> torch.Tensor:
         """Silhouette values at pixel indices ``idx`` (P, R) of poses ``q`` (P, 4).
 
-        Jittered (training) renders are not clamped, so that saturated rays still carry a gradient.
+        Jittered renders are training renders, saturated as the renderer's ``train_clamp`` says.
         """
         o = self.ray_origins[idx]
         d = self.ray_dirs[idx]
         gen = self.generator if jitter else None
         return self.renderer(
-            self.field, q, o, d, generator=gen, jitter=jitter, clamp=False if jitter else None
+            self.field, q, o, d, generator=gen, jitter=jitter, training=jitter
         )
 
     @torch.no_grad()

@@ -151,7 +151,9 @@ def dilate_masks(masks: torch.Tensor, radius: int) -> torch.Tensor:
     """Binary dilation of (B, 1, H, W) masks with a (2r+1)^2 square."""
     if radius <= 0:
         return masks > 0.5
-    return F.max_pool2d(masks.float(), 2 * radius + 1, stride=1, padding=radius) > 0.5
+    k = 2 * radius + 1  # a square is a row then a column: two 1-D passes instead of one k x k
+    rows = F.max_pool2d(masks.float(), (1, k), stride=1, padding=(0, radius))
+    return F.max_pool2d(rows, (k, 1), stride=1, padding=(radius, 0)) > 0.5
 
 
 def sample_pixels(

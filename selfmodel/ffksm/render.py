@@ -30,17 +30,27 @@ def alpha_from_density(
 
 
 def ffksm_composite(
-    sigma: torch.Tensor, vis_logit: torch.Tensor, clamp: bool = True, activation: str = "relu"
+    sigma: torch.Tensor,
+    vis_logit: torch.Tensor,
+    clamp: bool = True,
+    activation: str = "relu",
+    straight_through: bool = False,
 ) -> torch.Tensor:
     """FFKSM's renderer: pixel = sum over samples of alpha * visibility (clamped to [0, 1] by default).
 
     Args:
         sigma, vis_logit: (..., S) raw field outputs along each ray.
+        straight_through: with ``clamp``, pass the gradient of the unclamped sum. The value is the clamped
+            one, so a robot ray whose sum is already >= 1 has zero loss and no gradient (any chord length is
+            right), while a background ray above 1 is still pushed down instead of being stuck at 1.
     Returns:
         (...,) silhouette values.
     """
     pixel = (alpha_from_density(sigma, activation=activation) * torch.sigmoid(vis_logit)).sum(-1)
-    return pixel.clamp(0.0, 1.0) if clamp else pixel
+    if not clamp:
+        return pixel
+    clamped = pixel.clamp(0.0, 1.0)
+    return pixel + (clamped - pixel).detach() if straight_through else clamped
 
 
 def nerf_composite(
@@ -64,6 +74,9 @@ class SilhouetteRenderer(nn.Module):
         workspace_radius: radius of the sphere around the origin that holds every movable link.
         mode: ``ffksm`` (sum of alpha * visibility) or ``nerf`` (transmittance compositing).
         activation: density activation, ``relu`` (FFKSM) or ``softplus`` (never loses its gradient).
+        train_clamp: how training renders saturate: ``none`` (the raw FFKSM sum, which asks every robot
+            ray for a sum of exactly 1 whatever its chord through the body) or ``straight_through`` (the
+            clamped value with the unclamped gradient; see :func:`ffksm_composite`).
     """
 
     def __init__(
@@ -76,9 +89,13 @@ class SilhouetteRenderer(nn.Module):
         clamp: bool = True,
         density_scale: float = 100.0,
         activation: str = "relu",
+        train_clamp: str = "none",
     ) -> None:
         super().__init__()
         density(torch.zeros(1), activation)  # validates the name
+        if train_clamp not in ("none", "straight_through"):
+            raise ValueError(f"renderer train_clamp must be 'none' or 'straight_through', got {train_clamp!r}")
+        self.train_clamp = train_clamp
         if mode not in ("ffksm", "nerf"):
             raise ValueError(f"renderer mode must be 'ffksm' or 'nerf', got {mode!r}")
         if num_samples < 2:
@@ -100,14 +117,15 @@ class SilhouetteRenderer(nn.Module):
         generator: torch.Generator | None = None,
         jitter: bool = True,
         clamp: bool | None = None,
+        training: bool = False,
     ) -> torch.Tensor:
         """Render the rays of P poses.
 
         Args:
             q: (P, 4) joint angles.
             origins, dirs: (P, R, 3) rays of each pose.
-            clamp: clamp FFKSM sums to [0, 1] (default: the renderer's ``clamp``). Training passes False:
-                a clamped sum has no gradient where it saturates, which freezes a freshly initialised field.
+            clamp: clamp FFKSM sums to [0, 1] (default: the renderer's ``clamp``).
+            training: a training render, saturated as ``train_clamp`` says (``clamp`` is then ignored).
         Returns:
             (P, R) silhouette values; rays that miss the workspace sphere are 0 without evaluating the field.
         """
@@ -131,9 +149,11 @@ class SilhouetteRenderer(nn.Module):
         sigma = sigma.reshape(p, r_max, s)
         vis = vis.reshape(p, r_max, s)
         if self.mode == "ffksm":
-            pix = ffksm_composite(
-                sigma, vis, clamp=self.clamp if clamp is None else clamp, activation=self.activation
-            )
+            if training:
+                clamp_now, straight = self.train_clamp == "straight_through", True
+            else:
+                clamp_now, straight = (self.clamp if clamp is None else clamp), False
+            pix = ffksm_composite(sigma, vis, clamp=clamp_now, activation=self.activation, straight_through=straight)
         else:
             pix = nerf_composite(sigma, t, self.density_scale, self.activation)
         pix = pix * valid

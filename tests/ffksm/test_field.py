@@ -96,3 +96,57 @@ def test_joint_frequencies_set_the_kinematic_encoders_input_only():
     assert field.coord_encoder[0].in_features == 3 * (1 + 2 * 10)
     s, v = field(torch.randn(2, 5, 3) * 0.1, torch.zeros(2, 4))
     assert s.shape == v.shape == (2, 5)
+
+
+def test_fused_forward_has_the_plain_networks_gradients():
+    torch.manual_seed(1)
+    field = FFKSMField(width=16, num_frequencies=3, joint_frequencies=2)
+    pts = torch.randn(2, 20, 3) * 0.2
+    q = (torch.rand(2, 4) - 0.5) * math.pi
+    grads = []
+    for fn in (field.forward, field.forward_reference):
+        field.zero_grad()
+        s, v = fn(pts, q)
+        (s.square().sum() + (v * s).sum()).backward()
+        grads.append([p.grad.clone() for p in field.parameters()])
+    for g1, g2 in zip(*grads, strict=True):
+        torch.testing.assert_close(g1, g2, atol=1e-4, rtol=1e-4)
+
+
+def test_encoding_linear_equals_linear_of_the_encoding():
+    from selfmodel.encoding import positional_encoding, positional_encoding_linear
+
+    torch.manual_seed(2)
+    for n_freq in (0, 1, 5):
+        x = torch.randn(4, 7, 3, requires_grad=True)
+        w = torch.randn(6, 3 * (1 + 2 * n_freq))
+        b = torch.randn(6)
+        ref = torch.nn.functional.linear(positional_encoding(x, n_freq), w, b)
+        out = positional_encoding_linear(x, n_freq, w, b)
+        torch.testing.assert_close(out, ref, atol=1e-4, rtol=1e-4)
+        (gx,) = torch.autograd.grad(out.sum(), x)
+        (gx_ref,) = torch.autograd.grad(ref.sum(), x)
+        torch.testing.assert_close(gx, gx_ref, atol=1e-3, rtol=1e-4)
+
+
+def test_mask_dilation_is_a_square_of_the_given_radius():
+    from selfmodel.ffksm.rays import dilate_masks
+
+    m = torch.zeros(1, 1, 11, 11)
+    m[0, 0, 5, 5] = 1
+    m[0, 0, 0, 10] = 1
+    got = dilate_masks(m, 2)[0, 0]
+    want = torch.zeros(11, 11, dtype=torch.bool)
+    want[3:8, 3:8] = True
+    want[0:3, 8:11] = True
+    assert torch.equal(got, want)
+
+
+def test_straight_through_clamp_has_the_clamped_value_and_the_sums_gradient():
+    sigma = torch.tensor([[3.0, 3.0], [-9.0, 0.1]], requires_grad=True)
+    vis = torch.zeros(2, 2)
+    st = ffksm_composite(sigma, vis, clamp=True, straight_through=True)
+    torch.testing.assert_close(st, ffksm_composite(sigma, vis, clamp=True))
+    (g_st,) = torch.autograd.grad(st.sum(), sigma)
+    (g_raw,) = torch.autograd.grad(ffksm_composite(sigma, vis, clamp=False).sum(), sigma)
+    torch.testing.assert_close(g_st, g_raw)
