@@ -182,6 +182,57 @@ def blur_calibration(clean: torch.Tensor, sigmas: tuple[float, ...], **kw) -> to
     return torch.stack(out)
 
 
+@functools.lru_cache(maxsize=8)
+def _blur_matrix(n: int, sigma: float, dtype: torch.dtype) -> torch.Tensor:
+    """(n, n) matrix of :func:`selfmodel.corrupt.gaussian_blur` along one axis (its taps, reflect border
+    folded in): blurring a batch is then two matrix products, much faster than a one-channel conv2d."""
+    k = default_kernel_size(sigma)
+    half = k // 2
+    if half >= n:
+        raise ValueError(f"kernel_size {k} too large for an image side of {n}")
+    g = gaussian_kernel1d(sigma, k, torch.float64)
+    m = torch.zeros(n, n, dtype=torch.float64)
+    rows = torch.arange(n)
+    for t in range(-half, half + 1):
+        src = rows + t
+        src = torch.where(src < 0, -src, src)
+        src = torch.where(src > n - 1, 2 * (n - 1) - src, src)  # reflect (OpenCV's BORDER_REFLECT_101)
+        m.index_put_((rows, src), g[t + half].expand(n), accumulate=True)
+    return m.to(dtype)
+
+
+def _max3(g: torch.Tensor) -> torch.Tensor:
+    """3×3 maximum (stride 1, borders see only the image), as ``F.max_pool2d(g, 3, 1, 1)``, separably."""
+    m = g.clone()
+    m[..., :, 1:] = torch.maximum(m[..., :, 1:], g[..., :, :-1])
+    m[..., :, :-1] = torch.maximum(m[..., :, :-1], g[..., :, 1:])
+    r = m.clone()
+    r[..., 1:, :] = torch.maximum(r[..., 1:, :], m[..., :-1, :])
+    r[..., :-1, :] = torch.maximum(r[..., :-1, :], m[..., 1:, :])
+    return r
+
+
+def _row_quantile(v: torch.Tensor, valid: torch.Tensor, q: float) -> torch.Tensor:
+    """``torch.quantile(v[b][valid[b]], q)`` (linear interpolation) for every row b of (B, N) at once, from the
+    top-k of each row (only the largest ~(1 - q) of the valid values are ever looked at). NaN where a row has no
+    valid value."""
+    B, N = v.shape
+    n = valid.sum(dim=1)
+    pos = q * (n - 1).clamp_min(0).to(torch.float64)
+    lo = pos.floor().long()
+    hi = torch.minimum(lo + 1, (n - 1).clamp_min(0))
+    k = int((n - lo).max()) if B else 0
+    if k == 0:
+        return torch.full((B,), float("nan"), dtype=v.dtype)
+    top = torch.where(valid, v, torch.full_like(v, -float("inf"))).topk(min(k, N), dim=1).values  # descending
+    # ascending index i is descending index n - 1 - i
+    i_lo = (n - 1 - lo).clamp(0, top.shape[1] - 1)
+    i_hi = (n - 1 - hi).clamp(0, top.shape[1] - 1)
+    a, b = top.gather(1, i_lo[:, None])[:, 0], top.gather(1, i_hi[:, None])[:, 0]
+    out = a + (b - a) * (pos - lo).to(v.dtype)
+    return torch.where(n > 0, out, torch.full_like(out, float("nan")))
+
+
 def estimate_blur_sigma(
     x: torch.Tensor, quantile: float = 0.3, min_contrast: float = 0.15, calibrated: bool = True
 ) -> torch.Tensor:
@@ -189,7 +240,8 @@ def estimate_blur_sigma(
 
     Edge points are 3×3 maxima of the grey gradient magnitude above ``min_contrast`` × its maximum over the
     image's strong edges; each gives a σ through the re-blur ratio, and the ``quantile``-th of those is kept
-    (the sharpest edges bound the camera blur; smooth texture in clutter only ever looks blurrier).
+    (the sharpest edges bound the camera blur; smooth texture in clutter only ever looks blurrier). The whole
+    batch is done at once: the re-blur is two matrix products, the quantiles come from each image's top-k.
 
     Args:
         x: (B, C, H, W) in [0, 1], noise-free or nearly (noise makes edges look sharp).
@@ -200,23 +252,20 @@ def estimate_blur_sigma(
     """
     check_image(x)
     x = x.detach().float()
+    B, _, H, W = x.shape
     grey = x.mean(dim=1, keepdim=True)
     g1 = _gradient_magnitude(grey)
-    g2 = _gradient_magnitude(gaussian_blur(grey, _REBLUR, default_kernel_size(_REBLUR)))
-    peak = g1 == F.max_pool2d(g1, 3, stride=1, padding=1)
-    top = torch.quantile(g1.flatten(1), 0.995, dim=1).view(-1, 1, 1, 1)
+    blurred = _blur_matrix(H, _REBLUR, grey.dtype) @ grey @ _blur_matrix(W, _REBLUR, grey.dtype).T
+    g2 = _gradient_magnitude(blurred)
+    peak = g1 == _max3(g1)
+    flat = g1.flatten(1)
+    top = _row_quantile(flat, torch.ones_like(flat, dtype=torch.bool), 0.995).view(-1, 1, 1, 1)
     edges = peak & (g1 > (min_contrast * top).clamp_min(0.02))
     edges[..., :3, :] = False
     edges[..., -3:, :] = False
     edges[..., :, :3] = False
     edges[..., :, -3:] = False
-    ratio = g1 / g2.clamp_min(1e-6)
-    out = []
-    for b in range(x.shape[0]):
-        r = ratio[b][edges[b]]
-        if r.numel() == 0:
-            out.append(torch.tensor(0.0))
-            continue
-        out.append(_invert_ratio(torch.quantile(r, 1.0 - quantile)))
-    raw = torch.stack(out)
+    ratio = (g1 / g2.clamp_min(1e-6)).flatten(1)
+    r = _row_quantile(ratio, edges.flatten(1), 1.0 - quantile)
+    raw = torch.where(torch.isnan(r), torch.zeros_like(r), _invert_ratio(r.nan_to_num(1.0)))
     return _calibrate(raw) if calibrated else raw

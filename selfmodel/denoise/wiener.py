@@ -4,10 +4,15 @@
 noise-to-signal ratio S_n/S_i = K) or the discrete Laplacian (scikit-image's ``restoration.wiener`` default).
 An FFT treats the image as periodic: without care the borders ring. The default ``boundary="symmetric"``
 mirrors the image into a (2H - 2) × (2W - 2) periodic image that is continuous everywhere: nothing rings.
+The DFT of that mirrored image is the DCT-I of the original, and with a PSF symmetric in each axis (every
+Gaussian) the filter is real and even too, so the whole deconvolution is ``D_H (F ⊙ (C_H X C_Wᵀ)) D_Wᵀ``:
+four small matrix products per channel on the H × W image instead of FFTs of one four times its size (the
+same numbers; the FFT of the mirror remains for asymmetric PSFs).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import torch
@@ -55,6 +60,42 @@ def _transfer(kernel: torch.Tensor, shape: tuple[int, int]) -> torch.Tensor:
     return torch.fft.rfft2(padded)
 
 
+@functools.lru_cache(maxsize=16)
+def _dct1(n: int, dtype: torch.dtype, device: str) -> tuple[torch.Tensor, torch.Tensor]:
+    """(forward, inverse) (n, n) DCT-I matrices: the DFT of the whole-sample mirror of length 2n - 2.
+
+    forward[u, m] = c_m cos(π u m / (n - 1)) with c = 1 at both ends and 2 inside (the mirror counts the inner
+    samples twice); inverse[m, u] = c_u cos(π u m / (n - 1)) / (2n - 2)."""
+    i = torch.arange(n, dtype=torch.float64)
+    cos = torch.cos(math.pi * i[:, None] * i[None, :] / (n - 1))
+    c = torch.full((n,), 2.0, dtype=torch.float64)
+    c[0] = c[-1] = 1.0
+    fwd, inv = cos * c[None, :], cos * c[None, :] / (2 * n - 2)  # cos is symmetric: inv[m, u] = c_u cos(...)
+    return fwd.to(dtype=dtype, device=device), inv.to(dtype=dtype, device=device)
+
+
+def _even_transfer(kernel: torch.Tensor, shape: tuple[int, int]) -> torch.Tensor:
+    """DCT-I-domain transfer (N, 1, H, W) of (N, 1, kh, kw) kernels symmetric in each axis: the (real) DFT of
+    each kernel centred in the (2H - 2) × (2W - 2) mirror, Σ k[i, j] cos(π u i / (H - 1)) cos(π v j / (W - 1)),
+    as two small matrix products."""
+    kh, kw = kernel.shape[-2:]
+    H, W = shape
+    if kh > 2 * H - 2 or kw > 2 * W - 2:
+        raise ValueError(f"PSF of size {(kh, kw)} larger than the (padded) image {(2 * H - 2, 2 * W - 2)}")
+
+    def basis(n: int, k: int) -> torch.Tensor:
+        u = torch.arange(n, dtype=torch.float64)
+        i = torch.arange(k, dtype=torch.float64) - k // 2
+        return torch.cos(math.pi * u[:, None] * i[None, :] / (n - 1)).to(kernel)
+
+    return basis(H, kh) @ kernel @ basis(W, kw).T
+
+
+def _symmetric(kernel: torch.Tensor) -> bool:
+    k = kernel.detach()
+    return bool(torch.equal(k, k.flip(-1)) and torch.equal(k, k.flip(-2)))
+
+
 def _laplacian(dtype: torch.dtype, device) -> torch.Tensor:
     lap = torch.zeros(1, 1, 3, 3, dtype=dtype, device=device)
     lap[..., 1, 1] = 4.0
@@ -100,6 +141,8 @@ def wiener_deconvolve(
     k_t = k_t.reshape(-1, 1, 1, 1) if k_t.ndim else k_t
     B, C, H, W = x.shape
     psf = psf.to(x.dtype)
+    if boundary == "symmetric" and H > 2 and W > 2 and _symmetric(psf):
+        return _wiener_even(x, psf, k_t, reg, clip)
     if boundary == "symmetric":
         # Whole-sample mirror (period 2H - 2), the periodic form of the reflect border the blur itself uses.
         xp = torch.cat([x, x.flip(-1)[..., 1:-1]], dim=-1) if W > 2 else x
@@ -127,6 +170,28 @@ def wiener_deconvolve(
         out = out[..., :H, :W]
     elif boundary == "reflect":
         out = out[..., ph : ph + H, pw : pw + W]
+    return out.clamp(0.0, 1.0) if clip else out
+
+
+def _wiener_filter(Hf: torch.Tensor, k_t: torch.Tensor, reg: str, L: torch.Tensor | None) -> torch.Tensor:
+    """Real transfer H / (H² + K Λ²) of a real H (DCT-I domain), unit gain at DC for ``reg="none"``."""
+    filt = Hf / (Hf * Hf + (k_t * L * L if reg == "laplacian" else k_t))
+    if reg == "none":
+        filt = filt / (filt[..., :1, :1] * Hf[..., :1, :1])
+    return filt
+
+
+def _wiener_even(x: torch.Tensor, psf: torch.Tensor, k_t: torch.Tensor, reg: str, clip: bool) -> torch.Tensor:
+    """``boundary="symmetric"`` for a PSF symmetric in each axis, in the DCT-I domain (see the module doc)."""
+    B, C, H, W = x.shape
+    dev = str(x.device)
+    ch, ih = _dct1(H, x.dtype, dev)
+    cw, iw = _dct1(W, x.dtype, dev)
+    Hf = _even_transfer(psf, (H, W))  # (1 or B, 1, H, W)
+    L = _even_transfer(_laplacian(x.dtype, x.device), (H, W)) if reg == "laplacian" else None
+    filt = _wiener_filter(Hf, k_t, reg, L)
+    spec = ch @ (x @ cw.T)  # (B, C, H, W): the DFT of the mirrored image, its first H × W frequencies
+    out = ih @ ((filt * spec) @ iw.T)
     return out.clamp(0.0, 1.0) if clip else out
 
 

@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
@@ -6,8 +7,12 @@ from skimage.restoration import wiener as sk_wiener
 from selfmodel.corrupt import gaussian_blur, gaussian_kernel2d, gaussian_noise, salt_and_pepper
 from selfmodel.denoise import NLM, Median, Wiener, median_filter, wiener_deconvolve
 from selfmodel.denoise.estimate import (
+    _REBLUR,
     BLUR_CALIBRATION,
+    _blur_matrix,
     _calibrate,
+    _max3,
+    _row_quantile,
     blur_calibration,
     estimate_blur_sigma,
     estimate_noise_sigma,
@@ -34,6 +39,38 @@ def test_wiener_matches_skimage_periodic_laplacian():
     assert abs(ours[0, 0].numpy() - ref).max() < 1e-10
 
 
+def _mirrored_fft_wiener(x: np.ndarray, psf: np.ndarray, k: float, reg: str) -> np.ndarray:
+    """The symmetric-boundary Wiener written out in numpy: mirror to (2H-2, 2W-2), FFT, filter, crop."""
+    H, W = x.shape[-2:]
+    xp = np.concatenate([x, x[..., :, -2:0:-1]], axis=-1)
+    xp = np.concatenate([xp, xp[..., -2:0:-1, :]], axis=-2)
+
+    def otf(kern: np.ndarray) -> np.ndarray:
+        big = np.zeros(xp.shape[-2:])
+        big[: kern.shape[0], : kern.shape[1]] = kern
+        return np.fft.fft2(np.roll(big, (-(kern.shape[0] // 2), -(kern.shape[1] // 2)), axis=(0, 1)))
+
+    Hf = otf(psf)
+    lap = np.array([[0, -1, 0], [-1, 4, -1], [0, -1, 0]], dtype=float)
+    filt = np.conj(Hf) / (np.abs(Hf) ** 2 + k * (np.abs(otf(lap)) ** 2 if reg == "laplacian" else 1.0))
+    if reg == "none":
+        filt = filt / (filt[0, 0] * Hf[0, 0]).real
+    return np.fft.ifft2(filt * np.fft.fft2(xp)).real[..., :H, :W]
+
+
+@pytest.mark.parametrize("reg", ["none", "laplacian"])
+@pytest.mark.parametrize("symmetric", [True, False])
+def test_symmetric_wiener_is_the_mirrored_fft(reg, symmetric):
+    # A PSF symmetric in each axis takes the DCT-I path, any other the FFT of the mirror: both are the formula.
+    x = torch.rand(2, 3, 20, 27, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
+    psf = gaussian_kernel2d(1.3, 9, torch.float64)
+    if not symmetric:
+        psf = torch.roll(psf, 1, dims=1)
+    ours = wiener_deconvolve(x, psf, 0.01, reg=reg, clip=False).numpy()
+    ref = _mirrored_fft_wiener(x.numpy(), psf.numpy(), 0.01, reg)
+    assert abs(ours - ref).max() < 1e-10
+
+
 def test_blind_wiener_estimates_sigma():
     x, _ = robot_like(2, clutter=False, seed=2)
     raw = estimate_blur_sigma(gaussian_blur(x, 2.0), calibrated=False)  # the step-edge model alone
@@ -43,6 +80,21 @@ def test_blind_wiener_estimates_sigma():
     assert (estimate_blur_sigma(x) < 0.4).all()
     y = gaussian_blur(x, 2.0)
     assert (psnr(Wiener()(y), x) > psnr(y, x) + 2).all()
+
+
+def test_batched_blur_estimate_parts_match_their_definitions():
+    g = torch.Generator().manual_seed(2)
+    x = torch.rand(3, 1, 17, 23, generator=g)
+    m = _blur_matrix(17, _REBLUR, torch.float32) @ x @ _blur_matrix(23, _REBLUR, torch.float32).T
+    assert torch.allclose(m, gaussian_blur(x, _REBLUR), atol=1e-6)
+    assert torch.equal(_max3(x), F.max_pool2d(x, 3, stride=1, padding=1))
+    v = torch.rand(4, 200, generator=g)
+    valid = torch.rand(4, 200, generator=g) < torch.tensor([[0.5], [0.05], [0.005], [0.0]])
+    for q in (0.7, 0.995):
+        got = _row_quantile(v, valid, q)
+        for b in range(4):
+            want = torch.quantile(v[b][valid[b]], q) if valid[b].any() else torch.tensor(float("nan"))
+            assert torch.allclose(got[b], want, equal_nan=True, atol=1e-6), (q, b)
 
 
 def test_blur_calibration_is_monotone_and_measured_by_its_function():
