@@ -30,4 +30,5 @@ nlm:
   patch_size: 3
   search_size: 13
   h_power: 0.3
+  declip: true
   tuned_path: null

@@ -8,4 +8,5 @@ patch_size: 3
 search_size: 13
 min_sigma: 2.0
 h_power: 0.3
+declip: true         # undo the clipping bias of the averages (noise is clipped at 0 and 1)
 tuned_path: null

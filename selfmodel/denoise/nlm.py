@@ -7,9 +7,16 @@ pure noise, is scikit-image's ``denoise_nl_means(sigma=...)`` convention. The lo
 pixels: each shift is a few whole-image tensor operations, the patch sum an integral image; a shift and its
 opposite share one patch distance (d²_{-s}(p) = d²_s(p - s)), so only half of them are computed.
 h and σ are in 0–255 units, like the noise levels in the configs.
+
+Clipping: the corruption is ``y = clip(x + n, 0, 1)``, so near 0 and 1 an average of noisy pixels is biased
+towards the middle (on a white wall by σ/√(2π), 4 grey levels at σ = 10, which alone caps PSNR at 36 dB).
+:func:`declip_mean` inverts the mean of a clipped Gaussian, ``m = E[clip(μ + σ n, 0, 1)]``, for μ in [0, 1]:
+``nlm(..., declip=True)`` (the :class:`NLM` default) applies it to the weighted mean at every pixel.
 """
 
 from __future__ import annotations
+
+import math
 
 import torch
 import torch.nn.functional as F
@@ -99,12 +106,75 @@ def _nlm_chunk(
     return acc / wsum
 
 
+_INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
+_INV_SQRT_2 = 1.0 / math.sqrt(2.0)
+# Beyond 8σ from a bound its clipped mass (< 1e-15) is nothing; clamping there also keeps erfc and exp out of
+# float32's denormals, which are an order of magnitude slower on a CPU.
+_FAR = 8.0
+
+
+def _clipped_mean_and_inside(mu: torch.Tensor, sigma: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    a = (mu / sigma).clamp_max(_FAR)  # distance to 0 in σ
+    b = ((1.0 - mu) / sigma).clamp_max(_FAR)  # distance to 1 in σ
+    above = 0.5 * torch.erfc(b * _INV_SQRT_2)  # P(clipped to 1)
+    inside = 1.0 - above - 0.5 * torch.erfc(a * _INV_SQRT_2)
+    pdfs = (torch.exp(-0.5 * a * a) - torch.exp(-0.5 * b * b)) * _INV_SQRT_2PI
+    return mu * inside + sigma * pdfs + above, inside
+
+
+def clipped_mean(mu: torch.Tensor, sigma: torch.Tensor | float) -> torch.Tensor:
+    """``E[clip(μ + σ n, 0, 1)]`` for n ~ N(0, 1), elementwise (μ in [0, 1], σ > 0 in [0, 1] units, broadcastable).
+
+    With a = μ/σ and b = (1 - μ)/σ: μ (1 - Φ(-a) - Φ(-b)) + σ (φ(a) - φ(b)) + Φ(-b). Its derivative in μ is
+    1 - Φ(-a) - Φ(-b), the probability that a sample is not clipped."""
+    s = torch.as_tensor(sigma, dtype=mu.dtype, device=mu.device)
+    return _clipped_mean_and_inside(mu, s)[0]
+
+
+def declip_mean(m: torch.Tensor, sigma: torch.Tensor | float, iters: int = 3) -> torch.Tensor:
+    """The μ in [0, 1] whose clipped mean (:func:`clipped_mean`) is ``m``: the unbiased value behind an average
+    of pixels ``clip(μ + σ n, 0, 1)``.
+
+    Newton's method from μ = m, which converges monotonically (the clipped mean is concave above 1/2 and
+    convex below) and quadratically: 3 steps reach float32 precision at any σ. ``m`` outside
+    [clipped_mean(0), clipped_mean(1)] maps to 0 or 1. The steps before the last run without autograd; the
+    last one gives the value and its first-order gradient (dμ/dm = 1 / P(not clipped)).
+
+    Args:
+        m: (B, C, H, W) means in [0, 1].
+        sigma: noise σ in [0, 1] units (no gradient), a scalar or broadcastable (e.g. (B, 1, 1, 1)); 0 returns
+            ``m`` unchanged.
+        iters: Newton steps (>= 1).
+
+    Returns:
+        μ, the shape of ``m``, in [0, 1].
+    """
+    s = torch.as_tensor(sigma, dtype=m.dtype, device=m.device).detach()
+    if bool((s <= 0).all()):
+        return m
+    s = s.clamp_min(1e-4)
+    lo = _clipped_mean_and_inside(torch.zeros_like(s), s)[0]
+    hi = _clipped_mean_and_inside(torch.ones_like(s), s)[0]
+    target = torch.minimum(torch.maximum(m, lo), hi)
+
+    def step(mu: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        f, inside = _clipped_mean_and_inside(mu, s)
+        return (mu - (f - target) / inside.clamp_min(1e-6)).clamp(0.0, 1.0)
+
+    with torch.no_grad():
+        mu, t = target.detach(), target.detach()
+        for _ in range(max(int(iters), 1) - 1):
+            mu = step(mu, t)
+    return step(mu, target)
+
+
 def nlm(
     x: torch.Tensor,
     h: torch.Tensor | float,
     patch_size: int = 3,
     search_size: int = 13,
     sigma: torch.Tensor | float | None = None,
+    declip: bool = False,
 ) -> torch.Tensor:
     """Non-Local Means of each image.
 
@@ -116,6 +186,7 @@ def nlm(
         sigma: noise σ in 0–255 units (scalar or (B,)) subtracted from the patch distances as 2σ²;
             ``None`` estimates it per image (:func:`selfmodel.denoise.estimate.estimate_noise_sigma`); 0 turns
             the offset off (textbook NLM).
+        declip: undo the clipping bias of the weighted means with σ (:func:`declip_mean`); False: textbook NLM.
 
     Returns:
         (B, C, H, W) in [0, 1].
@@ -131,15 +202,17 @@ def nlm(
     s_t = _per_image(s_t, B, x, "NLM sigma") / 255.0
     var2 = 2.0 * s_t.detach() ** 2
     if torch.is_grad_enabled() and (x.requires_grad or h_t.requires_grad):
-        return _nlm_chunk(x, h_t, var2, patch_size, search_size)
-    # Without autograd, a few images at a time keep every per-shift tensor in cache.
-    H, W = x.shape[-2:]
-    n = max(1, 40_000 // (H * W))
-    parts = [
-        _nlm_chunk(x[i : i + n], h_t[i : i + n], var2[i : i + n], patch_size, search_size)
-        for i in range(0, B, n)
-    ]
-    return torch.cat(parts)
+        out = _nlm_chunk(x, h_t, var2, patch_size, search_size)
+    else:
+        # Without autograd, a few images at a time keep every per-shift tensor in cache.
+        H, W = x.shape[-2:]
+        n = max(1, 40_000 // (H * W))
+        parts = [
+            _nlm_chunk(x[i : i + n], h_t[i : i + n], var2[i : i + n], patch_size, search_size)
+            for i in range(0, B, n)
+        ]
+        out = torch.cat(parts)
+    return declip_mean(out, s_t) if declip else out
 
 
 #: σ (0–255) at which h = h_factor × σ exactly; see :class:`NLM`.
@@ -160,6 +233,8 @@ class NLM(nn.Module):
         min_sigma: images whose σ (given or estimated) is below this are returned unchanged.
         h_power: how much faster than σ the strength falls off, in [0, 1] (a constant, not tuned: one noise
             level cannot identify it).
+        declip: undo the clipping bias of the weighted means (:func:`declip_mean`). The noise is clipped at 0
+            and 1, so on a saturated background (the white wall) the plain average sits σ/√(2π) too dark.
         tuned_path: a file written by ``python -m selfmodel.denoise.tune denoise=nlm`` whose ``h_factor``
             replaces the one given here.
 
@@ -174,6 +249,7 @@ class NLM(nn.Module):
         search_size: int = 13,
         min_sigma: float = 2.0,
         h_power: float = 0.3,
+        declip: bool = True,
         tuned_path: str | None = None,
     ) -> None:
         super().__init__()
@@ -191,6 +267,7 @@ class NLM(nn.Module):
         self.search_size = _check_odd("denoise.search_size", search_size)
         self.min_sigma = float(min_sigma)
         self.h_power = float(h_power)
+        self.declip = bool(declip)
         if tuned_path is not None:
             from selfmodel.denoise.tune import load_tuned  # tune imports the metrics; only needed here
 
@@ -214,5 +291,5 @@ class NLM(nn.Module):
         if bool(keep.all()):
             return x
         s = sigma.clamp_min(self.min_sigma)
-        out = nlm(x, self.strength(s), self.patch_size, self.search_size, s)
+        out = nlm(x, self.strength(s), self.patch_size, self.search_size, s, declip=self.declip)
         return torch.where(keep.view(-1, 1, 1, 1), x, out)

@@ -1,3 +1,5 @@
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -18,7 +20,7 @@ from selfmodel.denoise.estimate import (
     estimate_noise_sigma,
     impulse_fraction,
 )
-from selfmodel.denoise.nlm import nlm
+from selfmodel.denoise.nlm import clipped_mean, declip_mean, nlm
 from selfmodel.metrics.image import psnr
 from tests.denoise._images import robot_like
 
@@ -143,6 +145,35 @@ def test_nlm_lowers_error_at_sigma_25():
     est = estimate_noise_sigma(y)
     assert ((est > 22) & (est < 28)).all()
     assert (psnr(NLM()(y), x) > psnr(y, x) + 4).all()
+
+
+def test_clipped_mean_is_the_mean_of_clipped_gaussians_and_declip_inverts_it():
+    mu = torch.tensor([0.0, 0.01, 0.05, 0.3, 0.5, 0.8, 0.97, 1.0], dtype=torch.float64)
+    n = torch.randn(400_000, 1, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    for s in (4 / 255, 25 / 255, 60 / 255):
+        mc = (mu + s * n).clamp(0, 1).mean(dim=0)  # Monte Carlo, standard error < 1e-4
+        assert torch.allclose(clipped_mean(mu, s), mc, atol=5e-4), s
+        grid = torch.linspace(0, 1, 1001)
+        assert torch.allclose(declip_mean(clipped_mean(grid, s), s), grid, atol=1e-5), s
+        # beyond the range of clipped means: the bounds
+        assert torch.allclose(declip_mean(torch.tensor([0.0, 1.0]), s), torch.tensor([0.0, 1.0]), atol=1e-6)
+    assert torch.equal(declip_mean(grid, 0.0), grid)
+    # the gradient is 1 / P(not clipped): 1 far from the bounds, 1 / (1 - Φ(-0.4)) at 0.4σ below 1
+    m = clipped_mean(torch.tensor([0.5, 0.98]), 0.05).requires_grad_()
+    declip_mean(m, 0.05).sum().backward()
+    assert torch.allclose(m.grad, torch.tensor([1.0, 1 / (1 - 0.5 * math.erfc(0.4 / math.sqrt(2)))]), atol=1e-3)
+
+
+def test_nlm_removes_the_clipping_bias_on_a_white_wall():
+    # clip(1 + n) averages to 1 - σ/√(2π) (4 grey levels at σ = 10). Declipped, what is left is the estimate's
+    # own spread below a value on the bound (it cannot go above 1).
+    x = torch.ones(2, 3, 48, 48)
+    y = gaussian_noise(x, 10.0, torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        plain, declipped = NLM(sigma=10.0, declip=False)(y), NLM(sigma=10.0)(y)
+    assert (plain - x).mean() * 255 == pytest.approx(-10 / (2 * torch.pi) ** 0.5, abs=0.3)
+    assert abs(float((declipped - x).mean()) * 255) < 0.6
+    assert (psnr(declipped, x) > psnr(plain, x) + 6).all()
 
 
 def test_impulse_fraction_estimates_p():
