@@ -101,6 +101,10 @@ def clipdcd(Q: np.ndarray, upper: np.ndarray, max_iter: int, tol: float) -> tupl
     return a, it
 
 
+#: Rows of the kernel matrix built at once at inference (:meth:`IFTSVM.plane_values`).
+CHUNK = 4096
+
+
 class IFTSVM(nn.Module):
     """Intuitionistic fuzzy twin SVM classifier for labels {+1, -1}.
 
@@ -239,17 +243,29 @@ class IFTSVM(nn.Module):
         Xs = (X.to(self.mean.dtype) - self.mean) / self.scale
         if self.kernel == "linear":
             return Xs
-        sq = (
-            (Xs * Xs).sum(1, keepdim=True)
-            + (self.basis * self.basis).sum(1)[None, :]
-            - 2.0 * Xs @ self.basis.T
-        )
-        return torch.exp(-self.gamma_ * sq.clamp_min(0.0))
+        # exp(-γ max(‖x‖² + ‖z‖² - 2 x·z, 0)) = min(exp(2γ x·z - γ‖z‖² - γ‖x‖²), 1): the argument is one
+        # product of [x, 1, ‖x‖²] with [2γ z; -γ‖z‖²; -γ], then two in-place passes.
+        g = self.gamma_
+        Z = self.basis
+        rhs = torch.cat([2.0 * g * Z.T, -g * (Z * Z).sum(1)[None, :], torch.full_like(Z[:, :1].T, -g)])
+        arg = torch.cat([Xs, torch.ones_like(Xs[:, :1]), (Xs * Xs).sum(1, keepdim=True)], dim=1) @ rhs
+        if torch.is_grad_enabled() and arg.requires_grad:
+            return arg.clamp_max(0.0).exp()
+        return arg.clamp_max_(0.0).exp_()
 
     def plane_values(self, X: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Signed values f_k(x) = w_kᵀ k(x) + b_k of both planes for X (n, d): two (n,) tensors."""
-        F = self._features(torch.as_tensor(X))
-        return F @ self.u1[:-1] + self.u1[-1], F @ self.u2[:-1] + self.u2[-1]
+        """Signed values f_k(x) = w_kᵀ k(x) + b_k of both planes for X (n, d): two (n,) tensors.
+
+        The kernel rows are built :data:`CHUNK` rows at a time (an image batch has ~10⁶ pixels: their whole
+        kernel matrix against the basis would not fit in cache, nor comfortably in memory) and both planes
+        are one product."""
+        X = torch.as_tensor(X)
+        if not self.fitted:
+            raise ValueError("IFTSVM is not fitted: call fit(X, y) or load a fitted state first")
+        U = torch.stack([self.u1[:-1], self.u2[:-1]], dim=1)  # (m, 2)
+        b = torch.stack([self.u1[-1], self.u2[-1]])
+        out = torch.cat([self._features(X[i : i + CHUNK]) @ U for i in range(0, max(len(X), 1), CHUNK)]) + b
+        return out[:, 0], out[:, 1]
 
     def decision_function(self, X: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Distances (d1, d2) of X (n, d) to plane 1 (class +1) and plane 2 (class -1), each (n,) and ≥ 0."""

@@ -57,13 +57,24 @@ def adaptive_replacement(x: torch.Tensor, flagged: torch.Tensor, candidates: tor
     vals = xp.permute(0, 2, 3, 1)[bb, rows, cols]  # (n, k, k, C)
     bad = fp[bb, rows, cols]  # (n, k, k)
     n, k = b.numel(), 2 * r + 1
-    out = torch.nanmedian(vals.reshape(n, k * k, C), dim=1).values  # all flagged: plain median
-    for size in reversed(WINDOWS):
+    # Smallest window first: only the candidates whose window is all flagged go on to the next (at p = 0.3
+    # that is 0.3⁹ of them after 3×3), so each median is taken once, over as few pixels as needed.
+    out = vals.new_zeros(n, C)
+    todo = torch.arange(n, device=x.device)
+    for size in WINDOWS:
         lo, hi = r - size // 2, r + size // 2 + 1
-        v = vals[:, lo:hi, lo:hi].reshape(n, size * size, C)
-        m = bad[:, lo:hi, lo:hi].reshape(n, size * size, 1)
-        med = torch.nanmedian(torch.where(m, torch.full_like(v, float("nan")), v), dim=1).values
-        out = torch.where((~m).any(dim=1), med, out)  # smaller windows win: they come last
+        v = vals[todo, lo:hi, lo:hi].reshape(-1, size * size, C)
+        m = bad[todo, lo:hi, lo:hi].reshape(-1, size * size, 1)
+        ok = (~m).any(dim=1)[:, 0]
+        if bool(ok.any()):
+            v, m = v[ok], m[ok]
+            med = torch.nanmedian(torch.where(m, torch.full_like(v, float("nan")), v), dim=1).values
+            out = out.index_put((todo[ok],), med)
+        todo = todo[~ok]
+        if todo.numel() == 0:
+            break
+    if todo.numel():  # every pixel of the largest window flagged: its plain median
+        out = out.index_put((todo,), torch.median(vals[todo].reshape(-1, k * k, C), dim=1).values)
     return x.permute(0, 2, 3, 1).index_put((b, i, j), out).permute(0, 3, 1, 2)
 
 

@@ -20,6 +20,7 @@ from selfmodel.denoise.guided import WEIGHTS_DIR, IFTSVMGuidedNLM, IFTSVMSwitchi
 from selfmodel.denoise.median import median_filter
 from selfmodel.denoise.nlm import nlm
 from selfmodel.denoise.switching_median import MODEL_NAME as MEDIAN_MODEL
+from selfmodel.denoise.switching_median import adaptive_replacement
 from selfmodel.metrics.image import psnr
 
 CONF = Path(__file__).resolve().parents[2] / "conf" / "denoise"
@@ -112,3 +113,23 @@ def test_bad_parameters() -> None:
         IFTSVMSwitchingMedian(weights=None)(torch.rand(1, 3, 16, 16))
     with pytest.raises(ValueError, match="B, C, H, W"):
         IFTSVMGuidedNLM()(torch.rand(3, 16, 16))
+
+
+def test_adaptive_replacement_takes_the_smallest_window_with_clean_pixels() -> None:
+    x = torch.arange(11 * 11, dtype=torch.float32).reshape(1, 1, 11, 11) / 121
+    flagged = torch.zeros(1, 1, 11, 11, dtype=torch.bool)
+    flagged[..., 4:7, 4:7] = True  # the 3×3 around (5, 5) is all flagged; its 5×5 ring is not
+    flagged[..., 0, 0] = True  # a flagged corner with clean neighbours
+    cand = torch.zeros_like(flagged)
+    cand[..., 5, 5] = cand[..., 0, 0] = cand[..., 5, 4] = True
+    out = adaptive_replacement(x, flagged, cand)
+    ring = x[0, 0, 3:8, 3:8][~flagged[0, 0, 3:8, 3:8]]
+    assert out[0, 0, 5, 5] == ring.median()  # (5, 5): the 5×5 ring, lower median of 16
+    assert out[0, 0, 5, 4] == x[0, 0, 4:7, 3:6][~flagged[0, 0, 4:7, 3:6]].median()  # its 3×3 has a clean column
+    # (0, 0) with the reflect border: (0, 1) and (1, 0) twice, (1, 1) four times
+    v = x[0, 0]
+    assert out[0, 0, 0, 0] == torch.stack([v[0, 1]] * 2 + [v[1, 0]] * 2 + [v[1, 1]] * 4).median()
+    untouched = ~cand
+    assert torch.equal(out[untouched], x[untouched])
+    all_flagged = adaptive_replacement(x, torch.ones_like(flagged), cand)  # nothing clean: the plain 7×7 median
+    assert all_flagged[0, 0, 5, 5] == x[0, 0, 2:9, 2:9].median()
