@@ -1,5 +1,5 @@
-# Detect each image's corruption (type and level) and route it: blur -> Wiener, sp -> median, gauss -> NLM.
-# To use the IFT-SVM switching median for sp, replace the median node, e.g. with that config's node.
+# Detect each image's corruption (type and level) and route it: blur -> Wiener, sp -> the IFT-SVM switching
+# median (or the plain median: denoise.sp=median), gauss -> NLM.
 # tuned_path (top level): a file from `python -m selfmodel.denoise.tune denoise=auto noise=random`; each filter
 # node also takes its own tuned_path (a file from tuning that filter alone).
 _target_: selfmodel.denoise.detect.AutoDenoiser
@@ -19,6 +19,12 @@ wiener:
   k: 0.001
   sigma_scale: 1.0
   tuned_path: null
+sp: switching_median   # salt-and-pepper filter: switching_median (the node below) | median (the plain median)
+switching_median:
+  _target_: selfmodel.denoise.guided.IFTSVMSwitchingMedian
+  weights: default
+  threshold: 0.5
+  candidate: 0.05
 median:
   _target_: selfmodel.denoise.Median
   kernel_size: 3

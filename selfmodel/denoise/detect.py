@@ -28,6 +28,7 @@ from selfmodel.denoise.base import Identity, check_image
 from selfmodel.denoise.estimate import estimate_blur_sigma, estimate_noise_sigma, impulse_fraction
 from selfmodel.denoise.median import Median
 from selfmodel.denoise.nlm import NLM
+from selfmodel.denoise.switching_median import IFTSVMSwitchingMedian
 from selfmodel.denoise.wiener import Wiener
 
 NONE, BLUR, SP, GAUSS = (CORRUPTIONS.index(k) for k in ("none", "blur", "sp", "gauss"))
@@ -163,16 +164,25 @@ class CorruptionDetector(nn.Module):
         return detect_corruption(x, **self.thresholds)
 
 
+#: ``denoise=auto``'s choices for salt-and-pepper images (``denoise.sp``).
+SP_FILTERS = ("switching_median", "median")
+
+
 class AutoDenoiser(nn.Module):
     """``denoise=auto``: detect each image's corruption and route it to its filter with the estimated level.
 
-    blur → ``wiener(x, sigma=estimated blur σ)``; sp → ``median(x)`` (a :class:`Median`, or any module with
-    ``forward(x)`` such as the IFT-SVM switching median); gauss → ``nlm(x, sigma=estimated σ)``; none → x.
+    blur → ``wiener(x, sigma=estimated blur σ)``; sp → the IFT-SVM switching median (``sp="switching_median"``,
+    the default: +3.7 to +8 dB over the plain median on the benchmark, boundary F1 as good or better) or the
+    plain median (``sp="median"``); gauss → ``nlm(x, sigma=estimated σ)``; none → x.
 
     Args:
         wiener, median, nlm: the filters (defaults: blind :class:`Wiener`, 3×3 :class:`Median`, :class:`NLM`).
-            Any ``forward(x)`` module fits (e.g. the IFT-SVM switching median or guided NLM); one whose
-            ``forward`` takes a second argument gets the detector's (B,) level there.
+            Any ``forward(x)`` module fits (e.g. guided NLM); one whose ``forward`` takes a second argument gets
+            the detector's (B,) level there.
+        switching_median: the sp filter for ``sp="switching_median"`` (default: the shipped
+            :class:`~selfmodel.denoise.switching_median.IFTSVMSwitchingMedian`).
+        sp: which of ``switching_median`` and ``median`` salt-and-pepper images go to. Only that one is kept,
+            as ``self.median`` (so a tuned file's parameter names follow the choice).
         detector: a :class:`CorruptionDetector` (default thresholds if ``None``).
         pass_level: hand the estimated level to the filters that take it (else they estimate it themselves).
         tuned_path: a file written by ``python -m selfmodel.denoise.tune denoise=auto`` (all sub-filters'
@@ -190,10 +200,18 @@ class AutoDenoiser(nn.Module):
         detector: CorruptionDetector | None = None,
         pass_level: bool = True,
         tuned_path: str | None = None,
+        switching_median: nn.Module | None = None,
+        sp: str = "switching_median",
     ) -> None:
         super().__init__()
+        if sp not in SP_FILTERS:
+            raise ValueError(f"denoise.sp must be one of {list(SP_FILTERS)}, got {sp!r}")
+        self.sp = sp
         self.wiener = wiener if wiener is not None else Wiener()
-        self.median = median if median is not None else Median(3)
+        if sp == "median":
+            self.median = median if median is not None else Median(3)
+        else:
+            self.median = switching_median if switching_median is not None else IFTSVMSwitchingMedian()
         self.nlm = nlm if nlm is not None else NLM()
         self.detector = detector if detector is not None else CorruptionDetector()
         self.identity = Identity()

@@ -1,7 +1,14 @@
+from pathlib import Path
+
+import pytest
 import torch
+from hydra.utils import instantiate
+from omegaconf import OmegaConf
 
 from selfmodel.corrupt import CORRUPTIONS, gaussian_blur, gaussian_noise, salt_and_pepper
+from selfmodel.denoise import Median
 from selfmodel.denoise.detect import AutoDenoiser, detect_accuracy, detect_corruption
+from selfmodel.denoise.switching_median import IFTSVMSwitchingMedian
 from selfmodel.metrics.image import psnr
 from tests.denoise._images import robot_like
 
@@ -56,6 +63,23 @@ def test_auto_routes_each_image_to_its_filter():
     # Routing inside a batch gives what each filter gives alone.
     assert torch.allclose(out[2:3], auto.median(y[2:3]))
 
+
+
+def test_auto_sends_salt_and_pepper_to_the_switching_median_unless_told_otherwise():
+    cfg = OmegaConf.load(Path(__file__).resolve().parents[2] / "conf" / "denoise" / "auto.yaml")
+    switching, plain = instantiate(cfg), instantiate(OmegaConf.merge(cfg, {"sp": "median"}))
+    assert isinstance(switching.median, IFTSVMSwitchingMedian)
+    assert isinstance(AutoDenoiser().median, IFTSVMSwitchingMedian)
+    assert type(plain.median) is Median and plain.median.kernel_size == 3
+    x, _ = robot_like(4, clutter=True, seed=11, size=64)
+    for p in (0.1, 0.3):
+        y = (salt_and_pepper(x, p, torch.Generator().manual_seed(5)) * 255).round() / 255
+        with torch.no_grad():
+            a, b = switching(y), plain(y)
+        assert (switching.last_detection.kind == CORRUPTIONS.index("sp")).all()
+        assert (psnr(a, x) > psnr(b, x) + 2).all(), p
+    with pytest.raises(ValueError, match="denoise.sp must be one of"):
+        AutoDenoiser(sp="bm3d")
 
 
 def test_fine_textures_are_less_often_noise_but_noise_on_them_is():
