@@ -173,7 +173,10 @@ def median_filter(x: torch.Tensor, kernel_size: int = 3, border: str = "reflect"
 def median_blend(x: torch.Tensor, kernel_size: int, blend: torch.Tensor | float = 1.0) -> torch.Tensor:
     """``lerp(x, median(x), blend)``: blend in [0, 1]; exactly the median at 1 and exactly ``x`` at 0."""
     a = torch.as_tensor(blend, dtype=x.dtype, device=x.device).clamp(0.0, 1.0)
-    return torch.lerp(x, median_filter(x, kernel_size), a)
+    m = median_filter(x, kernel_size)
+    if not (torch.is_grad_enabled() and a.requires_grad) and a.numel() == 1 and bool(a == 1):
+        return m  # what lerp gives at 1, without a second pass over the image
+    return torch.lerp(x, m, a)
 
 
 class Median(nn.Module):

@@ -65,6 +65,12 @@ def _channel_sum(d: torch.Tensor) -> torch.Tensor:
     return out
 
 
+#: Log-weights are clamped here: exp(-60) ≈ 1e-26 is nothing beside the centre's weight 1 (float32 keeps 7
+#: digits), and it keeps exp and the products out of float32's denormals, an order of magnitude slower on a CPU
+#: (a cluttered image at low σ, where most patch distances are far above h², ran at two thirds of the speed).
+_MIN_LOG_WEIGHT = -60.0
+
+
 def _nlm_chunk(
     x: torch.Tensor, h: torch.Tensor, var2: torch.Tensor, patch_size: int, search_size: int
 ) -> torch.Tensor:
@@ -91,7 +97,7 @@ def _nlm_chunk(
         diff = other - centre
         sq = diff * diff if grad else diff.mul_(diff)
         S = _box_sum(_channel_sum(sq), patch_size)  # (B, 1, He, We): between q and q + s
-        w = torch.exp(torch.clamp_max(offset - S * scale, 0.0))
+        w = torch.exp(torch.clamp(offset - S * scale, _MIN_LOG_WEIGHT, 0.0))
         # +s at pixel p: q = p, neighbour x(p + s); -s at p: q = p - s (same distance), neighbour x(p - s).
         w_pos = w[..., sr : sr + H, sr : sr + W]
         w_neg = w[..., sr - dy : sr - dy + H, sr - dx : sr - dx + W]
