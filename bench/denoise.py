@@ -6,16 +6,19 @@
 
 Images: the simulated arm (``sim.arm.ArmSimulator``) on white and on procedural clutter, quantised to 8 bits
 like a camera; synthetic dark bars when the simulator cannot render. For each corruption level it prints PSNR,
-SSIM, boundary F1 of the FFKSM colour-threshold mask, images/s over the whole batch, and ours − reference
-(dB) and ours / reference (speed); then the confusion matrix of ``denoise=auto``'s detector over the grid.
+SSIM, boundary F1 of the FFKSM colour-threshold mask, images/s over the whole batch (the fastest of up to 5
+runs within a second, :func:`timed`), and ours − reference (dB) and ours / reference (speed); then the confusion
+matrix of ``denoise=auto``'s detector over the grid.
 Timings on a shared machine are indicative only (on an oversubscribed machine use one thread: torch's
 threads spin-wait), nothing here asserts them.
 
 What each side gets (docs/denoise.md): the references are given the true level (Wiener the true PSF, NLM the
 true σ); ours estimates σ for NLM. NLM is compared with scikit-image twice: at the settings of its docs'
 example (5×5 patches, distance 6, h = 0.8σ) and at ours (3×3 patches, distance 6 = our 13×13 search, our h);
-OpenCV at its defaults (7×7 template, 21×21 search, h = 0.75σ: its h is on 8-bit values). The blind Wiener
-is a separate row against the same known-PSF reference.
+OpenCV at its defaults (7×7 template, 21×21 search, h = 0.75σ: its h is on 8-bit values). Our NLM also undoes
+the clipping bias of its averages (``declip``); the references average the clipped pixels as they are. The
+blind Wiener is a separate row against the same known-PSF reference; the IFT-SVM switching median (``auto``'s
+salt-and-pepper filter) is a row against OpenCV's median.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ from skimage.restoration import denoise_nl_means, wiener
 from selfmodel.corrupt import CORRUPTIONS, gaussian_blur, gaussian_kernel2d, gaussian_noise, salt_and_pepper
 from selfmodel.denoise import NLM, Median, Wiener
 from selfmodel.denoise.detect import AutoDenoiser, detect_corruption
+from selfmodel.denoise.switching_median import IFTSVMSwitchingMedian
 from selfmodel.metrics.image import boundary_f1, psnr, ssim
 from selfmodel.segment.color import color_threshold_mask
 
@@ -148,11 +152,18 @@ def calibrate_blur(n: int = 48) -> None:
     print("in the table:  ", ", ".join(f"{r:.3f}" for r in BLUR_CALIBRATION[0][2:]))
 
 
-def timed(f, y):
-    t = time.perf_counter()
+def timed(f, y, budget_s: float = 1.0, max_runs: int = 5):
+    """Output and images/s of ``f`` on the batch ``y``: the fastest of up to ``max_runs`` runs, repeated while the
+    runs so far took under ``budget_s`` (a shared machine only ever slows a run down; a filter slower than the
+    budget runs once). Ours and the references are timed alike."""
+    best, spent, runs = float("inf"), 0.0, 0
     with torch.no_grad():
-        out = f(y)
-    return out, y.shape[0] / (time.perf_counter() - t)
+        while runs == 0 or (runs < max_runs and spent < budget_s):
+            t = time.perf_counter()
+            out = f(y)
+            dt = time.perf_counter() - t
+            best, spent, runs = min(best, dt), spent + dt, runs + 1
+    return out, y.shape[0] / best
 
 
 def scores(out, clean, mask):
@@ -181,6 +192,7 @@ def main() -> None:
     levels = QUICK_LEVELS if args.quick else LEVELS
     con = Console(width=200)
     auto = AutoDenoiser()
+    switching = IFTSVMSwitchingMedian()
     filters = {
         "blur": [
             ("wiener (known σ)", lambda y, s: Wiener(sigma=s)(y), "skimage wiener (PSF)", ref_sk_wiener),
@@ -190,6 +202,7 @@ def main() -> None:
             ("median 3×3", lambda y, s: Median(3)(y), "cv2.medianBlur", lambda y, s: ref_median(y)),
             ("median 3×3", lambda y, s: Median(3)(y), "kornia median_blur", lambda y, s: median_blur(y, 3)),
             ("median 3×3", lambda y, s: Median(3)(y), "unfold+median", lambda y, s: ref_unfold_median(y)),
+            ("switching median (IFT-SVM)", lambda y, s: switching(y), "cv2.medianBlur", lambda y, s: ref_median(y)),
         ],
         "gauss": [
             ("nlm (σ estimated)", lambda y, s: NLM()(y), "cv2 fastNlMeans 7/21", ref_cv2_nlm),

@@ -172,7 +172,7 @@ class AutoDenoiser(nn.Module):
     """``denoise=auto``: detect each image's corruption and route it to its filter with the estimated level.
 
     blur → ``wiener(x, sigma=estimated blur σ)``; sp → the IFT-SVM switching median (``sp="switching_median"``,
-    the default: +3.7 to +8 dB over the plain median on the benchmark, boundary F1 as good or better) or the
+    the default: 2.9–7.8 dB above the plain median on the benchmark, boundary F1 as good or better) or the
     plain median (``sp="median"``); gauss → ``nlm(x, sigma=estimated σ)``; none → x.
 
     Args:
