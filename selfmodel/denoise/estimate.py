@@ -144,8 +144,8 @@ def _ratio_table() -> tuple[torch.Tensor, torch.Tensor]:
 
 def _invert_ratio(r: torch.Tensor) -> torch.Tensor:
     grid, table = _ratio_table()  # table decreases with sigma
-    t = table.flip(0)
-    g = grid.flip(0)
+    t = table.flip(0).to(r.device)
+    g = grid.flip(0).to(r.device)
     r = r.clamp(float(t[0]), float(t[-1]))
     idx = torch.searchsorted(t, r).clamp(1, len(t) - 1)
     lo, hi = t[idx - 1], t[idx]
@@ -164,8 +164,8 @@ BLUR_CALIBRATION: tuple[tuple[float, ...], tuple[float, ...]] = (
 
 def _calibrate(raw: torch.Tensor) -> torch.Tensor:
     """Piecewise-linear through :data:`BLUR_CALIBRATION`, extended beyond its end with the last slope."""
-    r = torch.tensor(BLUR_CALIBRATION[0], dtype=raw.dtype)
-    t = torch.tensor(BLUR_CALIBRATION[1], dtype=raw.dtype)
+    r = torch.tensor(BLUR_CALIBRATION[0], dtype=raw.dtype, device=raw.device)
+    t = torch.tensor(BLUR_CALIBRATION[1], dtype=raw.dtype, device=raw.device)
     idx = torch.searchsorted(r, raw.contiguous()).clamp(1, len(r) - 1)
     lo, hi = r[idx - 1], r[idx]
     return t[idx - 1] + (raw - lo) * (t[idx] - t[idx - 1]) / (hi - lo)
@@ -223,7 +223,7 @@ def _row_quantile(v: torch.Tensor, valid: torch.Tensor, q: float) -> torch.Tenso
     hi = torch.minimum(lo + 1, (n - 1).clamp_min(0))
     k = int((n - lo).max()) if B else 0
     if k == 0:
-        return torch.full((B,), float("nan"), dtype=v.dtype)
+        return torch.full((B,), float("nan"), dtype=v.dtype, device=v.device)
     top = torch.where(valid, v, torch.full_like(v, -float("inf"))).topk(min(k, N), dim=1).values  # descending
     # ascending index i is descending index n - 1 - i
     i_lo = (n - 1 - lo).clamp(0, top.shape[1] - 1)
@@ -255,7 +255,8 @@ def estimate_blur_sigma(
     B, _, H, W = x.shape
     grey = x.mean(dim=1, keepdim=True)
     g1 = _gradient_magnitude(grey)
-    blurred = _blur_matrix(H, _REBLUR, grey.dtype) @ grey @ _blur_matrix(W, _REBLUR, grey.dtype).T
+    bh, bw = (_blur_matrix(n, _REBLUR, grey.dtype).to(grey.device) for n in (H, W))
+    blurred = bh @ grey @ bw.T
     g2 = _gradient_magnitude(blurred)
     peak = g1 == _max3(g1)
     flat = g1.flatten(1)
