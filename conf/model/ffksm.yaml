@@ -9,6 +9,7 @@ module:
     # spacing of 8,000 training poses: 4 measured test MSE / NN 0.82 against 1.04 with 10 (same seed, 11 min)
     joint_frequencies: 4
     virtual_frame_prior: true
+    kinematic_injection: trunk   # trunk (FFKSM) | every_layer (per-pose biases on every hidden layer)
     # softplus density starting near 0.05 per sample: robust against the all-black collapse that FFKSM's relu
     # density suffers on a CPU budget (4 seeds: softplus fitted all, relu + bias 0.02 collapsed on 2).
     density_bias: -3.0

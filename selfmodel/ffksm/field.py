@@ -38,6 +38,9 @@ def rotate_into_virtual_frame(points: torch.Tensor, q: torch.Tensor) -> torch.Te
     return torch.stack([xb, ya, zb], dim=-1)
 
 
+KINEMATIC_INJECTIONS = ("trunk", "every_layer", "gated")
+
+
 class FFKSMField(nn.Module):
     """The self-model's networks.
 
@@ -49,6 +52,14 @@ class FFKSMField(nn.Module):
         density_bias: initial bias of the density output. Slightly positive keeps the density ReLU alive at
             the start; much larger makes every ray's sum of 24+ samples saturate, and the first large gradient
             step then kills the ReLU everywhere (the collapse to an all-black model).
+        kinematic_injection: where the kinematic encoding enters. ``trunk`` (FFKSM): concatenated with the
+            coordinate encoding before the prediction network, i.e. one per-pose bias on the trunk layer.
+            ``every_layer``: also as per-pose biases on the coordinate encoder's hidden layer and the
+            prediction network's hidden layer (zero-initialised, so the field starts as FFKSM's). The per-point
+            cost is the same; the joints get a path to every nonlinearity.
+            ``gated``: ``every_layer`` and a per-pose gain on each coordinate feature, h = relu(f(x) (1 + g(q))
+            + b(q)). A product of position and joint features is what a rotation about a joint is
+            (x cos q + z sin q); a sum of them can only move thresholds.
     """
 
     def __init__(
@@ -59,8 +70,14 @@ class FFKSMField(nn.Module):
         density_bias: float = 0.02,
         joint_scale: float = 2.0 / math.pi,
         joint_frequencies: int | None = None,
+        kinematic_injection: str = "trunk",
     ) -> None:
         super().__init__()
+        if kinematic_injection not in KINEMATIC_INJECTIONS:
+            raise ValueError(
+                f"field kinematic_injection must be one of {KINEMATIC_INJECTIONS}, got {kinematic_injection!r}"
+            )
+        self.kinematic_injection = kinematic_injection
         self.num_frequencies = num_frequencies
         self.joint_frequencies = num_frequencies if joint_frequencies is None else joint_frequencies
         self.virtual_frame_prior = virtual_frame_prior
@@ -72,6 +89,16 @@ class FFKSMField(nn.Module):
         self.kin_encoder = nn.Sequential(nn.Linear(kin_in, width), nn.ReLU(), nn.Linear(width, width))
         self.trunk = nn.Linear(2 * width, width)
         self.head = nn.Sequential(nn.ReLU(), nn.Linear(width, 32), nn.ReLU(), nn.Linear(32, 2))
+        extra = {"every_layer": ("coord", "head"), "gated": ("coord", "head", "gate")}.get(kinematic_injection, ())
+        if extra:
+            self.kin_to_coord = nn.Linear(width, width)
+            self.kin_to_head = nn.Linear(width, self.head[1].out_features)
+        if "gate" in extra:
+            self.kin_to_gate = nn.Linear(width, width)
+        for name in extra:
+            layer = getattr(self, f"kin_to_{name}")
+            nn.init.zeros_(layer.weight)
+            nn.init.zeros_(layer.bias)
         with torch.no_grad():
             self.head[-1].bias[0] = density_bias
 
@@ -80,11 +107,23 @@ class FFKSMField(nn.Module):
         joints = q[:, 2:] if self.virtual_frame_prior else q
         return positional_encoding(joints * self.joint_scale, self.joint_frequencies)
 
+    def pose_biases(self, q: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The kinematic terms, once per pose: ``trunk`` (P, width), the kinematic half of the trunk layer;
+        with ``every_layer`` injection also ``coord`` (P, width) and ``head`` (P, 32), with ``gated`` also
+        ``gate`` (P, width)."""
+        width = self.trunk.out_features
+        k = self.kin_encoder(self.kinematic_input(q))
+        out = {"trunk": k @ self.trunk.weight[:, width:].T + self.trunk.bias}
+        if self.kinematic_injection in ("every_layer", "gated"):
+            out["coord"] = self.kin_to_coord(k)
+            out["head"] = self.kin_to_head(k)
+        if self.kinematic_injection == "gated":
+            out["gate"] = 1.0 + self.kin_to_gate(k)
+        return out
+
     def pose_bias(self, q: torch.Tensor) -> torch.Tensor:
         """The kinematic half of the trunk's first layer, once per pose: (P, width)."""
-        width = self.trunk.out_features
-        w_kin = self.trunk.weight[:, width:]
-        return self.kin_encoder(self.kinematic_input(q)) @ w_kin.T + self.trunk.bias
+        return self.pose_biases(q)["trunk"]
 
     def query_points(self, points: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
         return rotate_into_virtual_frame(points, q) if self.virtual_frame_prior else points
@@ -101,24 +140,42 @@ class FFKSMField(nn.Module):
         """
         width = self.trunk.out_features
         p, n, _ = points.shape
+        biases = self.pose_biases(q)
         lin1, lin2 = self.coord_encoder[0], self.coord_encoder[2]
         h = positional_encoding_linear(self.query_points(points, q), self.num_frequencies, lin1.weight, lin1.bias)
-        h = torch.relu_(h).reshape(p, n, width)
+        h = h.reshape(p, n, width)
+        if "gate" in biases:
+            h = torch.addcmul(biases["coord"][:, None, :], h, biases["gate"][:, None, :])
+        elif "coord" in biases:
+            h = h.add_(biases["coord"][:, None, :])
+        h = torch.relu_(h)
         # The coordinate encoder's last linear layer and the trunk's coordinate half are two linear maps in a
         # row: apply them as one (exact), with the per-pose kinematic term (computed once per pose) as the bias.
         w_coord = self.trunk.weight[:, :width]
         fused_w = w_coord @ lin2.weight
-        bias = (lin2.bias @ w_coord.T + self.pose_bias(q))[:, None, :]  # (P, 1, width)
+        bias = (lin2.bias @ w_coord.T + biases["trunk"])[:, None, :]  # (P, 1, width)
         h = torch.relu_(torch.baddbmm(bias, h, fused_w.T.expand(p, -1, -1))).reshape(p * n, width)
         mid, out = self.head[1], self.head[3]
-        h = torch.relu_(torch.addmm(mid.bias, h, mid.weight.T))
+        h = torch.addmm(mid.bias, h, mid.weight.T)
+        if "head" in biases:
+            h = h.reshape(p, n, -1).add_(biases["head"][:, None, :]).reshape(p * n, -1)
+        h = torch.relu_(h)
         out = torch.addmm(out.bias, h, out.weight.T).reshape(p, n, 2)
         return out[..., 0], out[..., 1]
 
     def forward_reference(self, points: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The same function written plainly (concatenate, then layer by layer); for tests."""
         x = positional_encoding(self.query_points(points, q), self.num_frequencies)
-        c = self.coord_encoder(x)
-        k = self.kin_encoder(self.kinematic_input(q))[:, None, :].expand(-1, points.shape[1], -1)
-        out = self.head(self.trunk(torch.cat([c, k], dim=-1)))
+        k = self.kin_encoder(self.kinematic_input(q))
+        h = self.coord_encoder[0](x)
+        if self.kinematic_injection == "gated":
+            h = h * (1.0 + self.kin_to_gate(k))[:, None, :]
+        if self.kinematic_injection in ("every_layer", "gated"):
+            h = h + self.kin_to_coord(k)[:, None, :]
+        c = self.coord_encoder[2](torch.relu(h))
+        t = self.trunk(torch.cat([c, k[:, None, :].expand(-1, points.shape[1], -1)], dim=-1))
+        h = self.head[1](torch.relu(t))
+        if self.kinematic_injection in ("every_layer", "gated"):
+            h = h + self.kin_to_head(k)[:, None, :]
+        out = self.head[3](torch.relu(h))
         return out[..., 0], out[..., 1]

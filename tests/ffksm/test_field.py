@@ -14,8 +14,11 @@ def test_ffksm_layout_has_the_peer_parameter_count():
 
 def test_fused_forward_equals_the_plain_network():
     torch.manual_seed(0)
-    for prior in (True, False):
-        field = FFKSMField(width=32, num_frequencies=4, virtual_frame_prior=prior)
+    for prior, injection in ((True, "trunk"), (False, "trunk"), (True, "every_layer"), (False, "gated")):
+        field = FFKSMField(width=32, num_frequencies=4, virtual_frame_prior=prior, kinematic_injection=injection)
+        for name in ("coord", "head", "gate"):  # not the zero initialisation, so that the extra paths count
+            if hasattr(field, f"kin_to_{name}"):
+                torch.nn.init.normal_(getattr(field, f"kin_to_{name}").weight, std=0.3)
         pts = torch.randn(3, 50, 3) * 0.2
         q = (torch.rand(3, 4) - 0.5) * math.pi
         s1, v1 = field(pts, q)
@@ -100,7 +103,9 @@ def test_joint_frequencies_set_the_kinematic_encoders_input_only():
 
 def test_fused_forward_has_the_plain_networks_gradients():
     torch.manual_seed(1)
-    field = FFKSMField(width=16, num_frequencies=3, joint_frequencies=2)
+    field = FFKSMField(width=16, num_frequencies=3, joint_frequencies=2, kinematic_injection="gated")
+    torch.nn.init.normal_(field.kin_to_coord.weight, std=0.3)
+    torch.nn.init.normal_(field.kin_to_gate.weight, std=0.3)
     pts = torch.randn(2, 20, 3) * 0.2
     q = (torch.rand(2, 4) - 0.5) * math.pi
     grads = []
