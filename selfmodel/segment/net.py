@@ -8,6 +8,9 @@ Input channels, concatenated in this order:
 
 The robot's links are ~3 px wide, so the first level stays at full resolution and the deepest level is
 1/8 of it (a ~100 px receptive field at 100x100 that sees the white base and the whole arm).
+
+Weights and activations are kept channels-last (NHWC): oneDNN's convolutions are ~1.4x faster that way on a
+CPU at these widths (forward + backward, one thread), with the same numbers up to float rounding.
 """
 
 from __future__ import annotations
@@ -81,6 +84,7 @@ class SegmenterNet(nn.Module):
         )
         self.head = nn.Conv2d(widths[0], 2, 1)
         self._pe_cache: dict[tuple[int, int], torch.Tensor] = {}
+        self.to(memory_format=torch.channels_last)
 
     def encoding(self, height: int, width: int, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
         """(pe_channels, H, W) coordinate encoding, cached per size."""
@@ -107,7 +111,7 @@ class SegmenterNet(nn.Module):
 
     def forward(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
         """Logits (B, 2, H, W) for image (B, 3, H, W) in [0, 1] and, with a motion cue, its reference."""
-        x = self.inputs(image, reference)
+        x = self.inputs(image, reference).contiguous(memory_format=torch.channels_last)
         skips = []
         for k, block in enumerate(self.down):
             if k > 0:
