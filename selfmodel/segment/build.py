@@ -10,6 +10,10 @@ from selfmodel.segment.module import SegmenterModule
 def build_segmenter(cfg, datamodule, trained: dict | None = None) -> SegmenterModule:
     """The :class:`SegmenterModule` of ``cfg.model.module``; weights from ``trained`` (a checkpoint) if given.
 
+    For training (``trained`` is None) with ``cfg.model.train_denoise`` set, the module learns on its inputs
+    after the denoiser the held-out grid uses (``cfg.model.evaluation.denoise``, else the run's ``denoise``),
+    as in the pipeline, where ``denoise=auto`` runs before the segmenter.
+
     Raises ValueError when the network wants a motion cue the data does not provide.
     """
     module: SegmenterModule = instantiate(cfg.model.module)
@@ -25,4 +29,15 @@ def build_segmenter(cfg, datamodule, trained: dict | None = None) -> SegmenterMo
         if mismatch:
             raise ValueError(f"checkpoint network {mismatch} (checkpoint, config) differs from model.module")
         module.load_state_dict(trained["state_dict"])
+    elif cfg.model.get("train_denoise"):
+        module.set_input_denoiser(training_denoiser(cfg))
     return module
+
+
+def training_denoiser(cfg):
+    """The denoiser whose outputs the segmenter trains on (see :func:`build_segmenter`)."""
+    evaluation = cfg.model.get("evaluation") or {}
+    node = evaluation.get("denoise") if evaluation.get("denoise") is not None else cfg.get("denoise")
+    if node is None:
+        raise ValueError("model.train_denoise is set but no denoiser is configured (model.evaluation.denoise)")
+    return instantiate(node)

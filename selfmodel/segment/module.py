@@ -2,13 +2,15 @@
 
 Trained on the sample dict of ``selfmodel.data`` (``image``, ``mask``; ``reference`` with the motion cue):
 per-pixel cross-entropy over (background, robot), plus an optional soft-Dice term on the robot class because
-the robot covers only ~2-3 % of the pixels. Adam with an exponential learning-rate decay. The module itself
-is a segmenter: ``forward(image, reference=None) -> (B, 1, H, W)`` mask in {0, 1} (argmax of the logits).
+the robot covers only ~2-3 % of the pixels. Adam with an exponential learning-rate decay over the training
+budget (steps or, when the trainer is time-boxed, wall time, whichever is further). The module itself is a
+segmenter: ``forward(image, reference=None) -> (B, 1, H, W)`` mask in {0, 1} (argmax of the logits).
+
+:meth:`SegmenterModule.set_input_denoiser` makes training and validation see their inputs after a denoiser
+(the pipeline runs ``denoise=auto`` before the segmenter, so the network learns on what it will be given).
 """
 
 from __future__ import annotations
-
-import math
 
 import lightning as L
 import torch
@@ -58,7 +60,9 @@ class SegmenterModule(L.LightningModule):
         pe_bands, width, depth: the network (:class:`~selfmodel.segment.net.SegmenterNet`).
         motion_cue: feed a reference frame (the batches need ``reference``: ``data.motion_cue=true``).
         motion_input: how: "diff" (|image - reference|) or "both" (the reference frame itself).
-        lr: initial Adam learning rate; decays exponentially to ``lr_final`` over ``decay_steps``.
+        lr: initial Adam learning rate; decays exponentially to ``lr_final`` over the training budget:
+            ``decay_steps`` (default the trainer's ``max_steps``) or the trainer's ``max_time``, whichever
+            is spent first, so a time-boxed run ends at ``lr_final`` however fast the machine is.
         robot_weight: cross-entropy weight of the robot class (background has 1).
         dice_weight: weight of the soft-Dice term (0: plain cross-entropy, as in the paper).
     """
@@ -91,6 +95,23 @@ class SegmenterModule(L.LightningModule):
         self.save_hyperparameters()
         self.net = SegmenterNet(**net_kwargs(self.hparams))
         self.val_iou, self.val_f1 = BinaryJaccardIndex(), BinaryF1Score()
+        self._input_denoiser: torch.nn.Module | None = None
+
+    def set_input_denoiser(self, denoiser: torch.nn.Module | None) -> None:
+        """Run ``denoiser`` (no gradient) on the images (and reference frames) of training and validation
+        batches. Not a submodule: it is neither trained nor saved with the segmenter."""
+        object.__setattr__(self, "_input_denoiser", denoiser)
+
+    def on_after_batch_transfer(self, batch, dataloader_idx: int):
+        den = self._input_denoiser
+        if den is None or not isinstance(batch, dict):
+            return batch
+        batch = dict(batch)
+        with torch.no_grad():
+            for key in ("image", "reference"):
+                if key in batch:
+                    batch[key] = den(batch[key]).clamp(0.0, 1.0)
+        return batch
 
     @property
     def uses_reference(self) -> bool:
@@ -134,19 +155,32 @@ class SegmenterModule(L.LightningModule):
     def configure_optimizers(self):
         hp = self.hparams
         opt = torch.optim.Adam(self.parameters(), lr=hp.lr, weight_decay=hp.weight_decay)
-        steps = hp.decay_steps
-        if steps is None:
-            max_steps = getattr(self.trainer, "max_steps", -1) if self._trainer is not None else -1
-            steps = max_steps if max_steps and max_steps > 0 else None
-        if steps is None:
-            return opt
-        rate = math.log(hp.lr_final / hp.lr) / steps
-
-        def decay(step: int) -> float:
-            return math.exp(rate * min(step, steps))
-
-        sched = torch.optim.lr_scheduler.LambdaLR(opt, decay)
+        ratio = hp.lr_final / hp.lr
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda step: ratio ** self.training_progress(step))
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+
+    def _decay_steps(self) -> int | None:
+        if self.hparams.decay_steps is not None:
+            return int(self.hparams.decay_steps)
+        max_steps = getattr(self._trainer, "max_steps", -1) if self._trainer is not None else -1
+        return int(max_steps) if max_steps and max_steps > 0 else None
+
+    def training_progress(self, step: int) -> float:
+        """Share of the training budget spent, in [0, 1]: ``step`` against the decay steps or, when the
+        trainer has a time limit, its training time against that limit, whichever is further (0 with
+        neither: a constant learning rate)."""
+        steps = self._decay_steps()
+        frac = 0.0 if steps is None else step / max(1, steps)
+        trainer = self._trainer
+        timer = None
+        if trainer is not None:
+            timer = next(
+                (c for c in trainer.callbacks if type(c).__name__ == "Timer" and c._duration is not None),
+                None,
+            )
+        if timer is not None and timer.time_elapsed("train") > 0:
+            frac = max(frac, timer.time_elapsed("train") / timer._duration)
+        return min(1.0, frac)
 
     def net_config(self) -> dict:
         """The hyperparameters that define :attr:`net` (see :func:`net_kwargs`)."""

@@ -144,3 +144,45 @@ def test_colorize_mask_is_blue_background_red_robot():
     rgb = colorize_mask(torch.tensor([[[[0.0, 1.0]]]]))
     assert rgb[0, :, 0, 0].tolist() == [0.0, 0.0, 1.0]
     assert rgb[0, :, 0, 1].tolist() == [1.0, 0.0, 0.0]
+
+
+class _Halve(torch.nn.Module):
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x * 0.5
+
+
+def test_learning_rate_decays_over_steps_and_input_denoiser_runs_on_batches():
+    module = SegmenterModule(width=2, depth=1, lr=1e-2, lr_final=1e-4, decay_steps=4)
+    assert module.training_progress(0) == 0.0
+    assert module.training_progress(2) == pytest.approx(0.5)
+    assert module.training_progress(10) == 1.0  # clamped: ends at lr_final
+    opt = module.configure_optimizers()
+    sched = opt["lr_scheduler"]["scheduler"]
+    for _ in range(4):
+        opt["optimizer"].step()
+        sched.step()
+    assert opt["optimizer"].param_groups[0]["lr"] == pytest.approx(1e-4)
+
+    batch = {"image": torch.ones(1, 3, 4, 4), "reference": torch.ones(1, 3, 4, 4), "mask": torch.ones(1, 1, 4, 4)}
+    assert module.on_after_batch_transfer(batch, 0) is batch  # no denoiser: untouched
+    module.set_input_denoiser(_Halve())
+    out = module.on_after_batch_transfer(batch, 0)
+    assert torch.equal(out["image"], torch.full((1, 3, 4, 4), 0.5))
+    assert torch.equal(out["reference"], torch.full((1, 3, 4, 4), 0.5))
+    assert torch.equal(out["mask"], batch["mask"]) and torch.equal(batch["image"], torch.ones(1, 3, 4, 4))
+    assert not any(k.startswith("_input_denoiser") for k in module.state_dict())  # never saved
+
+
+def test_time_boxed_training_ends_at_the_final_learning_rate():
+    module = SegmenterModule(width=2, depth=1, lr=1e-2, lr_final=1e-3)
+    trainer = L.Trainer(
+        accelerator="cpu",
+        max_steps=10**6,
+        max_time={"seconds": 2},
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+    )
+    trainer.fit(module, DataLoader(_Frames(2, size=16), batch_size=2))
+    assert trainer.optimizers[0].param_groups[0]["lr"] == pytest.approx(1e-3, rel=0.05)
