@@ -1,6 +1,8 @@
 # @package _global_
 # FFKSM at its published size, for a GPU: width 128, 64 samples per ray, the peer's 10,000 + 2,000 poses,
 # many more steps. python train.py experiment=paper
+# FFKSM's exact network and training render: add model.module.field.kinematic_injection=trunk
+# model.module.renderer.train_clamp=none (the CPU defaults every_layer / straight_through learn far faster).
 defaults:
   - override /trainer: gpu
 

@@ -3,8 +3,8 @@
 # FFKSM run scored against the simulator's clean ground truth. Run it, then build the report:
 #   python train.py experiment=paper_grid hydra.sweep.dir=multirun/paper_grid
 #   python -m selfmodel.report multirun/paper_grid
-# Re-running the first command fills in only jobs that are missing or failed. Parallel jobs on one machine:
-# add hydra/launcher=joblib hydra.launcher.n_jobs=2 (each job then gets fewer cores).
+# Re-running the first command fills in only jobs that are missing or failed. Two jobs at a time, one thread
+# each (a 2-core machine): add hydra/launcher=joblib hydra.launcher.n_jobs=2.
 defaults:
   - override /trainer: default
 
@@ -17,12 +17,15 @@ hydra:
       corruption: clean,blur_1,blur_2,sp_05,sp_10,gauss_15,gauss_25
 
 data:
-  n_test: 500
+  n_test: 300
+  batch_size: 16           # 16 poses x 256 rays per step: half the default step, twice the steps
 trainer:
-  max_steps: 600
-  max_time: "00:00:01:30"
-  val_check_interval: 300
+  max_steps: 400
+  max_time: "00:00:02:30"
+  val_check_interval: 200
 model:
+  module:
+    warmup_steps: 100
   evaluation:
     n_3d_poses: 10
-num_threads: 2
+num_threads: 1

@@ -9,7 +9,10 @@ module:
     # spacing of 8,000 training poses: 4 measured test MSE / NN 0.82 against 1.04 with 10 (same seed, 11 min)
     joint_frequencies: 4
     virtual_frame_prior: true
-    kinematic_injection: trunk   # trunk (FFKSM) | every_layer (per-pose biases on every hidden layer)
+    # where the joints enter: trunk (FFKSM: one per-pose bias on the trunk layer) | every_layer (per-pose biases
+    # on every hidden layer) | gated (every_layer + per-pose gains). 700-step study, same seed: trunk ignored
+    # joints 2 and 3 (test MSE / NN 1.00), every_layer 0.43, gated 0.42.
+    kinematic_injection: every_layer
     # softplus density starting near 0.05 per sample: robust against the all-black collapse that FFKSM's relu
     # density suffers on a CPU budget (4 seeds: softplus fitted all, relu + bias 0.02 collapsed on 2).
     density_bias: -3.0
@@ -19,7 +22,9 @@ module:
     mode: ffksm              # ffksm (sum of alpha * visibility) | nerf (transmittance)
     activation: softplus     # density activation: softplus | relu (FFKSM's)
     clamp: true
-    train_clamp: none        # none (FFKSM's raw sum while training) | straight_through
+    # none: FFKSM's raw sum while training, which asks every robot ray for a sum of exactly 1 | straight_through:
+    # the clamped value with the sum's gradient (700 steps: test MSE / NN 1.06 -> 1.00, voxel IoU 0.00 -> 0.46)
+    train_clamp: straight_through
   rays_per_image: 256
   focus_fraction: 0.5
   focus_dilation: 4
