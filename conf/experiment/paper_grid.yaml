@@ -12,9 +12,11 @@ hydra:
   mode: MULTIRUN
   sweeper:
     params:
-      pipeline: ffksm,ffksm_denoised,ours
+      # the first key varies slowest: every cell is done for all pipelines and backgrounds before the next,
+      # reference levels first, so a sweep cut short still compares the pipelines
+      corruption: clean,sp_10,gauss_25,blur_2,sp_05,gauss_15,blur_1
       background: white,clutter
-      corruption: clean,blur_1,blur_2,sp_05,sp_10,gauss_15,gauss_25
+      pipeline: ffksm,ffksm_denoised,ours
 
 data:
   n_test: 300
