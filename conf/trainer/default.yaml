@@ -3,7 +3,7 @@ _target_: lightning.pytorch.Trainer
 accelerator: cpu
 devices: 1
 max_steps: 4000
-max_time: "00:00:11:00"
+max_time: "00:00:10:00"
 max_epochs: -1
 val_check_interval: 1000
 check_val_every_n_epoch: null
