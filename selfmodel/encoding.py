@@ -25,42 +25,27 @@ def positional_encoding(x: torch.Tensor, num_frequencies: int, include_input: bo
     """
     if num_frequencies < 0:
         raise ValueError(f"num_frequencies must be >= 0, got {num_frequencies}")
-    parts = [x] if include_input else []
-    for k in range(num_frequencies):
-        freq = (2.0**k) * math.pi
-        parts.append(torch.sin(freq * x))
-        parts.append(torch.cos(freq * x))
-    if not parts:
-        return x[..., :0]
-    return torch.cat(parts, dim=-1)
-
-
-def positional_encoding_linear(
-    x: torch.Tensor, num_frequencies: int, weight: torch.Tensor, bias: torch.Tensor
-) -> torch.Tensor:
-    """``F.linear(positional_encoding(x, L), weight, bias)`` without materialising the concatenation.
-
-    The identity block and the sine/cosine blocks go through two matrix products into one output, and the
-    cosines are sines shifted by pi/2, so the encoding costs one elementwise pass instead of 2 L + 1 pieces
-    and a copy. Same result up to float rounding.
-
-    Args:
-        x: (..., D) tensor.
-        weight: (F, D * (1 + 2 L)) in the column order of :func:`positional_encoding`.
-        bias: (F,).
-    Returns:
-        (..., F) tensor.
-    """
     d = x.shape[-1]
-    flat = x.reshape(-1, d)
-    out = torch.addmm(bias, flat, weight[:, :d].T)
-    if num_frequencies > 0:
-        freqs = (2.0 ** torch.arange(num_frequencies, dtype=x.dtype, device=x.device)) * math.pi
-        phase = torch.tensor([0.0, math.pi / 2], dtype=x.dtype, device=x.device)
-        z = torch.addcmul(phase[None, None, :, None], flat[:, None, None, :], freqs[None, :, None, None])
-        waves = z.sin_() if not z.requires_grad else z.sin()  # (N, L, 2, D): sin, cos per octave
-        out = torch.addmm(out, waves.reshape(len(flat), -1), weight[:, d:].T)
-    return out.reshape(*x.shape[:-1], weight.shape[0])
+    n_in = d if include_input else 0
+    if num_frequencies == 0:
+        return x.clone() if include_input else x[..., :0]
+    # Every channel's argument in one product with a block matrix of frequencies (identity first, then per
+    # octave the sine and the cosine as a sine shifted by pi/2): a broadcast multiply over (N, L, 2, D) with
+    # D = 3 innermost runs several times slower. Each column has one non-zero, so the arguments are exact.
+    freqs = (2.0 ** torch.arange(num_frequencies, dtype=x.dtype, device=x.device)) * math.pi
+    eye = torch.eye(d, dtype=x.dtype, device=x.device)
+    blocks = torch.kron(freqs.repeat_interleave(2)[None, :], eye)
+    phase = torch.tensor([0.0, math.pi / 2], dtype=x.dtype, device=x.device).repeat(num_frequencies)
+    phase = phase.repeat_interleave(d)
+    if include_input:
+        blocks = torch.cat([eye, blocks], dim=1)
+        phase = torch.cat([torch.zeros(d, dtype=x.dtype, device=x.device), phase])
+    z = torch.addmm(phase, x.reshape(-1, d), blocks)
+    if z.requires_grad:
+        z = torch.cat([z[:, :n_in], torch.sin(z[:, n_in:])], dim=1)
+    else:
+        z[:, n_in:].sin_()
+    return z.reshape(*x.shape[:-1], z.shape[1])
 
 
 def encoded_dim(in_dim: int, num_frequencies: int, include_input: bool = True) -> int:

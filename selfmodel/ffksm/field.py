@@ -14,7 +14,7 @@ import math
 import torch
 from torch import nn
 
-from selfmodel.encoding import encoded_dim, positional_encoding, positional_encoding_linear
+from selfmodel.encoding import encoded_dim, positional_encoding
 
 
 def rotate_into_virtual_frame(points: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
@@ -142,25 +142,27 @@ class FFKSMField(nn.Module):
         p, n, _ = points.shape
         biases = self.pose_biases(q)
         lin1, lin2 = self.coord_encoder[0], self.coord_encoder[2]
-        h = positional_encoding_linear(self.query_points(points, q), self.num_frequencies, lin1.weight, lin1.bias)
-        h = h.reshape(p, n, width)
-        if "gate" in biases:
-            h = torch.addcmul(biases["coord"][:, None, :], h, biases["gate"][:, None, :])
-        elif "coord" in biases:
-            h = h.add_(biases["coord"][:, None, :])
-        h = torch.relu_(h)
-        # The coordinate encoder's last linear layer and the trunk's coordinate half are two linear maps in a
-        # row: apply them as one (exact), with the per-pose kinematic term (computed once per pose) as the bias.
+        mid, last = self.head[1], self.head[3]
+        x = positional_encoding(self.query_points(points, q), self.num_frequencies)  # (P, N, C)
+        # Every per-pose term rides as the bias of a batched product (one pass per layer). The coordinate
+        # encoder's last layer and the trunk's coordinate half are two linear maps in a row: one matrix (exact).
+        w1 = lin1.weight.T.expand(p, -1, -1)
+        b1 = lin1.bias.expand(p, 1, -1)
+        if "gate" in biases:  # (W x + b) * g = (W * g) x + b * g
+            w1 = w1 * biases["gate"][:, None, :]
+            b1 = b1 * biases["gate"][:, None, :]
+        if "coord" in biases:
+            b1 = b1 + biases["coord"][:, None, :]
+        h = torch.relu_(torch.baddbmm(b1.contiguous(), x, w1))  # a stride-0 bias is several times slower
         w_coord = self.trunk.weight[:, :width]
         fused_w = w_coord @ lin2.weight
-        bias = (lin2.bias @ w_coord.T + biases["trunk"])[:, None, :]  # (P, 1, width)
-        h = torch.relu_(torch.baddbmm(bias, h, fused_w.T.expand(p, -1, -1))).reshape(p * n, width)
-        mid, out = self.head[1], self.head[3]
-        h = torch.addmm(mid.bias, h, mid.weight.T)
+        b2 = (lin2.bias @ w_coord.T + biases["trunk"])[:, None, :]
+        h = torch.relu_(torch.baddbmm(b2, h, fused_w.T.expand(p, -1, -1)))
+        b3 = mid.bias.expand(p, 1, -1)
         if "head" in biases:
-            h = h.reshape(p, n, -1).add_(biases["head"][:, None, :]).reshape(p * n, -1)
-        h = torch.relu_(h)
-        out = torch.addmm(out.bias, h, out.weight.T).reshape(p, n, 2)
+            b3 = b3 + biases["head"][:, None, :]
+        h = torch.relu_(torch.baddbmm(b3.contiguous(), h, mid.weight.T.expand(p, -1, -1)))
+        out = torch.addmm(last.bias, h.reshape(p * n, -1), last.weight.T).reshape(p, n, 2)
         return out[..., 0], out[..., 1]
 
     def forward_reference(self, points: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

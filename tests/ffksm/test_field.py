@@ -118,20 +118,25 @@ def test_fused_forward_has_the_plain_networks_gradients():
         torch.testing.assert_close(g1, g2, atol=1e-4, rtol=1e-4)
 
 
-def test_encoding_linear_equals_linear_of_the_encoding():
-    from selfmodel.encoding import positional_encoding, positional_encoding_linear
+def test_positional_encoding_follows_its_definition():
+    from selfmodel.encoding import positional_encoding
 
     torch.manual_seed(2)
-    for n_freq in (0, 1, 5):
+    for n_freq, include in ((0, True), (1, True), (5, True), (3, False)):
         x = torch.randn(4, 7, 3, requires_grad=True)
-        w = torch.randn(6, 3 * (1 + 2 * n_freq))
-        b = torch.randn(6)
-        ref = torch.nn.functional.linear(positional_encoding(x, n_freq), w, b)
-        out = positional_encoding_linear(x, n_freq, w, b)
-        torch.testing.assert_close(out, ref, atol=1e-4, rtol=1e-4)
-        (gx,) = torch.autograd.grad(out.sum(), x)
-        (gx_ref,) = torch.autograd.grad(ref.sum(), x)
-        torch.testing.assert_close(gx, gx_ref, atol=1e-3, rtol=1e-4)
+        parts = [x] if include else []
+        for k in range(n_freq):
+            parts += [torch.sin(2**k * math.pi * x), torch.cos(2**k * math.pi * x)]
+        ref = torch.cat(parts, -1) if parts else x[..., :0]
+        out = positional_encoding(x, n_freq, include_input=include)
+        torch.testing.assert_close(out, ref, atol=1e-5, rtol=1e-5)
+        if parts:
+            (gx,) = torch.autograd.grad(out.square().sum(), x)
+            (gx_ref,) = torch.autograd.grad(ref.square().sum(), x)
+            torch.testing.assert_close(gx, gx_ref, atol=1e-3, rtol=1e-4)
+        with torch.no_grad():  # the in-place path
+            torch.testing.assert_close(positional_encoding(x, n_freq, include_input=include), ref.detach(),
+                                       atol=1e-5, rtol=1e-5)
 
 
 def test_mask_dilation_is_a_square_of_the_given_radius():
