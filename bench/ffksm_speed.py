@@ -2,9 +2,12 @@
 
 Trains the default self-model (any Hydra overrides can follow) and, every ``--every`` steps, scores a fixed subset
 of test poses against the nearest-neighbour baseline on the same poses. Prints rays/s, poses/s and the wall time
-at which the test mask MSE first fell below 1.0x and 0.5x the NN baseline.
+at which the test mask MSE first fell below 1.0x and 0.5x the NN baseline. With ``--reference`` it also trains
+FFKSM's own network and training render (``kinematic_injection=trunk``, ``train_clamp=none``) for the same time
+in the same run, and prints both rows and the ratio of their final errors.
 
     .venv/bin/python bench/ffksm_speed.py --minutes 9 --subset 200
+    .venv/bin/python bench/ffksm_speed.py --minutes 4 --reference
     .venv/bin/python bench/ffksm_speed.py --minutes 3 model.module.field.width=128
 """
 
@@ -67,15 +70,11 @@ class TimeToAccuracy(L.Callback):
                 self.reached[thr] = (train_seconds, step)
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    parser.add_argument("--minutes", type=float, default=9.0, help="training time budget")
-    parser.add_argument("--subset", type=int, default=200, help="test poses scored during training")
-    parser.add_argument("--every", type=int, default=250, help="score every N steps")
-    args, overrides = parser.parse_known_args()
+REFERENCE = ["model.module.field.kinematic_injection=trunk", "model.module.renderer.train_clamp=none"]
 
+
+def train_and_time(overrides: list[str], minutes: float, subset: int, every: int) -> dict:
+    """Train the self-model of ``overrides`` for ``minutes`` and return its throughput and time-to-accuracy."""
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
         cfg = compose(config_name="config", overrides=overrides)
     with open_dict(cfg):
@@ -89,17 +88,17 @@ def main() -> None:
     module = build_ffksm(cfg, dm)
     train_q, train_masks, _ = pipeline_masks(module, dm.loader("train", 256))
     test = dm.dataset("test")
-    items = [test[i] for i in range(min(args.subset, len(test)))]
+    items = [test[i] for i in range(min(subset, len(test)))]
     q = torch.stack([it["q"] for it in items])
     gt = torch.stack([it["mask"] for it in items])
     nn_mse = float(mask_mse(train_masks[nearest_pose_indices(train_q, q)].float(), gt).mean())
-    tta = TimeToAccuracy(q, gt, nn_mse, args.every)
+    tta = TimeToAccuracy(q, gt, nn_mse, every)
     trainer = instantiate(
         cfg.trainer,
         logger=False,
         callbacks=[tta],
         enable_progress_bar=False,
-        max_time=_timedelta(minutes=args.minutes),
+        max_time=_timedelta(minutes=minutes),
         val_check_interval=None,
         limit_val_batches=0,
     )
@@ -107,33 +106,68 @@ def main() -> None:
     trainer.fit(module, datamodule=dm)
     wall = time.time() - t0 - tta.eval_seconds
     steps = trainer.global_step
-    rays = steps * cfg.data.batch_size * cfg.model.module.rays_per_image
+    return {
+        "steps": steps,
+        "wall": wall,
+        "rays_s": steps * cfg.data.batch_size * cfg.model.module.rays_per_image / wall,
+        "poses_s": steps * cfg.data.batch_size / wall,
+        "nn_mse": nn_mse,
+        "final": tta.history[-1][2] if tta.history else float("nan"),
+        "reached": tta.reached,
+        "history": tta.history,
+        "n_train": cfg.data.n_train,
+    }
 
-    table = Table(title=f"FFKSM training on {cfg.data.n_train} poses, {args.subset}-pose test subset")
-    for col in ("steps", "train s", "rays/s", "poses/s", "NN MSE", "final / NN", "t(1.0x NN)", "t(0.5x NN)"):
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--minutes", type=float, default=9.0, help="training time budget")
+    parser.add_argument("--subset", type=int, default=200, help="test poses scored during training")
+    parser.add_argument("--every", type=int, default=250, help="score every N steps")
+    parser.add_argument("--reference", action="store_true", help="also train FFKSM's own layout, same budget")
+    args, overrides = parser.parse_known_args()
+
+    runs = {"this config": train_and_time(overrides, args.minutes, args.subset, args.every)}
+    if args.reference:
+        runs["FFKSM layout"] = train_and_time(overrides + REFERENCE, args.minutes, args.subset, args.every)
+
+    first = next(iter(runs.values()))
+    table = Table(title=f"FFKSM training on {first['n_train']} poses, {args.subset}-pose test subset")
+    for col in ("run", "steps", "train s", "rays/s", "poses/s", "NN MSE", "final / NN", "t(1.0x NN)", "t(0.5x NN)"):
         table.add_column(col, justify="right")
 
-    def when(thr: float) -> str:
-        return f"{tta.reached[thr][0]:.0f} s @ {tta.reached[thr][1]}" if thr in tta.reached else "not reached"
+    def when(run: dict, thr: float) -> str:
+        hit = run["reached"].get(thr)
+        return f"{hit[0]:.0f} s @ {hit[1]}" if hit else "not reached"
 
-    final = tta.history[-1][2] if tta.history else float("nan")
-    table.add_row(
-        str(steps),
-        f"{wall:.0f}",
-        f"{rays / wall:,.0f}",
-        f"{steps * cfg.data.batch_size / wall:,.1f}",
-        f"{nn_mse:.5f}",
-        f"{final:.3f}",
-        when(1.0),
-        when(0.5),
-    )
+    for name, run in runs.items():
+        table.add_row(
+            name,
+            str(run["steps"]),
+            f"{run['wall']:.0f}",
+            f"{run['rays_s']:,.0f}",
+            f"{run['poses_s']:,.1f}",
+            f"{run['nn_mse']:.5f}",
+            f"{run['final']:.3f}",
+            when(run, 1.0),
+            when(run, 0.5),
+        )
     Console().print(table)
-    hist = Table(title="test-subset MSE / NN during training")
-    for col in ("step", "train s", "ratio"):
-        hist.add_column(col, justify="right")
-    for step, sec, ratio in tta.history:
-        hist.add_row(str(step), f"{sec:.0f}", f"{ratio:.3f}")
-    Console().print(hist)
+    if args.reference:
+        ours, ref = runs["this config"], runs["FFKSM layout"]
+        Console().print(
+            f"final error, this config / FFKSM layout: {ours['final'] / ref['final']:.2f}; "
+            f"throughput ratio (rays/s): {ours['rays_s'] / ref['rays_s']:.2f}"
+        )
+    for name, run in runs.items():
+        hist = Table(title=f"{name}: test-subset MSE / NN during training")
+        for col in ("step", "train s", "ratio"):
+            hist.add_column(col, justify="right")
+        for step, sec, ratio in run["history"]:
+            hist.add_row(str(step), f"{sec:.0f}", f"{ratio:.3f}")
+        Console().print(hist)
 
 
 if __name__ == "__main__":
