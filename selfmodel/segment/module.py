@@ -102,7 +102,8 @@ class SegmenterModule(L.LightningModule):
         batches. Not a submodule: it is neither trained nor saved with the segmenter."""
         object.__setattr__(self, "_input_denoiser", denoiser)
 
-    def on_after_batch_transfer(self, batch, dataloader_idx: int):
+    def prepare_batch(self, batch: dict) -> dict:
+        """The batch as the network trains on it: images (and references) after the input denoiser."""
         den = self._input_denoiser
         if den is None or not isinstance(batch, dict):
             return batch
@@ -135,12 +136,14 @@ class SegmenterModule(L.LightningModule):
         return batch["reference"]
 
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
+        batch = self.prepare_batch(batch)
         logits = self.net(batch["image"], self._reference(batch))
         loss = segmentation_loss(logits, batch["mask"], self.hparams.robot_weight, self.hparams.dice_weight)
         self.log("train/loss", loss, prog_bar=True, batch_size=batch["image"].shape[0])
         return loss
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
+        batch = self.prepare_batch(batch)
         logits = self.net(batch["image"], self._reference(batch))
         loss = segmentation_loss(logits, batch["mask"], self.hparams.robot_weight, self.hparams.dice_weight)
         pred = logits_to_mask(logits).flatten()

@@ -164,9 +164,9 @@ def test_learning_rate_decays_over_steps_and_input_denoiser_runs_on_batches():
     assert opt["optimizer"].param_groups[0]["lr"] == pytest.approx(1e-4)
 
     batch = {"image": torch.ones(1, 3, 4, 4), "reference": torch.ones(1, 3, 4, 4), "mask": torch.ones(1, 1, 4, 4)}
-    assert module.on_after_batch_transfer(batch, 0) is batch  # no denoiser: untouched
+    assert module.prepare_batch(batch) is batch  # no denoiser: untouched
     module.set_input_denoiser(_Halve())
-    out = module.on_after_batch_transfer(batch, 0)
+    out = module.prepare_batch(batch)
     assert torch.equal(out["image"], torch.full((1, 3, 4, 4), 0.5))
     assert torch.equal(out["reference"], torch.full((1, 3, 4, 4), 0.5))
     assert torch.equal(out["mask"], batch["mask"]) and torch.equal(batch["image"], torch.ones(1, 3, 4, 4))
