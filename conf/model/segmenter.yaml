@@ -5,6 +5,7 @@
 # Global package, because it also sets what the model trains on (clutter, random corruptions, motion cue).
 # Held-out testing: `python evaluate.py model=segmenter ckpt_path=PATH background=images background.dir=DIR`.
 defaults:
+  - /denoise@model.evaluation.denoise: auto   # the grid's denoiser (the issue's conditions: denoise=auto)
   - override /background: clutter
   - override /noise: random
 
@@ -13,11 +14,12 @@ data:
   batch_size: 16
 trainer:
   max_steps: 20000
-  max_time: "00:00:28:00"
+  max_time: "00:00:29:00"   # + ~15 s of set-up: from scratch in under 30 minutes at one thread
   val_check_interval: 1000
 model:
   kind: segmenter
   motion_cue: false        # also feed a frame of the same scene with the arm elsewhere (data.reference)
+  train_denoise: false     # true: train on inputs after model.evaluation.denoise (tied at 6 min on 24 % fewer steps)
   module:
     _target_: selfmodel.segment.module.SegmenterModule
     pe_bands: 4            # L frequency bands of gamma(x, y); 0 turns the positional encoding off
@@ -25,16 +27,16 @@ model:
     motion_input: diff     # diff: |image - reference| | both: the reference frame itself
     width: 8               # channels at full resolution (x2 per level)
     depth: 3               # 2x downsamplings
-    lr: 3.0e-3
-    lr_final: 3.0e-4
+    lr: 3.0e-3             # decays exponentially to lr_final over decay_steps or trainer.max_time,
+    lr_final: 3.0e-4       # whichever is spent first (a time-boxed run ends at lr_final)
     decay_steps: ${trainer.max_steps}
     robot_weight: 1.0      # cross-entropy weight of the robot class
     dice_weight: 1.0       # + soft Dice on the robot class (0: plain cross-entropy, as in the paper)
     weight_decay: 0.0
-  evaluation:
+  evaluation:              # the grid's denoiser: model.evaluation.denoise (auto, from the defaults list;
+                           # `denoise@model.evaluation.denoise=none` scores the raw corrupted inputs)
     max_batches: null      # limit the configured test split (null: all of it)
     n_poses: 100           # test poses per grid condition
-    denoise: null          # denoiser for the grid's corrupted conditions (null: the run's `denoise`)
     grid:                  # held-out conditions (backgrounds never used in training) x corruptions
       backgrounds:
         photos:
