@@ -154,10 +154,10 @@ def main() -> None:
             when(run, 1.0),
             when(run, 0.5),
         )
-    Console().print(table)
+    Console(width=140).print(table)
     if args.reference:
         ours, ref = runs["this config"], runs["FFKSM layout"]
-        Console().print(
+        Console(width=140).print(
             f"final error, this config / FFKSM layout: {ours['final'] / ref['final']:.2f}; "
             f"throughput ratio (rays/s): {ours['rays_s'] / ref['rays_s']:.2f}"
         )
@@ -167,7 +167,7 @@ def main() -> None:
             hist.add_column(col, justify="right")
         for step, sec, ratio in run["history"]:
             hist.add_row(str(step), f"{sec:.0f}", f"{ratio:.3f}")
-        Console().print(hist)
+        Console(width=140).print(hist)
 
 
 if __name__ == "__main__":
