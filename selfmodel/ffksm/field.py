@@ -121,10 +121,6 @@ class FFKSMField(nn.Module):
             out["gate"] = 1.0 + self.kin_to_gate(k)
         return out
 
-    def pose_bias(self, q: torch.Tensor) -> torch.Tensor:
-        """The kinematic half of the trunk's first layer, once per pose: (P, width)."""
-        return self.pose_biases(q)["trunk"]
-
     def query_points(self, points: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
         return rotate_into_virtual_frame(points, q) if self.virtual_frame_prior else points
 

@@ -150,7 +150,7 @@ class SilhouetteRenderer(nn.Module):
         vis = vis.reshape(p, r_max, s)
         if self.mode == "ffksm":
             if training:
-                clamp_now, straight = self.train_clamp == "straight_through", True
+                clamp_now = straight = self.train_clamp == "straight_through"
             else:
                 clamp_now, straight = (self.clamp if clamp is None else clamp), False
             pix = ffksm_composite(sigma, vis, clamp=clamp_now, activation=self.activation, straight_through=straight)
