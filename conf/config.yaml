@@ -2,6 +2,8 @@
 #   data (where frames come from), model (what is trained), noise (corruption), background,
 #   denoise, segment (the image-to-mask pipeline), trainer, logger; pipeline and experiment are presets.
 defaults:
+  # _self_ first: the groups below (experiment presets above all) may override this file's values
+  - _self_
   - data: sim
   - noise: none
   # a named corruption and level (conf/corruption/), for sweeping type and level as one axis
@@ -15,7 +17,6 @@ defaults:
   - model: ffksm
   - pipeline: null
   - experiment: null
-  - _self_
 
 seed: 0
 # CPU threads for torch (null: torch's default). Small networks on 2 cores often run faster with 1.
@@ -23,6 +24,14 @@ num_threads: null
 # train.py: resume from this checkpoint; evaluate.py: the checkpoint to score.
 ckpt_path: null
 task_name: ${model.kind}
+# Downstream tasks (docs/tasks.md) run on the self-model after it is scored, their task/... keys added to
+# metrics.json: e.g. tasks.run=[trajectory,damage]. tasks.corruptions: only in jobs of these grid cells
+# (corruption= options, which set corruption_name); tasks.trajectory / tasks.damage: overrides of conf/task/<task>.yaml.
+tasks:
+  run: []
+  corruptions: null
+  trajectory: {}
+  damage: {}
 # The value train.py returns to Hydra (for sweepers that optimise).
 optimized_metric: test/mask_mse
 

@@ -53,3 +53,14 @@ def test_model_segmenter_trains_in_clutter_under_random_corruptions_unless_told_
     cfg = compose_config(tmp_path, tmp_path, ["model=segmenter", "background=white", "noise=none"])
     assert cfg.background._target_.endswith("WhiteBackground")
     assert cfg.noise._target_.endswith("NoCorruption")
+
+
+def test_an_experiment_preset_overrides_the_main_config_s_own_values(tmp_path):
+    """The presets change top-level keys (num_threads, tasks); the main config must not win over them."""
+    cfg = compose_config(tmp_path, tmp_path, ["experiment=paper_grid", "hydra.mode=RUN", "corruption=sp_10"])
+    assert cfg.num_threads == 1
+    assert list(cfg.tasks.run) == ["trajectory", "damage"] and list(cfg.tasks.corruptions) == ["sp_10"]
+    assert cfg.corruption_name == "sp_10"
+    assert cfg.data.fresh_each_epoch is False and cfg.model.module.decay_steps == cfg.trainer.max_steps
+    assert compose_config(tmp_path, tmp_path, ["num_threads=2", "experiment=paper_grid", "hydra.mode=RUN"]
+                          ).num_threads == 2  # the command line still wins
