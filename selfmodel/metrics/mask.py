@@ -13,9 +13,14 @@ def mask_mse(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 def mask_iou(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """IoU of the robot class over all pixels of the batch (pred thresholded at 0.5)."""
-    return binary_jaccard_index(pred.flatten(), target.flatten().long(), threshold=0.5, zero_division=1.0)
+    # validate_args=False: the argument check runs torch.unique over every pixel, ~10x the metric itself.
+    return binary_jaccard_index(
+        pred.flatten().float(), target.flatten().long(), threshold=0.5, zero_division=1.0, validate_args=False
+    )
 
 
 def mask_f1(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """F1 of the robot class over all pixels of the batch (pred thresholded at 0.5)."""
-    return binary_f1_score(pred.flatten(), target.flatten().long(), threshold=0.5, zero_division=1.0)
+    return binary_f1_score(
+        pred.flatten().float(), target.flatten().long(), threshold=0.5, zero_division=1.0, validate_args=False
+    )
