@@ -7,7 +7,6 @@ object pickles (only the variant, resolution and camera travel) and works again 
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
 from collections.abc import Iterable
@@ -341,9 +340,11 @@ class ArmSimulator:
         self.close()
 
     def __del__(self) -> None:
-        # At interpreter shutdown the GL library may already be gone.
-        with contextlib.suppress(Exception):
+        # At interpreter shutdown the GL library (and module globals such as contextlib) may already be gone.
+        try:  # noqa: SIM105 - contextlib may be gone at shutdown
             self.close()
+        except Exception:  # noqa: BLE001
+            pass
 
     def __repr__(self) -> str:
         return f"ArmSimulator(variant={self.variant!r}, resolution={self.resolution})"
