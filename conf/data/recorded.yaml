@@ -16,6 +16,9 @@ num_workers: 0
 val_subset: 64
 motion_cue: false
 progress: true
+# true: each training epoch draws new backgrounds and corruptions; false: one fixed corrupted image per pose
+# (FFKSM's and the paper's datasets), made once and kept in memory, so the pipeline's masks can be kept too
+fresh_each_epoch: true
 mask_threshold: 0.35   # robot = every channel below this (segment=color's default)
 camera: null           # CameraSpec fields of the real camera, e.g. {position: [1, 0, 0], fovy_deg: 42}
 workspace_radius: null # metres; null: the simulated arm's (sim.arm.WORKSPACE_RADIUS)

@@ -14,3 +14,6 @@ num_workers: 0
 val_subset: 64         # validation during training on the first 64 val poses
 motion_cue: false
 progress: true
+# true: each training epoch draws new backgrounds and corruptions; false: one fixed corrupted image per pose
+# (FFKSM's and the paper's datasets), made once and kept in memory, so the pipeline's masks can be kept too
+fresh_each_epoch: true

@@ -1,7 +1,9 @@
 """A dataset over clean renders that composites a background and corrupts each frame on the fly.
 
 Every random choice of sample i in epoch e comes from its own generator (seed, split, i, e), so a test set is
-identical across runs and machines, and the training set sees fresh backgrounds and noise every epoch.
+identical across runs and machines, and the training set sees fresh backgrounds and noise every epoch. With
+``fresh_each_epoch=False`` every epoch gets epoch 0's frames instead: a fixed set of corrupted images, as in
+FFKSM and the paper, where each image is corrupted once; those frames are then made once and kept in memory.
 """
 
 from __future__ import annotations
@@ -55,6 +57,7 @@ class CompositedDataset(Dataset):
         background: object with ``sample(generator, H, W) -> (3, H, W)``; None keeps the white background.
         noise: module ``noise(x, generator)`` on (1, 3, H, W); None leaves frames clean.
         motion_cue: also return ``reference``, the same scene with the arm in another pose.
+        fresh_each_epoch: False: every epoch returns epoch 0's sample (and samples are made once, then kept).
     """
 
     def __init__(
@@ -65,9 +68,12 @@ class CompositedDataset(Dataset):
         background=None,
         noise: nn.Module | None = None,
         motion_cue: bool = False,
+        fresh_each_epoch: bool = True,
     ) -> None:
         self.renders, self.split, self.seed = renders, split, seed
         self.background, self.noise, self.motion_cue = background, noise, motion_cue
+        self.fresh_each_epoch = fresh_each_epoch
+        self._kept: dict[int, dict] = {}
 
     def __len__(self) -> int:
         return len(self.renders)
@@ -91,6 +97,13 @@ class CompositedDataset(Dataset):
 
     def __getitem__(self, item: int | tuple[int, int]) -> dict:
         i, epoch = item if isinstance(item, tuple) else (item, 0)
+        if self.fresh_each_epoch:
+            return self._make(i, epoch)
+        if i not in self._kept:
+            self._kept[i] = self._make(i, 0)
+        return dict(self._kept[i])
+
+    def _make(self, i: int, epoch: int) -> dict:
         gen = lambda stream: sample_generator(self.seed, self.split, i, epoch, stream)  # noqa: E731
         h, w = self.renders.rgb.shape[1:3]
         bg = None
@@ -106,6 +119,7 @@ class CompositedDataset(Dataset):
             "mask": torch.from_numpy(self.renders.robot_mask[i])[None].float(),
             "ee": torch.from_numpy(self.renders.ee[i]).float(),
             "index": i,
+            "epoch": epoch,
         }
         if self.motion_cue:
             n = len(self.renders)

@@ -76,8 +76,8 @@ class RecordedDataModule(SimDataModule):
             also the simulated recordings' camera.
         workspace_radius: radius (m) of a sphere around the shoulder holding the arm; None: the simulated
             arm's (``sim.arm.WORKSPACE_RADIUS``), right for an arm printed to the same dimensions.
-        seed, background, noise, batch_size, eval_batch_size, num_workers, val_subset, motion_cue, progress:
-            as for :class:`SimDataModule`.
+        seed, background, noise, batch_size, eval_batch_size, num_workers, val_subset, motion_cue, progress,
+        fresh_each_epoch: as for :class:`SimDataModule`.
     """
 
     def __init__(
@@ -100,12 +100,13 @@ class RecordedDataModule(SimDataModule):
         mask_threshold: float = 0.35,
         camera: dict | None = None,
         workspace_radius: float | None = None,
+        fresh_each_epoch: bool = True,
     ) -> None:
         super().__init__(
             variant="intact", resolution=resolution, n_train=n_train, n_val=n_val, n_test=n_test, seed=seed,
             cache_dir=None, background=background, noise=noise, batch_size=batch_size,
             eval_batch_size=eval_batch_size, num_workers=num_workers, val_subset=val_subset,
-            motion_cue=motion_cue, progress=progress,
+            motion_cue=motion_cue, progress=progress, fresh_each_epoch=fresh_each_epoch,
         )
         if not 0.0 < mask_threshold < 1.0:
             raise ValueError(f"data.mask_threshold must be in (0, 1), got {mask_threshold}")

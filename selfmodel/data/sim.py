@@ -59,6 +59,9 @@ class SimDataModule(L.LightningDataModule):
         background, noise: instantiated ``background`` and ``noise`` configs (None: white, clean).
         val_subset: validation during training uses the first ``val_subset`` val poses (all at the end).
         motion_cue: add a ``reference`` frame to every sample.
+        fresh_each_epoch: True: every training epoch draws new backgrounds and corruptions; False: a fixed
+            set of frames (each pose corrupted once, as in FFKSM's and the paper's datasets), made once and
+            kept in memory.
     """
 
     def __init__(
@@ -78,6 +81,7 @@ class SimDataModule(L.LightningDataModule):
         val_subset: int | None = 64,
         motion_cue: bool = False,
         progress: bool = True,
+        fresh_each_epoch: bool = True,
     ) -> None:
         super().__init__()
         _check_count("resolution", resolution, 8)
@@ -90,6 +94,8 @@ class SimDataModule(L.LightningDataModule):
         self.background, self.noise = background, noise
         self.batch_size, self.eval_batch_size, self.num_workers = batch_size, eval_batch_size, num_workers
         self.val_subset, self.motion_cue, self.progress = val_subset, motion_cue, progress
+        self.fresh_each_epoch = fresh_each_epoch
+        self._datasets: dict[str, CompositedDataset] = {}
         self.renders: dict[str, RenderSet] = {}
         self.rendered_splits: list[str] = []  # the splits this instance had to render (empty: all cached)
         self._simulator = None
@@ -149,15 +155,25 @@ class SimDataModule(L.LightningDataModule):
             self.renders[split] = renders
 
     def dataset(self, split: str, motion_cue: bool | None = None) -> CompositedDataset:
+        """The split's dataset; with ``fresh_each_epoch=False`` one instance per split, so its kept frames
+        serve every loader (training, then scoring)."""
         self.setup()
-        return CompositedDataset(
+        motion_cue = self.motion_cue if motion_cue is None else motion_cue
+        key = f"{split}/{motion_cue}"
+        if key in self._datasets:
+            return self._datasets[key]
+        ds = CompositedDataset(
             self.renders[split],
             split,
             self.seed,
             background=self.background,
             noise=self.noise,
-            motion_cue=self.motion_cue if motion_cue is None else motion_cue,
+            motion_cue=motion_cue,
+            fresh_each_epoch=self.fresh_each_epoch,
         )
+        if not self.fresh_each_epoch:
+            self._datasets[key] = ds
+        return ds
 
     def _loader(self, dataset, batch_size: int, shuffle: bool, limit: int | None = None) -> DataLoader:
         n = len(dataset) if limit is None else min(limit, len(dataset))

@@ -16,8 +16,13 @@ from selfmodel.metrics.shape import chamfer_l2, links_occupancy, voxel_grid, vox
 
 
 @torch.no_grad()
-def pipeline_masks(module: FFKSMModule, loader) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def pipeline_masks(
+    module: FFKSMModule, loader, training_split: bool = False
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The masks the pipeline makes for every frame of ``loader`` (what the self-model learned from).
+
+    ``training_split``: ``loader`` is over the training split (epoch 0), so masks kept during training are
+    reused rather than made again.
 
     Returns:
         q (N, 4), pipeline masks (N, 1, H, W) bool, ground-truth masks (N, 1, H, W) bool.
@@ -25,7 +30,7 @@ def pipeline_masks(module: FFKSMModule, loader) -> tuple[torch.Tensor, torch.Ten
     qs, masks, gts = [], [], []
     for batch in loader:
         qs.append(batch["q"])
-        masks.append(module.pipeline(batch["image"], batch.get("reference")).bool())
+        masks.append(module.masks_from_images(batch, training_split=training_split).bool())
         gts.append(batch["mask"].bool())
     return torch.cat(qs), torch.cat(masks), torch.cat(gts)
 
@@ -84,7 +89,9 @@ def evaluate_ffksm(module: FFKSMModule, datamodule, out_dir: Path, cfg) -> dict:
     out_dir = Path(out_dir)
     module.eval()
     ecfg = cfg.model.evaluation
-    train_q, train_masks, train_gt = pipeline_masks(module, datamodule.loader("train", batch_size=256))
+    train_q, train_masks, train_gt = pipeline_masks(
+        module, datamodule.loader("train", batch_size=256), training_split=True
+    )
     test_q, test_gt, test_ee, preds = [], [], [], []
     for batch in track(datamodule.test_dataloader(), description="rendering test poses", transient=True):
         test_q.append(batch["q"])
@@ -120,4 +127,7 @@ def evaluate_ffksm(module: FFKSMModule, datamodule, out_dir: Path, cfg) -> dict:
     if examples:
         figures.body_scatter(examples, out_dir / "test_body_3d.png")
     figures.training_curves(out_dir, out_dir / "training_curves.png")
+    from selfmodel.tasks.run import run_configured_tasks
+
+    metrics.update(run_configured_tasks(module, cfg, out_dir))
     return metrics

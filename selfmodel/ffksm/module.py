@@ -7,6 +7,7 @@ import torch
 from torch import nn
 
 from selfmodel.ffksm.field import FFKSMField
+from selfmodel.ffksm.memo import MaskMemo
 from selfmodel.ffksm.rays import PinholeCamera, dilate_masks, sample_pixels
 from selfmodel.ffksm.render import SilhouetteRenderer
 from selfmodel.metrics.mask import mask_mse
@@ -90,6 +91,7 @@ class FFKSMModule(L.LightningModule):
         self.register_buffer("centre_region", self._centre_region(warmup_crop), persistent=False)
         self._generator: torch.Generator | None = None
         self._low_steps = 0
+        self.train_masks = MaskMemo()  # the pipeline's masks of training frames (not in checkpoints)
 
     # -- helpers -------------------------------------------------------------------------------------------
     def _centre_region(self, crop: float) -> torch.Tensor:
@@ -105,9 +107,15 @@ class FFKSMModule(L.LightningModule):
             self._generator = torch.Generator(device=self.device).manual_seed(self.hparams.seed)
         return self._generator
 
-    def masks_from_images(self, batch: dict) -> torch.Tensor:
-        """The pipeline's masks for a batch (what the self-model learns from)."""
+    def masks_from_images(self, batch: dict, training_split: bool = False) -> torch.Tensor:
+        """The pipeline's masks for a batch (what the self-model learns from).
+
+        ``training_split``: the batch holds training frames, whose masks a frozen pipeline keeps in
+        ``train_masks`` (a trained pipeline changes its masks, so then nothing is kept).
+        """
         with torch.set_grad_enabled(self.train_pipeline and self.training):
+            if training_split and not self.train_pipeline:
+                return self.train_masks.masks(batch, self.pipeline)
             return self.pipeline(batch["image"], batch.get("reference"))
 
     def render_rays(self, q: torch.Tensor, idx: torch.Tensor, jitter: bool) -> torch.Tensor:
@@ -162,7 +170,7 @@ class FFKSMModule(L.LightningModule):
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         hp = self.hparams
         q = batch["q"]
-        masks = self.masks_from_images(batch)
+        masks = self.masks_from_images(batch, training_split=True)
         warm = self.global_step < hp.warmup_steps
         idx, weights = sample_pixels(
             masks,

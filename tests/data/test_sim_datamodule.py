@@ -60,6 +60,21 @@ def test_noise_is_fixed_per_test_sample_and_fresh_per_training_epoch(tiny_datamo
     torch.testing.assert_close(train[(5, 1)]["image"], train[(5, 1)]["image"])
 
 
+def test_a_fixed_image_set_gives_every_epoch_epoch_zero_s_frame(tiny_datamodule):
+    dm = SimDataModule(resolution=32, n_train=48, n_val=8, n_test=12, seed=3, cache_dir=tiny_datamodule.cache_dir,
+                       noise=_AddOne(), progress=False, fresh_each_epoch=False)
+    fresh = SimDataModule(resolution=32, n_train=48, n_val=8, n_test=12, seed=3,
+                          cache_dir=tiny_datamodule.cache_dir, noise=_AddOne(), progress=False)
+    train = dm.dataset("train")
+    assert dm.dataset("train") is train  # one dataset per split, so its kept frames serve every loader
+    later = train[(5, 3)]
+    assert later["epoch"] == 0
+    torch.testing.assert_close(later["image"], fresh.dataset("train")[(5, 0)]["image"])
+    torch.testing.assert_close(train[(5, 0)]["image"], later["image"])
+    batch = next(iter(dm.train_dataloader()))
+    assert (batch["epoch"] == 0).all()
+
+
 def test_bad_sizes_fail_with_one_clear_message():
     with pytest.raises(ValueError, match="data.resolution"):
         SimDataModule(resolution=0)

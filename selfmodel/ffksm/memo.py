@@ -1,0 +1,61 @@
+"""The pipeline's masks of training frames, kept by sample index so that no frame is segmented twice."""
+
+from __future__ import annotations
+
+import torch
+
+
+class MaskMemo:
+    """Masks a frozen pipeline made for epoch-0 training frames, by sample index.
+
+    A training frame (index i, epoch 0) is the same image whenever it is made (see
+    ``selfmodel.data.dataset``), so the pipeline's mask of it is too. Kept here, it is not recomputed when the
+    frame comes again (every epoch with ``data.fresh_each_epoch=false``) or when scoring builds the
+    nearest-neighbour baseline from every training mask. Only binary masks are kept (as bool); a soft mask
+    (a pipeline being trained) is never kept.
+    """
+
+    def __init__(self) -> None:
+        self._masks: dict[int, torch.Tensor] = {}
+
+    def __len__(self) -> int:
+        return len(self._masks)
+
+    def __contains__(self, index: int) -> bool:
+        return index in self._masks
+
+    def clear(self) -> None:
+        self._masks.clear()
+
+    def masks(self, batch: dict, pipeline) -> torch.Tensor:
+        """The pipeline's masks (B, 1, H, W) for ``batch``, from the memo where it has them.
+
+        ``batch`` needs ``image`` and, to use the memo, ``index`` and ``epoch`` (B,) from the training split;
+        ``reference`` is passed on when present. ``pipeline(image, reference)`` makes the missing masks.
+        """
+        image, ref = batch["image"], batch.get("reference")
+        if "index" not in batch or "epoch" not in batch:
+            return pipeline(image, ref)
+        index = [int(i) for i in batch["index"]]
+        epoch = [int(e) for e in batch["epoch"]]
+        todo = [k for k, (i, e) in enumerate(zip(index, epoch, strict=True)) if e != 0 or i not in self._masks]
+        if len(todo) == len(index):
+            made = pipeline(image, ref)
+            self._keep(index, epoch, range(len(index)), made)
+            return made
+        out = torch.empty((len(index), 1, *image.shape[-2:]), dtype=image.dtype, device=image.device)
+        done = [k for k in range(len(index)) if k not in set(todo)]
+        out[done] = torch.stack([self._masks[index[k]] for k in done]).to(out)
+        if todo:
+            made = pipeline(image[todo], None if ref is None else ref[todo])
+            out[todo] = made.to(out)
+            self._keep(index, epoch, todo, made)
+        return out
+
+    def _keep(self, index: list[int], epoch: list[int], positions, made: torch.Tensor) -> None:
+        if made.requires_grad or not bool(((made == 0) | (made == 1)).all()):
+            return
+        kept = made.detach().bool().cpu()
+        for row, k in enumerate(positions):
+            if epoch[k] == 0:
+                self._masks[index[k]] = kept[row]
