@@ -4,3 +4,4 @@ defaults:
   - override /noise: blur
 noise:
   sigma: 1.0
+corruption_name: blur_1

@@ -4,3 +4,4 @@ defaults:
   - override /noise: blur
 noise:
   sigma: 2.0
+corruption_name: blur_2

@@ -2,3 +2,4 @@
 # Grid cell: no corruption.
 defaults:
   - override /noise: none
+corruption_name: clean

@@ -4,3 +4,4 @@ defaults:
   - override /noise: gauss
 noise:
   sigma: 25.0
+corruption_name: gauss_25

@@ -4,3 +4,4 @@ defaults:
   - override /noise: sp
 noise:
   p: 0.05
+corruption_name: sp_05

@@ -237,10 +237,18 @@ def _run_from_checkpoint(task: str, cfg: DictConfig) -> tuple[dict, Path]:
     os.environ.setdefault("MUJOCO_GL", "egl")
     ckpt, run_cfg = load_checkpoint_config(cfg.ckpt_path)
     out_dir = Path(cfg.out_dir) if cfg.out_dir else default_out_dir(cfg.ckpt_path)
+    dm = datamodule_for(run_cfg, str(run_cfg.data.variant), 1, 1, 1, cfg.cache_dir)
+    model = build_ffksm(run_cfg, dm, trained=ckpt).eval()
+    return run_task(task, model, run_cfg, cfg, out_dir)
+
+
+def run_task(task: str, model, run_cfg: DictConfig, cfg: DictConfig, out_dir: Path) -> tuple[dict, Path]:
+    """Run ``task`` (configured by ``cfg``, from :func:`task_config`) on ``model``, a self-model trained by the
+    run of ``run_cfg``; writes ``task_<task>.json`` and its figure into ``out_dir``."""
+    out_dir = Path(out_dir)
     variant = str(run_cfg.data.variant)
     if task == "trajectory":
         dm = datamodule_for(run_cfg, variant, 1, 1, 1, cfg.cache_dir)
-        model = build_ffksm(run_cfg, dm, trained=ckpt).eval()
         metrics, arrays = run_trajectory(model, dm.simulator, cfg)
         trajectory_figure(arrays, out_dir / "task_trajectory.png")
         name = "task_trajectory.json"
@@ -249,9 +257,56 @@ def _run_from_checkpoint(task: str, cfg: DictConfig) -> tuple[dict, Path]:
         intact = datamodule_for(run_cfg, variant, 1, int(d.n_calibration), int(d.n_intact), cfg.cache_dir)
         damaged = datamodule_for(run_cfg, str(cfg.variant), max(int(n) for n in r.frames), int(d.n_damaged),
                                  int(cfg.n_test), cfg.cache_dir)
-        model = build_ffksm(run_cfg, intact, trained=ckpt).eval()
         metrics, arrays = run_damage(model, intact, damaged, cfg)
         damage_figure(arrays, out_dir / f"task_damage_{cfg.variant}.png")
         name = f"task_damage_{cfg.variant}.json"
     atomic_write_json(out_dir / name, metrics)
     return metrics, out_dir / name
+
+
+# -- the tasks of a training run (train.py tasks.run=[...]) -------------------------------------------------
+def tasks_for_run(run_cfg: DictConfig) -> list[str]:
+    """The tasks ``run_cfg.tasks`` asks for in this run: ``tasks.run``, unless ``tasks.corruptions`` lists the
+    grid cells (``corruption=`` options) to run them in and this run is not one of them."""
+    node = run_cfg.get("tasks") or {}
+    names = [str(t) for t in (node.get("run") or [])]
+    unknown = [t for t in names if t not in TASKS]
+    if unknown:
+        raise ValueError(f"tasks.run names unknown task(s) {unknown}; allowed: {', '.join(TASKS)}")
+    only = node.get("corruptions")
+    if only is not None and run_cfg.get("corruption_name") not in [str(c) for c in only]:
+        return []
+    return names
+
+
+def run_configured_tasks(model, run_cfg: DictConfig, out_dir: Path) -> dict:
+    """Run the tasks of :func:`tasks_for_run` on the freshly trained ``model``; their ``task/...`` metrics.
+
+    ``tasks.<task>`` holds overrides of ``conf/task/<task>.yaml`` (e.g. ``tasks.trajectory.steps=20``).
+    """
+    names = tasks_for_run(run_cfg)
+    if not names:
+        return {}
+    resolved = OmegaConf.create(OmegaConf.to_container(run_cfg, resolve=True))
+    metrics: dict = {}
+    for task in names:
+        values = resolved.tasks.get(task) or {}
+        cfg = task_config(task, [f"{k}={_dot_value(v)}" for k, v in _flatten(_plain(values)).items()])
+        model.eval()
+        task_metrics, _ = run_task(task, model, resolved, cfg, out_dir)
+        metrics.update(task_metrics)
+    return metrics
+
+
+def _flatten(node: dict, prefix: str = "") -> dict:
+    out = {}
+    for key, value in node.items():
+        if isinstance(value, dict) and value:
+            out.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def _dot_value(value) -> str:
+    return "null" if value is None else (str(value).replace(" ", "") if isinstance(value, list) else str(value))
