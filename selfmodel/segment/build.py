@@ -10,9 +10,10 @@ from selfmodel.segment.module import SegmenterModule
 def build_segmenter(cfg, datamodule, trained: dict | None = None) -> SegmenterModule:
     """The :class:`SegmenterModule` of ``cfg.model.module``; weights from ``trained`` (a checkpoint) if given.
 
-    For training (``trained`` is None) with ``cfg.model.train_denoise`` set, the module learns on its inputs
-    after the denoiser the held-out grid uses (``cfg.model.evaluation.denoise``, else the run's ``denoise``),
-    as in the pipeline, where ``denoise=auto`` runs before the segmenter.
+    For training (``trained`` is None) with ``cfg.model.train_denoise`` set (true, or the fraction of samples),
+    the module learns on (that share of) its inputs after the denoiser the held-out grid uses
+    (``cfg.model.evaluation.denoise``, else the run's ``denoise``), as in the pipeline, where ``denoise=auto``
+    runs before the segmenter.
 
     Raises ValueError when the network wants a motion cue the data does not provide.
     """
@@ -29,9 +30,19 @@ def build_segmenter(cfg, datamodule, trained: dict | None = None) -> SegmenterMo
         if mismatch:
             raise ValueError(f"checkpoint network {mismatch} (checkpoint, config) differs from model.module")
         module.load_state_dict(trained["state_dict"])
-    elif cfg.model.get("train_denoise"):
-        module.set_input_denoiser(training_denoiser(cfg))
+    elif train_denoise_fraction(cfg) > 0:
+        module.set_input_denoiser(training_denoiser(cfg), train_denoise_fraction(cfg))
     return module
+
+
+def train_denoise_fraction(cfg) -> float:
+    """``cfg.model.train_denoise`` as the share of training samples denoised: false/0 none, true/1 all, a
+    float in between that share (drawn per sample)."""
+    value = cfg.model.get("train_denoise")
+    fraction = float(value) if value is not None else 0.0
+    if not 0.0 <= fraction <= 1.0:
+        raise ValueError(f"model.train_denoise must be a bool or a fraction in [0, 1], got {value}")
+    return fraction
 
 
 def training_denoiser(cfg):

@@ -96,22 +96,47 @@ class SegmenterModule(L.LightningModule):
         self.net = SegmenterNet(**net_kwargs(self.hparams))
         self.val_iou, self.val_f1 = BinaryJaccardIndex(), BinaryF1Score()
         self._input_denoiser: torch.nn.Module | None = None
+        self._denoise_fraction = 1.0
 
-    def set_input_denoiser(self, denoiser: torch.nn.Module | None) -> None:
+    def set_input_denoiser(self, denoiser: torch.nn.Module | None, fraction: float = 1.0) -> None:
         """Run ``denoiser`` (no gradient) on the images (and reference frames) of training and validation
-        batches. Not a submodule: it is neither trained nor saved with the segmenter."""
-        object.__setattr__(self, "_input_denoiser", denoiser)
+        batches. Not a submodule: it is neither trained nor saved with the segmenter.
 
-    def prepare_batch(self, batch: dict) -> dict:
-        """The batch as the network trains on it: images (and references) after the input denoiser."""
+        ``fraction`` in (0, 1]: in training, each sample is denoised with this probability (drawn per sample,
+        the same for its image and reference), so the network learns both on the raw corrupted inputs and on
+        the denoiser's outputs (what the pipeline feeds it) at a fraction of the denoiser's cost. Validation
+        batches are always denoised in full, as the pipeline does.
+        """
+        if not 0.0 < float(fraction) <= 1.0:
+            raise ValueError(f"the input-denoiser fraction must be in (0, 1], got {fraction}")
+        object.__setattr__(self, "_input_denoiser", denoiser)
+        self._denoise_fraction = float(fraction)
+
+    def prepare_batch(self, batch: dict, fraction: float = 1.0) -> dict:
+        """The batch as the network trains on it: images (and references) after the input denoiser, for a
+        random ``fraction`` of the samples (1: all of them)."""
         den = self._input_denoiser
         if den is None or not isinstance(batch, dict):
             return batch
         batch = dict(batch)
+        n = batch["image"].shape[0] if "image" in batch else 0
+        if fraction >= 1.0 or n == 0:
+            pick = None
+        else:
+            pick = torch.nonzero(torch.rand(n) < fraction).flatten()
+            if pick.numel() == 0:
+                return batch
         with torch.no_grad():
             for key in ("image", "reference"):
-                if key in batch:
-                    batch[key] = den(batch[key]).clamp(0.0, 1.0)
+                if key not in batch:
+                    continue
+                x = batch[key]
+                if pick is None:
+                    batch[key] = den(x).clamp(0.0, 1.0)
+                else:
+                    x = x.clone()
+                    x[pick] = den(x[pick]).clamp(0.0, 1.0).to(x.dtype)
+                    batch[key] = x
         return batch
 
     @property
@@ -136,7 +161,7 @@ class SegmenterModule(L.LightningModule):
         return batch["reference"]
 
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
-        batch = self.prepare_batch(batch)
+        batch = self.prepare_batch(batch, self._denoise_fraction)
         logits = self.net(batch["image"], self._reference(batch))
         loss = segmentation_loss(logits, batch["mask"], self.hparams.robot_weight, self.hparams.dice_weight)
         self.log("train/loss", loss, prog_bar=True, batch_size=batch["image"].shape[0])

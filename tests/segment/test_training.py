@@ -186,3 +186,30 @@ def test_time_boxed_training_ends_at_the_final_learning_rate():
     )
     trainer.fit(module, DataLoader(_Frames(2, size=16), batch_size=2))
     assert trainer.optimizers[0].param_groups[0]["lr"] == pytest.approx(1e-3, rel=0.05)
+
+
+def test_input_denoiser_on_a_fraction_of_the_training_samples():
+    module = SegmenterModule(width=2, depth=1)
+    with pytest.raises(ValueError):
+        module.set_input_denoiser(_Halve(), fraction=0.0)
+    module.set_input_denoiser(_Halve(), fraction=0.5)
+    torch.manual_seed(0)
+    batch = {"image": torch.ones(64, 3, 4, 4), "reference": torch.ones(64, 3, 4, 4), "mask": torch.ones(64, 1, 4, 4)}
+    out = module.prepare_batch(batch, 0.5)
+    halved = out["image"].flatten(1)[:, 0] == 0.5
+    assert 10 < int(halved.sum()) < 54  # a random share, per sample
+    assert torch.equal(out["reference"].flatten(1)[:, 0] == 0.5, halved)  # same samples as the images
+    assert torch.equal(out["image"][~halved], torch.ones(int((~halved).sum()), 3, 4, 4))
+    assert torch.equal(batch["image"], torch.ones(64, 3, 4, 4))  # the input batch is left alone
+    assert torch.equal(module.prepare_batch(batch)["image"], torch.full((64, 3, 4, 4), 0.5))  # validation: all
+
+
+def test_train_denoise_fraction_from_the_config():
+    from omegaconf import OmegaConf
+
+    from selfmodel.segment.build import train_denoise_fraction
+
+    for value, expected in ((False, 0.0), (True, 1.0), (0.5, 0.5), (None, 0.0)):
+        assert train_denoise_fraction(OmegaConf.create({"model": {"train_denoise": value}})) == expected
+    with pytest.raises(ValueError):
+        train_denoise_fraction(OmegaConf.create({"model": {"train_denoise": 1.5}}))
