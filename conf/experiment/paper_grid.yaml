@@ -1,10 +1,11 @@
 # @package _global_
 # The paper's study as one sweep: pipeline x background x corruption (type and level), each job a small
 # FFKSM run scored against the simulator's clean ground truth. Run it, then build the report:
-#   python train.py experiment=paper_grid hydra.sweep.dir=multirun/paper_grid
+#   python train.py experiment=paper_grid hydra.sweep.dir=multirun/paper_grid \
+#     hydra/launcher=joblib hydra.launcher.n_jobs=2
 #   python -m selfmodel.report multirun/paper_grid
-# Re-running the first command fills in only jobs that are missing or failed. Two jobs at a time, one thread
-# each (a 2-core machine): add hydra/launcher=joblib hydra.launcher.n_jobs=2.
+# Re-running the first command fills in only jobs that are missing or failed. On a 2-core machine: two jobs at
+# a time, one thread each (docs/study.md has the timings).
 defaults:
   - override /trainer: default
 
@@ -19,15 +20,36 @@ hydra:
       pipeline: ffksm,ffksm_denoised,ours
 
 data:
-  n_test: 300
-  batch_size: 16           # 16 poses x 256 rays per step: half the default step, twice the steps
+  n_train: 2000            # each pose corrupted once (fresh_each_epoch: false), as the paper's image set
+  n_test: 100
+  val_subset: 16
+  batch_size: 16           # 16 poses x 256 rays per step
+  fresh_each_epoch: false  # the pipeline segments each training image once; its masks are kept
+  progress: false
 trainer:
   max_steps: 400
-  max_time: "00:00:02:30"
+  max_time: "00:00:04:00"  # a cap only: at one thread a step takes ~0.3 s here, so max_steps ends the run
   val_check_interval: 200
+  enable_progress_bar: false  # parallel jobs write logs, not terminals
 model:
   module:
     warmup_steps: 100
+    decay_steps: ${trainer.max_steps}
   evaluation:
     n_3d_poses: 10
 num_threads: 1
+
+# Downstream tasks in the reference salt-and-pepper cell, both backgrounds, every pipeline, at small budgets.
+tasks:
+  run: [trajectory, damage]
+  corruptions: [sp_10]
+  trajectory:
+    spiral: {n_waypoints: 12}
+    steps: 20
+    first_steps: 50
+    restarts: 2
+    floor_restarts: 4
+  damage:
+    detect: {n_calibration: 32, n_intact: 16, n_damaged: 16, metric: iou}  # a shorter link lowers the MSE
+    recover: {frames: [10, 100, 1000], max_steps: 60, batch_size: 16}
+    n_test: 32
