@@ -115,6 +115,10 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         raise ValueError(
             f"model={cfg.model.kind} has nothing to train; use evaluate.py model={cfg.model.kind}"
         )
+    if cfg.model.kind == "ffksm":
+        from selfmodel.tasks.run import configured_task_configs
+
+        configured_task_configs(cfg)  # a bad tasks.* setting fails now, not after training
     dm = build_datamodule(cfg)
     dm.setup()
     module = kind.build(cfg, dm)

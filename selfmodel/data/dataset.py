@@ -57,7 +57,9 @@ class CompositedDataset(Dataset):
         background: object with ``sample(generator, H, W) -> (3, H, W)``; None keeps the white background.
         noise: module ``noise(x, generator)`` on (1, 3, H, W); None leaves frames clean.
         motion_cue: also return ``reference``, the same scene with the arm in another pose.
-        fresh_each_epoch: False: every epoch returns epoch 0's sample (and samples are made once, then kept).
+        fresh_each_epoch: False: every epoch returns epoch 0's sample, made once and then kept in this object
+            (about 0.3 MB per sample at 100 px; with ``num_workers > 0`` each worker keeps its own copy for
+            one epoch, so keeping pays off only in the main process, the default).
     """
 
     def __init__(

@@ -12,7 +12,8 @@ class MaskMemo:
     ``selfmodel.data.dataset``), so the pipeline's mask of it is too. Kept here, it is not recomputed when the
     frame comes again (every epoch with ``data.fresh_each_epoch=false``) or when scoring builds the
     nearest-neighbour baseline from every training mask. Only binary masks are kept (as bool); a soft mask
-    (a pipeline being trained) is never kept.
+    (a pipeline being trained) is never kept. The memo knows frames only by index, so it belongs to one
+    training set: :class:`~selfmodel.ffksm.module.FFKSMModule` clears it at the start of every fit.
     """
 
     def __init__(self) -> None:
@@ -44,7 +45,8 @@ class MaskMemo:
             self._keep(index, epoch, range(len(index)), made)
             return made
         out = torch.empty((len(index), 1, *image.shape[-2:]), dtype=image.dtype, device=image.device)
-        done = [k for k in range(len(index)) if k not in set(todo)]
+        missing = set(todo)
+        done = [k for k in range(len(index)) if k not in missing]
         out[done] = torch.stack([self._masks[index[k]] for k in done]).to(out)
         if todo:
             made = pipeline(image[todo], None if ref is None else ref[todo])
@@ -58,4 +60,4 @@ class MaskMemo:
         kept = made.detach().bool().cpu()
         for row, k in enumerate(positions):
             if epoch[k] == 0:
-                self._masks[index[k]] = kept[row]
+                self._masks[index[k]] = kept[row].clone()  # not a view: the batch's storage is freed

@@ -167,6 +167,9 @@ class FFKSMModule(L.LightningModule):
                 out[p, part[0]] = self.render_rays(q[p : p + 1], part, jitter=False)[0]
 
     # -- training ------------------------------------------------------------------------------------------
+    def on_fit_start(self) -> None:
+        self.train_masks.clear()  # its masks are by index: a new fit may be on other frames
+
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         hp = self.hparams
         q = batch["q"]

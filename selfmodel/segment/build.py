@@ -39,7 +39,10 @@ def train_denoise_fraction(cfg) -> float:
     """``cfg.model.train_denoise`` as the share of training samples denoised: false/0 none, true/1 all, a
     float in between that share (drawn per sample)."""
     value = cfg.model.get("train_denoise")
-    fraction = float(value) if value is not None else 0.0
+    try:
+        fraction = float(value) if value is not None else 0.0
+    except (TypeError, ValueError):
+        fraction = float("nan")
     if not 0.0 <= fraction <= 1.0:
         raise ValueError(f"model.train_denoise must be a bool or a fraction in [0, 1], got {value}")
     return fraction

@@ -123,7 +123,9 @@ class SegmenterModule(L.LightningModule):
         if fraction >= 1.0 or n == 0:
             pick = None
         else:
-            pick = torch.nonzero(torch.rand(n) < fraction).flatten()
+            # seeded by the step, not the global RNG: the same samples are picked after a resume
+            g = torch.Generator().manual_seed(int(self.global_step))
+            pick = torch.nonzero(torch.rand(n, generator=g) < fraction).flatten()
             if pick.numel() == 0:
                 return batch
         with torch.no_grad():

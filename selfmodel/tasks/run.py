@@ -33,8 +33,9 @@ def _plain(cfg) -> dict:
     return OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
 
 
-def task_config(task: str, overrides: list[str] = ()) -> DictConfig:
-    """``conf/task/<task>.yaml`` with ``key=value`` overrides; unknown keys are refused."""
+def task_config(task: str, overrides: list[str] = (), values: dict | None = None) -> DictConfig:
+    """``conf/task/<task>.yaml`` with nested ``values`` then ``key=value`` overrides merged in; unknown keys
+    are refused."""
     if task not in TASKS:
         raise ValueError(f"unknown task {task!r}; allowed: {', '.join(TASKS)}")
     base = OmegaConf.load(TASK_CONF / f"{task}.yaml")
@@ -44,6 +45,8 @@ def task_config(task: str, overrides: list[str] = ()) -> DictConfig:
         if "=" not in item:
             raise ValueError(f"argument {item!r} is not key=value")
     try:
+        if values:
+            base = OmegaConf.merge(base, OmegaConf.create(values))
         return OmegaConf.merge(base, OmegaConf.from_dotlist(list(overrides)))
     except OmegaConfBaseException as err:
         raise ValueError(f"bad override for task {task}: {str(err).splitlines()[0]}") from None
@@ -265,48 +268,58 @@ def run_task(task: str, model, run_cfg: DictConfig, cfg: DictConfig, out_dir: Pa
 
 
 # -- the tasks of a training run (train.py tasks.run=[...]) -------------------------------------------------
+def _names(value) -> list[str]:
+    """A list option given as a list, or as one bare name on the command line (``tasks.run=trajectory``)."""
+    if value is None:
+        return []
+    return [str(value)] if isinstance(value, str) else [str(v) for v in value]
+
+
 def tasks_for_run(run_cfg: DictConfig) -> list[str]:
     """The tasks ``run_cfg.tasks`` asks for in this run: ``tasks.run``, unless ``tasks.corruptions`` lists the
     grid cells (``corruption=`` options) to run them in and this run is not one of them."""
     node = run_cfg.get("tasks") or {}
-    names = [str(t) for t in (node.get("run") or [])]
+    names = _names(node.get("run"))
     unknown = [t for t in names if t not in TASKS]
     if unknown:
         raise ValueError(f"tasks.run names unknown task(s) {unknown}; allowed: {', '.join(TASKS)}")
-    only = node.get("corruptions")
-    if only is not None and run_cfg.get("corruption_name") not in [str(c) for c in only]:
-        return []
-    return names
+    if not names or node.get("corruptions") is None:
+        return names
+    cell = run_cfg.get("corruption_name")
+    if cell is None:
+        raise ValueError(
+            "tasks.corruptions selects grid cells by their corruption= preset, but this run has none (its "
+            "noise was given directly); use corruption=NAME (conf/corruption/) or tasks.corruptions=null"
+        )
+    return names if str(cell) in _names(node.get("corruptions")) else []
+
+
+def configured_task_configs(run_cfg: DictConfig) -> dict[str, DictConfig]:
+    """Each task of :func:`tasks_for_run` with its settings: ``conf/task/<task>.yaml`` and ``tasks.<task>``.
+
+    Called before training as well, so a bad task name or key fails before the fit, not after it.
+    """
+    resolved = OmegaConf.to_container(run_cfg.get("tasks") or {}, resolve=True)
+    return {t: task_config(t, values=resolved.get(t) or None) for t in tasks_for_run(run_cfg)}
 
 
 def run_configured_tasks(model, run_cfg: DictConfig, out_dir: Path) -> dict:
     """Run the tasks of :func:`tasks_for_run` on the freshly trained ``model``; their ``task/...`` metrics.
 
-    ``tasks.<task>`` holds overrides of ``conf/task/<task>.yaml`` (e.g. ``tasks.trajectory.steps=20``).
+    ``tasks.<task>`` holds overrides of ``conf/task/<task>.yaml`` (e.g. ``tasks.trajectory.steps=20``). A task
+    that fails leaves the run's own scores intact: its error goes into ``task/<task>_error``.
     """
-    names = tasks_for_run(run_cfg)
-    if not names:
+    configs = configured_task_configs(run_cfg)
+    if not configs:
         return {}
     resolved = OmegaConf.create(OmegaConf.to_container(run_cfg, resolve=True))
     metrics: dict = {}
-    for task in names:
-        values = resolved.tasks.get(task) or {}
-        cfg = task_config(task, [f"{k}={_dot_value(v)}" for k, v in _flatten(_plain(values)).items()])
+    for task, cfg in configs.items():
         model.eval()
-        task_metrics, _ = run_task(task, model, resolved, cfg, out_dir)
+        try:
+            task_metrics, _ = run_task(task, model, resolved, cfg, out_dir)
+        except (ValueError, RuntimeError) as err:
+            print(f"task {task} failed: {err}", file=sys.stderr)
+            task_metrics = {f"task/{task}_error": f"{type(err).__name__}: {err}"}
         metrics.update(task_metrics)
     return metrics
-
-
-def _flatten(node: dict, prefix: str = "") -> dict:
-    out = {}
-    for key, value in node.items():
-        if isinstance(value, dict) and value:
-            out.update(_flatten(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
-    return out
-
-
-def _dot_value(value) -> str:
-    return "null" if value is None else (str(value).replace(" ", "") if isinstance(value, list) else str(value))

@@ -71,8 +71,13 @@ def test_a_fixed_image_set_gives_every_epoch_epoch_zero_s_frame(tiny_datamodule)
     assert later["epoch"] == 0
     torch.testing.assert_close(later["image"], fresh.dataset("train")[(5, 0)]["image"])
     torch.testing.assert_close(train[(5, 0)]["image"], later["image"])
-    batch = next(iter(dm.train_dataloader()))
+    loader = dm.train_dataloader()
+    loader.sampler.set_epoch(2)
+    batch = next(iter(loader))
     assert (batch["epoch"] == 0).all()
+    fresh_loader = fresh.train_dataloader()
+    fresh_loader.sampler.set_epoch(2)
+    assert (next(iter(fresh_loader))["epoch"] == 2).all()
 
 
 def test_bad_sizes_fail_with_one_clear_message():

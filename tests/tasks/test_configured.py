@@ -39,3 +39,28 @@ def test_train_runs_the_configured_tasks_into_metrics_json(tmp_path):
     assert on_disk["task/damage_mse_after_2"] >= 0.0
     assert metrics["task/trajectory_error_m"] == on_disk["task/trajectory_error_m"]
     assert (tmp_path / "task_trajectory.json").is_file() and (tmp_path / "task_damage_short_link.png").is_file()
+
+
+def test_bare_names_are_lists_and_a_cell_filter_needs_a_cell():
+    cfg = OmegaConf.create({"tasks": {"run": "trajectory", "corruptions": "sp_10"}, "corruption_name": "sp_10"})
+    assert tasks_for_run(cfg) == ["trajectory"]
+    no_cell = OmegaConf.create({"tasks": {"run": ["damage"], "corruptions": ["sp_10"]}})
+    with pytest.raises(ValueError, match="tasks.corruptions selects grid cells .* use corruption=NAME"):
+        tasks_for_run(no_cell)
+
+
+def test_bad_task_settings_fail_before_training(tmp_path):
+    cfg = compose_config(tmp_path, tmp_path / "cache", [*TINY, "tasks.run=[trajectory]", "+tasks.trajectory.speed=3"])
+    with pytest.raises(ValueError, match="bad override for task trajectory"):
+        runner.train(cfg)
+    assert not (tmp_path / "checkpoints").exists()  # nothing was trained
+
+
+def test_a_failing_task_leaves_the_run_s_scores(tmp_path):
+    cfg = compose_config(tmp_path, tmp_path / "cache", [
+        *TINY, "tasks.run=[trajectory]", "+tasks.trajectory.spiral.centre=[0,0,0.4]",
+        "+tasks.trajectory.spiral.n_waypoints=2"])
+    runner.train(cfg)
+    on_disk = json.loads((tmp_path / "metrics.json").read_text())
+    assert "the arm reaches at most" in on_disk["task/trajectory_error"]
+    assert on_disk["test/mask_mse"] >= 0.0
