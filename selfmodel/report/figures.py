@@ -134,7 +134,10 @@ def task_figure(tasks: pd.DataFrame) -> Figure | None:
     """One panel per downstream-task metric (trajectory error, damage numbers), bars per pipeline grouped by
     condition (``tasks`` from :func:`selfmodel.report.tables.task_table`)."""
     axes_cols = {"model", "data", "variant", "experiment", "pipeline", "background", "noise", "level", "n"}
-    metrics = [c for c in tasks.columns if c not in axes_cols and not c.endswith("_std")]
+    # bookkeeping the table shows but a bar chart need not (the same for every pipeline, or not a number)
+    bookkeeping = ("_n_waypoints", "_floor_m", "_floor_max_m", "_valid_frac", "_threshold", "_variant")
+    metrics = [c for c in tasks.columns if c not in axes_cols and not c.endswith("_std")
+               and not c.endswith(bookkeeping) and pd.api.types.is_numeric_dtype(tasks[c])]
     if tasks.empty or not metrics:
         return None
     tasks = sort_axes(tasks)
