@@ -28,7 +28,8 @@ table.t th { background: #f3f3f3; } table.t td:first-child, table.t th:first-chi
 MAIN_NOTE = (
     "mask_mse: test mask MSE of the self-model against the simulator's clean ground truth; "
     "vs_clean: that MSE divided by the same pipeline's clean-image (noise=none) MSE on the same "
-    "background; nn_mse / random_mse: the nearest-training-pose and random-training-mask baselines "
+    "background; chamfer_vs_clean: the same ratio for the Chamfer-L2 error of the predicted 3-D body; "
+    "nn_mse / random_mse: the nearest-training-pose and random-training-mask baselines "
     "(built from the masks the pipeline produced); ratio_nn: mask_mse / nn_mse; train_mask_iou: IoU of "
     "the masks the self-model learned from; n: jobs averaged (seeds)."
 )
@@ -88,7 +89,9 @@ def render_html(df: pd.DataFrame, pngs: dict[str, bytes], sweep_dir: str | os.Pa
         mse_figs = [figure_html(n, b) for n, b in pngs.items() if n.startswith("mask_mse_")]
         side = [f"<h3>{html.escape(title)}</h3>" + table_html(T.by_pipeline(main, value))
                 for value, title in (("mask_mse", "mask MSE by pipeline"),
-                                     ("vs_clean", "mask MSE / clean-image mask MSE by pipeline"))
+                                     ("vs_clean", "mask MSE / clean-image mask MSE by pipeline"),
+                                     ("chamfer_vs_clean", "3-D Chamfer error / clean-image Chamfer error "
+                                                          "by pipeline"))
                 if value in main]
         sections.append(_section("Self-model: mask MSE per pipeline and corruption", *side, *mse_figs,
                                  "<h3>all numbers</h3>", table_html(main), _note(MAIN_NOTE)))

@@ -91,7 +91,8 @@ def aggregate(rows: pd.DataFrame, keys: list[str], metrics: dict[str, str]) -> p
 def main_table(df: pd.DataFrame) -> pd.DataFrame:
     """The self-model's results: one row per pipeline x background x corruption x level (x any other varying
     axis), with ``vs_clean`` = mask MSE / the same pipeline's clean-image mask MSE (noise=none, same
-    background)."""
+    background) and, when the jobs scored 3-D morphology, ``chamfer_vs_clean``, the same for the Chamfer-L2
+    error of the predicted body (the paper's 3-D structure error)."""
     rows = ok_rows(df, needs="test/mask_mse")
     extra = _varying(rows, EXTRA_AXES)
     keys = [*extra, "pipeline", "background", "noise", "level"]
@@ -99,9 +100,12 @@ def main_table(df: pd.DataFrame) -> pd.DataFrame:
     if table.empty:
         return table
     same = [*extra, "pipeline", "background"]
-    clean = table[table["noise"] == "none"].groupby(same, dropna=False)["mask_mse"].mean()
-    ref = table.join(clean.rename("_clean"), on=same)["_clean"]
-    table.insert(table.columns.get_loc("mask_mse") + 1, "vs_clean", table["mask_mse"] / ref)
+    for value, ratio in (("mask_mse", "vs_clean"), ("chamfer_l2", "chamfer_vs_clean")):
+        if value not in table:
+            continue
+        clean = table[table["noise"] == "none"].groupby(same, dropna=False)[value].mean()
+        ref = table.join(clean.rename("_clean"), on=same)["_clean"]
+        table.insert(table.columns.get_loc(value) + 1, ratio, table[value] / ref)
     return table
 
 

@@ -42,6 +42,15 @@ def test_pipelines_side_by_side(df):
     assert T.by_pipeline(T.main_table(df), "chamfer_l2").empty
 
 
+def test_three_d_error_gets_its_own_ratio_to_clean(tmp_path):
+    write_job(tmp_path / "c", pipeline="ffksm", metrics=ffksm_metrics(0.004, **{"test/chamfer_l2": 0.003}))
+    write_job(tmp_path / "n", noise="sp", level=0.1, pipeline="ffksm",
+              metrics=ffksm_metrics(0.006, **{"test/chamfer_l2": 0.015}))
+    table = T.main_table(gather(tmp_path))
+    assert table["vs_clean"].tolist() == pytest.approx([1.0, 1.5])
+    assert table["chamfer_vs_clean"].tolist() == pytest.approx([1.0, 5.0])
+
+
 def test_seeds_are_averaged_with_std(tmp_path):
     for seed, mse in ((0, 0.004), (1, 0.006)):
         write_job(tmp_path / f"c{seed}", seed=seed, pipeline="ffksm", metrics=ffksm_metrics(mse))
