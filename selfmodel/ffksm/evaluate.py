@@ -129,5 +129,5 @@ def evaluate_ffksm(module: FFKSMModule, datamodule, out_dir: Path, cfg) -> dict:
     figures.training_curves(out_dir, out_dir / "training_curves.png")
     from selfmodel.tasks.run import run_configured_tasks
 
-    metrics.update(run_configured_tasks(module, cfg, out_dir))
+    metrics.update(run_configured_tasks(module, cfg, out_dir, simulator=getattr(datamodule, "simulator", None)))
     return metrics

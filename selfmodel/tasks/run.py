@@ -242,17 +242,20 @@ def _run_from_checkpoint(task: str, cfg: DictConfig) -> tuple[dict, Path]:
     out_dir = Path(cfg.out_dir) if cfg.out_dir else default_out_dir(cfg.ckpt_path)
     dm = datamodule_for(run_cfg, str(run_cfg.data.variant), 1, 1, 1, cfg.cache_dir)
     model = build_ffksm(run_cfg, dm, trained=ckpt).eval()
-    return run_task(task, model, run_cfg, cfg, out_dir)
+    return run_task(task, model, run_cfg, cfg, out_dir, simulator=dm.simulator)
 
 
-def run_task(task: str, model, run_cfg: DictConfig, cfg: DictConfig, out_dir: Path) -> tuple[dict, Path]:
+def run_task(task: str, model, run_cfg: DictConfig, cfg: DictConfig, out_dir: Path,
+             simulator=None) -> tuple[dict, Path]:
     """Run ``task`` (configured by ``cfg``, from :func:`task_config`) on ``model``, a self-model trained by the
-    run of ``run_cfg``; writes ``task_<task>.json`` and its figure into ``out_dir``."""
+    run of ``run_cfg``; writes ``task_<task>.json`` and its figure into ``out_dir``. ``simulator``: the run's
+    own arm, if the caller has one (else made here for the trajectory)."""
     out_dir = Path(out_dir)
     variant = str(run_cfg.data.variant)
     if task == "trajectory":
-        dm = datamodule_for(run_cfg, variant, 1, 1, 1, cfg.cache_dir)
-        metrics, arrays = run_trajectory(model, dm.simulator, cfg)
+        if simulator is None:
+            simulator = datamodule_for(run_cfg, variant, 1, 1, 1, cfg.cache_dir).simulator
+        metrics, arrays = run_trajectory(model, simulator, cfg)
         trajectory_figure(arrays, out_dir / "task_trajectory.png")
         name = "task_trajectory.json"
     else:
@@ -303,7 +306,7 @@ def configured_task_configs(run_cfg: DictConfig) -> dict[str, DictConfig]:
     return {t: task_config(t, values=resolved.get(t) or None) for t in tasks_for_run(run_cfg)}
 
 
-def run_configured_tasks(model, run_cfg: DictConfig, out_dir: Path) -> dict:
+def run_configured_tasks(model, run_cfg: DictConfig, out_dir: Path, simulator=None) -> dict:
     """Run the tasks of :func:`tasks_for_run` on the freshly trained ``model``; their ``task/...`` metrics.
 
     ``tasks.<task>`` holds overrides of ``conf/task/<task>.yaml`` (e.g. ``tasks.trajectory.steps=20``). A task
@@ -317,7 +320,7 @@ def run_configured_tasks(model, run_cfg: DictConfig, out_dir: Path) -> dict:
     for task, cfg in configs.items():
         model.eval()
         try:
-            task_metrics, _ = run_task(task, model, resolved, cfg, out_dir)
+            task_metrics, _ = run_task(task, model, resolved, cfg, out_dir, simulator=simulator)
         except (ValueError, RuntimeError) as err:
             print(f"task {task} failed: {err}", file=sys.stderr)
             task_metrics = {f"task/{task}_error": f"{type(err).__name__}: {err}"}
