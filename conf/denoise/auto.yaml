@@ -34,7 +34,9 @@ nlm:
   h_factor: 0.7
   sigma: null
   patch_size: 3
-  search_size: 13
+  # 7x7, not denoise=nlm's 13x13: chosen by the masks, not PSNR. A wider window averages the thin links into
+  # textured backgrounds (learned-segmenter IoU in clutter -0.02 to -0.03); docs/denoise.md, bench/nlm_window.py
+  search_size: 7
   h_power: 0.3
   declip: true
   tuned_path: null

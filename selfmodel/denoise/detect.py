@@ -33,6 +33,10 @@ from selfmodel.denoise.wiener import Wiener
 
 NONE, BLUR, SP, GAUSS = (CORRUPTIONS.index(k) for k in ("none", "blur", "sp", "gauss"))
 
+#: NLM search window of the router's Gaussian route (``denoise=nlm`` keeps 13): chosen by the masks of both
+#: segmenters on validation images, not by PSNR (``bench/nlm_window.py``, docs/denoise.md).
+AUTO_NLM_SEARCH = 7
+
 
 class Detection(NamedTuple):
     """Per image: ``kind`` (B,) long index into ``selfmodel.corrupt.CORRUPTIONS``; ``level`` (B,) float
@@ -176,7 +180,8 @@ class AutoDenoiser(nn.Module):
     plain median (``sp="median"``); gauss → ``nlm(x, sigma=estimated σ)``; none → x.
 
     Args:
-        wiener, median, nlm: the filters (defaults: blind :class:`Wiener`, 3×3 :class:`Median`, :class:`NLM`).
+        wiener, median, nlm: the filters (defaults: blind :class:`Wiener`, 3×3 :class:`Median`, :class:`NLM` with
+            a ``AUTO_NLM_SEARCH`` = 7 search window).
             Any ``forward(x)`` module fits (e.g. guided NLM); one whose ``forward`` takes a second argument gets
             the detector's (B,) level there.
         switching_median: the sp filter for ``sp="switching_median"`` (default: the shipped
@@ -212,7 +217,7 @@ class AutoDenoiser(nn.Module):
             self.median = median if median is not None else Median(3)
         else:
             self.median = switching_median if switching_median is not None else IFTSVMSwitchingMedian()
-        self.nlm = nlm if nlm is not None else NLM()
+        self.nlm = nlm if nlm is not None else NLM(search_size=AUTO_NLM_SEARCH)
         self.detector = detector if detector is not None else CorruptionDetector()
         self.identity = Identity()
         self.pass_level = bool(pass_level)

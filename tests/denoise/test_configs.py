@@ -68,3 +68,13 @@ def test_unknown_filter_name():
     assert check_denoiser_name("nlm") == "nlm"
     with pytest.raises(ValueError, match="unknown denoiser 'bm3d'; allowed: none, wiener"):
         check_denoiser_name("bm3d")
+
+
+def test_auto_routes_gaussian_noise_to_the_mask_chosen_nlm_window():
+    # denoise=auto's NLM window (chosen by the masks, bench/nlm_window.py) is the same from the config and
+    # from the class, and differs from denoise=nlm's PSNR-chosen one
+    from selfmodel.denoise.detect import AUTO_NLM_SEARCH
+
+    from_config = instantiate(OmegaConf.load(CONF / "denoise" / "auto.yaml"))
+    assert from_config.nlm.search_size == AutoDenoiser().nlm.search_size == AUTO_NLM_SEARCH == 7
+    assert instantiate(OmegaConf.load(CONF / "denoise" / "nlm.yaml")).search_size == 13
