@@ -18,7 +18,9 @@ example (5×5 patches, distance 6, h = 0.8σ) and at ours (3×3 patches, distanc
 OpenCV at its defaults (7×7 template, 21×21 search, h = 0.75σ: its h is on 8-bit values). Our NLM also undoes
 the clipping bias of its averages (``declip``); the references average the clipped pixels as they are. The
 blind Wiener is a separate row against the same known-PSF reference; the IFT-SVM switching median (``auto``'s
-salt-and-pepper filter) is a row against OpenCV's median.
+salt-and-pepper filter) is a row against OpenCV's median. The "auto PSNR" column is ``denoise=auto`` as
+configured, whose NLM searches 7×7 (chosen by the masks: ``bench/nlm_window.py``), so on Gaussian rows it reads
+1–2 dB below the 13×13 NLM rows.
 """
 
 from __future__ import annotations

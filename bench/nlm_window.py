@@ -1,7 +1,7 @@
 """NLM's search window judged by the masks it leaves, not only by PSNR: how ``denoise=auto``'s Gaussian route
 was chosen.
 
-    MUJOCO_GL=egl .venv/bin/python bench/nlm_window.py            # 200 validation images per cell (~3 min)
+    MUJOCO_GL=egl .venv/bin/python bench/nlm_window.py            # 200 validation images per cell (~4 min)
     MUJOCO_GL=egl .venv/bin/python bench/nlm_window.py --quick    # 50 images, fewer levels
 
 Validation poses of the simulated arm (never the test poses the segmenter's held-out grid scores), in front of
@@ -10,7 +10,8 @@ scene), under Gaussian noise. Per level and search window: the robot-mask IoU of
 the white wall, of the shipped learned segmenter in clutter (and on the wall), the PSNR of the filtered image
 against the clean one, and images/s. Each window is our :class:`~selfmodel.denoise.NLM` with the router's other
 settings (3×3 patches, h = 0.7σ·(25/σ)^0.3, declipped) and the true σ, so only the window differs. Row
-"raw" is the noisy image as it is. Prints; asserts nothing.
+"raw" is the noisy image as it is. images/s: the fastest of up to 3 runs per batch of 50, without autograd,
+averaged over the batches of both scenes; indicative on a shared machine. Prints; asserts nothing.
 """
 
 from __future__ import annotations
@@ -39,8 +40,21 @@ def _batches(renders, seed: int, background, noise, poses: range) -> list[dict]:
     return list(DataLoader(Subset(ds, poses), batch_size=50))
 
 
+@torch.no_grad()
+def _timed(f, x: torch.Tensor, budget_s: float = 1.0, max_runs: int = 3) -> tuple[torch.Tensor, float]:
+    """Output and images/s of ``f(x)``: the fastest of up to ``max_runs`` runs while they take under
+    ``budget_s`` (a shared machine only slows a run down), without autograd, as at inference."""
+    best, spent, runs = float("inf"), 0.0, 0
+    while runs == 0 or (runs < max_runs and spent < budget_s):
+        t = time.perf_counter()
+        out = f(x)
+        dt = time.perf_counter() - t
+        best, spent, runs = min(best, dt), spent + dt, runs + 1
+    return out, x.shape[0] / best
+
+
 def _psnr(out: torch.Tensor, clean: torch.Tensor) -> float:
-    mse = ((out.detach() - clean) ** 2).flatten(1).mean(1).clamp_min(1e-12)
+    mse = ((out - clean) ** 2).flatten(1).mean(1).clamp_min(1e-12)
     return float((10 * torch.log10(1.0 / mse)).mean())
 
 
@@ -48,7 +62,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="50 images per cell, σ 25 and 50 only")
     ap.add_argument("--windows", type=int, nargs="+", default=[5, 7, 9, 13])
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     n = 50 if args.quick else 200
@@ -90,15 +104,16 @@ def main() -> None:
         for window in [None, *args.windows]:
             row, rate = {}, []
             for name, (noisy, clean, segs) in cells.items():
-                if window is None:
-                    outs, den = [b["image"] for b in noisy], None
-                else:
-                    nlm = NLM(sigma=sigma, search_size=window)
-                    t0 = time.perf_counter()
-                    outs = [nlm(b["image"]).clamp(0, 1) for b in noisy]
-                    rate.append(len(clean) / (time.perf_counter() - t0))
-                    den = nlm
-                scores, _ = score_segmenters(segs, noisy, den)
+                outs = []
+                for b in noisy:
+                    if window is None:
+                        outs.append(b["image"])
+                        continue
+                    out, r = _timed(NLM(sigma=sigma, search_size=window), b["image"])
+                    outs.append(out.clamp(0, 1))
+                    rate.append(r)
+                filtered = [{"image": o, "mask": b["mask"]} for o, b in zip(outs, noisy, strict=True)]
+                scores, _ = score_segmenters(segs, filtered)
                 row[name] = ({k: v["iou"] for k, v in scores.items()}, _psnr(torch.cat(outs), clean))
             table.add_row(
                 f"{sigma:g}",

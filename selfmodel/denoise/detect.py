@@ -33,8 +33,8 @@ from selfmodel.denoise.wiener import Wiener
 
 NONE, BLUR, SP, GAUSS = (CORRUPTIONS.index(k) for k in ("none", "blur", "sp", "gauss"))
 
-#: NLM search window of the router's Gaussian route (``denoise=nlm`` keeps 13): chosen by the masks of both
-#: segmenters on validation images, not by PSNR (``bench/nlm_window.py``, docs/denoise.md).
+#: NLM search window of the router's Gaussian route (``denoise=nlm`` keeps 13): wider windows cost the learned
+#: segmenter's masks in clutter, and 7 ties 5 on masks with more PSNR (``bench/nlm_window.py``, docs/denoise.md).
 AUTO_NLM_SEARCH = 7
 
 

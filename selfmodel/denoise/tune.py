@@ -148,6 +148,21 @@ def _class_name(denoiser: nn.Module) -> str:
     return f"{type(denoiser).__module__}.{type(denoiser).__qualname__}"
 
 
+#: Fixed (untuned) settings a tuned parameter depends on: an NLM h tuned with one search window does not carry
+#: over to another, so a file records them and loading into a filter with other settings is refused.
+STRUCTURAL_SETTINGS = ("patch_size", "search_size", "kernel_size")
+
+
+def structural_settings(denoiser: nn.Module) -> dict[str, dict[str, int]]:
+    """{submodule name ("" for the filter itself): {setting: value}} of :data:`STRUCTURAL_SETTINGS`."""
+    out = {}
+    for name, module in denoiser.named_modules():
+        found = {k: int(getattr(module, k)) for k in STRUCTURAL_SETTINGS if isinstance(getattr(module, k, None), int)}
+        if found:
+            out[name] = found
+    return out
+
+
 def save_tuned(
     path: str | os.PathLike, denoiser: nn.Module, result: TuneResult | None = None, meta: dict | None = None
 ) -> None:
@@ -158,6 +173,7 @@ def save_tuned(
     payload = {
         "class": _class_name(denoiser),
         "state": {n: p.detach().cpu().clone() for n, p in tunable_parameters(denoiser).items()},
+        "settings": structural_settings(denoiser),
         "meta": dict(meta or {}),
     }
     if result is not None:
@@ -183,7 +199,8 @@ def read_tuned(path: str | os.PathLike) -> dict:
 def load_tuned(path: str | os.PathLike, denoiser: nn.Module) -> nn.Module:
     """Load parameters written by :func:`save_tuned` into ``denoiser`` (same class, same parameters); returns it.
 
-    Raises FileNotFoundError for a missing file and ValueError for a file of another filter."""
+    Raises FileNotFoundError for a missing file and ValueError for a file of another filter, or of the same
+    filter with other :data:`STRUCTURAL_SETTINGS` (e.g. an NLM search window)."""
     payload = read_tuned(path)
     cls = _class_name(denoiser)
     if payload["class"] != cls:
@@ -196,6 +213,17 @@ def load_tuned(path: str | os.PathLike, denoiser: nn.Module) -> nn.Module:
             f"{path} holds parameters {sorted(payload['state'])} of {cls}, this one has {sorted(params)} "
             "(e.g. a blind and a known-sigma Wiener differ)"
         )
+    saved = payload.get("settings")  # absent in files written before it was recorded
+    if saved is not None and saved != structural_settings(denoiser):
+        ours = structural_settings(denoiser)
+        diff = {
+            f"{m or cls}.{k}": (saved.get(m, {}).get(k), ours.get(m, {}).get(k))
+            for m in set(saved) | set(ours)
+            for k in set(saved.get(m, {})) | set(ours.get(m, {}))
+            if saved.get(m, {}).get(k) != ours.get(m, {}).get(k)
+        }
+        listed = ", ".join(f"{k} {a} in the file, {b} here" for k, (a, b) in sorted(diff.items()))
+        raise ValueError(f"{path} was tuned with other filter settings ({listed}); re-tune, or set them back")
     with torch.no_grad():
         for n, p in params.items():
             v = payload["state"][n]

@@ -70,11 +70,30 @@ def test_unknown_filter_name():
         check_denoiser_name("bm3d")
 
 
-def test_auto_routes_gaussian_noise_to_the_mask_chosen_nlm_window():
-    # denoise=auto's NLM window (chosen by the masks, bench/nlm_window.py) is the same from the config and
-    # from the class, and differs from denoise=nlm's PSNR-chosen one
-    from selfmodel.denoise.detect import AUTO_NLM_SEARCH
 
-    from_config = instantiate(OmegaConf.load(CONF / "denoise" / "auto.yaml"))
-    assert from_config.nlm.search_size == AutoDenoiser().nlm.search_size == AUTO_NLM_SEARCH == 7
-    assert instantiate(OmegaConf.load(CONF / "denoise" / "nlm.yaml")).search_size == 13
+def test_auto_routes_gaussian_noise_to_the_7x7_nlm_wherever_it_is_composed(tmp_path):
+    # denoise=auto's NLM window (7x7, chosen on validation masks: bench/nlm_window.py) reaches every
+    # composition that runs the router; denoise=nlm keeps its 13x13
+    from selfmodel.denoise.detect import AUTO_NLM_SEARCH, GAUSS
+    from tests.helpers import compose_config
+
+    routers = {
+        "denoise=auto": compose_config(tmp_path, tmp_path, ["denoise=auto"]).denoise,
+        "pipeline=ours": compose_config(tmp_path, tmp_path, ["pipeline=ours"]).denoise,
+        "model=segmenter": compose_config(tmp_path, tmp_path, ["model=segmenter"]).model.evaluation.denoise,
+        "class default": None,
+    }
+    for where, node in routers.items():
+        auto = AutoDenoiser() if node is None else instantiate(node)
+        assert auto.nlm.search_size == AUTO_NLM_SEARCH == 7, where
+    nlm_cfg = compose_config(tmp_path, tmp_path, ["denoise=nlm"]).denoise
+    assert instantiate(nlm_cfg).search_size == 13
+
+    x = torch.rand(1, 3, 8, 8, generator=torch.Generator().manual_seed(1))
+    x = torch.nn.functional.interpolate(x, size=(48, 48), mode="bilinear", align_corners=False)
+    y = GaussianNoise(25.0)(x, torch.Generator().manual_seed(2))
+    auto = AutoDenoiser()
+    out, det = auto.route(y)
+    assert int(det.kind[0]) == GAUSS
+    assert torch.allclose(out, NLM(search_size=7)(y, det.level), atol=1e-6)
+    assert not torch.allclose(out, NLM(search_size=13)(y, det.level), atol=1e-3)

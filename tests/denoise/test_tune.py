@@ -38,3 +38,21 @@ def test_nlm_h_gets_a_gradient_from_the_loss():
     m = NLM(sigma=30.0, search_size=7)
     morphology_loss(m(noisy), clean, mask).backward()
     assert m.log_h_factor.grad is not None and m.log_h_factor.grad != 0
+
+
+def test_a_file_tuned_with_another_window_is_refused(tmp_path):
+    # an h tuned for a 13x13 search window means something else in a 7x7 one (denoise=auto's)
+    from selfmodel.denoise.detect import AutoDenoiser
+
+    path = tmp_path / "nlm13.pt"
+    save_tuned(path, NLM(h_factor=0.9, search_size=13))
+    assert float(load_tuned(path, NLM(search_size=13)).h_factor) == pytest.approx(0.9)
+    with pytest.raises(ValueError, match=r"search_size 13 in the file, 7 here"):
+        load_tuned(path, NLM(search_size=7))
+    with pytest.raises(ValueError, match=r"search_size 13 in the file, 7 here"):
+        AutoDenoiser(nlm=NLM(search_size=7, tuned_path=str(path)))
+    routed = tmp_path / "auto.pt"
+    save_tuned(routed, AutoDenoiser())
+    load_tuned(routed, AutoDenoiser())
+    with pytest.raises(ValueError, match=r"nlm.search_size 7 in the file, 13 here"):
+        load_tuned(routed, AutoDenoiser(nlm=NLM(search_size=13)))

@@ -46,13 +46,17 @@ def test_command_tunes_saves_and_the_config_loads_it(workdir):
 
 
 def test_nlm_file_round_trips_through_auto(workdir):
-    out = workdir / "n.pt"
-    run(["denoise=nlm", "noise=gauss", "noise.sigma=30", *TINY, f"out={out}", "lr=0.3"])
-    h = float(NLM(tuned_path=str(out)).h_factor.detach())
+    # tuned with auto's 7x7 window, so that it fits auto's NLM (a 13x13 file is refused there)
+    out, wide = workdir / "n.pt", workdir / "n13.pt"
+    run(["denoise=nlm", "denoise.search_size=7", "noise=gauss", "noise.sigma=30", *TINY, f"out={out}", "lr=0.3"])
+    h = float(NLM(search_size=7, tuned_path=str(out)).h_factor.detach())
     assert h != pytest.approx(0.7, rel=1e-3)
     auto_cfg = OmegaConf.merge(OmegaConf.load(CONF / "denoise" / "auto.yaml"), {"nlm": {"tuned_path": str(out)}})
     auto = instantiate(auto_cfg)
     assert float(auto.nlm.h_factor.detach()) == pytest.approx(h)
+    run(["denoise=nlm", "noise=gauss", "noise.sigma=30", *TINY, f"out={wide}", "lr=0.3"])
+    with pytest.raises(Exception, match=r"search_size 13 in the file, 7 here"):
+        instantiate(OmegaConf.merge(auto_cfg, {"nlm": {"tuned_path": str(wide)}}))
 
 
 def test_command_errors_are_one_line(workdir, capsys):
