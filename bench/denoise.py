@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
 
 import cv2
 import numpy as np
@@ -36,6 +35,7 @@ from kornia.filters import median_blur
 from rich.console import Console
 from rich.table import Table
 from skimage.restoration import denoise_nl_means, wiener
+from timing import timed  # bench/timing.py: the script's own folder is on sys.path
 
 from selfmodel.corrupt import CORRUPTIONS, gaussian_blur, gaussian_kernel2d, gaussian_noise, salt_and_pepper
 from selfmodel.denoise import NLM, Median, Wiener
@@ -152,20 +152,6 @@ def calibrate_blur(n: int = 48) -> None:
     print("true σ:        ", ", ".join(f"{s:.3f}" for s in sigmas))
     print("measured:      ", ", ".join(f"{float(r):.3f}" for r in raw))
     print("in the table:  ", ", ".join(f"{r:.3f}" for r in BLUR_CALIBRATION[0][2:]))
-
-
-def timed(f, y, budget_s: float = 1.0, max_runs: int = 5):
-    """Output and images/s of ``f`` on the batch ``y``: the fastest of up to ``max_runs`` runs, repeated while the
-    runs so far took under ``budget_s`` (a shared machine only ever slows a run down; a filter slower than the
-    budget runs once). Ours and the references are timed alike."""
-    best, spent, runs = float("inf"), 0.0, 0
-    with torch.no_grad():
-        while runs == 0 or (runs < max_runs and spent < budget_s):
-            t = time.perf_counter()
-            out = f(y)
-            dt = time.perf_counter() - t
-            best, spent, runs = min(best, dt), spent + dt, runs + 1
-    return out, y.shape[0] / best
 
 
 def scores(out, clean, mask):

@@ -17,12 +17,12 @@ averaged over the batches of both scenes; indicative on a shared machine. Prints
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
 import torch
 from rich.console import Console
 from rich.table import Table
+from timing import timed  # bench/timing.py: the script's own folder is on sys.path
 from torch.utils.data import DataLoader, Subset
 
 from selfmodel.corrupt import GaussianNoise
@@ -38,19 +38,6 @@ from selfmodel.segment.learned import LearnedSegmenter
 def _batches(renders, seed: int, background, noise, poses: range) -> list[dict]:
     ds = CompositedDataset(renders, "val", seed, background=background, noise=noise)
     return list(DataLoader(Subset(ds, poses), batch_size=50))
-
-
-@torch.no_grad()
-def _timed(f, x: torch.Tensor, budget_s: float = 1.0, max_runs: int = 3) -> tuple[torch.Tensor, float]:
-    """Output and images/s of ``f(x)``: the fastest of up to ``max_runs`` runs while they take under
-    ``budget_s`` (a shared machine only slows a run down), without autograd, as at inference."""
-    best, spent, runs = float("inf"), 0.0, 0
-    while runs == 0 or (runs < max_runs and spent < budget_s):
-        t = time.perf_counter()
-        out = f(x)
-        dt = time.perf_counter() - t
-        best, spent, runs = min(best, dt), spent + dt, runs + 1
-    return out, x.shape[0] / best
 
 
 def _psnr(out: torch.Tensor, clean: torch.Tensor) -> float:
@@ -109,7 +96,7 @@ def main() -> None:
                     if window is None:
                         outs.append(b["image"])
                         continue
-                    out, r = _timed(NLM(sigma=sigma, search_size=window), b["image"])
+                    out, r = timed(NLM(sigma=sigma, search_size=window), b["image"], max_runs=3)
                     outs.append(out.clamp(0, 1))
                     rate.append(r)
                 filtered = [{"image": o, "mask": b["mask"]} for o, b in zip(outs, noisy, strict=True)]
