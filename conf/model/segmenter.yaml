@@ -12,9 +12,10 @@ defaults:
 data:
   motion_cue: ${model.motion_cue}
   batch_size: 16
+  num_workers: 1           # backgrounds and corruptions made on a second core while the network trains on one
 trainer:
   max_steps: 20000
-  max_time: "00:00:29:00"   # + ~15 s of set-up: from scratch in under 30 minutes at one thread
+  max_time: "00:00:29:00"   # + ~10 s of set-up: from scratch in under 30 minutes (num_threads=1 + the worker)
   val_check_interval: 1000
 model:
   kind: segmenter
@@ -27,7 +28,7 @@ model:
     pe_bands: 4            # L frequency bands of gamma(x, y); 0 turns the positional encoding off
     motion_cue: ${model.motion_cue}
     motion_input: diff     # diff: |image - reference| | both: the reference frame itself
-    width: 8               # channels at full resolution (x2 per level)
+    width: 12              # channels at full resolution (x2 per level); 8 was saturated (docs/segmenter.md)
     depth: 3               # 2x downsamplings
     lr: 3.0e-3             # decays exponentially to lr_final over decay_steps or trainer.max_time,
     lr_final: 3.0e-4       # whichever is spent first (a time-boxed run ends at lr_final)
