@@ -64,3 +64,10 @@ def test_an_experiment_preset_overrides_the_main_config_s_own_values(tmp_path):
     assert cfg.data.fresh_each_epoch is False and cfg.model.module.decay_steps == cfg.trainer.max_steps
     assert compose_config(tmp_path, tmp_path, ["num_threads=2", "experiment=paper_grid", "hydra.mode=RUN"]
                           ).num_threads == 2  # the command line still wins
+
+
+def test_model_segmenter_trains_on_one_thread_with_its_data_made_in_a_worker(tmp_path):
+    cfg = compose_config(tmp_path, tmp_path, ["model=segmenter"])
+    assert cfg.num_threads == 1 and cfg.data.num_workers == 1 and cfg.model.module.width == 12
+    cfg = compose_config(tmp_path, tmp_path, ["model=segmenter", "num_threads=2", "data.num_workers=0"])
+    assert cfg.num_threads == 2 and cfg.data.num_workers == 0

@@ -9,6 +9,7 @@ defaults:
   - override /background: clutter
   - override /noise: random
 
+num_threads: 1             # the network on one core; the data worker (data.num_workers) on the other
 data:
   motion_cue: ${model.motion_cue}
   batch_size: 16
