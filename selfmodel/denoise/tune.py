@@ -217,7 +217,7 @@ def load_tuned(path: str | os.PathLike, denoiser: nn.Module) -> nn.Module:
     if saved is not None and saved != structural_settings(denoiser):
         ours = structural_settings(denoiser)
         diff = {
-            f"{m or cls}.{k}": (saved.get(m, {}).get(k), ours.get(m, {}).get(k))
+            (f"{m}.{k}" if m else k): (saved.get(m, {}).get(k), ours.get(m, {}).get(k))
             for m in set(saved) | set(ours)
             for k in set(saved.get(m, {})) | set(ours.get(m, {}))
             if saved.get(m, {}).get(k) != ours.get(m, {}).get(k)
