@@ -15,6 +15,7 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
+from selfmodel.checkpoint_match import check_resumable
 from selfmodel.io import atomic_write_json, atomic_write_text
 from selfmodel.kinds import KINDS, get_kind
 from selfmodel.loggers import build_loggers, finish_loggers
@@ -135,7 +136,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         cfg.trainer, logger=loggers or False, callbacks=callbacks, default_root_dir=str(out_dir)
     )
     if resume is not None:
-        load_checkpoint(resume, cfg.model.kind)
+        check_resumable(module, load_checkpoint(resume, cfg.model.kind), resume)
     fit_started = time.time()
     trainer.fit(module, datamodule=dm, ckpt_path=resume)
     fit_seconds = time.time() - fit_started

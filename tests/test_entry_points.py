@@ -87,3 +87,12 @@ def test_unknown_config_values_fail_naming_the_choices(tmp_path):
     res = _cli("noise=pepper", cwd=tmp_path)
     assert res.returncode != 0
     assert "noise/pepper" in res.stderr and "Available options" in res.stderr
+
+
+def test_resuming_from_a_checkpoint_of_another_network_names_the_setting(trained_run, tmp_path):
+    out, cache, _ = trained_run
+    ckpt = out / "checkpoints" / "last.ckpt"
+    cfg = compose_config(tmp_path, cache, TINY + [f"ckpt_path={ckpt}", "model.module.field.width=8"])
+    expected = r"field.width=16 in the checkpoint, 8 in the config\): add model.module.field.width=16$"
+    with pytest.raises(ValueError, match=expected):
+        runner.train(cfg)

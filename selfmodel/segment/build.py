@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from hydra.utils import instantiate
 
+from selfmodel.checkpoint_match import hparam_mismatch_message
 from selfmodel.segment.module import SegmenterModule
 
 
@@ -24,11 +25,9 @@ def build_segmenter(cfg, datamodule, trained: dict | None = None) -> SegmenterMo
         raise ValueError("model.motion_cue needs reference frames: set data.motion_cue=true")
     if trained is not None:
         hp = trained.get("hyper_parameters", {})
-        mismatch = {
-            k: (hp.get(k), module.hparams[k]) for k in module.net_config() if hp.get(k) != module.hparams[k]
-        }
-        if mismatch:
-            raise ValueError(f"checkpoint network {mismatch} (checkpoint, config) differs from model.module")
+        message = hparam_mismatch_message(cfg.get("ckpt_path"), hp, dict(module.hparams), module.net_config())
+        if message:
+            raise ValueError(message)
         module.load_state_dict(trained["state_dict"])
     elif train_denoise_fraction(cfg) > 0:
         module.set_input_denoiser(training_denoiser(cfg), train_denoise_fraction(cfg))

@@ -213,3 +213,20 @@ def test_train_denoise_fraction_from_the_config():
         assert train_denoise_fraction(OmegaConf.create({"model": {"train_denoise": value}})) == expected
     with pytest.raises(ValueError):
         train_denoise_fraction(OmegaConf.create({"model": {"train_denoise": 1.5}}))
+
+
+def test_the_shipped_segmenter_fits_its_config_and_another_width_is_named(tmp_path):
+    from types import SimpleNamespace
+
+    from selfmodel.segment.build import build_segmenter
+    from selfmodel.segment.learned import DEFAULT_CHECKPOINT
+    from tests.helpers import compose_config
+
+    trained = torch.load(DEFAULT_CHECKPOINT, map_location="cpu", weights_only=False)
+    data = SimpleNamespace(motion_cue=False)
+    cfg = compose_config(tmp_path, tmp_path, ["model=segmenter", f"ckpt_path={DEFAULT_CHECKPOINT}"])
+    module = build_segmenter(cfg, data, trained=trained)
+    assert module.net_config() == {k: trained["hyper_parameters"][k] for k in module.net_config()}
+    cfg = compose_config(tmp_path, tmp_path, ["model=segmenter", "model.module.width=8"])
+    with pytest.raises(ValueError, match=r"width=12 in the checkpoint, 8 in the config\): add model.module.width=12$"):
+        build_segmenter(cfg, data, trained=trained)
