@@ -35,7 +35,6 @@ from kornia.filters import median_blur
 from rich.console import Console
 from rich.table import Table
 from skimage.restoration import denoise_nl_means, wiener
-from timing import timed  # bench/timing.py: the script's own folder is on sys.path
 
 from selfmodel.corrupt import CORRUPTIONS, gaussian_blur, gaussian_kernel2d, gaussian_noise, salt_and_pepper
 from selfmodel.denoise import NLM, Median, Wiener
@@ -43,6 +42,7 @@ from selfmodel.denoise.detect import AutoDenoiser, detect_corruption
 from selfmodel.denoise.switching_median import IFTSVMSwitchingMedian
 from selfmodel.metrics.image import boundary_f1, psnr, ssim
 from selfmodel.segment.color import color_threshold_mask
+from timing import timed  # bench/timing.py: the script's own folder is on sys.path
 
 LEVELS = {"blur": (1.0, 1.5, 2.0, 3.0), "sp": (0.02, 0.1, 0.2, 0.3), "gauss": (10.0, 25.0, 35.0, 50.0)}
 QUICK_LEVELS = {"blur": (1.0, 3.0), "sp": (0.02, 0.3), "gauss": (10.0, 50.0)}

@@ -22,7 +22,6 @@ from pathlib import Path
 import torch
 from rich.console import Console
 from rich.table import Table
-from timing import timed  # bench/timing.py: the script's own folder is on sys.path
 from torch.utils.data import DataLoader, Subset
 
 from selfmodel.corrupt import GaussianNoise
@@ -33,6 +32,7 @@ from selfmodel.denoise import NLM
 from selfmodel.segment.color import ColorThresholdSegmenter
 from selfmodel.segment.evaluate import score_segmenters
 from selfmodel.segment.learned import LearnedSegmenter
+from timing import timed  # bench/timing.py: the script's own folder is on sys.path
 
 
 def _batches(renders, seed: int, background, noise, poses: range) -> list[dict]:

@@ -38,7 +38,7 @@ def main() -> None:
     ap.add_argument("--max-steps", type=int, default=100000)
     ap.add_argument("--pe-bands", type=int, default=4)
     ap.add_argument("--motion", default="none")
-    ap.add_argument("--width", type=int, default=8)
+    ap.add_argument("--width", type=int, default=12)
     ap.add_argument("--depth", type=int, default=3)
     ap.add_argument("--batch-size", type=int, default=16)
     ap.add_argument("--lr", type=float, default=3e-3)

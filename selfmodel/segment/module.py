@@ -72,7 +72,7 @@ class SegmenterModule(L.LightningModule):
         pe_bands: int = 4,
         motion_cue: bool = False,
         motion_input: str = "diff",
-        width: int = 8,
+        width: int = 12,
         depth: int = 3,
         lr: float = 3e-3,
         lr_final: float = 3e-4,

@@ -60,7 +60,7 @@ class SegmenterNet(nn.Module):
         depth: number of 2x downsamplings (1..4).
     """
 
-    def __init__(self, pe_bands: int = 4, motion: str = "none", width: int = 8, depth: int = 3) -> None:
+    def __init__(self, pe_bands: int = 4, motion: str = "none", width: int = 12, depth: int = 3) -> None:
         super().__init__()
         if pe_bands < 0:
             raise ValueError(f"pe_bands must be >= 0 (0 = no positional encoding), got {pe_bands}")
