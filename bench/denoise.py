@@ -19,8 +19,8 @@ OpenCV at its defaults (7×7 template, 21×21 search, h = 0.75σ: its h is on 8-
 the clipping bias of its averages (``declip``); the references average the clipped pixels as they are. The
 blind Wiener is a separate row against the same known-PSF reference; the IFT-SVM switching median (``auto``'s
 salt-and-pepper filter) is a row against OpenCV's median. The "auto PSNR" column is ``denoise=auto`` as
-configured, whose NLM searches 7×7 (chosen by the masks: ``bench/nlm_window.py``), so on Gaussian rows it reads
-1–2 dB below the 13×13 NLM rows.
+configured, whose NLM searches 7×7 (the masks rule out wider windows: ``bench/nlm_window.py``), so on
+Gaussian rows it reads 1–2 dB below the 13×13 NLM rows.
 """
 
 from __future__ import annotations

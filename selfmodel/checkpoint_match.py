@@ -8,25 +8,31 @@ from collections.abc import Iterable, Mapping
 from torch import nn
 
 
-def _flat(values: dict, prefix: str = "") -> dict:
-    """Nested hyper-parameters as dotted keys (``field.width``), the form a command-line override takes."""
+def _flat(values: Mapping, prefix: str = "") -> dict:
+    """Nested settings as dotted keys (``field.width``), the form a command-line override takes; an empty key
+    (a module's own settings, named "" by ``named_modules``) adds no part."""
     out = {}
     for k, v in values.items():
+        key = f"{prefix}{k}" if k != "" else prefix.rstrip(".")
         if isinstance(v, Mapping):
-            out.update(_flat(v, f"{prefix}{k}."))
+            out.update(_flat(v, f"{key}." if key else ""))
         else:
-            out[f"{prefix}{k}"] = v
+            out[key] = v
     return out
+
+
+def nested_differences(saved: Mapping, current: Mapping) -> dict[str, tuple]:
+    """{dotted key: (saved value, current value)} for every setting that differs (None where one side lacks it),
+    sorted by key. Used for checkpoints here and for tuned-denoiser files (``selfmodel.denoise.tune``)."""
+    a, b = _flat(saved), _flat(current)
+    return {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
 
 
 def hparam_mismatch_message(path, saved: dict, configured: dict, keys: Iterable[str]) -> str | None:
     """One line naming each setting under ``keys`` whose checkpoint value differs from the config's, with the
     override that matches the checkpoint; None when they all agree."""
     keys = list(keys)
-    saved = _flat({k: saved.get(k) for k in keys})
-    configured = _flat({k: configured.get(k) for k in keys})
-    diff = {k: (saved.get(k), configured.get(k)) for k in sorted(set(saved) | set(configured))}
-    diff = {k: v for k, v in diff.items() if v[0] != v[1]}
+    diff = nested_differences({k: saved.get(k) for k in keys}, {k: configured.get(k) for k in keys})
     if not diff:
         return None
     said = ", ".join(f"model.module.{k}={a} in the checkpoint, {b} in the config" for k, (a, b) in diff.items())

@@ -19,6 +19,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from selfmodel.checkpoint_match import nested_differences
 from selfmodel.io import atomic_write_bytes
 from selfmodel.metrics.image import mask_boundary
 from selfmodel.segment.color import soft_color_threshold_mask
@@ -214,15 +215,9 @@ def load_tuned(path: str | os.PathLike, denoiser: nn.Module) -> nn.Module:
             "(e.g. a blind and a known-sigma Wiener differ)"
         )
     saved = payload.get("settings")  # absent in files written before it was recorded
-    if saved is not None and saved != structural_settings(denoiser):
-        ours = structural_settings(denoiser)
-        diff = {
-            (f"{m}.{k}" if m else k): (saved.get(m, {}).get(k), ours.get(m, {}).get(k))
-            for m in set(saved) | set(ours)
-            for k in set(saved.get(m, {})) | set(ours.get(m, {}))
-            if saved.get(m, {}).get(k) != ours.get(m, {}).get(k)
-        }
-        listed = ", ".join(f"{k} {a} in the file, {b} here" for k, (a, b) in sorted(diff.items()))
+    diff = nested_differences(saved, structural_settings(denoiser)) if saved is not None else {}
+    if diff:
+        listed = ", ".join(f"{k} {a} in the file, {b} here" for k, (a, b) in diff.items())
         raise ValueError(f"{path} was tuned with other filter settings ({listed}); re-tune, or set them back")
     with torch.no_grad():
         for n, p in params.items():
