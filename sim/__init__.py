@@ -1,4 +1,8 @@
-"""The simulated 4-DOF arm (MuJoCo): renders, masks, depth and exact ground truth per joint configuration."""
+"""The simulated 4-DOF arm (MuJoCo): renders, masks, depth and exact ground truth per joint configuration.
+
+The one place that sets ``MUJOCO_GL``: every use of MuJoCo in the project goes through ``sim``, whose
+``__init__`` runs before any of its modules imports ``mujoco``; entry points need not set it.
+"""
 
 import os
 
@@ -19,6 +23,7 @@ from sim.arm import (  # noqa: E402
     sample_valid_poses,
 )
 from sim.camera import CameraSpec  # noqa: E402
+from sim.camera_file import load_camera, save_camera  # noqa: E402
 from sim.variants import VARIANTS, source_fingerprint, variant_xml  # noqa: E402
 
 __all__ = [
@@ -31,7 +36,9 @@ __all__ = [
     "CameraSpec",
     "RenderOutput",
     "check_joint_angles",
+    "load_camera",
     "sample_valid_poses",
+    "save_camera",
     "source_fingerprint",
     "variant_xml",
 ]

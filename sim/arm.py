@@ -122,11 +122,7 @@ class ArmSimulator:
         m = self.model
         self._cam_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "main")
         # The CameraSpec is the single truth for the view: write it into the model.
-        quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, self.camera.rotation().reshape(-1))
-        m.cam_pos[self._cam_id] = self.camera.position
-        m.cam_quat[self._cam_id] = quat
-        m.cam_fovy[self._cam_id] = self.camera.fovy_deg
+        self.camera.write_mujoco(m, self._cam_id)
         # A framebuffer of exactly the image size: larger ones are cleared every frame for nothing.
         m.vis.global_.offwidth = self.resolution
         m.vis.global_.offheight = self.resolution

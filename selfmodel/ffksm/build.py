@@ -2,31 +2,11 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from selfmodel.ffksm.module import FFKSMModule, MaskPipeline
-from selfmodel.ffksm.rays import PinholeCamera
-
-
-def pinhole_from_spec(spec) -> PinholeCamera:
-    """Convert a ``sim.camera.CameraSpec`` (or anything with the same fields) to the self-model's camera."""
-    fx, fy, cx, cy = spec.intrinsics()
-    rot = spec.rotation()
-    return PinholeCamera(
-        position=tuple(float(v) for v in spec.position),
-        rotation=tuple(tuple(float(v) for v in row) for row in rot),
-        fx=float(fx),
-        fy=float(fy),
-        cx=float(cx),
-        cy=float(cy),
-        height=int(spec.resolution),
-        width=int(spec.resolution),
-        near=float(spec.near),
-        far=float(spec.far),
-    )
+from sim.camera_file import camera_to_mapping
 
 
 def build_pipeline(cfg: DictConfig) -> MaskPipeline:
@@ -48,7 +28,7 @@ def build_ffksm(cfg: DictConfig, datamodule, trained: dict | None = None) -> FFK
     renderer = module_cfg.setdefault("renderer", {})
     if renderer.get("workspace_radius") is None:
         renderer["workspace_radius"] = float(datamodule.workspace_radius)
-    camera = dataclasses.asdict(pinhole_from_spec(datamodule.camera))
+    camera = camera_to_mapping(datamodule.camera)
     module = instantiate(module_cfg, camera=camera, pipeline=build_pipeline(cfg), _convert_="all")
     if trained is not None:
         state = trained["state_dict"]

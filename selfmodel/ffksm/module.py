@@ -8,9 +8,12 @@ from torch import nn
 
 from selfmodel.ffksm.field import FFKSMField
 from selfmodel.ffksm.memo import MaskMemo
-from selfmodel.ffksm.rays import PinholeCamera, dilate_masks, sample_pixels
 from selfmodel.ffksm.render import SilhouetteRenderer
+from selfmodel.ffksm.samplers import SphereSampler, dilate_masks, sample_pixels
 from selfmodel.metrics.mask import mask_mse
+from selfmodel.schedule import adam_with_budget_decay, budget_progress
+from sim.camera import CameraSpec
+from sim.camera_file import camera_from_mapping
 
 
 class MaskPipeline(nn.Module):
@@ -46,15 +49,17 @@ class FFKSMModule(L.LightningModule):
     from collapsing to all black; a monitor re-arms the density bias if it collapses anyway.
 
     Args:
-        camera: ``PinholeCamera`` fields (position, rotation, fx, fy, cx, cy, height, width, near, far).
+        camera: the camera the frames were taken with, as a camera-YAML mapping
+            (:func:`sim.camera_file.camera_to_mapping`); None: FFKSM's camera. Its rays are the pixels' rays.
         field: ``FFKSMField`` arguments.
-        renderer: ``SilhouetteRenderer`` arguments.
+        renderer: ``num_samples`` and ``workspace_radius`` (the :class:`SphereSampler` along each ray), the
+            rest :class:`SilhouetteRenderer` arguments (how the samples are composited).
         pipeline: the image-to-mask path (denoiser, segmenter); not trained unless ``train_pipeline``.
     """
 
     def __init__(
         self,
-        camera: dict,
+        camera: dict | None = None,
         field: dict | None = None,
         renderer: dict | None = None,
         rays_per_image: int = 256,
@@ -80,9 +85,13 @@ class FFKSMModule(L.LightningModule):
         if rays_per_image < 1:
             raise ValueError(f"model.rays_per_image must be >= 1, got {rays_per_image}")
         self.save_hyperparameters(ignore=["pipeline"])
-        self.cam = PinholeCamera(**camera)
+        self.cam = CameraSpec() if camera is None else camera_from_mapping(camera, "model.module.camera")
         self.field = FFKSMField(**(field or {}))
-        self.renderer = SilhouetteRenderer(near=self.cam.near, far=self.cam.far, **(renderer or {}))
+        composite = dict(renderer or {})
+        self.sampler = SphereSampler(
+            composite.pop("num_samples", 24), composite.pop("workspace_radius", 0.35), self.cam.near, self.cam.far
+        )
+        self.renderer = SilhouetteRenderer(**composite)
         self.pipeline = pipeline if pipeline is not None else MaskPipeline()
         self.train_pipeline = train_pipeline
         origins, dirs = self.cam.rays()
@@ -123,12 +132,15 @@ class FFKSMModule(L.LightningModule):
 
         Jittered renders are training renders, saturated as the renderer's ``train_clamp`` says.
         """
-        o = self.ray_origins[idx]
-        d = self.ray_dirs[idx]
-        gen = self.generator if jitter else None
-        return self.renderer(
-            self.field, q, o, d, generator=gen, jitter=jitter, training=jitter
+        samples = self.sampler(
+            self.ray_origins[idx], self.ray_dirs[idx], generator=self.generator if jitter else None, jitter=jitter
         )
+        if samples.empty:  # no ray meets the workspace: all 0, the field is not evaluated
+            return samples.scatter(None)
+        p, r_max, s, _ = samples.points.shape
+        sigma, vis = self.field(samples.points.reshape(p, r_max * s, 3), q)
+        pix = self.renderer(sigma.reshape(p, r_max, s), vis.reshape(p, r_max, s), samples.depths, training=jitter)
+        return samples.scatter(pix)
 
     @torch.no_grad()
     def render_images(self, q: torch.Tensor, coarse_to_fine: bool | None = None) -> torch.Tensor:
@@ -159,7 +171,7 @@ class FFKSMModule(L.LightningModule):
 
     def _render_pixels(self, q: torch.Tensor, which: torch.Tensor, out: torch.Tensor) -> None:
         """Render the pixels where ``which`` (P, H*W) is True into ``out`` (P, H*W), in bounded chunks."""
-        budget = max(1, self.hparams.render_chunk_points // self.renderer.num_samples)  # rays per chunk
+        budget = max(1, self.hparams.render_chunk_points // self.sampler.num_samples)  # rays per chunk
         for p in range(len(q)):
             idx = which[p].nonzero().squeeze(1)
             for r0 in range(0, idx.numel(), budget):
@@ -212,7 +224,7 @@ class FFKSMModule(L.LightningModule):
             keep = torch.randperm(len(pose), generator=self.generator, device=pose.device)[:512]
             pix = idx[pose[keep], ray[keep]]
             o, d = self.ray_origins[pix], self.ray_dirs[pix]
-            t = torch.linspace(self.cam.near, self.cam.far, 2 * self.renderer.num_samples, device=o.device)
+            t = torch.linspace(self.cam.near, self.cam.far, 2 * self.sampler.num_samples, device=o.device)
             pts = o[:, None, :] + d[:, None, :] * t[None, :, None]  # (n, S, 3)
             sigma, _ = self.field(pts, q[pose[keep]])  # each ray as its own "pose" of S points
             shift = 0.05 - float(torch.quantile(sigma.flatten(), 0.9))
@@ -232,20 +244,11 @@ class FFKSMModule(L.LightningModule):
         params = list(self.field.parameters())
         if self.train_pipeline:
             params += [p for p in self.pipeline.parameters() if p.requires_grad]
-        opt = torch.optim.Adam(params, lr=hp.lr)
-        ratio = hp.lr_final / hp.lr
-        sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda step: ratio ** self.training_progress(step))
-        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+        return adam_with_budget_decay(params, hp.lr, hp.lr_final, self.training_progress)
 
     def training_progress(self, step: int) -> float:
         """Share of the training budget spent, in [0, 1]: steps against ``decay_steps`` or, when the trainer
-        has a time limit, time against it, whichever is further. The learning rate decays exponentially from
-        ``lr`` to ``lr_final`` over it, so a time-boxed run ends at its low rate however fast the machine is."""
-        frac = step / max(1, self.hparams.decay_steps)
-        trainer = self._trainer
-        timer = None if trainer is None else next(
-            (c for c in trainer.callbacks if type(c).__name__ == "Timer" and c._duration is not None), None
-        )
-        if timer is not None and timer.time_elapsed("train") > 0:
-            frac = max(frac, timer.time_elapsed("train") / timer._duration)
-        return min(1.0, frac)
+        has a time limit, time against it, whichever is further (:func:`selfmodel.schedule.budget_progress`).
+        The learning rate decays exponentially from ``lr`` to ``lr_final`` over it, so a time-boxed run ends at
+        its low rate however fast the machine is."""
+        return budget_progress(self._trainer, step, self.hparams.decay_steps)

@@ -1,12 +1,14 @@
-"""Silhouette renderers: accumulate the field's samples along each ray into a pixel value in [0, 1]."""
+"""Silhouette renderers: composite the field's samples along each ray into a pixel value in [0, 1].
+
+The renderer only composites (as nerfstudio's renderers do): which rays and depths are sampled is
+:mod:`selfmodel.ffksm.samplers`' job, evaluating the field at them the self-model's
+(:meth:`selfmodel.ffksm.module.FFKSMModule.render_rays`).
+"""
 
 from __future__ import annotations
 
 import torch
 from torch import nn
-
-from selfmodel.ffksm.field import FFKSMField
-from selfmodel.ffksm.rays import sphere_segment, stratified_depths
 
 DENSITY_ACTIVATIONS = {"relu": torch.relu, "softplus": torch.nn.functional.softplus}
 
@@ -67,24 +69,25 @@ def nerf_composite(
 
 
 class SilhouetteRenderer(nn.Module):
-    """Renders silhouettes of the field for given poses and rays.
+    """Composites the field's raw outputs along each ray into a silhouette value.
 
     Args:
-        num_samples: depth samples per ray, spread over the part of the ray inside the workspace sphere.
-        workspace_radius: radius of the sphere around the origin that holds every movable link.
         mode: ``ffksm`` (sum of alpha * visibility) or ``nerf`` (transmittance compositing).
+        clamp: clamp FFKSM sums to [0, 1] outside training.
+        density_scale: per-metre density scale of the ``nerf`` mode.
         activation: density activation, ``relu`` (FFKSM) or ``softplus`` (never loses its gradient).
         train_clamp: how training renders saturate: ``none`` (the raw FFKSM sum, which asks every robot
             ray for a sum of exactly 1 whatever its chord through the body) or ``straight_through`` (the
             clamped value with the unclamped gradient; see :func:`ffksm_composite`).
+
+    Example:
+        >>> r = SilhouetteRenderer(activation="softplus")
+        >>> r(torch.zeros(2, 8), torch.zeros(2, 8), torch.linspace(0.7, 1.3, 8).expand(2, 8)).shape
+        torch.Size([2])
     """
 
     def __init__(
         self,
-        num_samples: int = 24,
-        workspace_radius: float = 0.35,
-        near: float = 0.6,
-        far: float = 1.4,
         mode: str = "ffksm",
         clamp: bool = True,
         density_scale: float = 100.0,
@@ -98,11 +101,6 @@ class SilhouetteRenderer(nn.Module):
         self.train_clamp = train_clamp
         if mode not in ("ffksm", "nerf"):
             raise ValueError(f"renderer mode must be 'ffksm' or 'nerf', got {mode!r}")
-        if num_samples < 2:
-            raise ValueError(f"num_samples must be >= 2, got {num_samples}")
-        self.num_samples = num_samples
-        self.workspace_radius = workspace_radius
-        self.near, self.far = near, far
         self.mode = mode
         self.clamp = clamp
         self.density_scale = density_scale
@@ -110,52 +108,26 @@ class SilhouetteRenderer(nn.Module):
 
     def forward(
         self,
-        field: FFKSMField,
-        q: torch.Tensor,
-        origins: torch.Tensor,
-        dirs: torch.Tensor,
-        generator: torch.Generator | None = None,
-        jitter: bool = True,
+        sigma: torch.Tensor,
+        vis_logit: torch.Tensor,
+        depths: torch.Tensor,
         clamp: bool | None = None,
         training: bool = False,
     ) -> torch.Tensor:
-        """Render the rays of P poses.
+        """Composite samples.
 
         Args:
-            q: (P, 4) joint angles.
-            origins, dirs: (P, R, 3) rays of each pose.
+            sigma, vis_logit: (..., S) raw field outputs at the samples of each ray.
+            depths: (..., S) the samples' depths along the ray, metres (used by ``nerf``).
             clamp: clamp FFKSM sums to [0, 1] (default: the renderer's ``clamp``).
             training: a training render, saturated as ``train_clamp`` says (``clamp`` is then ignored).
         Returns:
-            (P, R) silhouette values; rays that miss the workspace sphere are 0 without evaluating the field.
+            (...,) silhouette values.
         """
-        centre = torch.zeros(3, dtype=origins.dtype, device=origins.device)
-        t0, t1, hit = sphere_segment(origins, dirs, centre, self.workspace_radius, self.near, self.far)
-        out = torch.zeros(hit.shape, dtype=origins.dtype, device=origins.device)
-        if not hit.any():
-            return out
-        depths = stratified_depths(t0, t1, self.num_samples, generator=generator, jitter=jitter)  # (P, R, S)
-        # Evaluate only rays that hit: pack them per pose up to the longest count, keeping the per-pose layout.
-        counts = hit.sum(1)
-        r_max = int(counts.max())
-        order = torch.argsort((~hit).to(torch.int8), dim=1, stable=True)[:, :r_max]  # hits first
-        valid = torch.arange(r_max, device=hit.device)[None, :] < counts[:, None]
-        o = torch.gather(origins, 1, order[..., None].expand(-1, -1, 3))
-        d = torch.gather(dirs, 1, order[..., None].expand(-1, -1, 3))
-        t = torch.gather(depths, 1, order[..., None].expand(-1, -1, self.num_samples))
-        points = o[:, :, None, :] + d[:, :, None, :] * t[..., None]  # (P, r_max, S, 3)
-        p, _, s, _ = points.shape
-        sigma, vis = field(points.reshape(p, r_max * s, 3), q)
-        sigma = sigma.reshape(p, r_max, s)
-        vis = vis.reshape(p, r_max, s)
-        if self.mode == "ffksm":
-            if training:
-                clamp_now = straight = self.train_clamp == "straight_through"
-            else:
-                clamp_now, straight = (self.clamp if clamp is None else clamp), False
-            pix = ffksm_composite(sigma, vis, clamp=clamp_now, activation=self.activation, straight_through=straight)
+        if self.mode == "nerf":
+            return nerf_composite(sigma, depths, self.density_scale, self.activation)
+        if training:
+            clamp_now = straight = self.train_clamp == "straight_through"
         else:
-            pix = nerf_composite(sigma, t, self.density_scale, self.activation)
-        pix = pix * valid
-        out = out.scatter(1, order, pix)
-        return torch.where(hit, out, torch.zeros_like(out))
+            clamp_now, straight = (self.clamp if clamp is None else clamp), False
+        return ffksm_composite(sigma, vis_logit, clamp=clamp_now, activation=self.activation, straight_through=straight)

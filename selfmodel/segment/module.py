@@ -17,6 +17,7 @@ import torch
 import torch.nn.functional as F
 from torchmetrics.classification import BinaryF1Score, BinaryJaccardIndex
 
+from selfmodel.schedule import adam_with_budget_decay, budget_progress
 from selfmodel.segment.net import SegmenterNet, logits_to_mask
 
 NET_KEYS = ("pe_bands", "motion_cue", "motion_input", "width", "depth")
@@ -184,10 +185,7 @@ class SegmenterModule(L.LightningModule):
 
     def configure_optimizers(self):
         hp = self.hparams
-        opt = torch.optim.Adam(self.parameters(), lr=hp.lr, weight_decay=hp.weight_decay)
-        ratio = hp.lr_final / hp.lr
-        sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda step: ratio ** self.training_progress(step))
-        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "step"}}
+        return adam_with_budget_decay(self.parameters(), hp.lr, hp.lr_final, self.training_progress, hp.weight_decay)
 
     def _decay_steps(self) -> int | None:
         if self.hparams.decay_steps is not None:
@@ -198,19 +196,8 @@ class SegmenterModule(L.LightningModule):
     def training_progress(self, step: int) -> float:
         """Share of the training budget spent, in [0, 1]: ``step`` against the decay steps or, when the
         trainer has a time limit, its training time against that limit, whichever is further (0 with
-        neither: a constant learning rate)."""
-        steps = self._decay_steps()
-        frac = 0.0 if steps is None else step / max(1, steps)
-        trainer = self._trainer
-        timer = None
-        if trainer is not None:
-            timer = next(
-                (c for c in trainer.callbacks if type(c).__name__ == "Timer" and c._duration is not None),
-                None,
-            )
-        if timer is not None and timer.time_elapsed("train") > 0:
-            frac = max(frac, timer.time_elapsed("train") / timer._duration)
-        return min(1.0, frac)
+        neither: a constant learning rate); see :func:`selfmodel.schedule.budget_progress`."""
+        return budget_progress(self._trainer, step, self._decay_steps())
 
     def net_config(self) -> dict:
         """The hyperparameters that define :attr:`net` (see :func:`net_kwargs`)."""

@@ -3,8 +3,10 @@ import math
 import torch
 
 from selfmodel.ffksm.field import FFKSMField, rotate_into_virtual_frame
-from selfmodel.ffksm.rays import PinholeCamera, sample_pixels, sphere_segment, stratified_depths
+from selfmodel.ffksm.module import FFKSMModule
 from selfmodel.ffksm.render import SilhouetteRenderer, ffksm_composite, nerf_composite
+from selfmodel.ffksm.samplers import SphereSampler, dilate_masks, sample_pixels, sphere_segment, stratified_depths
+from sim.camera import CameraSpec
 
 
 def test_ffksm_layout_has_the_peer_parameter_count():
@@ -40,11 +42,11 @@ def test_virtual_frame_undoes_yaw_then_pitch():
 
 
 def test_camera_rays_hit_the_projected_pixels():
-    cam = PinholeCamera.look_at((1, 0, 0), (0, 0, 0), (0, 0, 1), 42.0, 100, 100)
+    cam = CameraSpec.look_at((1, 0, 0), (0, 0, 0), (0, 0, 1), 42.0, 100, 100)
     assert abs(cam.fx - 130.25) < 0.01
     o, d = cam.rays()
     pts = o + d * 0.9
-    uv = cam.project(pts)
+    uv, depth = cam.project(pts)
     cols, rows = torch.meshgrid(torch.arange(100) + 0.5, torch.arange(100) + 0.5, indexing="xy")
     torch.testing.assert_close(
         uv, torch.stack([cols.flatten(), rows.flatten()], -1).float(), atol=1e-3, rtol=0
@@ -84,13 +86,39 @@ def test_composites_stay_in_unit_interval():
     assert op.min() >= 0 and op.max() <= 1 + 1e-6
 
 
-def test_renderer_skips_rays_outside_the_workspace():
-    field = FFKSMField(width=16, num_frequencies=2, density_bias=1.0)
-    r = SilhouetteRenderer(num_samples=8, workspace_radius=0.3)
-    o = torch.tensor([[[1.0, 0, 0], [1.0, 0, 0]]])
-    d = torch.tensor([[[-1.0, 0, 0], [0, 0, 1.0]]])
-    out = r(field, torch.zeros(1, 4), o, d, jitter=False)
-    assert out[0, 1] == 0 and out[0, 0] > 0
+def test_sampler_keeps_only_rays_through_the_workspace():
+    s = SphereSampler(num_samples=8, radius=0.3, near=0.6, far=1.4)
+    o = torch.tensor([[[1.0, 0, 0], [1.0, 0, 0], [1.0, 0, 0]]])
+    d = torch.tensor([[[0, 0, 1.0], [-1.0, 0, 0], [0, 0, 1.0]]])
+    samples = s(o, d, jitter=False)
+    assert samples.hit.tolist() == [[False, True, False]] and samples.order.tolist() == [[1]]
+    torch.testing.assert_close(samples.depths[0, 0], stratified_depths(torch.tensor(0.7), torch.tensor(1.3), 8,
+                                                                       jitter=False))
+    torch.testing.assert_close(samples.points[0, 0, :, 0], 1.0 - samples.depths[0, 0])
+    assert samples.scatter(torch.tensor([[0.5]])).tolist() == [[0.0, 0.5, 0.0]]
+    empty = s(o[:, [0, 2]], d[:, [0, 2]])
+    assert empty.empty and empty.scatter(None).tolist() == [[0.0, 0.0]]
+
+
+def test_module_renders_zero_outside_the_workspace_and_something_inside():
+    m = FFKSMModule(field=dict(width=16, num_frequencies=2, density_bias=1.0),
+                    renderer=dict(num_samples=8, workspace_radius=0.3, activation="softplus"))
+    corner, centre = 0, 50 * 100 + 50  # a corner pixel misses the 0.3 m sphere; the centre pixel hits it
+    out = m.render_rays(torch.zeros(1, 4), torch.tensor([[corner, centre]]), jitter=False)
+    assert out[0, 0] == 0 and out[0, 1] > 0
+
+
+def test_renderer_only_composites():
+    sigma, vis = torch.randn(3, 5, 8), torch.randn(3, 5, 8)
+    depths = torch.linspace(0.7, 1.3, 8).expand(3, 5, 8)
+    r = SilhouetteRenderer(activation="softplus", train_clamp="straight_through")
+    torch.testing.assert_close(r(sigma, vis, depths), ffksm_composite(sigma, vis, activation="softplus"))
+    torch.testing.assert_close(r(sigma, vis, depths, clamp=False),
+                               ffksm_composite(sigma, vis, clamp=False, activation="softplus"))
+    torch.testing.assert_close(r(sigma, vis, depths, training=True),
+                               ffksm_composite(sigma, vis, activation="softplus", straight_through=True))
+    nerf = SilhouetteRenderer(mode="nerf", density_scale=50.0)
+    torch.testing.assert_close(nerf(sigma, vis, depths), nerf_composite(sigma, depths, 50.0))
 
 
 def test_joint_frequencies_set_the_kinematic_encoders_input_only():
@@ -140,8 +168,6 @@ def test_positional_encoding_follows_its_definition():
 
 
 def test_mask_dilation_is_a_square_of_the_given_radius():
-    from selfmodel.ffksm.rays import dilate_masks
-
     m = torch.zeros(1, 1, 11, 11)
     m[0, 0, 5, 5] = 1
     m[0, 0, 0, 10] = 1

@@ -1,17 +1,15 @@
-import dataclasses
-
 import torch
 
-from selfmodel.ffksm.build import pinhole_from_spec
 from selfmodel.ffksm.evaluate import nearest_pose_indices
 from selfmodel.ffksm.module import FFKSMModule
-from selfmodel.ffksm.rays import sample_pixels
+from selfmodel.ffksm.samplers import sample_pixels
 from selfmodel.metrics.mask import mask_mse
+from sim.camera_file import camera_to_mapping
 
 
 def _module(dm, **kw):
     return FFKSMModule(
-        camera=dataclasses.asdict(pinhole_from_spec(dm.camera)),
+        camera=camera_to_mapping(dm.camera),
         field=dict(width=32, num_frequencies=6, density_bias=-3.0),
         renderer=dict(num_samples=12, workspace_radius=dm.workspace_radius, activation="softplus"),
         **kw,
