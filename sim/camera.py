@@ -10,8 +10,9 @@ Conventions (metres, the arm's base frame = the simulator's world frame, +z up):
   ``p_world = position + rotation @ p_cam``. MuJoCo's cameras look along their -z with +y up
   (:meth:`CameraSpec.gl_rotation` gives that matrix).
 - Pixel (row i, column j) has its centre at continuous image coordinates (u, v) = (j + 0.5, i + 0.5), the
-  image's top-left corner at (0, 0). A camera-frame point (x, y, z), z > 0, projects to
-  u = cx + fx * x / z, v = cy + fy * y / z.
+  image's top-left corner at (0, 0), so a centred principal point is (width / 2, height / 2). OpenCV and
+  the camera YAML count from pixel centres: cx_opencv = cx - 0.5 (:meth:`CameraSpec.opencv_matrix`).
+  A camera-frame point (x, y, z), z > 0, projects to u = cx + fx * x / z, v = cy + fy * y / z.
 - ``distortion`` is OpenCV's (k1, k2, p1, p2, k3) of the raw sensor image. Rays, renders and projections are
   of the ideal (undistorted) pinhole; recorded frames are undistorted on load (``selfmodel.data.frames``), so
   everything downstream of the camera sees that pinhole. ``project(..., distort=True)`` maps to raw pixels.
@@ -194,9 +195,10 @@ class CameraSpec:
         """(fx, fy, cx, cy) in pixels."""
         return self.fx, self.fy, self.cx, self.cy
 
-    def matrix(self) -> np.ndarray:
-        """(3, 3) float64 intrinsic matrix K (OpenCV's camera matrix)."""
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+    def opencv_matrix(self) -> np.ndarray:
+        """(3, 3) float64 camera matrix K as OpenCV uses it (``cv2.undistort``, ``cv2.projectPoints``): OpenCV
+        puts pixel centres at integer coordinates, so its principal point is (cx - 0.5, cy - 0.5)."""
+        return np.array([[self.fx, 0.0, self.cx - 0.5], [0.0, self.fy, self.cy - 0.5], [0.0, 0.0, 1.0]])
 
     def rotation_matrix(self) -> np.ndarray:
         """(3, 3) float64 R_world_from_camera, OpenCV axes (columns: right, down, forward)."""

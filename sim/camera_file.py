@@ -18,6 +18,11 @@ The keys (see /work/coord/RULES.md; OpenCV conventions, metres, the arm's base f
     translation: [x, y, z]            # camera centre in the base frame, metres
     rms_reprojection_px: 0.3          # calibration residual (informational)
 
+``fx, fy, cx, cy`` are OpenCV's camera matrix exactly as ``cv2.calibrateCamera`` returns it, whose pixel
+centres lie at integer coordinates (a centred principal point of a 640x480 image is (319.5, 239.5)); the
+:class:`~sim.camera.CameraSpec` read from it counts from the image corner, ``cx = cx_yaml + 0.5``. FFKSM's
+camera is ``cx: 49.5, cy: 49.5`` for its 100 x 100 image.
+
 Optional: ``near`` and ``far`` (metres along the rays where the self-model samples; default the camera's
 distance to the base origin -/+ 0.4 m, FFKSM's 0.6 / 1.4 m for a camera 1 m away).
 
@@ -96,7 +101,8 @@ def camera_from_mapping(data: object, source: str = "camera") -> CameraSpec:
     far = _number(source, "far", data["far"], positive=True) if data.get("far") is not None else far
     if near >= far:
         raise ValueError(f"{source}: near must be < far, got near {near!r}, far {far!r}")
-    return CameraSpec(fx=fx, fy=fy, cx=cx, cy=cy, width=size["width"], height=size["height"], rotation=rot,
+    # OpenCV's pixel centres are integers; CameraSpec's are at +0.5 (see sim.camera).
+    return CameraSpec(fx=fx, fy=fy, cx=cx + 0.5, cy=cy + 0.5, width=size["width"], height=size["height"], rotation=rot,
                       position=pos, distortion=tuple(dist), near=near, far=far)
 
 
@@ -113,11 +119,28 @@ def load_camera(path: str | os.PathLike) -> CameraSpec:
     return camera_from_mapping(data, f"camera file {file}")
 
 
+def camera_from_config(value: object, key: str = "data.camera") -> CameraSpec | None:
+    """The camera a config value names: None (the caller's default camera), a camera-YAML path, or its mapping.
+    Errors are one line starting with ``key``."""
+    if value is None:
+        return None
+    try:
+        if isinstance(value, (str, os.PathLike)):
+            return load_camera(value)
+        if isinstance(value, Mapping):
+            return camera_from_mapping(value, "mapping")
+    except FileNotFoundError as err:
+        raise FileNotFoundError(f"{key}: {err}") from None
+    except ValueError as err:
+        raise ValueError(f"{key}: {err}") from None
+    raise ValueError(f"{key} must be null (FFKSM's camera) or the path of a {FORMAT} YAML, got {value!r}")
+
+
 def camera_to_mapping(camera: CameraSpec, rms_reprojection_px: float | None = None) -> dict:
     """The camera-YAML mapping of ``camera`` (``near``/``far`` only where they differ from the default)."""
     out = {
         "format": FORMAT, "width": camera.width, "height": camera.height,
-        "fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy,
+        "fx": camera.fx, "fy": camera.fy, "cx": camera.cx - 0.5, "cy": camera.cy - 0.5,
         "distortion": list(camera.distortion), "rotation": [list(r) for r in camera.rotation],
         "translation": list(camera.position),
     }

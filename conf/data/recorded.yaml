@@ -20,5 +20,5 @@ progress: true
 # (FFKSM's and the paper's datasets), made once and kept in memory, so the pipeline's masks can be kept too
 fresh_each_epoch: true
 mask_threshold: 0.35   # robot = every channel below this (segment=color's default)
-camera: null           # CameraSpec fields of the real camera, e.g. {position: [1, 0, 0], fovy_deg: 42}
+camera: null           # camera YAML (selfmodel-camera/1, hardware.calibrate_camera); null: FFKSM's camera
 workspace_radius: null # metres; null: the simulated arm's (sim.arm.WORKSPACE_RADIUS)

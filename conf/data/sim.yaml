@@ -17,3 +17,4 @@ progress: true
 # true: each training epoch draws new backgrounds and corruptions; false: one fixed corrupted image per pose
 # (FFKSM's and the paper's datasets), made once and kept in memory, so the pipeline's masks can be kept too
 fresh_each_epoch: true
+camera: null           # camera YAML to render from (selfmodel-camera/1, see docs/real_arm.md); null: FFKSM's camera

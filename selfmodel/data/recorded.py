@@ -8,6 +8,10 @@ background, denoising, segmentation and the self-model run on recorded frames un
   trains on with its real arm. It is only as good as the white wall behind the arm.
 - ``ee`` is unknown: NaN.
 - ``q`` is the *measured* angle (present position), not the commanded goal.
+- The camera is FFKSM's (``data.camera=null``) or a calibrated one (``data.camera=PATH``, a camera YAML from
+  ``hardware``'s calibration): frames are then undistorted on load and mapped to the square image of
+  ``data.resolution`` like the camera itself (:mod:`selfmodel.data.frames`), and the self-model casts that
+  pinhole's rays.
 - A new background needs to know which pixels are the arm, so compositing is allowed only for recordings made
   in front of a white wall (manifest ``white_wall: true``): the colour-threshold mask is the foreground and
   everything else (wall, white base, shadows) is replaced.
@@ -21,15 +25,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 
 from hardware.recording import read_recording
 from selfmodel.data.cache import RenderSet
+from selfmodel.data.frames import calibrated_frames, resize_square
 from selfmodel.data.seeding import sample_seed
 from selfmodel.data.sim import SPLIT_NAMES, SimDataModule
 from selfmodel.segment.color import color_threshold_mask
+from sim.camera import CameraSpec
 
 SPLIT_STREAM = 97
 
@@ -53,14 +58,6 @@ def split_counts(
     return [train, val, test]
 
 
-def resize_frames(rgb: np.ndarray, resolution: int) -> np.ndarray:
-    """(N, h, w, 3) uint8 -> (N, resolution, resolution, 3) uint8 (area interpolation when shrinking)."""
-    if rgb.shape[1:3] == (resolution, resolution):
-        return rgb
-    interp = cv2.INTER_AREA if rgb.shape[1] > resolution else cv2.INTER_LINEAR
-    return np.stack([cv2.resize(f, (resolution, resolution), interpolation=interp) for f in rgb])
-
-
 class RecordedDataModule(SimDataModule):
     """Frames of a recording made with ``python -m hardware.record``.
 
@@ -71,9 +68,10 @@ class RecordedDataModule(SimDataModule):
         fractions: (train, val, test) shares of the recording instead of counts.
         mask_threshold: colour-threshold level for the ``mask`` key (a pixel is robot when every channel is
             below it).
-        camera: ``sim.camera.CameraSpec`` fields of the camera that took the frames (the self-model casts its
-            rays from it); None: FFKSM's camera (1 m in front of the shoulder, vertical FOV 42°), which is
-            also the simulated recordings' camera.
+        camera: the camera YAML of the camera that took the frames (``selfmodel-camera/1``, see
+            ``sim.camera_file``): frames are undistorted and mapped to the square image, and the self-model
+            casts its rays from it; None: FFKSM's camera (1 m in front of the shoulder, vertical FOV 42°),
+            which is also the simulated recordings' camera.
         workspace_radius: radius (m) of a sphere around the shoulder holding the arm; None: the simulated
             arm's (``sim.arm.WORKSPACE_RADIUS``), right for an arm printed to the same dimensions.
         seed, background, noise, batch_size, eval_batch_size, num_workers, val_subset, motion_cue, progress,
@@ -98,7 +96,7 @@ class RecordedDataModule(SimDataModule):
         motion_cue: bool = False,
         progress: bool = True,
         mask_threshold: float = 0.35,
-        camera: dict | None = None,
+        camera: str | None = None,
         workspace_radius: float | None = None,
         fresh_each_epoch: bool = True,
     ) -> None:
@@ -106,7 +104,7 @@ class RecordedDataModule(SimDataModule):
             variant="intact", resolution=resolution, n_train=n_train, n_val=n_val, n_test=n_test, seed=seed,
             cache_dir=None, background=background, noise=noise, batch_size=batch_size,
             eval_batch_size=eval_batch_size, num_workers=num_workers, val_subset=val_subset,
-            motion_cue=motion_cue, progress=progress, fresh_each_epoch=fresh_each_epoch,
+            motion_cue=motion_cue, progress=progress, fresh_each_epoch=fresh_each_epoch, camera=camera,
         )
         if not 0.0 < mask_threshold < 1.0:
             raise ValueError(f"data.mask_threshold must be in (0, 1), got {mask_threshold}")
@@ -123,7 +121,7 @@ class RecordedDataModule(SimDataModule):
         self.counts = dict(zip(SPLIT_NAMES, split_counts(len(self.recording), self.requested, self.fractions),
                                strict=True))
         self.mask_threshold = mask_threshold
-        self._camera_fields = camera
+        self._check_camera_crop(manifest)
         if workspace_radius is not None and workspace_radius <= 0:
             raise ValueError(f"data.workspace_radius must be > 0 metres, got {workspace_radius}")
         self._workspace_radius = workspace_radius
@@ -134,12 +132,30 @@ class RecordedDataModule(SimDataModule):
         raise AttributeError("a recording has no simulator: no ground-truth masks, surface points or EE")
 
     @property
-    def camera(self):
-        from sim.camera import CameraSpec
+    def camera(self) -> CameraSpec:
+        """The pinhole of the frames as this module yields them (undistorted, square, ``resolution`` px)."""
+        return (self.camera_spec or CameraSpec()).undistorted().with_resolution(self.resolution)
 
-        if self._camera_fields is not None:
-            return CameraSpec(**{**self._camera_fields, "resolution": self.resolution})
-        return CameraSpec(resolution=self.resolution)
+    def _check_camera_crop(self, manifest: dict) -> None:
+        """Square frames of a non-square calibrated camera must be its centred square, not a stretch."""
+        cam, info = self.camera_spec, manifest.get("camera")
+        if cam is None or cam.width == cam.height or not isinstance(info, dict) or info.get("crop", True):
+            return
+        raise ValueError(
+            f"data.camera: {self.path}/manifest.json was recorded with camera.crop=false (the {cam.width}x"
+            f"{cam.height} image stretched to a square), which a calibrated pinhole cannot describe; record with "
+            "camera.crop=true"
+        )
+
+    def _frames(self) -> np.ndarray:
+        """Every recorded frame as a square RGB image of ``camera``, undistorted when the camera has a YAML."""
+        frames = self.recording.load_frames()
+        if self.camera_spec is None:
+            return resize_square(frames, self.resolution)
+        try:
+            return calibrated_frames(frames, self.camera_spec, self.resolution)
+        except ValueError as err:
+            raise ValueError(f"data.camera: {self.path}: {err}") from None
 
     @property
     def workspace_radius(self) -> float:
@@ -167,7 +183,7 @@ class RecordedDataModule(SimDataModule):
         if self.renders:
             return
         self.split_indices = self._split()
-        rgb = resize_frames(self.recording.load_frames(), self.resolution)
+        rgb = self._frames()
         x = torch.from_numpy(rgb).permute(0, 3, 1, 2).float() / 255.0
         robot = color_threshold_mask(x, self.mask_threshold)[:, 0].bool().numpy()
         for split, idx in self.split_indices.items():

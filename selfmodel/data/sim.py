@@ -12,6 +12,7 @@ from torch.utils.data import DataLoader
 from selfmodel.data.cache import RenderSet, load_or_build
 from selfmodel.data.dataset import CompositedDataset, EpochSampler
 from selfmodel.data.seeding import sample_seed
+from sim.camera_file import camera_from_config
 
 SPLIT_NAMES = ("train", "val", "test")
 
@@ -62,6 +63,9 @@ class SimDataModule(L.LightningDataModule):
         fresh_each_epoch: True: every training epoch draws new backgrounds and corruptions; False: a fixed
             set of frames (each pose corrupted once, as in FFKSM's and the paper's datasets), made once and
             kept in memory.
+        camera: the path of a camera YAML (``selfmodel-camera/1``, e.g. from ``hardware``'s calibration) to
+            render from, mapped to the square ``resolution`` image as ``sim.camera.CameraSpec.with_resolution``
+            says (lens distortion is not rendered); None: FFKSM's camera.
     """
 
     def __init__(
@@ -82,6 +86,7 @@ class SimDataModule(L.LightningDataModule):
         motion_cue: bool = False,
         progress: bool = True,
         fresh_each_epoch: bool = True,
+        camera: str | None = None,
     ) -> None:
         super().__init__()
         _check_count("resolution", resolution, 8)
@@ -95,6 +100,7 @@ class SimDataModule(L.LightningDataModule):
         self.batch_size, self.eval_batch_size, self.num_workers = batch_size, eval_batch_size, num_workers
         self.val_subset, self.motion_cue, self.progress = val_subset, motion_cue, progress
         self.fresh_each_epoch = fresh_each_epoch
+        self.camera_spec = camera_from_config(camera, "data.camera")  # None: FFKSM's camera
         self._datasets: dict[str, CompositedDataset] = {}
         self.renders: dict[str, RenderSet] = {}
         self.rendered_splits: list[str] = []  # the splits this instance had to render (empty: all cached)
@@ -106,7 +112,8 @@ class SimDataModule(L.LightningDataModule):
         if self._simulator is None:
             from sim.arm import ArmSimulator
 
-            self._simulator = ArmSimulator(variant=self.variant, resolution=self.resolution)
+            cam = None if self.camera_spec is None else self.camera_spec.undistorted()
+            self._simulator = ArmSimulator(variant=self.variant, resolution=self.resolution, camera=cam)
         return self._simulator
 
     @property
