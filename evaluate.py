@@ -4,17 +4,12 @@ python evaluate.py ckpt_path=outputs/ffksm/.../checkpoints/last.ckpt
 python evaluate.py model=denoise noise=sp noise.p=0.1 denoise=median
 """
 
-import os
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
+from omegaconf import DictConfig
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("LP_NUM_THREADS", "0")  # single-threaded Mesa: forked workers do not hang
-
-import hydra  # noqa: E402
-from hydra.core.hydra_config import HydraConfig  # noqa: E402
-from hydra.types import RunMode  # noqa: E402
-from omegaconf import DictConfig  # noqa: E402
-
-from selfmodel.cli import run_entry  # noqa: E402
+from selfmodel.cli import run_entry
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")

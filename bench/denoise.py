@@ -26,7 +26,6 @@ Gaussian rows it reads 1–2 dB below the 13×13 NLM rows.
 from __future__ import annotations
 
 import argparse
-import os
 
 import cv2
 import numpy as np
@@ -51,7 +50,6 @@ QUICK_LEVELS = {"blur": (1.0, 3.0), "sp": (0.02, 0.3), "gauss": (10.0, 50.0)}
 def robot_images(n: int, clutter: bool, seed: int) -> tuple[torch.Tensor, torch.Tensor, str]:
     """(n, 3, 100, 100) clean images, (n, 1, 100, 100) robot masks, and where they came from."""
     try:
-        os.environ.setdefault("MUJOCO_GL", "egl")
         from sim.arm import ArmSimulator, sample_valid_poses
 
         sim = ArmSimulator(resolution=100)

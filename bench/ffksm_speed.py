@@ -14,14 +14,11 @@ in the same run, and prints both rows and the ratio of their final errors.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from datetime import timedelta as _timedelta
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("LP_NUM_THREADS", "0")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import lightning as L  # noqa: E402

@@ -1,7 +1,5 @@
 import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("LP_NUM_THREADS", "0")  # single-threaded Mesa: forked workers do not hang
 os.environ.setdefault("WANDB_MODE", "offline")
 
 import pytest  # noqa: E402

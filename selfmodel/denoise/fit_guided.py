@@ -11,12 +11,9 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 from pathlib import Path
 
 import torch
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco (sim.arm renders)
 
 from selfmodel.corrupt import gaussian_noise, salt_and_pepper
 from selfmodel.denoise.features import IMPULSE_FEATURES, box_filter, flatten_features, impulse_features

@@ -1,11 +1,7 @@
 """``python -m selfmodel.tasks {trajectory|damage} ckpt_path=PATH [key=value ...]``; see selfmodel/tasks/run.py."""
 
-import os
 import sys
 
-os.environ.setdefault("MUJOCO_GL", "egl")
-os.environ.setdefault("LP_NUM_THREADS", "0")
-
-from selfmodel.tasks.run import main  # noqa: E402
+from selfmodel.tasks.run import main
 
 sys.exit(main())

@@ -12,7 +12,6 @@ what a sweep calls with a model it already holds.
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from pathlib import Path
@@ -237,7 +236,6 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run_from_checkpoint(task: str, cfg: DictConfig) -> tuple[dict, Path]:
     from selfmodel.ffksm.build import build_ffksm
-    os.environ.setdefault("MUJOCO_GL", "egl")
     ckpt, run_cfg = load_checkpoint_config(cfg.ckpt_path)
     out_dir = Path(cfg.out_dir) if cfg.out_dir else default_out_dir(cfg.ckpt_path)
     dm = datamodule_for(run_cfg, str(run_cfg.data.variant), 1, 1, 1, cfg.cache_dir)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
 import torch
@@ -20,7 +18,6 @@ def test_color_threshold_is_exact_on_white_synthetic():
 
 
 def test_color_threshold_is_exact_on_white_simulated_arm():
-    os.environ.setdefault("MUJOCO_GL", "egl")
     arm = pytest.importorskip("sim.arm")
     sim = arm.ArmSimulator(resolution=64)
     qs = sim.sample_valid_poses(3, rng=0)
