@@ -223,6 +223,13 @@ class CameraSpec:
         return self.fx == self.fy and self.cx == self.width / 2.0 and self.cy == self.height / 2.0
 
     @property
+    def resolution(self) -> int:
+        """The side of a square camera, pixels (ValueError for a non-square one: see :meth:`with_resolution`)."""
+        if self.width != self.height:
+            raise ValueError(f"a {self.width}x{self.height} camera has no single resolution; use with_resolution(n)")
+        return self.width
+
+    @property
     def fovy_deg(self) -> float:
         """Vertical field of view through the image centre, degrees (exact for a centred principal point)."""
         return math.degrees(2.0 * math.atan((self.height / 2.0) / self.fy))

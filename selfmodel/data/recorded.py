@@ -34,6 +34,7 @@ from selfmodel.data.frames import calibrated_frames, resize_square
 from selfmodel.data.seeding import sample_seed
 from selfmodel.data.sim import SPLIT_NAMES, SimDataModule
 from selfmodel.segment.color import color_threshold_mask
+from sim.arm import WORKSPACE_RADIUS
 from sim.camera import CameraSpec
 
 SPLIT_STREAM = 97
@@ -162,8 +163,6 @@ class RecordedDataModule(SimDataModule):
         """Metres around the shoulder that hold the whole arm (the self-model samples rays inside it)."""
         if self._workspace_radius is not None:
             return float(self._workspace_radius)
-        from sim.arm import WORKSPACE_RADIUS
-
         return float(WORKSPACE_RADIUS)
 
     def render_spec(self, split: str) -> dict:

@@ -12,6 +12,7 @@ from selfmodel.ffksm.render import SilhouetteRenderer
 from selfmodel.ffksm.samplers import SphereSampler, dilate_masks, sample_pixels
 from selfmodel.metrics.mask import mask_mse
 from selfmodel.schedule import adam_with_budget_decay, budget_progress
+from selfmodel.segment.color import ColorThresholdSegmenter
 from sim.camera import CameraSpec
 from sim.camera_file import camera_from_mapping
 
@@ -26,8 +27,6 @@ class MaskPipeline(nn.Module):
         super().__init__()
         self.denoiser = denoiser if denoiser is not None else nn.Identity()
         if segmenter is None:
-            from selfmodel.segment.color import ColorThresholdSegmenter
-
             segmenter = ColorThresholdSegmenter()
         self.segmenter = segmenter
 

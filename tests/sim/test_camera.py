@@ -34,6 +34,9 @@ def test_default_is_ffksms_camera():
     assert (cam.near, cam.far) == (0.6, 1.4)
     assert cam.fovy_deg == 42.0
     assert cam.position == (1.0, 0.0, 0.0) and not cam.has_distortion
+    assert cam.resolution == 100 and cam.with_resolution(64).resolution == 64
+    with pytest.raises(ValueError, match="no single resolution"):
+        _ = cam.replace(width=120).resolution
 
 
 @pytest.mark.parametrize("n", [32, 100])
