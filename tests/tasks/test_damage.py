@@ -1,11 +1,8 @@
-import dataclasses
-
 import lightning as L
 import pytest
 import torch
 
 from selfmodel.data.sim import SimDataModule
-from selfmodel.ffksm.build import pinhole_from_spec
 from selfmodel.ffksm.module import FFKSMModule, MaskPipeline
 from selfmodel.tasks.damage import (
     calibrate_threshold,
@@ -16,6 +13,7 @@ from selfmodel.tasks.damage import (
     recover,
     window_means,
 )
+from sim.camera_file import camera_to_mapping
 from tests.tasks.oracle import SimulatorSelfModel
 
 
@@ -61,7 +59,7 @@ def test_a_perfect_intact_model_detects_a_short_link_and_never_false_alarms(data
 
 
 def _fit(dm, steps: int) -> FFKSMModule:
-    module = FFKSMModule(camera=dataclasses.asdict(pinhole_from_spec(dm.camera)),
+    module = FFKSMModule(camera=camera_to_mapping(dm.camera),
                          field=dict(width=16, num_frequencies=4), renderer=dict(num_samples=8,
                          workspace_radius=dm.workspace_radius), rays_per_image=64, warmup_steps=10,
                          decay_steps=steps, seed=0)
