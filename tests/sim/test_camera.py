@@ -1,6 +1,7 @@
 import math
 import pickle
 
+import cv2
 import mujoco
 import numpy as np
 import pytest
@@ -199,3 +200,18 @@ def test_camera_pickles():
     back = pickle.loads(pickle.dumps(cam))
     assert back == cam
     np.testing.assert_array_equal(back.rotation_matrix(), cam.rotation_matrix())
+
+
+def test_distorted_projection_is_opencvs():
+    cam = CameraSpec.look_at((0.95, 0.2, 0.1), width=160, height=120).replace(
+        cx=83.0, cy=57.5, distortion=(-0.3, 0.1, 0.002, -0.001, 0.02)
+    )
+    pts = ArmSimulator(resolution=16).surface_points(np.zeros(4), 50, rng=1).astype(np.float64)
+    uv, _ = cam.project(pts, distort=True)
+    r = cam.rotation_matrix().T  # world -> camera
+    rvec, _ = cv2.Rodrigues(r)
+    tvec = -r @ np.asarray(cam.position)
+    ref, _ = cv2.projectPoints(pts, rvec, tvec, cam.opencv_matrix(), np.asarray(cam.distortion))
+    np.testing.assert_allclose(uv, ref.reshape(-1, 2) + 0.5, atol=1e-9)  # OpenCV counts from pixel centres
+    ideal, _ = cam.project(pts)
+    assert np.abs(ideal - uv).max() > 0.5  # the lens model moved them
