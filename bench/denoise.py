@@ -36,12 +36,19 @@ from rich.console import Console
 from rich.table import Table
 from skimage.restoration import denoise_nl_means, wiener
 
+os.environ.setdefault("MUJOCO_GL", "egl")  # before sim.arm imports mujoco
+
 from selfmodel.corrupt import CORRUPTIONS, gaussian_blur, gaussian_kernel2d, gaussian_noise, salt_and_pepper
+from selfmodel.data.backgrounds import ProceduralBackground, composite
 from selfmodel.denoise import NLM, Median, Wiener
-from selfmodel.denoise.detect import AutoDenoiser, detect_corruption
-from selfmodel.denoise.switching_median import IFTSVMSwitchingMedian
+from selfmodel.denoise.auto import AutoDenoiser
+from selfmodel.denoise.detect import detect_corruption
+from selfmodel.denoise.estimate import BLUR_CALIBRATION, blur_calibration
+from selfmodel.denoise.iftsvm.switching_median import IFTSVMSwitchingMedian
 from selfmodel.metrics.image import boundary_f1, psnr, ssim
 from selfmodel.segment.color import color_threshold_mask
+from sim.arm import ArmSimulator, sample_valid_poses
+from tests.denoise._images import robot_like  # the synthetic fallback (run from the repository root)
 from timing import timed  # bench/timing.py: the script's own folder is on sys.path
 
 LEVELS = {"blur": (1.0, 1.5, 2.0, 3.0), "sp": (0.02, 0.1, 0.2, 0.3), "gauss": (10.0, 25.0, 35.0, 50.0)}
@@ -51,24 +58,17 @@ QUICK_LEVELS = {"blur": (1.0, 3.0), "sp": (0.02, 0.3), "gauss": (10.0, 50.0)}
 def robot_images(n: int, clutter: bool, seed: int) -> tuple[torch.Tensor, torch.Tensor, str]:
     """(n, 3, 100, 100) clean images, (n, 1, 100, 100) robot masks, and where they came from."""
     try:
-        os.environ.setdefault("MUJOCO_GL", "egl")
-        from sim.arm import ArmSimulator, sample_valid_poses
-
         sim = ArmSimulator(resolution=100)
         r = sim.render_many(sample_valid_poses(n, rng=seed))
         rgb = torch.from_numpy(r.rgb).permute(0, 3, 1, 2).float() / 255
         mask = torch.from_numpy(r.robot_mask)[:, None].float()
         geom = torch.from_numpy(r.geometry_mask)[:, None].float()
         if clutter:
-            from selfmodel.data.backgrounds import ProceduralBackground, composite
-
             g = torch.Generator().manual_seed(seed)
             bg = ProceduralBackground()
             rgb = composite(rgb, geom, torch.stack([bg.sample(g, 100, 100) for _ in range(n)]))
         return rgb, mask, "sim.arm"
     except Exception as e:  # no GL, no simulator: still benchmark on synthetic bars
-        from tests.denoise._images import robot_like
-
         x, m = robot_like(n, clutter, seed, size=100)
         return x, m, f"synthetic ({type(e).__name__})"
 
@@ -144,8 +144,6 @@ def ref_sk_wiener(y: torch.Tensor, sigma: float) -> torch.Tensor:
 
 def calibrate_blur(n: int = 48) -> None:
     """Print :data:`selfmodel.denoise.estimate.BLUR_CALIBRATION` measured on renders the benchmark never uses."""
-    from selfmodel.denoise.estimate import BLUR_CALIBRATION, blur_calibration
-
     sigmas = BLUR_CALIBRATION[1][2:]
     clean = torch.cat([robot_images(n, clutter, seed=7 + clutter)[0] for clutter in (False, True)])
     raw = blur_calibration((clean * 255).round() / 255, sigmas)

@@ -1,8 +1,13 @@
-# Detect each image's corruption (type and level) and route it: blur -> Wiener, sp -> the IFT-SVM switching
-# median (or the plain median: denoise.sp=median), gauss -> NLM.
+# Detect each image's corruption (type and level) and route it: blur -> Wiener, sp -> the filter of the group
+# denoise/sp (conf/denoise/sp/: switching_median, the IFT-SVM switching median, or median: denoise/sp=median),
+# gauss -> NLM.
 # tuned_path (top level): a file from `python -m selfmodel.denoise.tune denoise=auto noise=random`; each filter
 # node also takes its own tuned_path (a file from tuning that filter alone).
-_target_: selfmodel.denoise.detect.AutoDenoiser
+defaults:
+  - sp: switching_median
+  - _self_
+
+_target_: selfmodel.denoise.auto.AutoDenoiser
 pass_level: true
 tuned_path: null
 detector:
@@ -14,23 +19,13 @@ detector:
   texture_anisotropy: 2.0
   chroma_threshold: 8.0
 wiener:
-  _target_: selfmodel.denoise.Wiener
+  _target_: selfmodel.denoise.wiener.Wiener
   sigma: null
   k: 0.001
   sigma_scale: 1.0
   tuned_path: null
-sp: switching_median   # salt-and-pepper filter: switching_median (the node below) | median (the plain median)
-switching_median:
-  _target_: selfmodel.denoise.guided.IFTSVMSwitchingMedian
-  weights: default
-  threshold: 0.5
-  candidate: 0.05
-median:
-  _target_: selfmodel.denoise.Median
-  kernel_size: 3
-  tuned_path: null
 nlm:
-  _target_: selfmodel.denoise.NLM
+  _target_: selfmodel.denoise.nlm.NLM
   h_factor: 0.7
   sigma: null
   patch_size: 3

@@ -1,5 +1,5 @@
 # k x k median, reflect border; blend a: output (1 - a) x + a median(x), 1 = plain median (learnable).
-_target_: selfmodel.denoise.Median
+_target_: selfmodel.denoise.median.Median
 kernel_size: 3
 blend: 1.0
 learn_blend: true

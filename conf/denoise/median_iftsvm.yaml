@@ -3,7 +3,7 @@
 # weights: "default" = the shipped selfmodel/denoise/weights/median_iftsvm.pt, or a path to a refitted file.
 # threshold: detector probability above which a pixel is not a median source; candidate: above which it may
 # be replaced at all.
-_target_: selfmodel.denoise.guided.IFTSVMSwitchingMedian
+_target_: selfmodel.denoise.iftsvm.switching_median.IFTSVMSwitchingMedian
 weights: default
 threshold: 0.5
 candidate: 0.05

@@ -1,7 +1,7 @@
 # Non-Local Means with h = h_factor * sigma * (25 / sigma)^h_power; sigma (0-255) null = estimated per image.
 # 3x3 patches and h_power 0.3 were the best on the simulated arm at sigma 10-50 (docs/denoise.md).
 # tuned_path: a file written by `python -m selfmodel.denoise.tune denoise=nlm ...` (null: the values here).
-_target_: selfmodel.denoise.NLM
+_target_: selfmodel.denoise.nlm.NLM
 h_factor: 0.7
 sigma: null
 patch_size: 3

@@ -1,2 +1,2 @@
 # No filter.
-_target_: selfmodel.denoise.Identity
+_target_: selfmodel.denoise.base.Identity

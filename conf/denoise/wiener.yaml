@@ -1,6 +1,6 @@
 # Wiener deconvolution H*/(|H|^2 + K) of a Gaussian PSF. sigma: PSF sigma in pixels, null = blind (estimated
 # per image from its edges, calibrated on simulated arm renders). k: noise-to-signal ratio (learnable, log).
-_target_: selfmodel.denoise.Wiener
+_target_: selfmodel.denoise.wiener.Wiener
 sigma: null
 kernel_size: null
 k: 0.001

@@ -13,6 +13,7 @@ from collections.abc import Callable
 
 import torch
 import torch.nn.functional as F
+from kornia.filters import gaussian_blur2d
 
 
 def _u(g: torch.Generator, *shape: int, low: float = 0.0, high: float = 1.0) -> torch.Tensor:
@@ -354,11 +355,5 @@ def finish(g: torch.Generator, img: torch.Tensor, blur_prob: float = 0.3) -> tor
     img = img.pow(gamma) * float(_u(g, 1, low=0.7, high=1.15))
     if float(_u(g, 1)) < blur_prob:
         sigma = float(_u(g, 1, low=0.5, high=1.5))
-        r = 3
-        k = torch.exp(-((torch.arange(-r, r + 1, dtype=torch.float32)) ** 2) / (2 * sigma**2))
-        k = (k / k.sum()).view(1, 1, 1, -1)
-        x = img.unsqueeze(1)
-        x = F.conv2d(F.pad(x, (r, r, 0, 0), mode="replicate"), k)
-        x = F.conv2d(F.pad(x, (0, 0, r, r), mode="replicate"), k.transpose(2, 3))
-        img = x.squeeze(1)
+        img = gaussian_blur2d(img[None], (7, 7), (sigma, sigma), border_type="replicate")[0]  # 7 taps, r = 3
     return img.clamp(0, 1)

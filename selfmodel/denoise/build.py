@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from hydra.utils import instantiate
 from torch import nn
+
+from selfmodel.denoise.base import Identity
 
 
 def build_denoiser(cfg, datamodule, trained: dict | None = None) -> nn.Module:
-    from selfmodel.denoise.base import Identity
-    from selfmodel.runner import instantiate_optional
-
-    return instantiate_optional(cfg.get("denoise")) or Identity()
+    """``cfg.denoise`` instantiated; :class:`Identity` when the node is absent or names no ``_target_``."""
+    node = cfg.get("denoise")
+    return instantiate(node) if node is not None and "_target_" in node else Identity()

@@ -1,4 +1,5 @@
-"""Corruption detector (type and level from the image alone) and ``denoise=auto``, which routes per image.
+"""Corruption detector: the type and level of each image's corruption from the image alone (for ``denoise=auto``,
+:mod:`selfmodel.denoise.auto`, which routes each image to its filter).
 
 Decision order, each test robust to the corruptions after it:
 1. salt-and-pepper: pixels exactly 0 or 1 in every channel that stand out from their 3×3 median
@@ -16,26 +17,17 @@ The thresholds are the smallest levels worth filtering: an image below all three
 
 from __future__ import annotations
 
-import inspect
 from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from selfmodel.checks import check_image
 from selfmodel.corrupt import CORRUPTIONS
-from selfmodel.denoise.base import Identity, check_image
 from selfmodel.denoise.estimate import estimate_blur_sigma, estimate_noise_sigma, impulse_fraction
-from selfmodel.denoise.median import Median
-from selfmodel.denoise.nlm import NLM
-from selfmodel.denoise.switching_median import IFTSVMSwitchingMedian
-from selfmodel.denoise.wiener import Wiener
 
 NONE, BLUR, SP, GAUSS = (CORRUPTIONS.index(k) for k in ("none", "blur", "sp", "gauss"))
-
-#: NLM search window of the router's Gaussian route (``denoise=nlm`` keeps 13): wider windows cost the learned
-#: segmenter's masks in clutter, and 7 ties 5 on masks with more PSNR (``bench/nlm_window.py``, docs/denoise.md).
-AUTO_NLM_SEARCH = 7
 
 
 class Detection(NamedTuple):
@@ -166,99 +158,6 @@ class CorruptionDetector(nn.Module):
 
     def forward(self, x: torch.Tensor) -> Detection:
         return detect_corruption(x, **self.thresholds)
-
-
-#: ``denoise=auto``'s choices for salt-and-pepper images (``denoise.sp``).
-SP_FILTERS = ("switching_median", "median")
-
-
-class AutoDenoiser(nn.Module):
-    """``denoise=auto``: detect each image's corruption and route it to its filter with the estimated level.
-
-    blur → ``wiener(x, sigma=estimated blur σ)``; sp → the IFT-SVM switching median (``sp="switching_median"``,
-    the default: 2.9–7.8 dB above the plain median on the benchmark, boundary F1 as good or better) or the
-    plain median (``sp="median"``); gauss → ``nlm(x, sigma=estimated σ)``; none → x.
-
-    Args:
-        wiener, median, nlm: the filters (defaults: blind :class:`Wiener`, 3×3 :class:`Median`, :class:`NLM` with
-            a ``AUTO_NLM_SEARCH`` = 7 search window).
-            Any ``forward(x)`` module fits (e.g. guided NLM); one whose ``forward`` takes a second argument gets
-            the detector's (B,) level there.
-        switching_median: the sp filter for ``sp="switching_median"`` (default: the shipped
-            :class:`~selfmodel.denoise.switching_median.IFTSVMSwitchingMedian`).
-        sp: which of ``switching_median`` and ``median`` salt-and-pepper images go to. Only that one is kept,
-            as ``self.median`` (so a tuned file's parameter names follow the choice).
-        detector: a :class:`CorruptionDetector` (default thresholds if ``None``).
-        pass_level: hand the estimated level to the filters that take it (else they estimate it themselves).
-        tuned_path: a file written by ``python -m selfmodel.denoise.tune denoise=auto`` (all sub-filters'
-            parameters); each sub-filter's own config node also takes ``tuned_path``.
-
-    ``forward(x)`` returns the restored (B, C, H, W) image; the last :class:`Detection` is kept in
-    ``self.last_detection`` (for ``test/detect_accuracy``), and :meth:`route` returns both.
-    """
-
-    def __init__(
-        self,
-        wiener: nn.Module | None = None,
-        median: nn.Module | None = None,
-        nlm: nn.Module | None = None,
-        detector: CorruptionDetector | None = None,
-        pass_level: bool = True,
-        tuned_path: str | None = None,
-        switching_median: nn.Module | None = None,
-        sp: str = "switching_median",
-    ) -> None:
-        super().__init__()
-        if sp not in SP_FILTERS:
-            raise ValueError(f"denoise.sp must be one of {list(SP_FILTERS)}, got {sp!r}")
-        self.sp = sp
-        self.wiener = wiener if wiener is not None else Wiener()
-        if sp == "median":
-            self.median = median if median is not None else Median(3)
-        else:
-            self.median = switching_median if switching_median is not None else IFTSVMSwitchingMedian()
-        self.nlm = nlm if nlm is not None else NLM(search_size=AUTO_NLM_SEARCH)
-        self.detector = detector if detector is not None else CorruptionDetector()
-        self.identity = Identity()
-        self.pass_level = bool(pass_level)
-        self._takes_level = {name: _takes_level(getattr(self, name)) for name in ("wiener", "nlm")}
-        self.last_detection: Detection | None = None
-        if tuned_path is not None:
-            from selfmodel.denoise.tune import load_tuned  # tune imports the metrics; only needed here
-
-            load_tuned(tuned_path, self)
-
-    def route(self, x: torch.Tensor) -> tuple[torch.Tensor, Detection]:
-        check_image(x)
-        det = self.detector(x)
-        out = [None] * x.shape[0]
-        for code in (NONE, BLUR, SP, GAUSS):
-            idx = (det.kind == code).nonzero().flatten()
-            if idx.numel() == 0:
-                continue
-            xs = x[idx]
-            if code in (BLUR, GAUSS):
-                name = "wiener" if code == BLUR else "nlm"
-                f = getattr(self, name)
-                ys = f(xs, det.level[idx]) if self.pass_level and self._takes_level[name] else f(xs)
-            elif code == SP:
-                ys = self.median(xs)
-            else:
-                ys = self.identity(xs)
-            for j, i in enumerate(idx.tolist()):
-                out[i] = ys[j]
-        return torch.stack(out), det
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        y, det = self.route(x)
-        self.last_detection = det
-        return y
-
-
-def _takes_level(module: nn.Module) -> bool:
-    params = list(inspect.signature(module.forward).parameters.values())
-    positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
-    return len(positional) >= 2 or any(p.kind == p.VAR_POSITIONAL for p in params)
 
 
 def detect_accuracy(pred_kind: torch.Tensor, true_kind: torch.Tensor) -> float:

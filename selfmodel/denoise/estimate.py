@@ -19,9 +19,10 @@ import functools
 
 import torch
 import torch.nn.functional as F
+from kornia.filters import spatial_gradient
 
+from selfmodel.checks import check_image
 from selfmodel.corrupt import default_kernel_size, gaussian_blur, gaussian_kernel1d
-from selfmodel.denoise.base import check_image
 from selfmodel.denoise.median import median_filter
 
 _MAD = 0.6744897501960817
@@ -97,10 +98,9 @@ def impulse_fraction(x: torch.Tensor, threshold: float = 0.3) -> torch.Tensor:
 
 
 def _gradient_magnitude(g: torch.Tensor) -> torch.Tensor:
-    gp = F.pad(g, (1, 1, 1, 1), mode="replicate")
-    gx = (gp[..., 1:-1, 2:] - gp[..., 1:-1, :-2]) / 2
-    gy = (gp[..., 2:, 1:-1] - gp[..., :-2, 1:-1]) / 2
-    return torch.sqrt(gx**2 + gy**2)
+    """Central-difference gradient magnitude, replicate border: kornia's ``spatial_gradient(mode="diff")``."""
+    d = spatial_gradient(g, mode="diff", order=1)
+    return torch.sqrt(d[:, :, 0] ** 2 + d[:, :, 1] ** 2)
 
 
 _REBLUR = 1.5

@@ -10,6 +10,7 @@ import torch
 from rich.progress import track
 from torch import nn
 
+from selfmodel.denoise.figures import denoise_grid
 from selfmodel.metrics.image import boundary_f1, psnr, ssim
 from selfmodel.metrics.mask import mask_f1, mask_iou
 from selfmodel.segment.color import color_threshold_mask
@@ -17,8 +18,6 @@ from selfmodel.segment.color import color_threshold_mask
 
 @torch.no_grad()
 def evaluate_denoiser(model: nn.Module, datamodule, out_dir: Path, cfg) -> dict:
-    from selfmodel.denoise.figures import denoise_grid
-
     model.eval()
     sums: dict[str, list[torch.Tensor]] = {}
     masks: dict[str, list[torch.Tensor]] = {"noisy": [], "denoised": [], "gt": []}

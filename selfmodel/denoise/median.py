@@ -17,20 +17,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from selfmodel.denoise.base import check_image
+from selfmodel.checks import check_image, check_odd
+from selfmodel.denoise.tuned_file import load_tuned
 
 _BORDERS = ("reflect", "replicate")
-
-
-def _check_kernel_size(kernel_size: int) -> int:
-    if (
-        isinstance(kernel_size, bool)
-        or int(kernel_size) != kernel_size
-        or kernel_size < 1
-        or kernel_size % 2 == 0
-    ):
-        raise ValueError(f"median kernel_size must be an odd integer >= 1, got {kernel_size}")
-    return int(kernel_size)
 
 
 def _sort2(a: torch.Tensor, b: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -142,7 +132,7 @@ def median_filter(x: torch.Tensor, kernel_size: int = 3, border: str = "reflect"
         (B, C, H, W), each pixel one of its window's values (the gradient flows to that pixel).
     """
     check_image(x)
-    k = _check_kernel_size(kernel_size)
+    k = check_odd("median kernel_size", kernel_size)
     if border not in _BORDERS:
         raise ValueError(f"median border must be one of {list(_BORDERS)}, got {border!r}")
     if k == 1:
@@ -194,7 +184,7 @@ class Median(nn.Module):
         self, kernel_size: int = 3, blend: float = 1.0, learn_blend: bool = True, tuned_path: str | None = None
     ) -> None:
         super().__init__()
-        self.kernel_size = _check_kernel_size(kernel_size)
+        self.kernel_size = check_odd("median kernel_size", kernel_size)
         if not 0.0 <= float(blend) <= 1.0:
             raise ValueError(f"denoise.blend must be in [0, 1], got {blend}")
         t = torch.tensor(float(blend))
@@ -203,8 +193,6 @@ class Median(nn.Module):
         else:
             self.register_buffer("blend", t)
         if tuned_path is not None:
-            from selfmodel.denoise.tune import load_tuned  # tune imports the metrics; only needed here
-
             load_tuned(tuned_path, self)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

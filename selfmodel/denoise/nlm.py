@@ -22,14 +22,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from selfmodel.denoise.base import check_image
+from selfmodel.checks import check_image, check_odd
 from selfmodel.denoise.estimate import estimate_noise_sigma
-
-
-def _check_odd(name: str, v: int) -> int:
-    if isinstance(v, bool) or int(v) != v or v < 1 or v % 2 == 0:
-        raise ValueError(f"{name} must be an odd integer >= 1, got {v}")
-    return int(v)
+from selfmodel.denoise.tuned_file import load_tuned
 
 
 def _per_image(v: torch.Tensor | float, B: int, like: torch.Tensor, name: str) -> torch.Tensor:
@@ -198,8 +193,8 @@ def nlm(
         (B, C, H, W) in [0, 1].
     """
     check_image(x)
-    patch_size = _check_odd("NLM patch_size", patch_size)
-    search_size = _check_odd("NLM search_size", search_size)
+    patch_size = check_odd("NLM patch_size", patch_size)
+    search_size = check_odd("NLM search_size", search_size)
     B = x.shape[0]
     h_t = _per_image(h, B, x, "NLM h") / 255.0
     if (h_t.detach() == 0).any():
@@ -269,14 +264,12 @@ class NLM(nn.Module):
             raise ValueError(f"denoise.min_sigma must be > 0, got {min_sigma}")
         self.log_h_factor = nn.Parameter(torch.tensor(float(h_factor)).log())
         self.sigma = None if sigma is None else float(sigma)
-        self.patch_size = _check_odd("denoise.patch_size", patch_size)
-        self.search_size = _check_odd("denoise.search_size", search_size)
+        self.patch_size = check_odd("denoise.patch_size", patch_size)
+        self.search_size = check_odd("denoise.search_size", search_size)
         self.min_sigma = float(min_sigma)
         self.h_power = float(h_power)
         self.declip = bool(declip)
         if tuned_path is not None:
-            from selfmodel.denoise.tune import load_tuned  # tune imports the metrics; only needed here
-
             load_tuned(tuned_path, self)
 
     @property

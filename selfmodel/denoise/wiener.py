@@ -17,18 +17,20 @@ import math
 
 import torch
 import torch.nn.functional as F
+from kornia.filters import get_gaussian_kernel2d
 from torch import nn
 
+from selfmodel.checks import check_image, check_odd
 from selfmodel.corrupt import default_kernel_size
-from selfmodel.denoise.base import check_image
 from selfmodel.denoise.estimate import estimate_blur_sigma
+from selfmodel.denoise.tuned_file import load_tuned
 
 _BOUNDARIES = ("symmetric", "reflect", "periodic")
 _REGS = ("none", "laplacian")
 
 
 def gaussian_psf(sigma: torch.Tensor | float, kernel_size: int | None = None) -> torch.Tensor:
-    """Normalised Gaussian PSFs, differentiable in sigma.
+    """Normalised Gaussian PSFs (kornia's ``get_gaussian_kernel2d``), differentiable in sigma.
 
     Args:
         sigma: scalar or (B,) standard deviations in pixels (> 0).
@@ -40,13 +42,8 @@ def gaussian_psf(sigma: torch.Tensor | float, kernel_size: int | None = None) ->
     s = torch.as_tensor(sigma, dtype=torch.float32).reshape(-1)
     if (s.detach() <= 0).any() or not torch.isfinite(s.detach()).all():
         raise ValueError(f"PSF sigma must be finite and > 0, got {s.detach().tolist()}")
-    k = default_kernel_size(float(s.detach().max())) if kernel_size is None else int(kernel_size)
-    if k < 1 or k % 2 == 0:
-        raise ValueError(f"kernel_size must be an odd integer >= 1, got {kernel_size}")
-    i = torch.arange(k, dtype=s.dtype, device=s.device) - k // 2
-    g = torch.exp(-(i[None] ** 2) / (2 * s[:, None] ** 2))
-    g = g / g.sum(dim=1, keepdim=True)
-    return (g[:, :, None] * g[:, None, :]).unsqueeze(1)
+    k = default_kernel_size(float(s.detach().max())) if kernel_size is None else check_odd("kernel_size", kernel_size)
+    return get_gaussian_kernel2d(k, torch.stack([s, s], dim=-1)).unsqueeze(1)
 
 
 def _transfer(kernel: torch.Tensor, shape: tuple[int, int]) -> torch.Tensor:
@@ -233,8 +230,8 @@ class Wiener(nn.Module):
             raise ValueError(f"denoise.k must be > 0, got {k}")
         if not float(sigma_scale) > 0:
             raise ValueError(f"denoise.sigma_scale must be > 0, got {sigma_scale}")
-        if kernel_size is not None and (int(kernel_size) < 1 or int(kernel_size) % 2 == 0):
-            raise ValueError(f"denoise.kernel_size must be an odd integer >= 1, got {kernel_size}")
+        if kernel_size is not None:
+            check_odd("denoise.kernel_size", kernel_size)
         if reg not in _REGS:
             raise ValueError(f"denoise.reg must be one of {list(_REGS)}, got {reg!r}")
         if boundary not in _BOUNDARIES:
@@ -248,8 +245,6 @@ class Wiener(nn.Module):
         self.kernel_size = None if kernel_size is None else int(kernel_size)
         self.reg, self.boundary, self.min_sigma = reg, boundary, float(min_sigma)
         if tuned_path is not None:
-            from selfmodel.denoise.tune import load_tuned  # tune imports the metrics; only needed here
-
             load_tuned(tuned_path, self)
 
     @property

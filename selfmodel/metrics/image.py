@@ -1,8 +1,9 @@
 """Image-restoration metrics: PSNR and SSIM (torchmetrics), and what the robot's shape keeps after denoising.
 
 The morphology measure is the one the self-model sees: threshold the restored image with FFKSM's colour rule
-(:func:`selfmodel.segment.color.color_threshold_mask`) and compare the mask with the ground truth by IoU, F1
-and the F1 of the boundary (boundary pixels matched within a tolerance, as in the BSDS/DAVIS contour measure).
+(``selfmodel.segment.color.color_threshold_mask``, applied by the caller: metrics sit below the segmenters) and
+compare the mask with the ground truth by IoU, F1 and the F1 of the boundary (boundary pixels matched within a
+tolerance, as in the BSDS/DAVIS contour measure): :func:`mask_scores`.
 """
 
 from __future__ import annotations
@@ -11,20 +12,13 @@ import torch
 import torch.nn.functional as F
 from torchmetrics.functional.image import peak_signal_noise_ratio, structural_similarity_index_measure
 
+from selfmodel.checks import check_pair
 from selfmodel.metrics.mask import mask_f1, mask_iou
-from selfmodel.segment.color import color_threshold_mask
-
-
-def _check_pair(pred: torch.Tensor, target: torch.Tensor, name: str = "image") -> None:
-    if pred.ndim != 4 or pred.shape != target.shape:
-        raise ValueError(
-            f"{name}s must be (B, C, H, W) of one shape, got {tuple(pred.shape)} and {tuple(target.shape)}"
-        )
 
 
 def psnr(pred: torch.Tensor, target: torch.Tensor, data_range: float = 1.0) -> torch.Tensor:
     """Per-image PSNR in dB of (B, C, H, W) images in [0, data_range]; returns (B,)."""
-    _check_pair(pred, target)
+    check_pair(pred, target)
     return peak_signal_noise_ratio(
         pred.float(), target.float(), data_range=data_range, reduction="none", dim=(1, 2, 3)
     )
@@ -32,7 +26,7 @@ def psnr(pred: torch.Tensor, target: torch.Tensor, data_range: float = 1.0) -> t
 
 def ssim(pred: torch.Tensor, target: torch.Tensor, data_range: float = 1.0) -> torch.Tensor:
     """Per-image SSIM (Gaussian window 11, σ 1.5, Wang et al. 2004) of (B, C, H, W) images; returns (B,)."""
-    _check_pair(pred, target)
+    check_pair(pred, target)
     return structural_similarity_index_measure(
         pred.float(), target.float(), data_range=data_range, reduction="none"
     )
@@ -59,7 +53,7 @@ def boundary_f1(pred_mask: torch.Tensor, gt_mask: torch.Tensor, tolerance: int =
     Returns:
         (B,) float: 1 when both boundaries are empty, 0 when exactly one is.
     """
-    _check_pair(pred_mask, gt_mask, "mask")
+    check_pair(pred_mask, gt_mask, "mask")
     if isinstance(tolerance, bool) or int(tolerance) != tolerance or tolerance < 0:
         raise ValueError(f"tolerance must be an integer >= 0 (pixels), got {tolerance}")
     t = int(tolerance)
@@ -74,17 +68,19 @@ def boundary_f1(pred_mask: torch.Tensor, gt_mask: torch.Tensor, tolerance: int =
     return torch.where(both_empty, torch.ones_like(f1), f1)
 
 
-def colour_threshold_scores(
-    image: torch.Tensor, gt_mask: torch.Tensor, threshold: float = 0.35, tolerance: int = 2
-) -> dict[str, torch.Tensor]:
-    """Score the FFKSM colour-threshold mask of ``image`` (B, 3, H, W) against ``gt_mask`` (B, 1, H, W).
+def mask_scores(pred_mask: torch.Tensor, gt_mask: torch.Tensor, tolerance: int = 2) -> dict[str, torch.Tensor]:
+    """Score predicted (B, 1, H, W) masks (e.g. FFKSM's colour threshold of a restored image) against ``gt_mask``.
 
     Returns:
         ``{"iou", "f1"}`` over all pixels of the batch (scalars) and ``"boundary_f1"``, the mean over images.
+
+    Example:
+        >>> m = torch.zeros(1, 1, 8, 8); m[..., 2:6, 2:6] = 1
+        >>> float(mask_scores(m, m)["iou"])
+        1.0
     """
-    pred = color_threshold_mask(image, threshold)
     return {
-        "iou": mask_iou(pred, gt_mask),
-        "f1": mask_f1(pred, gt_mask),
-        "boundary_f1": boundary_f1(pred, gt_mask, tolerance).mean(),
+        "iou": mask_iou(pred_mask, gt_mask),
+        "f1": mask_f1(pred_mask, gt_mask),
+        "boundary_f1": boundary_f1(pred_mask, gt_mask, tolerance).mean(),
     }

@@ -2,13 +2,16 @@ from pathlib import Path
 
 import pytest
 import torch
-from hydra.utils import instantiate
+from hydra.utils import get_class, instantiate
 from omegaconf import OmegaConf
 
+from selfmodel.checks import check_image
 from selfmodel.corrupt import GaussianBlur, GaussianNoise, NoCorruption, RandomCorruption, SaltAndPepper
 from selfmodel.denoise import NLM, Identity, Median, Wiener, check_denoiser_name
-from selfmodel.denoise.base import check_image
-from selfmodel.denoise.detect import AutoDenoiser
+from selfmodel.denoise.auto import AUTO_NLM_SEARCH, AutoDenoiser
+from selfmodel.denoise.detect import GAUSS
+from selfmodel.denoise.registry import DENOISERS, option_of_class
+from tests.helpers import compose_config
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
 
@@ -42,11 +45,22 @@ def test_noise_config_rejects_bad_level():
     ("name", "cls"),
     [("none", Identity), ("wiener", Wiener), ("median", Median), ("nlm", NLM), ("auto", AutoDenoiser)],
 )
-def test_denoise_configs_instantiate(name, cls):
-    m = instantiate(OmegaConf.load(CONF / "denoise" / f"{name}.yaml"))
+def test_denoise_configs_instantiate(name, cls, tmp_path):
+    m = instantiate(compose_config(tmp_path, tmp_path, [f"denoise={name}"]).denoise)
     assert isinstance(m, cls)
     x = torch.rand(2, 3, 32, 32)
     assert m(x).shape == x.shape
+
+
+def test_one_registry_names_every_denoise_config_and_its_class(tmp_path):
+    # conf/denoise/<name>.yaml <-> DENOISERS[name], and each config targets the class itself (no re-export)
+    assert sorted(p.stem for p in (CONF / "denoise").glob("*.yaml")) == sorted(DENOISERS)
+    for name, target in DENOISERS.items():
+        node = compose_config(tmp_path, tmp_path, [f"denoise={name}"]).denoise
+        assert node._target_ == target, name
+        cls = get_class(target)
+        assert f"{cls.__module__}.{cls.__qualname__}" == target, name
+    assert option_of_class()["AutoDenoiser"] == "auto" and option_of_class()["IFTSVMGuidedNLM"] == "nlm_iftsvm"
 
 
 class _PlainFilter(torch.nn.Module):
@@ -74,9 +88,6 @@ def test_unknown_filter_name():
 def test_auto_routes_gaussian_noise_to_the_7x7_nlm_wherever_it_is_composed(tmp_path):
     # denoise=auto's NLM window (7x7, chosen on validation masks: bench/nlm_window.py) reaches every
     # composition that runs the router; denoise=nlm keeps its 13x13
-    from selfmodel.denoise.detect import AUTO_NLM_SEARCH, GAUSS
-    from tests.helpers import compose_config
-
     routers = {
         "denoise=auto": compose_config(tmp_path, tmp_path, ["denoise=auto"]).denoise,
         "pipeline=ours": compose_config(tmp_path, tmp_path, ["pipeline=ours"]).denoise,

@@ -1,16 +1,18 @@
-from pathlib import Path
 
 import pytest
 import torch
 from hydra.utils import instantiate
-from omegaconf import OmegaConf
 
 from selfmodel.corrupt import CORRUPTIONS, gaussian_blur, gaussian_noise, salt_and_pepper
+from selfmodel.data.backgrounds import ProceduralBackground
 from selfmodel.denoise import Median
-from selfmodel.denoise.detect import AutoDenoiser, detect_accuracy, detect_corruption
-from selfmodel.denoise.switching_median import IFTSVMSwitchingMedian
+from selfmodel.denoise.auto import AutoDenoiser
+from selfmodel.denoise.detect import detect_accuracy, detect_corruption
+from selfmodel.denoise.estimate import estimate_noise_sigma
+from selfmodel.denoise.iftsvm.switching_median import IFTSVMSwitchingMedian
 from selfmodel.metrics.image import psnr
 from tests.denoise._images import robot_like
+from tests.helpers import compose_config
 
 GRID = [("none", 0)] + [("blur", s) for s in (1.5, 3.0)] + [("sp", p) for p in (0.02, 0.1, 0.3)]
 GRID += [("gauss", s) for s in (10.0, 25.0, 50.0)]
@@ -61,16 +63,16 @@ def test_auto_routes_each_image_to_its_filter():
     gain = psnr(out, x) - psnr(y, x)
     assert (gain[1:] > 1.0).all()
     # Routing inside a batch gives what each filter gives alone.
-    assert torch.allclose(out[2:3], auto.median(y[2:3]))
+    assert torch.allclose(out[2:3], auto.sp_filter(y[2:3]))
 
 
 
-def test_auto_sends_salt_and_pepper_to_the_switching_median_unless_told_otherwise():
-    cfg = OmegaConf.load(Path(__file__).resolve().parents[2] / "conf" / "denoise" / "auto.yaml")
-    switching, plain = instantiate(cfg), instantiate(OmegaConf.merge(cfg, {"sp": "median"}))
-    assert isinstance(switching.median, IFTSVMSwitchingMedian)
-    assert isinstance(AutoDenoiser().median, IFTSVMSwitchingMedian)
-    assert type(plain.median) is Median and plain.median.kernel_size == 3
+def test_auto_sends_salt_and_pepper_to_the_switching_median_unless_told_otherwise(tmp_path):
+    switching = instantiate(compose_config(tmp_path, tmp_path, ["denoise=auto"]).denoise)
+    plain = instantiate(compose_config(tmp_path, tmp_path, ["denoise=auto", "denoise/sp=median"]).denoise)
+    assert isinstance(switching.sp_filter, IFTSVMSwitchingMedian)
+    assert isinstance(AutoDenoiser().sp_filter, IFTSVMSwitchingMedian)
+    assert type(plain.sp_filter) is Median and plain.sp_filter.kernel_size == 3
     x, _ = robot_like(4, clutter=True, seed=11, size=64)
     for p in (0.1, 0.3):
         y = (salt_and_pepper(x, p, torch.Generator().manual_seed(5)) * 255).round() / 255
@@ -78,15 +80,12 @@ def test_auto_sends_salt_and_pepper_to_the_switching_median_unless_told_otherwis
             a, b = switching(y), plain(y)
         assert (switching.last_detection.kind == CORRUPTIONS.index("sp")).all()
         assert (psnr(a, x) > psnr(b, x) + 2).all(), p
-    with pytest.raises(ValueError, match="denoise.sp must be one of"):
-        AutoDenoiser(sp="bm3d")
+    with pytest.raises(Exception, match="Could not find 'denoise/sp/bm3d'"):
+        compose_config(tmp_path, tmp_path, ["denoise=auto", "denoise/sp=bm3d"])
 
 
 def test_fine_textures_are_less_often_noise_but_noise_on_them_is():
     # The clutter families that read as Gaussian noise to the Haar estimator alone (no robot, no blur).
-    from selfmodel.data.backgrounds import ProceduralBackground
-    from selfmodel.denoise.estimate import estimate_noise_sigma
-
     for fam in ("stripes", "fractal"):
         bg = ProceduralBackground(families=fam, blur_prob=0.0)
         g = torch.Generator().manual_seed(3)

@@ -10,17 +10,14 @@ from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
 from selfmodel.corrupt import gaussian_noise, salt_and_pepper
-from selfmodel.denoise.fit_guided import (
-    fit_impulse_detector,
-    fit_nlm_guide,
-    robot_scenes,
-    save_nlm_guide,
-)
-from selfmodel.denoise.guided import WEIGHTS_DIR, IFTSVMGuidedNLM, IFTSVMSwitchingMedian, save_fitted
+from selfmodel.denoise.iftsvm.fit import fit_impulse_detector, fit_nlm_guide, save_nlm_guide
+from selfmodel.denoise.iftsvm.guided_nlm import IFTSVMGuidedNLM
+from selfmodel.denoise.iftsvm.scenes import robot_scenes
+from selfmodel.denoise.iftsvm.svm import WEIGHTS_DIR, save_fitted
+from selfmodel.denoise.iftsvm.switching_median import MODEL_NAME as MEDIAN_MODEL
+from selfmodel.denoise.iftsvm.switching_median import IFTSVMSwitchingMedian, adaptive_replacement
 from selfmodel.denoise.median import median_filter
 from selfmodel.denoise.nlm import nlm
-from selfmodel.denoise.switching_median import MODEL_NAME as MEDIAN_MODEL
-from selfmodel.denoise.switching_median import adaptive_replacement
 from selfmodel.metrics.image import psnr
 
 CONF = Path(__file__).resolve().parents[2] / "conf" / "denoise"
@@ -75,7 +72,7 @@ def test_refit_save_load_round_trip(tmp_path: Path) -> None:
     # A file of the other filter, a missing file and garbage are refused with one clear line.
     with pytest.raises(ValueError, match="expected 'nlm_iftsvm"):
         IFTSVMGuidedNLM(weights=str(mpath))
-    with pytest.raises(FileNotFoundError, match="fit_guided"):
+    with pytest.raises(FileNotFoundError, match="selfmodel.denoise.iftsvm.fit"):
         IFTSVMSwitchingMedian(weights=str(tmp_path / "missing.pt"))
     (tmp_path / "junk.pt").write_bytes(b"not a model")
     with pytest.raises(ValueError, match="not a fitted"):

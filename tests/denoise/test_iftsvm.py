@@ -7,7 +7,7 @@ import pytest
 import torch
 from scipy.optimize import minimize
 
-from selfmodel.denoise.iftsvm import IFTSVM, fuzzy_scores
+from selfmodel.denoise.iftsvm.svm import IFTSVM, fuzzy_scores
 
 
 def _margin_line(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:

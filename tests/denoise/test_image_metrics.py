@@ -1,7 +1,8 @@
 import pytest
 import torch
 
-from selfmodel.metrics.image import boundary_f1, colour_threshold_scores, mask_boundary, psnr, ssim
+from selfmodel.metrics.image import boundary_f1, mask_boundary, mask_scores, psnr, ssim
+from selfmodel.segment.color import color_threshold_mask
 
 
 def _square(off=0, size=32):
@@ -30,11 +31,11 @@ def test_boundary_f1_and_tolerance():
         boundary_f1(m, m, -1)
 
 
-def test_colour_threshold_scores():
+def test_mask_scores_of_the_colour_threshold():
     m = _square()
     img = torch.where(m.bool().expand(1, 3, -1, -1), torch.tensor(0.05), torch.tensor(1.0))
-    s = colour_threshold_scores(img, m)
+    s = mask_scores(color_threshold_mask(img), m)
     assert s["iou"] == 1 and s["f1"] == 1 and s["boundary_f1"] == 1
     img2 = img.clone()
     img2[..., 0:4, 0:4] = 0.0  # a dark blob outside the robot
-    assert colour_threshold_scores(img2, m)["iou"] < 1
+    assert mask_scores(color_threshold_mask(img2), m)["iou"] < 1

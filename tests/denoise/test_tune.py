@@ -3,7 +3,9 @@ import torch
 
 from selfmodel.corrupt import gaussian_noise, salt_and_pepper
 from selfmodel.denoise import NLM, Median
-from selfmodel.denoise.tune import load_tuned, morphology_loss, save_tuned, soft_colour_mask, tune_denoiser
+from selfmodel.denoise.auto import AutoDenoiser
+from selfmodel.denoise.tune.loss import morphology_loss, soft_colour_mask, tune_denoiser
+from selfmodel.denoise.tuned_file import load_tuned, save_tuned
 from tests.denoise._images import robot_like
 
 
@@ -42,8 +44,6 @@ def test_nlm_h_gets_a_gradient_from_the_loss():
 
 def test_a_file_tuned_with_another_window_is_refused(tmp_path):
     # an h tuned for a 13x13 search window means something else in a 7x7 one (denoise=auto's)
-    from selfmodel.denoise.detect import AutoDenoiser
-
     path = tmp_path / "nlm13.pt"
     save_tuned(path, NLM(h_factor=0.9, search_size=13))
     assert float(load_tuned(path, NLM(search_size=13)).h_factor) == pytest.approx(0.9)

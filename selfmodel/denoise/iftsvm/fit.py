@@ -1,112 +1,42 @@
-"""Fit the IFT-SVM-guided filters on simulated robot images and save them.
+"""Fit the IFT-SVM-guided filters on scenes with known clean images, score them, save them.
 
-``python -m selfmodel.denoise.fit_guided --out selfmodel/denoise/weights`` writes ``nlm_iftsvm.pt`` and
-``median_iftsvm.pt`` there (atomically). Training images have known clean versions: renders of the simulated
-arm (:func:`arm_scenes`, sim.arm) in front of a white wall or procedural clutter, or with ``--scenes
-synthetic`` drawn robot-like scenes (:func:`robot_scenes`, no OpenGL needed). ``--report`` also scores the
-fitted filters against their single-filter baselines on held-out scenes and prints the table.
+    python -m selfmodel.denoise.iftsvm.fit                          # writes selfmodel/denoise/weights/*.pt
+    python -m selfmodel.denoise.iftsvm.fit images=48 report=true out=/tmp/w
+
+writes ``nlm_iftsvm.pt`` and ``median_iftsvm.pt`` into ``out`` (atomically). Every argument is a Hydra override
+of ``conf/fit.yaml`` (``out``, ``images``, ``seed``, ``scenes``, ``report``); a bad one is one line on stderr
+and exit status 2. Training images come from :mod:`selfmodel.denoise.iftsvm.scenes`: renders of the simulated
+arm (``scenes=arm``) or drawn robot-like scenes (``scenes=synthetic``, no OpenGL). ``report=true`` also scores
+the fitted filters against their single-filter baselines on held-out scenes and prints the table.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
-import os
 from pathlib import Path
 
 import torch
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco (sim.arm renders)
-
 from selfmodel.corrupt import gaussian_noise, salt_and_pepper
-from selfmodel.denoise.features import IMPULSE_FEATURES, box_filter, flatten_features, impulse_features
-from selfmodel.denoise.guided_nlm import MODEL_NAME as NLM_MODEL
-from selfmodel.denoise.guided_nlm import IFTSVMGuidedNLM, blend_weight
-from selfmodel.denoise.iftsvm import IFTSVM, save_fitted
-from selfmodel.denoise.median import median_filter
-from selfmodel.denoise.nlm import nlm
-from selfmodel.denoise.switching_median import MODEL_NAME as MEDIAN_MODEL
-from selfmodel.denoise.switching_median import (
+from selfmodel.denoise.hydra_args import compose_args, positive, run_command
+from selfmodel.denoise.iftsvm.blend import blend_weight
+from selfmodel.denoise.iftsvm.features import IMPULSE_FEATURES, box_filter, flatten_features, impulse_features
+from selfmodel.denoise.iftsvm.guided_nlm import MODEL_NAME as NLM_MODEL
+from selfmodel.denoise.iftsvm.guided_nlm import IFTSVMGuidedNLM
+from selfmodel.denoise.iftsvm.scenes import arm_scenes, robot_scenes
+from selfmodel.denoise.iftsvm.svm import IFTSVM, save_fitted
+from selfmodel.denoise.iftsvm.switching_median import MODEL_NAME as MEDIAN_MODEL
+from selfmodel.denoise.iftsvm.switching_median import (
     IFTSVMSwitchingMedian,
     adaptive_replacement,
     impulse_probability,
 )
-from selfmodel.metrics.image import colour_threshold_scores, psnr, ssim
+from selfmodel.denoise.median import median_filter
+from selfmodel.denoise.nlm import nlm
+from selfmodel.metrics.image import mask_scores, psnr, ssim
+from selfmodel.segment.color import color_threshold_mask
 
-
-def _segment_distance(px: torch.Tensor, py: torch.Tensor, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    d = b - a
-    t = (((px - a[0]) * d[0] + (py - a[1]) * d[1]) / (d @ d).clamp_min(1e-9)).clamp(0, 1)
-    return torch.hypot(px - a[0] - t * d[0], py - a[1] - t * d[1])
-
-
-def robot_scenes(
-    n: int, generator: torch.Generator, size: int = 100, clutter: float = 0.5
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Robot-like test scenes with ground truth.
-
-    A white base block at the bottom and three dark, anti-aliased links of random angles and widths (the
-    movable links) in front of a white wall or, with probability ``clutter``, a procedural clutter background.
-
-    Returns:
-        images (n, 3, size, size) in [0, 1] and robot masks (n, 1, size, size) in {0, 1}.
-    """
-    from selfmodel.data.backgrounds import ProceduralBackground
-
-    clutter_bg = ProceduralBackground()
-    ys, xs = torch.meshgrid(
-        torch.arange(size, dtype=torch.float32), torch.arange(size, dtype=torch.float32), indexing="ij"
-    )
-    images, masks = [], []
-    for _ in range(n):
-        u = torch.rand(12, generator=generator)
-        use_clutter = float(u[0]) < clutter
-        img = clutter_bg.sample(generator, size, size) if use_clutter else torch.ones(3, size, size)
-        base_w, base_h = size * (0.18 + 0.1 * u[1]), size * (0.12 + 0.06 * u[2])
-        cx = size * (0.4 + 0.2 * u[3])
-        base = ((xs - cx).abs() < base_w / 2) & (ys > size - base_h)
-        img = torch.where(base, torch.tensor(0.93).view(1, 1, 1) - 0.05 * (ys / size), img)
-        joint = torch.stack([cx, size - base_h])
-        angle = -math.pi / 2 + (float(u[4]) - 0.5) * 1.6
-        robot = torch.zeros(size, size)
-        for k in range(3):
-            length = size * (0.22 + 0.12 * float(u[5 + k]))
-            angle += (float(u[8 + k]) - 0.5) * 2.4
-            end = joint + length * torch.tensor([math.cos(angle), math.sin(angle)])
-            width = size * (0.035 + 0.025 * float(u[11])) * (1 - 0.2 * k)
-            dist = _segment_distance(xs, ys, joint, end)
-            robot = torch.maximum(robot, (width - dist + 0.5).clamp(0, 1))
-            joint = end
-        shade = 0.06 + 0.08 * (xs / size)
-        img = img * (1 - robot) + robot * shade
-        images.append(img.clamp(0, 1))
-        masks.append((robot > 0.5).float()[None])
-    return torch.stack(images), torch.stack(masks)
-
-
-def arm_scenes(n: int, generator: torch.Generator, clutter: float = 0.5, resolution: int = 100,
-               seed_offset: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
-    """Renders of the simulated arm (sim.arm) at random valid poses, composited on white or clutter.
-
-    Returns:
-        images (n, 3, R, R) in [0, 1] and robot masks (n, 1, R, R) in {0, 1}.
-    """
-    from selfmodel.data.backgrounds import ProceduralBackground, composite
-    from sim.arm import ArmSimulator
-
-    seed = int(torch.randint(0, 2**31, (1,), generator=generator))
-    with ArmSimulator(resolution=resolution) as sim:
-        r = sim.render_many(sim.sample_valid_poses(n, rng=seed))
-    fg = torch.from_numpy(r.rgb).permute(0, 3, 1, 2).float() / 255.0
-    geom = torch.from_numpy(r.geometry_mask)[:, None]
-    bg_clutter = ProceduralBackground(seed_offset=seed_offset)
-    backgrounds = []
-    for _ in range(n):
-        use = float(torch.rand(1, generator=generator)) < clutter
-        white = torch.ones(3, resolution, resolution)
-        backgrounds.append(bg_clutter.sample(generator, resolution, resolution) if use else white)
-    images = composite(fg, geom, torch.stack(backgrounds))
-    return images.clamp(0, 1), torch.from_numpy(r.robot_mask)[:, None].float()
+SCENES = {"arm": arm_scenes, "synthetic": robot_scenes}
 
 
 # ------------------------------------------------------------------------------------------------ NLM guide
@@ -260,7 +190,7 @@ def fit_impulse_detector(clean: torch.Tensor, ps: list[float], generator: torch.
 
 # ----------------------------------------------------------------------------------------------- the report
 def _scores(out: torch.Tensor, clean: torch.Tensor, mask: torch.Tensor) -> tuple[float, float, float]:
-    bf1 = float(colour_threshold_scores(out.clamp(0, 1), mask)["boundary_f1"])
+    bf1 = float(mask_scores(color_threshold_mask(out.clamp(0, 1)), mask)["boundary_f1"])
     return float(psnr(out.clamp(0, 1), clean).mean()), float(ssim(out.clamp(0, 1), clean).mean()), bf1
 
 
@@ -272,7 +202,7 @@ def report(scenes: str = "arm", n_train: int = 24, n_test: int = 12, seed: int =
     threshold, which only means something on the white set.
     """
     g = torch.Generator().manual_seed(seed)
-    make = arm_scenes if scenes == "arm" else robot_scenes
+    make = SCENES[scenes]
     clean, _ = make(n_train, g)
     tests = [make(n_test, torch.Generator().manual_seed(seed + 1 + k), clutter=float(k)) for k in (0, 1)]
     rows: list[tuple] = []
@@ -330,27 +260,35 @@ def report(scenes: str = "arm", n_train: int = 24, n_test: int = 12, seed: int =
     return rows
 
 
-def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="selfmodel/denoise/weights", help="folder for the fitted model files")
-    ap.add_argument("--images", type=int, default=24, help="training scenes")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--scenes", choices=("arm", "synthetic"), default="arm", help="sim.arm renders or drawn")
-    ap.add_argument("--report", action="store_true", help="also score the filters on held-out scenes")
-    args = ap.parse_args(argv)
-    if args.images < 2:
-        raise ValueError(f"--images must be >= 2, got {args.images}")
-    g = torch.Generator().manual_seed(args.seed)
+def fit(argv: list[str]) -> list[Path]:
+    """Fit both filters as the arguments (overrides of ``conf/fit.yaml``) say; returns the files written."""
+    cfg, _ = compose_args("fit", argv)
+    images, seed = int(positive(cfg, "images", int)), int(cfg.seed)
+    if images < 2:
+        raise ValueError(f"images must be >= 2, got {images}")
+    if cfg.scenes not in SCENES:
+        raise ValueError(f"scenes must be one of {list(SCENES)}, got {cfg.scenes!r}")
+    if not isinstance(cfg.report, bool):
+        raise ValueError(f"report must be true or false, got {cfg.report!r}")
+    g = torch.Generator().manual_seed(seed)
     torch.set_num_threads(min(2, torch.get_num_threads()))
-    clean, _ = (arm_scenes if args.scenes == "arm" else robot_scenes)(args.images, g)
-    out = Path(args.out)
+    clean, _ = SCENES[cfg.scenes](images, g)
+    out = Path(str(cfg.out))
     nlm_model = fit_nlm_guide(clean, [15.0, 25.0, 35.0], g)
-    print("wrote", save_nlm_guide(nlm_model, out / "nlm_iftsvm.pt"))
+    written = [save_nlm_guide(nlm_model, out / "nlm_iftsvm.pt")]
+    print("wrote", written[-1])
     med_model = fit_impulse_detector(clean, [0.05, 0.1, 0.2, 0.3, 0.4], g)
-    print("wrote", save_fitted(med_model, out / "median_iftsvm.pt", MEDIAN_MODEL, {}))
-    if args.report:
-        report(args.scenes, args.images, seed=args.seed)
+    written.append(save_fitted(med_model, out / "median_iftsvm.pt", MEDIAN_MODEL, {}))
+    print("wrote", written[-1])
+    if cfg.report:
+        report(cfg.scenes, images, seed=seed)
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The command: fit, save (and report); 2 with one line on a user error."""
+    return run_command(fit, argv, __doc__ or "")
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,6 +1,6 @@
 """Intuitionistic Fuzzy Twin Support Vector Machine (Rezvani, Wang & Pourpanah, IEEE TFS 2019).
 
-DESIGN.md section 6 gives the formulation followed here. Fitting runs in float64 numpy (small dense QPs
+The formulation is the paper's. Fitting runs in float64 numpy (small dense QPs
 solved by clipped dual coordinate descent, Peng et al. 2014); inference is vectorised torch, differentiable
 in the input, so the fitted classifier can sit inside a denoiser ``nn.Module`` and be saved with it
 (everything that inference needs is a buffer or lives in ``get_extra_state``).
@@ -22,8 +22,8 @@ from torch import nn
 from selfmodel.io import atomic_write_bytes
 
 MODEL_ID = "iftsvm-v1"
-#: Where ``fit_guided`` ships the fitted guided filters; ``weights="default"`` means a file in here.
-WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
+#: Where ``python -m selfmodel.denoise.iftsvm.fit`` ships the fitted guided filters (``weights="default"``).
+WEIGHTS_DIR = Path(__file__).resolve().parents[1] / "weights"
 _KERNELS = ("linear", "rbf")
 
 
@@ -44,7 +44,7 @@ def kernel_distances(K: np.ndarray) -> np.ndarray:
 def fuzzy_scores(
     K: np.ndarray, y: np.ndarray, alpha: float, delta: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
-    """Intuitionistic fuzzy memberships of every training point (DESIGN 6).
+    """Intuitionistic fuzzy memberships of every training point (Rezvani et al., section III).
 
     Args:
         K: (n, n) kernel matrix of the training rows.
@@ -323,17 +323,18 @@ def save_fitted(module: nn.Module, path: str | Path, name: str, config: dict) ->
     return atomic_write_bytes(path, buf.getvalue())
 
 
-def load_fitted(module: nn.Module, path: str | Path, name: str, default_file: str) -> None:
-    """Load a file written by :func:`save_fitted` into ``module`` (which must have ``configure(config)``).
+def read_fitted(path: str | Path, name: str, default_file: str) -> tuple[dict, dict]:
+    """The ``(config, state_dict)`` of a file written by :func:`save_fitted` for the model ``name``.
 
     ``path="default"`` is ``WEIGHTS_DIR / default_file`` (the shipped model). Raises FileNotFoundError when
-    the file is missing and ValueError when it holds another model.
+    the file is missing and ValueError when it holds another model. The module applies the config (the
+    settings it was fitted with) and loads the state dict itself.
     """
     path = WEIGHTS_DIR / default_file if str(path) == "default" else Path(path)
     if not path.is_file():
         raise FileNotFoundError(
             f"fitted model file {str(path)!r} not found; create it with "
-            "python -m selfmodel.denoise.fit_guided"
+            "python -m selfmodel.denoise.iftsvm.fit"
         )
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
@@ -342,5 +343,4 @@ def load_fitted(module: nn.Module, path: str | Path, name: str, default_file: st
     if not isinstance(blob, dict) or blob.get("model") != name:
         got = blob.get("model") if isinstance(blob, dict) else type(blob).__name__
         raise ValueError(f"{str(path)!r} holds model {got!r}, expected {name!r}")
-    module.configure(blob["config"])  # type: ignore[operator]
-    module.load_state_dict(blob["state_dict"], strict=True)
+    return dict(blob.get("config") or {}), blob["state_dict"]

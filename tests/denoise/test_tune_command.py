@@ -6,8 +6,8 @@ from omegaconf import OmegaConf
 
 from selfmodel.cli import user_error
 from selfmodel.denoise import NLM, Wiener
-from selfmodel.denoise.tune import read_tuned
-from selfmodel.denoise.tune_cli import main, parse_args, run
+from selfmodel.denoise.tune.command import compose_config, main, run
+from selfmodel.denoise.tuned_file import read_tuned
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
 TINY = ["data.resolution=32", "frames=6", "test_frames=4", "steps=3", "batch_size=3"]
@@ -51,7 +51,8 @@ def test_nlm_file_round_trips_through_auto(workdir):
     run(["denoise=nlm", "denoise.search_size=7", "noise=gauss", "noise.sigma=30", *TINY, f"out={out}", "lr=0.3"])
     h = float(NLM(search_size=7, tuned_path=str(out)).h_factor.detach())
     assert h != pytest.approx(0.7, rel=1e-3)
-    auto_cfg = OmegaConf.merge(OmegaConf.load(CONF / "denoise" / "auto.yaml"), {"nlm": {"tuned_path": str(out)}})
+    auto_node = compose_config(["denoise=auto"])[0].denoise
+    auto_cfg = OmegaConf.merge(auto_node, {"nlm": {"tuned_path": str(out)}})
     auto = instantiate(auto_cfg)
     assert float(auto.nlm.h_factor.detach()) == pytest.approx(h)
     run(["denoise=nlm", "noise=gauss", "noise.sigma=30", *TINY, f"out={wide}", "lr=0.3"])
@@ -63,14 +64,26 @@ def test_command_errors_are_one_line(workdir, capsys):
     assert main(["noise=sp", *TINY]) == 2
     assert main(["denoise=matched", "noise=sp", *TINY]) == 2
     assert main(["denoise=bm3d"]) == 2
+    assert main(["denoise=nlm", "steps=x"]) == 2
+    assert main(["denoise=nlm", "steps=0"]) == 2
+    assert main(["denoise=nlm", "lr=-1"]) == 2
+    assert main(["denoise=nlm", "stepz=3"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [
         "error: denoise= is required (e.g. denoise=nlm noise=gauss)",
         "error: denoise=matched cannot load tuned parameters (its class takes no tuned_path)",
         "error: bad override: In 'config': Could not find 'denoise/bm3d'",
+        "error: steps must be an integer, got 'x'",
+        "error: steps must be > 0, got 0",
+        "error: lr must be > 0, got -1",
+        "error: bad override: Could not override 'stepz'.",
     ]
-    with pytest.raises(ValueError, match="steps must be an integer, got 'x'"):
-        parse_args(["steps=x"])
-    with pytest.raises(ValueError, match="steps must be > 0, got 0"):
-        parse_args(["steps=0"])
-    assert parse_args(["steps=4", "noise=sp"]) == ({**parse_args([])[0], "steps": 4}, ["noise=sp"])
+
+
+def test_the_command_keys_are_hydra_overrides_of_conf_tune(workdir):
+    cfg, opts, choices = compose_config(["denoise=nlm", "noise=gauss", "steps=4", "frames=5"])
+    assert opts == {"steps": 4, "lr": 0.05, "batch_size": 8, "frames": 5, "test_frames": 64, "out": None}
+    assert cfg.data.n_train == 5 and cfg.data.n_test == 64  # the data is sized from the command's keys
+    assert choices["denoise"] == "nlm" and choices["noise"] == "gauss"
+    cfg, _, _ = compose_config(["denoise=nlm", "frames=5", "data.n_train=7"])
+    assert cfg.data.n_train == 7  # an explicit data key wins

@@ -1,7 +1,7 @@
-"""IF-SVM switching median for salt-and-pepper noise (``denoise=median_iftsvm``, DESIGN 3.3 and 6).
+"""IF-SVM switching median for salt-and-pepper noise (``denoise=median_iftsvm``).
 
-An :class:`~selfmodel.denoise.iftsvm.IFTSVM` impulse detector scores every pixel from its neighbourhood
-(:func:`selfmodel.denoise.features.impulse_features`); only the pixels it flags are replaced, each by the
+An :class:`~selfmodel.denoise.iftsvm.svm.IFTSVM` impulse detector scores every pixel from its neighbourhood
+(:func:`selfmodel.denoise.iftsvm.features.impulse_features`); only the pixels it flags are replaced, each by the
 median of the unflagged pixels of the smallest window (3×3, 5×5, 7×7) that has any (an adaptive median, so
 dense noise is handled), and the plain 7×7 median where even that window is all flagged. Only pixels with p
 > 0.05 are candidates at all, which keeps the filter fast. The replacement is blended in
@@ -15,10 +15,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from selfmodel.denoise.base import check_image
-from selfmodel.denoise.features import flatten_features, impulse_features
-from selfmodel.denoise.guided_nlm import blend_weight
-from selfmodel.denoise.iftsvm import IFTSVM, load_fitted
+from selfmodel.checks import check_image
+from selfmodel.denoise.iftsvm.blend import blend_weight
+from selfmodel.denoise.iftsvm.features import flatten_features, impulse_features
+from selfmodel.denoise.iftsvm.svm import IFTSVM, read_fitted
 
 DEFAULT_FILE = "median_iftsvm.pt"
 MODEL_NAME = "median_iftsvm-v1"
@@ -100,7 +100,7 @@ class IFTSVMSwitchingMedian(nn.Module):
     """``denoise=median_iftsvm``: forward(x (B, 3, H, W) in [0, 1]) -> same.
 
     Args:
-        weights: fitted model file from ``python -m selfmodel.denoise.fit_guided``, "default" for the
+        weights: fitted model file from ``python -m selfmodel.denoise.iftsvm.fit``, "default" for the
             shipped one, None for an unfitted module (to fit).
         threshold: detector probability above which a pixel does not count as a median source.
         candidate: detector probability above which a pixel may be replaced at all.
@@ -119,10 +119,8 @@ class IFTSVMSwitchingMedian(nn.Module):
         self.sharpness = nn.Parameter(torch.tensor(1.0))
         self.bias = nn.Parameter(torch.tensor(0.0))
         if weights is not None:
-            load_fitted(self, weights, MODEL_NAME, DEFAULT_FILE)
-
-    def configure(self, config: dict) -> None:
-        """Nothing beyond the state dict is needed; kept for the fitted-file loader."""
+            _, state = read_fitted(weights, MODEL_NAME, DEFAULT_FILE)  # its config is empty: all is in the state
+            self.load_state_dict(state, strict=True)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         check_image(x)

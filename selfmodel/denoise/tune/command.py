@@ -3,93 +3,51 @@
     python -m selfmodel.denoise.tune denoise=wiener noise=blur noise.sigma=2 background=clutter steps=60
     python evaluate.py model=denoise denoise=wiener denoise.tuned_path=tuned/wiener-blur.pt noise=blur
 
-Arguments are ``key=value``. The command's own keys (:data:`OPTIONS`: ``steps``, ``lr``, ``batch_size``,
-``frames``, ``test_frames``, ``out``) are taken out; everything else is a Hydra override of the project's
-``conf/`` (``denoise=``, ``noise=``, ``background=``, ``data.resolution=``, ``noise.sigma=``, ...). The frames
-come from the configured data module (``selfmodel.runner.build_datamodule``): ``frames`` training poses to fit
-on and ``test_frames`` held-out test poses to score before and after (PSNR, and the IoU and boundary F1 of
-FFKSM's colour-threshold mask against the ground truth). The file is written atomically.
+Every argument is a Hydra override of ``conf/tune.yaml``: the project's ``conf/config.yaml`` plus the
+command's own keys ``steps``, ``lr``, ``batch_size``, ``frames``, ``test_frames`` and ``out`` (``denoise=``,
+``noise=``, ``background=``, ``data.resolution=``, ``noise.sigma=``, ... as for ``train.py``). The frames come
+from the configured data module: ``frames`` training poses to fit on and ``test_frames`` held-out test poses to
+score before and after (PSNR, and the IoU and boundary F1 of FFKSM's colour-threshold mask against the ground
+truth). The file (:mod:`selfmodel.denoise.tuned_file`) is written atomically. A bad argument is one line on
+stderr and exit status 2.
 """
 
 from __future__ import annotations
 
 import inspect
 import os
-import sys
 from pathlib import Path
 
 import torch
-from hydra.utils import get_class
+from hydra.utils import get_class, instantiate
 from omegaconf import DictConfig, open_dict
 from rich.console import Console
 from rich.table import Table
 from torch import nn
 
-from selfmodel.denoise.tune import save_tuned, tune_denoiser
-from selfmodel.metrics.image import colour_threshold_scores, psnr
+from selfmodel.denoise.hydra_args import compose_args, positive, run_command
+from selfmodel.denoise.tune.loss import tune_denoiser
+from selfmodel.denoise.tuned_file import save_tuned
+from selfmodel.metrics.image import mask_scores, psnr
+from selfmodel.segment.color import color_threshold_mask
 
-CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
-#: The command's own keys and their defaults (``out`` default: tuned/<denoise>-<noise>.pt).
-OPTIONS: dict[str, object] = {
-    "steps": 50,
-    "lr": 0.05,
-    "batch_size": 8,
-    "frames": 64,
-    "test_frames": 64,
-    "out": None,
-}
+#: The command's own keys (conf/tune.yaml) and their types; ``out`` is a path or null.
+OPTIONS: dict[str, type] = {"steps": int, "lr": float, "batch_size": int, "frames": int, "test_frames": int}
 
 
-def parse_args(argv: list[str]) -> tuple[dict, list[str]]:
-    """Split ``key=value`` arguments into the command's options (typed) and Hydra overrides."""
-    opts, overrides = dict(OPTIONS), []
-    for arg in argv:
-        key, sep, value = arg.partition("=")
-        if not sep:
-            raise ValueError(f"argument {arg!r} is not key=value (e.g. denoise=nlm steps=50)")
-        if key not in OPTIONS:
-            overrides.append(arg)
-            continue
-        if key == "out":
-            opts[key] = value
-            continue
-        kind = type(OPTIONS[key])
-        try:
-            opts[key] = kind(value)
-        except ValueError:
-            raise ValueError(f"{key} must be {'an integer' if kind is int else 'a number'}, got {value!r}") from None
-        if not opts[key] > 0:
-            raise ValueError(f"{key} must be > 0, got {value}")
-    return opts, overrides
-
-
-def compose_config(overrides: list[str], opts: dict) -> DictConfig:
-    """The project's config with ``overrides``, the data sized for tuning and no Hydra run state."""
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-
-    keys = {o.split("=", 1)[0].lstrip("+~") for o in overrides}
-    extra = [
-        f"data.{k}={v}"
-        for k, v in (("n_train", opts["frames"]), ("n_test", opts["test_frames"]), ("n_val", 1), ("progress", False))
-        if f"data.{k}" not in keys
-    ]
-    from hydra.errors import HydraException
-
-    GlobalHydra.instance().clear()
-    try:
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-            cfg = compose(config_name="config", overrides=[*extra, *overrides])
-    except HydraException as err:  # e.g. an unknown group option: keep its first line, which names it
-        first = str(err).strip().splitlines()[0]
-        raise ValueError(f"bad override: {first}") from None
+def compose_config(argv: list[str]) -> tuple[DictConfig, dict, dict[str, str]]:
+    """``conf/tune.yaml`` with the overrides ``argv``: the config (paths set, no Hydra run state), the checked
+    options, and the group choices (``denoise``, ``noise``, ...)."""
+    cfg, choices = compose_args("tune", argv)
+    opts = {k: positive(cfg, k, kind) for k, kind in OPTIONS.items()}
+    opts["out"] = None if cfg.get("out") is None else str(cfg.out)
     with open_dict(cfg):
         cfg.paths.output_dir = str(Path.cwd())
         cfg.paths.cache_dir = os.environ.get("SELFMODEL_CACHE", str(Path.cwd() / ".cache"))
-    return cfg
+    return cfg, opts, choices
 
 
-def loadable(node: DictConfig) -> bool:
+def loadable(node: DictConfig | None) -> bool:
     """Whether the denoise node's class takes ``tuned_path`` (so a config can load the file)."""
     target = node.get("_target_") if node is not None else None
     return target is not None and "tuned_path" in inspect.signature(get_class(target)).parameters
@@ -110,7 +68,7 @@ def score(denoiser: nn.Module | None, noisy, clean, mask, batch_size: int = 16) 
         out = noisy
     else:
         out = torch.cat([denoiser(noisy[i : i + batch_size]) for i in range(0, len(noisy), batch_size)])
-    s = colour_threshold_scores(out.clamp(0, 1), mask)
+    s = mask_scores(color_threshold_mask(out.clamp(0, 1)), mask)
     p = psnr(out, clean)
     p = p[torch.isfinite(p)]  # an untouched clean frame (noise=random) has infinite PSNR
     mean_psnr = float(p.mean()) if p.numel() else float("inf")
@@ -131,18 +89,17 @@ def _params(denoiser: nn.Module) -> dict[str, float]:
     return out
 
 
+def build_datamodule(cfg: DictConfig):
+    """The configured data module with its background and corruption (Hydra instantiates the nested nodes)."""
+    return instantiate(cfg.data, background=cfg.get("background"), noise=cfg.get("noise"))
+
+
 def run(argv: list[str]) -> dict:
     """Tune as the arguments say; returns what was saved (``path``, ``before``, ``after``, ``params``)."""
-    from hydra.utils import instantiate
-
-    from selfmodel.runner import build_datamodule
-
-    opts, overrides = parse_args(argv)
-    cfg = compose_config(overrides, opts)
-    choices = {o.split("=", 1)[0]: o.split("=", 1)[1] for o in overrides if "=" in o and "." not in o.split("=")[0]}
-    if "denoise" not in choices:
+    cfg, opts, choices = compose_config(argv)
+    name, noise = choices.get("denoise", "none"), choices.get("noise", "none")
+    if name == "none":
         raise ValueError("denoise= is required (e.g. denoise=nlm noise=gauss)")
-    name, noise = choices["denoise"], choices.get("noise", "none")
     if not loadable(cfg.get("denoise")):
         raise ValueError(f"denoise={name} cannot load tuned parameters (its class takes no tuned_path)")
     dm = build_datamodule(cfg)
@@ -159,7 +116,7 @@ def run(argv: list[str]) -> dict:
     out = Path(opts["out"] or f"tuned/{name}-{noise}.pt")
     meta = {
         "denoise": name,
-        "overrides": list(overrides),
+        "overrides": list(argv),
         "options": {k: v for k, v in opts.items() if k != "out"},
         "params_before": start,
         "params_after": _params(denoiser),
@@ -186,22 +143,8 @@ def print_report(res: dict) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from selfmodel.cli import user_error
-
-    argv = sys.argv[1:] if argv is None else argv
-    if not argv or argv[0] in ("-h", "--help"):
-        print(__doc__)
-        return 0
-    try:
-        res = run(argv)
-    except Exception as err:  # noqa: BLE001 - user errors become one line, the rest propagates
-        cause = user_error(err)
-        if cause is None:
-            raise
-        print(f"error: {cause}", file=sys.stderr)
-        return 2
-    print_report(res)
-    return 0
+    """The command: tune, print the report; 2 with one line on a user error."""
+    return run_command(lambda a: print_report(run(a)), argv, __doc__ or "")
 
 
-__all__ = ["OPTIONS", "compose_config", "main", "parse_args", "run", "score"]
+__all__ = ["OPTIONS", "compose_config", "main", "run", "score"]

@@ -1,8 +1,8 @@
-"""IFT-SVM-guided Non-Local Means (``denoise=nlm_iftsvm``, DESIGN 3.4 and 6).
+"""IFT-SVM-guided Non-Local Means (``denoise=nlm_iftsvm``).
 
 NLM runs at two strengths, h = ``h_low``·σ (keeps detail) and h = ``h_high``·σ (smooths more). Per pixel, an
-:class:`~selfmodel.denoise.iftsvm.IFTSVM` trained on simulated robot images decides from neighbourhood
-features (:func:`selfmodel.denoise.features.nlm_features`) which output is locally better; its soft output
+:class:`~selfmodel.denoise.iftsvm.svm.IFTSVM` trained on simulated robot images decides from neighbourhood
+features (:func:`selfmodel.denoise.iftsvm.features.nlm_features`) which output is locally better; its soft output
 p₊ (class +1 = "the weak filter wins") becomes the blend weight w = sigmoid(sharpness·logit(p₊) + bias), and
 the output is w·low + (1 − w)·high. ``sharpness`` and ``bias`` are parameters (fitted at training time,
 tunable by gradient).
@@ -13,10 +13,11 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from selfmodel.denoise.base import check_image
+from selfmodel.checks import check_image
 from selfmodel.denoise.estimate import estimate_noise_sigma
-from selfmodel.denoise.features import flatten_features, nlm_features, sure_map
-from selfmodel.denoise.iftsvm import IFTSVM, load_fitted
+from selfmodel.denoise.iftsvm.blend import blend_weight
+from selfmodel.denoise.iftsvm.features import flatten_features, nlm_features, sure_map
+from selfmodel.denoise.iftsvm.svm import IFTSVM, read_fitted
 from selfmodel.denoise.nlm import nlm
 
 DEFAULT_FILE = "nlm_iftsvm.pt"
@@ -90,12 +91,6 @@ class NLMPair(nn.Module):
         }
 
 
-def blend_weight(p: torch.Tensor, sharpness: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
-    """w = sigmoid(sharpness · logit(p) + bias), p in [0, 1] (clamped away from 0 and 1)."""
-    p = p.clamp(1e-4, 1 - 1e-4)
-    return torch.sigmoid(sharpness * torch.log(p / (1 - p)) + bias)
-
-
 def guided_nlm(
     x: torch.Tensor,
     pair: NLMPair,
@@ -117,7 +112,7 @@ class IFTSVMGuidedNLM(nn.Module):
     bias.
 
     Args:
-        weights: fitted model file written by ``python -m selfmodel.denoise.fit_guided``, "default" for the
+        weights: fitted model file written by ``python -m selfmodel.denoise.iftsvm.fit``, "default" for the
             shipped one, None for an unfitted module (to fit). The file fixes the NLM settings the classifier
             was trained with.
         sigma: noise std in 0–255 units, None to estimate it per image.
@@ -133,7 +128,9 @@ class IFTSVMGuidedNLM(nn.Module):
         self.sharpness = nn.Parameter(torch.tensor(1.0))
         self.bias = nn.Parameter(torch.tensor(0.0))
         if weights is not None:
-            load_fitted(self, weights, MODEL_NAME, DEFAULT_FILE)
+            config, state = read_fitted(weights, MODEL_NAME, DEFAULT_FILE)
+            self.pair = NLMPair(**config)  # the NLM settings the classifier was fitted with
+            self.load_state_dict(state, strict=True)
 
     def pair_config(self) -> dict:
         p = self.pair
@@ -145,9 +142,6 @@ class IFTSVMGuidedNLM(nn.Module):
             "sure_window": p.sure_window,
             "feature_window": p.feature_window,
         }
-
-    def configure(self, config: dict) -> None:
-        self.pair = NLMPair(**config)
 
     def forward(self, x: torch.Tensor, sigma: torch.Tensor | None = None) -> torch.Tensor:
         """Denoise x (B, C, H, W) in [0, 1]; ``sigma`` (B,) in 0–255 overrides the configured/estimated σ."""

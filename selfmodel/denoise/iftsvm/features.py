@@ -2,15 +2,18 @@
 
 Everything works on (B, C, H, W) tensors in [0, 1] and returns (B, F, H, W) feature maps (one row per pixel
 once flattened with :func:`flatten_features`). Window statistics use reflect padding so borders look like
-interiors. Noise levels ``sigma`` are in [0, 1] units here, as tensors of shape (B,) (the modules convert
-from 0–255).
+interiors; the box mean and the Sobel filter are kornia's (``box_blur``, ``filter2d`` with the kernel of
+``get_spatial_gradient_kernel2d``), with that border (kornia's ``spatial_gradient`` pads by replicating, which
+would move the border features the shipped classifiers were fitted on). Noise levels ``sigma`` are in [0, 1]
+units here, as tensors of shape (B,) (the modules convert from 0–255).
 """
 
 from __future__ import annotations
 
 import torch
-import torch.nn.functional as F
+from kornia.filters import box_blur, filter2d, get_spatial_gradient_kernel2d
 
+from selfmodel.checks import check_odd
 from selfmodel.denoise.median import median_filter
 
 #: Names of the guided-NLM features, in channel order of :func:`nlm_features`.
@@ -37,11 +40,14 @@ IMPULSE_FEATURES = (
 
 
 def box_filter(x: torch.Tensor, size: int) -> torch.Tensor:
-    """Mean over a size×size window (odd size), reflect border: (B, C, H, W) -> same."""
-    if size % 2 == 0 or size < 1:
-        raise ValueError(f"window size must be an odd integer >= 1, got {size}")
-    r = size // 2
-    return F.avg_pool2d(F.pad(x, (r, r, r, r), mode="reflect"), size, stride=1)
+    """Mean over a size×size window (odd size), reflect border: (B, C, H, W) -> same (kornia's ``box_blur``).
+
+    Example:
+        >>> float(box_filter(torch.ones(1, 1, 8, 8), 3).mean())
+        1.0
+    """
+    size = check_odd("window size", size)
+    return box_blur(x, (size, size), border_type="reflect")
 
 
 def local_std(x: torch.Tensor, size: int) -> torch.Tensor:
@@ -51,15 +57,10 @@ def local_std(x: torch.Tensor, size: int) -> torch.Tensor:
 
 
 def gradient_magnitude(x: torch.Tensor) -> torch.Tensor:
-    """Sobel gradient magnitude (B, C, H, W) -> same (per channel)."""
-    k = (
-        torch.tensor([[-1.0, 0.0, 1.0], [-2.0, 0.0, 2.0], [-1.0, 0.0, 1.0]], dtype=x.dtype, device=x.device)
-        / 8
-    )
-    C = x.shape[1]
-    xp = F.pad(x, (1, 1, 1, 1), mode="reflect")
-    gx = F.conv2d(xp, k.expand(C, 1, 3, 3), groups=C)
-    gy = F.conv2d(xp, k.T.expand(C, 1, 3, 3), groups=C)
+    """Sobel gradient magnitude (kernels / 8, reflect border), (B, C, H, W) -> same (per channel)."""
+    k = get_spatial_gradient_kernel2d("sobel", 1).to(dtype=x.dtype, device=x.device) / 8
+    gx = filter2d(x, k[0:1], border_type="reflect")
+    gy = filter2d(x, k[1:2], border_type="reflect")
     return (gx * gx + gy * gy).add(1e-12).sqrt()
 
 

@@ -1,0 +1,71 @@
+"""Shape and value checks shared by the image operations, each raising the project's one-line ``ValueError``.
+
+A leaf module (it imports only torch): the corruptions, the filters and the metrics all validate their inputs
+the same way, so a bad value reads the same wherever it is caught, and the message names what was given
+(``name`` is the full config key where one exists, e.g. ``denoise.patch_size``).
+
+Example:
+    >>> check_odd("denoise.patch_size", 3)
+    3
+    >>> check_odd("denoise.patch_size", 4)
+    Traceback (most recent call last):
+    ...
+    ValueError: denoise.patch_size must be an odd integer >= 1, got 4
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+
+def check_odd(name: str, value: object) -> int:
+    """``value`` as an int if it is an odd integer >= 1 (bools refused), else a one-line ValueError."""
+    try:
+        ok = not isinstance(value, bool) and int(value) == value and int(value) >= 1 and int(value) % 2 == 1
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ValueError(f"{name} must be an odd integer >= 1, got {value}")
+    return int(value)
+
+
+def check_image(x: object, floating: bool = True) -> torch.Tensor:
+    """``x`` if it is a (B, C, H, W) tensor (floating, when ``floating``), else a one-line ValueError."""
+    if not isinstance(x, torch.Tensor) or x.ndim != 4:
+        shape = tuple(x.shape) if isinstance(x, torch.Tensor) else type(x).__name__
+        raise ValueError(f"expected an image batch of shape (B, C, H, W), got {shape}")
+    if floating and not x.is_floating_point():
+        raise ValueError(f"expected a floating image in [0, 1], got dtype {x.dtype}")
+    return x
+
+
+def check_pair(pred: torch.Tensor, target: torch.Tensor, name: str = "image") -> None:
+    """One-line ValueError unless ``pred`` and ``target`` are (B, C, H, W) of one shape."""
+    if pred.ndim != 4 or pred.shape != target.shape:
+        raise ValueError(
+            f"{name}s must be (B, C, H, W) of one shape, got {tuple(pred.shape)} and {tuple(target.shape)}"
+        )
+
+
+def check_nonnegative(name: str, value: object) -> float:
+    """``value`` as a float if it is finite and >= 0, else a one-line ValueError."""
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not math.isfinite(v) or v < 0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value}")
+    return v
+
+
+def check_in_range(name: str, value: object, lo: float, hi: float) -> float:
+    """``value`` as a float if ``lo <= value <= hi``, else a one-line ValueError."""
+    try:
+        v = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not lo <= v <= hi:
+        raise ValueError(f"{name} must be in [{lo:g}, {hi:g}], got {value}")
+    return v
