@@ -29,8 +29,10 @@ from selfmodel.denoise.iftsvm.switching_median import DEFAULT_FILE as MEDIAN_FIL
 from selfmodel.denoise.iftsvm.switching_median import MODEL_NAME as MEDIAN_MODEL
 from selfmodel.denoise.iftsvm.switching_median import IFTSVMSwitchingMedian
 from selfmodel.denoise.median import Median
+from selfmodel.denoise.tune.loss import boundary_weights
 from selfmodel.denoise.tuned_file import load_tuned, read_tuned, save_tuned
 from selfmodel.denoise.wiener import gaussian_psf
+from selfmodel.metrics.image import boundary_f1, mask_boundary
 
 
 def _old_taps(sigma: float, k: int) -> torch.Tensor:
@@ -154,3 +156,17 @@ def test_a_tuned_auto_file_from_before_the_move_loads(tmp_path):
     assert float(fresh.sp_filter.blend.detach()) == pytest.approx(0.6)
     with pytest.raises(ValueError, match="kernel_size 3 in the file, 5 here"):
         load_tuned(tmp_path / "old.pt", AutoDenoiser(sp=Median(5)))
+
+
+def test_kornia_dilation_gives_the_former_max_pool_neighbourhoods():
+    m = (torch.rand(4, 1, 40, 40, generator=torch.Generator().manual_seed(2)) > 0.6).float()
+    b = mask_boundary(m).float()
+    for width in (1, 2, 3):
+        ref = 1.0 + 4.0 * F.max_pool2d(b, 2 * width + 1, stride=1, padding=width)
+        assert torch.equal(boundary_weights(m, width), ref)
+    p = (torch.rand(4, 1, 40, 40, generator=torch.Generator().manual_seed(3)) > 0.6).float()
+    bp, bg = mask_boundary(p).float(), b
+    near_g, near_p = F.max_pool2d(bg, 5, stride=1, padding=2), F.max_pool2d(bp, 5, stride=1, padding=2)
+    prec = (bp * near_g).flatten(1).sum(1) / bp.flatten(1).sum(1)
+    rec = (bg * near_p).flatten(1).sum(1) / bg.flatten(1).sum(1)
+    assert torch.equal(boundary_f1(p, m, 2), 2 * prec * rec / (prec + rec))

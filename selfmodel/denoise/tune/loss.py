@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
+from kornia.morphology import dilation
 from torch import nn
 
 from selfmodel.denoise.tuned_file import TuneResult, tunable_parameters
@@ -33,8 +34,10 @@ def soft_colour_mask(x: torch.Tensor, threshold: float = 0.35, tau: float = 0.03
 def boundary_weights(mask: torch.Tensor, width: int = 2, weight: float = 4.0) -> torch.Tensor:
     """1 plus ``weight`` within ``width`` px of the (B, 1, H, W) mask's boundary (inside or out)."""
     b = mask_boundary(mask).float()
-    near = F.max_pool2d(b, 2 * width + 1, stride=1, padding=width) if width > 0 else b
-    return 1.0 + weight * near
+    if width <= 0:
+        return 1.0 + weight * b
+    square = torch.ones(2 * width + 1, 2 * width + 1, dtype=b.dtype, device=b.device)
+    return 1.0 + weight * dilation(b, square, border_type="constant", border_value=0.0)  # kornia: = max_pool2d
 
 
 def morphology_loss(
