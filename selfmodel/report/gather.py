@@ -23,6 +23,8 @@ from typing import Any
 import pandas as pd
 import yaml
 
+from selfmodel.denoise.registry import option_of_class
+
 AXES: tuple[str, ...] = (
     "model", "data", "variant", "pipeline", "background", "noise", "level", "denoise", "segment", "seed",
 )
@@ -35,9 +37,7 @@ OPTION_OF_CLASS: dict[str, dict[str, str]] = {
               "RandomCorruption": "random"},
     "background": {"WhiteBackground": "white", "ProceduralBackground": "clutter",
                    "ImageFolderBackground": "images", "SamplePhotoBackground": "photos"},
-    "denoise": {"Identity": "none", "Wiener": "wiener", "Median": "median", "NLM": "nlm",
-                "AutoDenoiser": "auto", "IFTSVMSwitchingMedian": "median_iftsvm",
-                "IFTSVMGuidedNLM": "nlm_iftsvm"},
+    "denoise": option_of_class(),  # the one registry of denoiser names (selfmodel.denoise.registry)
     "segment": {"ColorThresholdSegmenter": "color", "LearnedSegmenter": "learned"},
     "data": {"SimDataModule": "sim", "RecordedDataModule": "recorded"},
 }

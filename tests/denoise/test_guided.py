@@ -11,6 +11,7 @@ from omegaconf import OmegaConf
 
 from selfmodel.corrupt import gaussian_noise, salt_and_pepper
 from selfmodel.denoise.iftsvm.fit import fit_impulse_detector, fit_nlm_guide, save_nlm_guide
+from selfmodel.denoise.iftsvm.fit import main as fit_main
 from selfmodel.denoise.iftsvm.guided_nlm import IFTSVMGuidedNLM
 from selfmodel.denoise.iftsvm.scenes import robot_scenes
 from selfmodel.denoise.iftsvm.svm import WEIGHTS_DIR, save_fitted
@@ -130,3 +131,16 @@ def test_adaptive_replacement_takes_the_smallest_window_with_clean_pixels() -> N
     assert torch.equal(out[untouched], x[untouched])
     all_flagged = adaptive_replacement(x, torch.ones_like(flagged), cand)  # nothing clean: the plain 7×7 median
     assert all_flagged[0, 0, 5, 5] == x[0, 0, 2:9, 2:9].median()
+
+
+def test_fit_command_arguments_are_hydra_overrides_with_one_line_errors(capsys) -> None:
+    for argv in (["images=1"], ["images=x"], ["scenes=photos"], ["report=maybe"], ["imagez=3"]):
+        assert fit_main(argv) == 2, argv
+    assert capsys.readouterr().err.strip().splitlines() == [
+        "error: images must be >= 2, got 1",
+        "error: images must be an integer, got 'x'",
+        "error: scenes must be one of ['arm', 'synthetic'], got 'photos'",
+        "error: report must be true or false, got 'maybe'",
+        "error: bad override: Could not override 'imagez'.",
+    ]
+    assert fit_main(["--help"]) == 0 and "python -m selfmodel.denoise.iftsvm.fit" in capsys.readouterr().out
