@@ -17,7 +17,7 @@ COMBINATIONS = [
     ["pipeline=ffksm_denoised", "corruption=blur_2"],
     ["pipeline=ours", "corruption=gauss_25", "background=clutter"],
     ["denoise=auto", "noise=random"],
-    ["denoise=auto", "denoise.sp=median"],
+    ["denoise=auto", "denoise/sp=median"],
     ["denoise=median_iftsvm"],
     ["model=segmenter"],
     ["model=denoise", "denoise=wiener"],

@@ -64,6 +64,10 @@ class AutoDenoiser(nn.Module):
         tuned_path: str | None = None,
     ) -> None:
         super().__init__()
+        if sp is not None and not isinstance(sp, nn.Module):  # e.g. the former string choice denoise.sp=median
+            raise ValueError(
+                f"denoise.sp must be a filter config; pick one with denoise/sp=switching_median|median, got {sp!r}"
+            )
         self.wiener = wiener if wiener is not None else Wiener()
         self.sp_filter = sp if sp is not None else IFTSVMSwitchingMedian()
         self.nlm = nlm if nlm is not None else NLM(search_size=AUTO_NLM_SEARCH)

@@ -95,3 +95,9 @@ def test_fine_textures_are_less_often_noise_but_noise_on_them_is():
         assert plain >= 5 and called <= plain * 0.7, (fam, plain, called)
         y = (gaussian_noise(x, 10.0, torch.Generator().manual_seed(1)) * 255).round() / 255
         assert (detect_corruption(y).kind == CORRUPTIONS.index("gauss")).all(), fam
+
+
+def test_the_former_string_choice_of_the_sp_filter_is_refused_with_the_new_override(tmp_path):
+    node = compose_config(tmp_path, tmp_path, ["denoise=auto", "denoise.sp=median"]).denoise
+    with pytest.raises(Exception, match=r"pick one with denoise/sp=switching_median\|median, got 'median'"):
+        instantiate(node)
