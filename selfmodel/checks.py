@@ -20,14 +20,14 @@ import math
 import torch
 
 
-def check_odd(name: str, value: object) -> int:
-    """``value`` as an int if it is an odd integer >= 1 (bools refused), else a one-line ValueError."""
+def check_odd(name: str, value: object, minimum: int = 1) -> int:
+    """``value`` as an int if it is an odd integer >= ``minimum`` (bools refused), else a one-line ValueError."""
     try:
-        ok = not isinstance(value, bool) and int(value) == value and int(value) >= 1 and int(value) % 2 == 1
+        ok = not isinstance(value, bool) and int(value) == value and int(value) >= minimum and int(value) % 2 == 1
     except (TypeError, ValueError):
         ok = False
     if not ok:
-        raise ValueError(f"{name} must be an odd integer >= 1, got {value}")
+        raise ValueError(f"{name} must be an odd integer >= {minimum}, got {value}")
     return int(value)
 
 

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import torch
 
+from selfmodel.checks import check_odd
 from selfmodel.corrupt import gaussian_noise, salt_and_pepper
 from selfmodel.denoise.hydra_args import compose_args, positive, run_command
 from selfmodel.denoise.iftsvm.blend import blend_weight
@@ -48,8 +49,7 @@ def nlm_training_set(model: IFTSVMGuidedNLM, clean: torch.Tensor, sigmas: list[f
     window×window neighbourhood; ``score_sure`` > 0 where its windowed SURE is lower (needs no clean image).
     Both are in units of σ² and their magnitude says how much is at stake.
     """
-    if window < 9 or window % 2 == 0:
-        raise ValueError(f"label window must be odd and >= 9, got {window}")
+    check_odd("label window", window, minimum=9)
     keys = ("noisy", "low", "high", "features", "score_clean", "score_sure")
     out: dict[str, list[torch.Tensor]] = {k: [] for k in keys}
     for i in range(len(clean)):

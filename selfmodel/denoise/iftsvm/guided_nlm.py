@@ -13,7 +13,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from selfmodel.checks import check_image
+from selfmodel.checks import check_image, check_odd
 from selfmodel.denoise.estimate import estimate_noise_sigma
 from selfmodel.denoise.iftsvm.blend import blend_weight
 from selfmodel.denoise.iftsvm.features import flatten_features, nlm_features, sure_map
@@ -57,8 +57,7 @@ class NLMPair(nn.Module):
         super().__init__()
         if not 0 < h_low < h_high:
             raise ValueError(f"need 0 < h_low < h_high, got h_low={h_low}, h_high={h_high}")
-        if sure_window < 9 or sure_window % 2 == 0:
-            raise ValueError(f"sure_window must be odd and >= 9, got {sure_window}")
+        check_odd("sure_window", sure_window, minimum=9)
         self.h_low, self.h_high = h_low, h_high
         self.patch_size, self.search_size = patch_size, search_size
         self.sure_window, self.feature_window = sure_window, feature_window
