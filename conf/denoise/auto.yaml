@@ -29,8 +29,8 @@ nlm:
   h_factor: 0.7
   sigma: null
   patch_size: 3
-  # 7x7, not denoise=nlm's 13x13: wider windows cost the learned segmenter 0.01-0.06 IoU in clutter, and 7x7
-  # ties 5x5 on masks with more PSNR (docs/denoise.md, bench/nlm_window.py). A tuned file must match the window.
+  # 7x7, not denoise=nlm's 13x13: chosen on the learned segmenter's masks (why and the numbers: docs/denoise.md,
+  # bench/nlm_window.py). A tuned file must match the window.
   search_size: 7
   h_power: 0.3
   declip: true
