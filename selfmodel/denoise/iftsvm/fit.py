@@ -13,6 +13,7 @@ the fitted filters against their single-filter baselines on held-out scenes and 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -194,31 +195,18 @@ def _scores(out: torch.Tensor, clean: torch.Tensor, mask: torch.Tensor) -> tuple
     return float(psnr(out.clamp(0, 1), clean).mean()), float(ssim(out.clamp(0, 1), clean).mean()), bf1
 
 
-def report(scenes: str = "arm", n_train: int = 24, n_test: int = 12, seed: int = 0) -> list[tuple]:
-    """Score the guided filters against their single-filter baselines on held-out scenes; print a table.
+Add = Callable[[str, list[torch.Tensor]], None]
 
-    Rows are (name, PSNR, SSIM, boundary F1) on a white-background test set and (PSNR, SSIM) on a clutter
-    test set; NLM at σ = 25, the switching median at p = 0.1 and 0.3. Boundary F1 is that of FFKSM's colour
-    threshold, which only means something on the white set.
-    """
-    g = torch.Generator().manual_seed(seed)
-    make = SCENES[scenes]
-    clean, _ = make(n_train, g)
-    tests = [make(n_test, torch.Generator().manual_seed(seed + 1 + k), clutter=float(k)) for k in (0, 1)]
-    rows: list[tuple] = []
 
-    def add(name: str, outs: list[torch.Tensor]) -> None:
-        (c0, m0), (c1, m1) = tests
-        rows.append((name, *_scores(outs[0], c0, m0), *_scores(outs[1], c1, m1)[:2]))
-
+def _nlm_rows(add: Add, clean: torch.Tensor, tests: list, seed: int, g: torch.Generator) -> None:
+    """Rows of the guided NLM at σ = 25: the noisy input, single h, the oracle choice, each guide variant."""
     unfitted = IFTSVMGuidedNLM(weights=None)
     tr = nlm_training_set(unfitted, clean, [15.0, 25.0, 35.0], g)
     te = [nlm_training_set(unfitted, c, [25.0], torch.Generator().manual_seed(seed + 9 + k))
           for k, (c, _) in enumerate(tests)]
     add("noisy σ=25", [t["noisy"] for t in te])
-    singles = {}
-    for f in (0.5, 0.6, 0.7, 0.8, 0.9, 1.0):
-        singles[f] = [nlm(t["noisy"], 25.0 * f, 5, 11, 25.0) for t in te]
+    singles = {f: [nlm(t["noisy"], 25.0 * f, 5, 11, 25.0) for t in te] for f in (0.5, 0.6, 0.7, 0.8, 0.9, 1.0)}
+
     def mean_psnr(outs: list[torch.Tensor]) -> float:
         return sum(float(psnr(o, c).mean()) for o, (c, _) in zip(outs, tests, strict=True))
 
@@ -237,6 +225,10 @@ def report(scenes: str = "arm", n_train: int = 24, n_test: int = 12, seed: int =
                     w = blend_weight(guide_probability(m, t), m.sharpness.detach(), m.bias.detach())
                     outs.append(w * t["low"] + (1 - w) * t["high"])
                 add(f"guided {label} labels, flip {flip:.2f}, {'fuzzy' if fuzzy else 'plain TSVM'}", outs)
+
+
+def _median_rows(add: Add, clean: torch.Tensor, tests: list, seed: int) -> None:
+    """Rows of the switching median at p = 0.1 and 0.3 beside the plain medians and an ideal detector."""
     for fuzzy in (True, False):
         med = fit_impulse_detector(clean, [0.05, 0.1, 0.2, 0.3, 0.4], torch.Generator().manual_seed(seed + 4),
                                    fuzzy=fuzzy)
@@ -253,6 +245,27 @@ def report(scenes: str = "arm", n_train: int = 24, n_test: int = 12, seed: int =
                 add(f"ideal detector p={p}", ideal)
             with torch.no_grad():
                 add(f"IF-SVM switching p={p}, {'fuzzy' if fuzzy else 'plain TSVM'}", [med(y) for y in noisy])
+
+
+def report(scenes: str = "arm", n_train: int = 24, n_test: int = 12, seed: int = 0) -> list[tuple]:
+    """Score the guided filters against their single-filter baselines on held-out scenes; print a table.
+
+    Rows are (name, PSNR, SSIM, boundary F1) on a white-background test set and (PSNR, SSIM) on a clutter
+    test set; NLM at σ = 25, the switching median at p = 0.1 and 0.3. Boundary F1 is that of FFKSM's colour
+    threshold, which only means something on the white set.
+    """
+    g = torch.Generator().manual_seed(seed)
+    make = SCENES[scenes]
+    clean, _ = make(n_train, g)
+    tests = [make(n_test, torch.Generator().manual_seed(seed + 1 + k), clutter=float(k)) for k in (0, 1)]
+    rows: list[tuple] = []
+
+    def add(name: str, outs: list[torch.Tensor]) -> None:
+        (c0, m0), (c1, m1) = tests
+        rows.append((name, *_scores(outs[0], c0, m0), *_scores(outs[1], c1, m1)[:2]))
+
+    _nlm_rows(add, clean, tests, seed, g)
+    _median_rows(add, clean, tests, seed)
     print("| filter | PSNR white | SSIM white | boundary F1 white | PSNR clutter | SSIM clutter |")
     print("| --- | --- | --- | --- | --- | --- |")
     for r in rows:
