@@ -11,7 +11,7 @@ def test_pipeline_ffksm_denoised_matches_the_filter_to_the_configured_noise(tmp_
     cfg = compose_config(tmp_path, tmp_path, ["pipeline=ffksm_denoised", "noise=blur", "noise.sigma=2"])
     assert cfg.pipeline_name == "ffksm_denoised"
     den = instantiate(cfg.denoise)
-    assert type(den.filter).__name__ == "Wiener" and float(den.filter.log_sigma.exp()) == pytest.approx(2.0)
+    assert type(den.filter).__name__ == "Wiener" and float(den.filter.log_sigma.detach().exp()) == pytest.approx(2.0)
     cfg = compose_config(tmp_path, tmp_path, ["pipeline=ffksm_denoised", "noise=gauss", "noise.sigma=25"])
     assert type(instantiate(cfg.denoise).filter).__name__ == "NLM"
     cfg = compose_config(tmp_path, tmp_path, ["pipeline=ffksm", "noise=sp"])
