@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from PIL import Image
 
-from selfmodel.io import atomic_write_bytes, atomic_write_json
+from selfmodel.atomic import atomic_write_bytes, atomic_write_json
 
 FORMAT = "selfmodel-recording"
 VERSION = 1

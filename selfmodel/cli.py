@@ -14,11 +14,13 @@ import traceback
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
-from omegaconf.errors import OmegaConfBaseException
 from rich.console import Console
 from rich.table import Table
 
-from selfmodel.io import atomic_write_json
+from selfmodel import runner
+from selfmodel.atomic import atomic_write_json
+from selfmodel.errors import USER_ERRORS, user_error
+from selfmodel.run_folder import METRICS_FILE, same_run_config
 
 
 def job_dirname(override_dirname: str, max_len: int = 120) -> str:
@@ -44,7 +46,6 @@ HEADLINE = (
     "test/chamfer_l2",
     "test/ee_error_m",
 )
-USER_ERRORS = (ValueError, FileNotFoundError, OmegaConfBaseException)
 
 
 def print_metrics(metrics: dict, out_dir: str) -> None:
@@ -57,22 +58,9 @@ def print_metrics(metrics: dict, out_dir: str) -> None:
     Console().print(table)
 
 
-def user_error(err: BaseException) -> BaseException | None:
-    """The user-facing error behind ``err``: Hydra wraps a constructor's ValueError in an
-    InstantiationException; unwrap it so the message names the value, not the call site."""
-    seen = err
-    while seen is not None:
-        if isinstance(seen, USER_ERRORS) and type(seen).__module__.split(".")[0] != "hydra":
-            return seen
-        seen = seen.__cause__ or seen.__context__
-    return None
-
-
 def finished_metrics(cfg: DictConfig, out_dir: Path) -> dict | None:
     """The metrics of an earlier run of exactly this config in ``out_dir``, if it finished."""
-    from selfmodel.runner import same_run_config
-
-    metrics = out_dir / "metrics.json"
+    metrics = out_dir / METRICS_FILE
     if not (metrics.is_file() and same_run_config(cfg, out_dir)):
         return None
     return json.loads(metrics.read_text())
@@ -84,8 +72,6 @@ def run_entry(command: str, cfg: DictConfig, in_sweep: bool = False) -> float | 
     Outside a sweep, user errors end the process with one line and exit code 2. In a sweep every failure is
     recorded in the job's ``error.json`` and the next job runs.
     """
-    from selfmodel import runner
-
     out_dir = Path(cfg.paths.output_dir)
     if in_sweep and (done := finished_metrics(cfg, out_dir)) is not None:
         print(f"{out_dir}: already finished, skipped")
@@ -120,3 +106,7 @@ def run_entry(command: str, cfg: DictConfig, in_sweep: bool = False) -> float | 
 def _objective(cfg: DictConfig, metrics: dict) -> float | None:
     value = metrics.get(cfg.get("optimized_metric") or "test/mask_mse")
     return float(value) if isinstance(value, (int, float)) else None
+
+
+# ``user_error`` and ``USER_ERRORS`` live in :mod:`selfmodel.errors` (a leaf every layer may import).
+__all__ = ["USER_ERRORS", "job_dirname", "print_metrics", "run_entry", "user_error"]

@@ -1,7 +1,9 @@
-"""What train.py and evaluate.py run: build the parts from a composed config, fit, score, write results.
+"""What train.py and evaluate.py run: ``train`` and ``evaluate``, from a composed config to ``metrics.json``.
 
-Each model kind (``model.kind``) supplies how to build its LightningModule and how to score it; everything
-else (seeding, the datamodule, loggers, checkpoints, ``metrics.json``) is shared here.
+The model kind (``model.kind``, see :mod:`selfmodel.model_kinds`) says how to build, check and score its model
+and which downstream tasks follow; everything else (seeding, the datamodule, loggers, checkpoints, the run
+folder) is shared here, built by :mod:`selfmodel.builders`, :mod:`selfmodel.checkpoints` and
+:mod:`selfmodel.run_folder`.
 """
 
 from __future__ import annotations
@@ -11,91 +13,14 @@ from pathlib import Path
 from typing import Any
 
 import lightning as L
-import torch
 from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-from selfmodel.checkpoint_match import check_resumable
-from selfmodel.io import atomic_write_json, atomic_write_text
-from selfmodel.kinds import KINDS, get_kind
+from selfmodel.builders import apply_threads, build_datamodule
+from selfmodel.checkpoints import ConfigInCheckpoint, check_resumable, load_checkpoint
 from selfmodel.loggers import build_loggers, finish_loggers
-
-CHECKPOINT_KEY = "selfmodel"
-
-
-class ConfigInCheckpoint(L.Callback):
-    """Stores the model kind and the resolved config in every checkpoint, so a checkpoint rebuilds itself."""
-
-    def __init__(self, kind: str, config: dict) -> None:
-        self.kind, self.config = kind, config
-
-    def on_save_checkpoint(self, trainer, pl_module, checkpoint: dict) -> None:
-        checkpoint[CHECKPOINT_KEY] = {"kind": self.kind, "config": self.config}
-
-
-def instantiate_optional(node):
-    """Instantiate a config node, or None when the node is absent or names no ``_target_``."""
-    if node is None or "_target_" not in node:
-        return None
-    return instantiate(node)
-
-
-def build_datamodule(cfg: DictConfig):
-    """The datamodule with its background and noise objects instantiated."""
-    background = instantiate_optional(cfg.get("background"))
-    noise = instantiate_optional(cfg.get("noise"))
-    return instantiate(cfg.data, background=background, noise=noise)
-
-
-def _without_paths(resolved: dict) -> dict:
-    return {k: v for k, v in resolved.items() if k != "paths"}
-
-
-def same_run_config(cfg: DictConfig, out_dir: Path) -> bool:
-    """True when ``out_dir`` holds a run of exactly ``cfg`` (output paths aside)."""
-    path = out_dir / "config_resolved.yaml"
-    if not path.is_file():
-        return False
-    before = OmegaConf.to_container(OmegaConf.load(path), resolve=False)
-    return _without_paths(before) == _without_paths(OmegaConf.to_container(cfg, resolve=True))
-
-
-def apply_threads(cfg: DictConfig) -> None:
-    n = cfg.get("num_threads")
-    if n is not None:
-        if int(n) < 1:
-            raise ValueError(f"num_threads must be >= 1 or null, got {n}")
-        torch.set_num_threads(int(n))
-
-
-def write_run_config(cfg: DictConfig, out_dir: Path) -> dict:
-    resolved = OmegaConf.to_container(cfg, resolve=True)
-    atomic_write_text(out_dir / "config_resolved.yaml", OmegaConf.to_yaml(resolved))
-    return resolved
-
-
-def load_checkpoint(path: str | Path, kind: str) -> dict:
-    """Load a checkpoint and check that it was written for ``kind``; one clear error otherwise."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint not found: {path}")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as err:  # noqa: BLE001 - any unpickling failure means the same thing to the user
-        raise ValueError(f"checkpoint {path} cannot be read ({type(err).__name__}: {err})") from err
-    meta = ckpt.get(CHECKPOINT_KEY) if isinstance(ckpt, dict) else None
-    if meta is None:
-        raise ValueError(f"checkpoint {path} was not written by this project (no '{CHECKPOINT_KEY}' entry)")
-    if meta["kind"] != kind:
-        raise ValueError(f"checkpoint {path} holds a '{meta['kind']}' model, but model={kind} was asked for")
-    return ckpt
-
-
-def _finish(metrics: dict[str, Any], out_dir: Path, started: float) -> dict[str, Any]:
-    metrics = {k: (float(v) if isinstance(v, (int, float, torch.Tensor)) else v) for k, v in metrics.items()}
-    metrics["time/total_s"] = time.time() - started
-    atomic_write_json(out_dir / "metrics.json", metrics)
-    return metrics
+from selfmodel.model_kinds import model_kind
+from selfmodel.run_folder import same_run_config, write_metrics, write_run_config
 
 
 def train(cfg: DictConfig) -> dict[str, Any]:
@@ -109,17 +34,14 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     if resume is None and interrupted.is_file() and same_run_config(cfg, out_dir):
         resume = str(interrupted)
     resolved = write_run_config(cfg, out_dir)
-    kind = get_kind(cfg.model.kind)
+    kind = model_kind(cfg.model.kind)
     apply_threads(cfg)
     L.seed_everything(cfg.seed, workers=True)
     if not kind.trainable:
         raise ValueError(
             f"model={cfg.model.kind} has nothing to train; use evaluate.py model={cfg.model.kind}"
         )
-    if cfg.model.kind == "ffksm":
-        from selfmodel.tasks.run import configured_task_configs
-
-        configured_task_configs(cfg)  # a bad tasks.* setting fails now, not after training
+    kind.check(cfg)
     dm = build_datamodule(cfg)
     dm.setup()
     module = kind.build(cfg, dm)
@@ -143,8 +65,9 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     trainer.save_checkpoint(ckpt_dir / "last.ckpt")
     metrics = {"time/fit_s": fit_seconds, "train/steps": trainer.global_step}
     metrics.update(kind.evaluate(module, dm, out_dir, cfg))
+    metrics.update(kind.tasks(module, dm, out_dir, cfg))
     finish_loggers(loggers, metrics)
-    return _finish(metrics, out_dir, started)
+    return write_metrics(metrics, out_dir, started)
 
 
 def evaluate(cfg: DictConfig) -> dict[str, Any]:
@@ -152,7 +75,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     started = time.time()
     out_dir = Path(cfg.paths.output_dir)
     write_run_config(cfg, out_dir)
-    kind = get_kind(cfg.model.kind)
+    kind = model_kind(cfg.model.kind)
     apply_threads(cfg)
     L.seed_everything(cfg.seed, workers=True)
     dm = build_datamodule(cfg)
@@ -168,8 +91,9 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         module = kind.build(cfg, dm)
     loggers = build_loggers(cfg.get("logger"))
     metrics = kind.evaluate(module, dm, out_dir, cfg)
+    metrics.update(kind.tasks(module, dm, out_dir, cfg))
     finish_loggers(loggers, metrics)
-    return _finish(metrics, out_dir, started)
+    return write_metrics(metrics, out_dir, started)
 
 
-__all__ = ["KINDS", "build_datamodule", "evaluate", "load_checkpoint", "train"]
+__all__ = ["evaluate", "train"]

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from selfmodel.io import atomic_write_bytes
+from selfmodel.atomic import atomic_write_bytes
 
 CACHE_VERSION = 1
 

@@ -19,7 +19,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from selfmodel.io import atomic_write_bytes
+from selfmodel.atomic import atomic_write_bytes
 
 MODEL_ID = "iftsvm-v1"
 #: Where ``fit_guided`` ships the fitted guided filters; ``weights="default"`` means a file in here.

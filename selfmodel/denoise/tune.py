@@ -19,8 +19,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from selfmodel.checkpoint_match import nested_differences
-from selfmodel.io import atomic_write_bytes
+from selfmodel.atomic import atomic_write_bytes
+from selfmodel.checkpoints import nested_differences
 from selfmodel.metrics.image import mask_boundary
 from selfmodel.segment.color import soft_color_threshold_mask
 

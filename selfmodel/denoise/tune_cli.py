@@ -6,7 +6,7 @@
 Arguments are ``key=value``. The command's own keys (:data:`OPTIONS`: ``steps``, ``lr``, ``batch_size``,
 ``frames``, ``test_frames``, ``out``) are taken out; everything else is a Hydra override of the project's
 ``conf/`` (``denoise=``, ``noise=``, ``background=``, ``data.resolution=``, ``noise.sigma=``, ...). The frames
-come from the configured data module (``selfmodel.runner.build_datamodule``): ``frames`` training poses to fit
+come from the configured data module (``selfmodel.builders.build_datamodule``): ``frames`` training poses to fit
 on and ``test_frames`` held-out test poses to score before and after (PSNR, and the IoU and boundary F1 of
 FFKSM's colour-threshold mask against the ground truth). The file is written atomically.
 """
@@ -135,7 +135,7 @@ def run(argv: list[str]) -> dict:
     """Tune as the arguments say; returns what was saved (``path``, ``before``, ``after``, ``params``)."""
     from hydra.utils import instantiate
 
-    from selfmodel.runner import build_datamodule
+    from selfmodel.builders import build_datamodule
 
     opts, overrides = parse_args(argv)
     cfg = compose_config(overrides, opts)
@@ -186,7 +186,7 @@ def print_report(res: dict) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from selfmodel.cli import user_error
+    from selfmodel.errors import user_error
 
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] in ("-h", "--help"):

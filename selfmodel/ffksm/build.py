@@ -7,6 +7,8 @@ import dataclasses
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
+from selfmodel.builders import instantiate_optional
+from selfmodel.checkpoints import checkpoint_config
 from selfmodel.ffksm.module import FFKSMModule, MaskPipeline
 from selfmodel.ffksm.rays import PinholeCamera
 
@@ -30,8 +32,6 @@ def pinhole_from_spec(spec) -> PinholeCamera:
 
 
 def build_pipeline(cfg: DictConfig) -> MaskPipeline:
-    from selfmodel.runner import instantiate_optional
-
     denoiser = instantiate_optional(cfg.get("denoise"))
     segmenter = instantiate_optional(cfg.get("segment"))
     return MaskPipeline(denoiser=denoiser, segmenter=segmenter)
@@ -43,7 +43,7 @@ def build_ffksm(cfg: DictConfig, datamodule, trained: dict | None = None) -> FFK
     With ``trained`` (a checkpoint loaded by the runner) the network layout comes from the checkpoint's own
     config and its field weights are restored; the camera and the pipeline are the current run's.
     """
-    model_cfg = cfg.model if trained is None else OmegaConf.create(trained["selfmodel"]["config"]["model"])
+    model_cfg = cfg.model if trained is None else OmegaConf.create(checkpoint_config(trained)["model"])
     module_cfg = OmegaConf.to_container(model_cfg.module, resolve=True)
     renderer = module_cfg.setdefault("renderer", {})
     if renderer.get("workspace_radius") is None:
@@ -54,7 +54,7 @@ def build_ffksm(cfg: DictConfig, datamodule, trained: dict | None = None) -> FFK
         state = trained["state_dict"]
         module.field.load_state_dict({k[len("field.") :]: v for k, v in state.items() if k.startswith("field.")})
         # A denoiser tuned end to end with the self-model travels with it, if this run uses the same one.
-        saved = trained["selfmodel"]["config"]
+        saved = checkpoint_config(trained)
         same_denoiser = saved.get("denoise") == OmegaConf.to_container(cfg.get("denoise"), resolve=True)
         if model_cfg.module.get("train_pipeline") and same_denoiser:
             prefix = "pipeline.denoiser."

@@ -9,6 +9,7 @@ import numpy as np
 import torch
 from rich.progress import track
 
+from selfmodel.ffksm import figures
 from selfmodel.ffksm.module import FFKSMModule
 from selfmodel.ffksm.render import alpha_from_density
 from selfmodel.metrics.mask import mask_f1, mask_iou, mask_mse
@@ -83,9 +84,8 @@ def evaluate_morphology(module: FFKSMModule, datamodule, q: torch.Tensor, ee: to
 
 
 def evaluate_ffksm(module: FFKSMModule, datamodule, out_dir: Path, cfg) -> dict:
-    """All test metrics of the self-model, pictures into ``out_dir``; returns flat ``test/...`` keys."""
-    from selfmodel.ffksm import figures
-
+    """All test metrics of the self-model, pictures into ``out_dir``; returns flat ``test/...`` keys (the
+    downstream tasks follow, run by the model kind: ``selfmodel.model_kinds``)."""
     out_dir = Path(out_dir)
     module.eval()
     ecfg = cfg.model.evaluation
@@ -127,7 +127,4 @@ def evaluate_ffksm(module: FFKSMModule, datamodule, out_dir: Path, cfg) -> dict:
     if examples:
         figures.body_scatter(examples, out_dir / "test_body_3d.png")
     figures.training_curves(out_dir, out_dir / "training_curves.png")
-    from selfmodel.tasks.run import run_configured_tasks
-
-    metrics.update(run_configured_tasks(module, cfg, out_dir, simulator=getattr(datamodule, "simulator", None)))
     return metrics

@@ -1,10 +1,10 @@
-"""How the runner builds the learned segmenter (``model=segmenter``, see ``selfmodel.kinds``)."""
+"""How the runner builds the learned segmenter (``model=segmenter``, see ``selfmodel.model_kinds``)."""
 
 from __future__ import annotations
 
 from hydra.utils import instantiate
 
-from selfmodel.checkpoint_match import hparam_mismatch_message
+from selfmodel.checkpoints import hparam_mismatch_message
 from selfmodel.segment.module import SegmenterModule
 
 

@@ -16,11 +16,13 @@ from pathlib import Path
 from typing import Any
 
 import torch
+from hydra.utils import instantiate
 from torch import nn
 from torch.utils.data import DataLoader, Subset
 from torchmetrics.classification import BinaryF1Score, BinaryJaccardIndex
 
-from selfmodel.io import atomic_write_text
+from selfmodel.atomic import atomic_write_text
+from selfmodel.data.dataset import CompositedDataset
 from selfmodel.segment.color import ColorThresholdSegmenter
 from selfmodel.segment.visualize import save_segmentation_grid
 
@@ -121,8 +123,6 @@ def _name(obj: Any, default: str) -> str:
 
 
 def _instantiate(node):
-    from hydra.utils import instantiate
-
     return instantiate(node) if node is not None else None
 
 
@@ -136,8 +136,6 @@ def evaluate_segmenter(
     background x corruption is also scored on the first ``n_poses`` test poses (after
     ``cfg.model.evaluation.denoise``, default the run's denoiser), under keys ``test/{bg}/{corruption}/...``.
     """
-    from selfmodel.data.dataset import CompositedDataset
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     ev = (cfg.model.get("evaluation") if cfg is not None else None) or {}

@@ -12,11 +12,11 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from selfmodel.atomic import atomic_write
+from selfmodel.checkpoints import CHECKPOINT_KEY
 from selfmodel.segment.module import NET_KEYS, net_kwargs
 from selfmodel.segment.net import SegmenterNet, logits_to_mask
 
-# key under which the project's runner stores {"kind": ..., "config": ...} in every checkpoint
-CHECKPOINT_META_KEY = "selfmodel"
 # ``segment.ckpt_path=default``: the segmenter shipped with the package (trained by
 # ``python train.py model=segmenter``, then ``python -m selfmodel.segment.learned export RUN/checkpoints/last.ckpt``).
 DEFAULT_CHECKPOINT = Path(__file__).with_name("weights") / "segmenter.ckpt"
@@ -28,12 +28,10 @@ def resolve_checkpoint(ckpt_path: str | os.PathLike) -> Path:
 
 def export_segmenter(ckpt_path: str | os.PathLike, out: str | os.PathLike = DEFAULT_CHECKPOINT) -> Path:
     """Write a minimal copy of a segmenter checkpoint (kind, config, hyper-parameters, network weights)."""
-    from selfmodel.io import atomic_write
-
     load_segmenter_net(ckpt_path)  # refuses anything that is not a segmenter checkpoint
     ckpt = torch.load(resolve_checkpoint(ckpt_path), map_location="cpu", weights_only=False)
     slim = {
-        CHECKPOINT_META_KEY: ckpt.get(CHECKPOINT_META_KEY),
+        CHECKPOINT_KEY: ckpt.get(CHECKPOINT_KEY),
         "hyper_parameters": ckpt["hyper_parameters"],
         "state_dict": {k: v for k, v in ckpt["state_dict"].items() if k.startswith("net.")},
     }
@@ -60,7 +58,7 @@ def load_segmenter_net(ckpt_path: str | os.PathLike) -> SegmenterNet:
         ) from err
     if not isinstance(ckpt, dict):
         raise ValueError(f"segment.ckpt_path {path} is not a Lightning checkpoint")
-    meta = ckpt.get(CHECKPOINT_META_KEY)
+    meta = ckpt.get(CHECKPOINT_KEY)
     if isinstance(meta, dict) and meta.get("kind") not in (None, "segmenter"):
         raise ValueError(f"segment.ckpt_path {path} holds a '{meta['kind']}' model, not a segmenter")
     hparams = ckpt.get("hyper_parameters") or {}

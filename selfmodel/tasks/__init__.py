@@ -1,5 +1,7 @@
 """Downstream tasks of the self-model, as FFKSM does them: trajectory following and damage detection/recovery.
 
-``selfmodel.tasks.trajectory`` and ``selfmodel.tasks.damage`` hold the pieces; ``selfmodel.tasks.run`` runs each
-task on a model in hand (``run_trajectory``, ``run_damage``) or from a checkpoint (``python -m selfmodel.tasks``).
+``trajectory`` and ``damage`` hold the pieces; ``settings`` reads each task's settings (``conf/task/``) and which
+tasks a run asks for; ``runners`` runs a task on a model in hand (``run_trajectory``, ``run_damage``,
+``run_configured_tasks``); ``figures`` draws them; ``command`` runs one from a checkpoint
+(``python -m selfmodel.tasks``).
 """

@@ -1,4 +1,4 @@
-"""``python -m selfmodel.tasks {trajectory|damage} ckpt_path=PATH [key=value ...]``; see selfmodel/tasks/run.py."""
+"""``python -m selfmodel.tasks {trajectory|damage} ckpt_path=PATH [key=value ...]``; see selfmodel/tasks/command.py."""
 
 import os
 import sys
@@ -6,6 +6,6 @@ import sys
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("LP_NUM_THREADS", "0")
 
-from selfmodel.tasks.run import main  # noqa: E402
+from selfmodel.tasks.command import main  # noqa: E402
 
 sys.exit(main())

@@ -6,7 +6,7 @@ import pytest
 from omegaconf import OmegaConf
 
 from selfmodel import runner
-from selfmodel.tasks.run import tasks_for_run
+from selfmodel.tasks.settings import tasks_for_run
 from tests.helpers import TINY, compose_config
 
 

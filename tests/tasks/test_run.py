@@ -3,7 +3,8 @@ import json
 import pytest
 
 from selfmodel import runner
-from selfmodel.tasks.run import main, task_config
+from selfmodel.tasks.command import main
+from selfmodel.tasks.settings import task_config
 from tests.helpers import TINY, compose_config
 
 

@@ -1,11 +1,55 @@
-"""Whether a checkpoint's network fits the one the config builds: one clear line naming the override, instead
-of the framework's list of tensor size mismatches."""
+"""The project's checkpoints: what they carry besides the weights, how they are read back, and whether one fits
+the network the config builds.
+
+Every checkpoint written by ``train.py`` holds, under :data:`CHECKPOINT_KEY`, the model kind and the run's
+resolved config (written by :class:`ConfigInCheckpoint`), so a checkpoint rebuilds itself. A checkpoint whose
+network does not fit the one configured is refused with one line naming the override that matches it, instead
+of the framework's list of tensor size mismatches. A leaf module (no project imports).
+"""
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
+from pathlib import Path
 
+import lightning as L
+import torch
 from torch import nn
+
+# The entry of every checkpoint that holds {"kind": model kind, "config": the run's resolved config}.
+CHECKPOINT_KEY = "selfmodel"
+
+
+class ConfigInCheckpoint(L.Callback):
+    """Stores the model kind and the resolved config in every checkpoint, so a checkpoint rebuilds itself."""
+
+    def __init__(self, kind: str, config: dict) -> None:
+        self.kind, self.config = kind, config
+
+    def on_save_checkpoint(self, trainer, pl_module, checkpoint: dict) -> None:
+        checkpoint[CHECKPOINT_KEY] = {"kind": self.kind, "config": self.config}
+
+
+def load_checkpoint(path: str | Path, kind: str) -> dict:
+    """Load a checkpoint and check that it was written for ``kind``; one clear error otherwise."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint not found: {path}")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # noqa: BLE001 - any unpickling failure means the same thing to the user
+        raise ValueError(f"checkpoint {path} cannot be read ({type(err).__name__}: {err})") from err
+    meta = ckpt.get(CHECKPOINT_KEY) if isinstance(ckpt, dict) else None
+    if meta is None:
+        raise ValueError(f"checkpoint {path} was not written by this project (no '{CHECKPOINT_KEY}' entry)")
+    if meta["kind"] != kind:
+        raise ValueError(f"checkpoint {path} holds a '{meta['kind']}' model, but model={kind} was asked for")
+    return ckpt
+
+
+def checkpoint_config(ckpt: dict) -> dict:
+    """The resolved config of the run that wrote ``ckpt`` (a checkpoint from :func:`load_checkpoint`)."""
+    return ckpt[CHECKPOINT_KEY]["config"]
 
 
 def _flat(values: Mapping, prefix: str = "") -> dict:
