@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 
 import torch
-from torch import nn
 
 
 def positional_encoding(x: torch.Tensor, num_frequencies: int, include_input: bool = True) -> torch.Tensor:
@@ -51,20 +50,6 @@ def positional_encoding(x: torch.Tensor, num_frequencies: int, include_input: bo
 def encoded_dim(in_dim: int, num_frequencies: int, include_input: bool = True) -> int:
     """Number of channels ``positional_encoding`` produces for ``in_dim`` inputs."""
     return in_dim * (int(include_input) + 2 * num_frequencies)
-
-
-class PositionalEncoding(nn.Module):
-    """Thin module around :func:`positional_encoding`."""
-
-    def __init__(self, in_dim: int, num_frequencies: int, include_input: bool = True) -> None:
-        super().__init__()
-        self.in_dim = in_dim
-        self.num_frequencies = num_frequencies
-        self.include_input = include_input
-        self.out_dim = encoded_dim(in_dim, num_frequencies, include_input)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return positional_encoding(x, self.num_frequencies, self.include_input)
 
 
 def pixel_coordinate_encoding(height: int, width: int, num_frequencies: int) -> torch.Tensor:

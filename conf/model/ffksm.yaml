@@ -6,15 +6,15 @@ module:
     width: 64
     num_frequencies: 10
     # octaves of the joint-angle encoding; FFKSM uses 10, whose finest wavelength (0.006 rad) is far below the
-    # spacing of 8,000 training poses: 4 measured test MSE / NN 0.82 against 1.04 with 10 (same seed, 11 min)
+    # spacing of 8,000 training poses (measured in docs/architecture.md)
     joint_frequencies: 4
     virtual_frame_prior: true
     # where the joints enter: trunk (FFKSM: one per-pose bias on the trunk layer) | every_layer (per-pose biases
-    # on every hidden layer) | gated (every_layer + per-pose gains). 700-step study, same seed: trunk ignored
-    # joints 2 and 3 (test MSE / NN 1.00), every_layer 0.43, gated 0.42.
+    # on every hidden layer) | gated (every_layer + per-pose gains). trunk learns the first link and averages
+    # over joints 2 and 3 on a CPU budget (docs/architecture.md, "The self-model on a CPU").
     kinematic_injection: every_layer
     # softplus density starting near 0.05 per sample: robust against the all-black collapse that FFKSM's relu
-    # density suffers on a CPU budget (4 seeds: softplus fitted all, relu + bias 0.02 collapsed on 2).
+    # density suffers on a CPU budget (docs/architecture.md).
     density_bias: -3.0
   renderer:
     num_samples: 24
@@ -23,7 +23,7 @@ module:
     activation: softplus     # density activation: softplus | relu (FFKSM's)
     clamp: true
     # none: FFKSM's raw sum while training, which asks every robot ray for a sum of exactly 1 | straight_through:
-    # the clamped value with the sum's gradient (700 steps: test MSE / NN 1.06 -> 1.00, voxel IoU 0.00 -> 0.46)
+    # the clamped value with the sum's gradient, so the body becomes solid (docs/architecture.md)
     train_clamp: straight_through
   rays_per_image: 256
   focus_fraction: 0.5

@@ -22,8 +22,8 @@ model:
   kind: segmenter
   motion_cue: false        # also feed a frame of the same scene with the arm elsewhere (data.reference)
   train_denoise: false     # share of training samples fed after model.evaluation.denoise (the pipeline's
-                           # denoise=auto), the rest raw: false/0 none, true/1 all, or a fraction (0.5 and 1:
-                           # not better at 29 min, measured behind auto's earlier 13x13 NLM; docs/segmenter.md)
+                           # denoise=auto), the rest raw: false/0 none, true/1 all, or a fraction
+                           # (measured in docs/segmenter.md)
   module:
     _target_: selfmodel.segment.module.SegmenterModule
     pe_bands: 4            # L frequency bands of gamma(x, y); 0 turns the positional encoding off

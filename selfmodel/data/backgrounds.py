@@ -21,7 +21,6 @@ import cv2
 import numpy as np
 import torch
 import torch.nn.functional as F
-from torch import nn
 
 from selfmodel.data.clutter import FAMILIES, finish
 
@@ -52,15 +51,6 @@ def composite(
     if tuple(geometry_mask.shape) != expected:
         raise ValueError(f"geometry_mask must have shape {expected}, got {tuple(geometry_mask.shape)}")
     return torch.where(geometry_mask.bool(), foreground, background.to(foreground.dtype))
-
-
-class Composite(nn.Module):
-    """Module form of :func:`composite`."""
-
-    def forward(
-        self, foreground: torch.Tensor, geometry_mask: torch.Tensor, background: torch.Tensor
-    ) -> torch.Tensor:
-        return composite(foreground, geometry_mask, background)
 
 
 def _check_size(height: int, width: int) -> None:

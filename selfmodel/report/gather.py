@@ -244,8 +244,3 @@ def gather(sweep_dir: str | os.PathLike) -> pd.DataFrame:
     first = [c for c in (*INFO[:4], *AXES, *INFO[4:]) if c in df.columns]
     rest = sorted(c for c in df.columns if c not in first)
     return df[first + rest].reset_index(drop=True)
-
-
-def metric_columns(df: pd.DataFrame) -> list[str]:
-    """The metric columns of a gathered table (everything that is not an axis or job info)."""
-    return [c for c in df.columns if c not in AXES and c not in INFO]
