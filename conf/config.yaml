@@ -1,6 +1,6 @@
 # Main config. Each group is an axis of the study:
 #   data (where frames come from), model (what is trained), noise (corruption), background,
-#   denoise, segment (the image-to-mask pipeline), trainer, logger; pipeline and experiment are presets.
+#   denoise, segment (the image-to-mask pipeline), trainer, callbacks, logger; pipeline and experiment are presets.
 defaults:
   # _self_ first: the groups below (experiment presets above all) may override this file's values
   - _self_
@@ -12,6 +12,7 @@ defaults:
   - denoise: none
   - segment: color
   - trainer: default
+  - callbacks: default
   - logger: csv
   # model after the axes above: a model's config may change their defaults (model=segmenter trains in clutter).
   - model: ffksm
@@ -46,6 +47,14 @@ hydra:
     # Re-run a sweep with the same hydra.sweep.dir to fill in only the jobs that are missing or failed.
     dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${job_dirname:${hydra.job.override_dirname}}
+  # One line per event on the terminal, just the message; train.log in the run folder keeps time and source.
+  job_logging:
+    formatters:
+      message:
+        format: "%(message)s"
+    handlers:
+      console:
+        formatter: message
   job:
     chdir: false
     config:

@@ -21,6 +21,7 @@ from selfmodel import runner
 from selfmodel.atomic import atomic_write_json
 from selfmodel.errors import USER_ERRORS, user_error
 from selfmodel.run_folder import METRICS_FILE, same_run_config
+from selfmodel.terminal import configure_run_output
 
 
 def job_dirname(override_dirname: str, max_len: int = 120) -> str:
@@ -72,6 +73,7 @@ def run_entry(command: str, cfg: DictConfig, in_sweep: bool = False) -> float | 
     Outside a sweep, user errors end the process with one line and exit code 2. In a sweep every failure is
     recorded in the job's ``error.json`` and the next job runs.
     """
+    configure_run_output()
     out_dir = Path(cfg.paths.output_dir)
     if in_sweep and (done := finished_metrics(cfg, out_dir)) is not None:
         print(f"{out_dir}: already finished, skipped")

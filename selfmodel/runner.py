@@ -16,7 +16,7 @@ import lightning as L
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
-from selfmodel.builders import apply_threads, build_datamodule
+from selfmodel.builders import apply_threads, build_callbacks, build_datamodule
 from selfmodel.checkpoints import ConfigInCheckpoint, check_resumable, load_checkpoint
 from selfmodel.loggers import build_loggers, finish_loggers
 from selfmodel.model_kinds import model_kind
@@ -48,12 +48,11 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     loggers = build_loggers(cfg.get("logger"))
     callbacks = [
         ConfigInCheckpoint(cfg.model.kind, resolved),
-        L.pytorch.callbacks.ModelCheckpoint(
-            dirpath=ckpt_dir, save_last=True, save_top_k=0, every_n_train_steps=500
+        *build_callbacks(
+            cfg.get("callbacks"), with_logger=bool(loggers),
+            progress_bar=bool(cfg.trainer.get("enable_progress_bar", True)),
         ),
     ]
-    if loggers:
-        callbacks.append(L.pytorch.callbacks.LearningRateMonitor(logging_interval="step"))
     trainer: L.Trainer = instantiate(
         cfg.trainer, logger=loggers or False, callbacks=callbacks, default_root_dir=str(out_dir)
     )

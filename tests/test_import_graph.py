@@ -17,11 +17,12 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("selfmodel", "sim", "hardware")
 
-# Lowest first. A module may import its own layer and every layer below, never one above.
+# Lowest first. A module may import its own layer and every layer below, never one above. An entry names a
+# module and everything under it; "=name" names that module alone.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     # leaves: no project imports but each other (hardware may use these)
-    ("leaf", ("selfmodel", "selfmodel.atomic", "selfmodel.errors", "selfmodel.builders", "selfmodel.checkpoints",
-              "selfmodel.run_folder", "selfmodel.loggers")),
+    ("leaf", ("=selfmodel", "selfmodel.atomic", "selfmodel.errors", "selfmodel.builders", "selfmodel.checkpoints",
+              "selfmodel.run_folder", "selfmodel.loggers", "selfmodel.progress", "selfmodel.terminal")),
     # pure operations and the file formats: the simulator, corruption, metrics, the colour threshold, the
     # recording format that the data modules read and hardware writes
     ("ops", ("sim", "selfmodel.encoding", "selfmodel.corrupt", "selfmodel.checks", "selfmodel.metrics",
@@ -172,7 +173,11 @@ def layer_of(module: str) -> int | None:
     best, best_len = None, -1
     for rank, (_, prefixes) in enumerate(LAYERS):
         for prefix in prefixes:
-            if (module == prefix or module.startswith(prefix + ".")) and len(prefix) > best_len:
+            if prefix.startswith("="):
+                matches = module == prefix[1:]
+            else:
+                matches = module == prefix or module.startswith(prefix + ".")
+            if matches and len(prefix) > best_len:
                 best, best_len = rank, len(prefix)
     return best
 
@@ -224,6 +229,14 @@ def test_the_parser_sees_both_kinds_of_import(tmp_path):
 def test_find_cycle_finds_one_and_only_one():
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": set()}) is None
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+
+
+def test_layer_of_names_modules_by_prefix():
+    assert LAYERS[layer_of("selfmodel")][0] == "leaf"
+    assert layer_of("selfmodel.unplaced") is None  # the package's own entry does not cover its modules
+    assert LAYERS[layer_of("selfmodel.segment.color")][0] == "ops"  # the longest prefix wins
+    assert LAYERS[layer_of("selfmodel.segment.module")][0] == "parts"
+    assert LAYERS[layer_of("sim.anything_new")][0] == "ops"
 
 
 def test_every_module_has_a_layer():
