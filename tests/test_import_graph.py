@@ -22,7 +22,8 @@ PACKAGES = ("selfmodel", "sim", "hardware")
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     # leaves: no project imports but each other (hardware may use these)
     ("leaf", ("=selfmodel", "selfmodel.atomic", "selfmodel.errors", "selfmodel.builders", "selfmodel.checkpoints",
-              "selfmodel.run_folder", "selfmodel.loggers", "selfmodel.progress", "selfmodel.terminal")),
+              "selfmodel.run_folder", "selfmodel.loggers", "selfmodel.progress", "selfmodel.terminal",
+              "selfmodel.commands")),
     # pure operations and the file formats: the simulator, corruption, metrics, the colour threshold, the
     # recording format that the data modules read and hardware writes
     ("ops", ("sim", "selfmodel.encoding", "selfmodel.corrupt", "selfmodel.checks", "selfmodel.metrics",

@@ -1,4 +1,6 @@
-# python -m selfmodel.tasks damage ckpt_path=PATH variant=short_link [key=value ...]  (see docs/tasks.md)
+# @package _global_
+# python -m selfmodel.tasks task=damage ckpt_path=PATH variant=short_link [key=value ...]  (see docs/tasks.md)
+# (the package line puts these keys at the top level of conf/task_command.yaml)
 variant: short_link           # short_link | bent_link | no_end_effector
 detect:
   n_calibration: 64           # intact held-out frames that set the threshold

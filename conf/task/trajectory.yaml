@@ -1,4 +1,6 @@
-# python -m selfmodel.tasks trajectory ckpt_path=PATH [key=value ...]  (see docs/tasks.md)
+# @package _global_
+# python -m selfmodel.tasks task=trajectory ckpt_path=PATH [key=value ...]  (see docs/tasks.md)
+# (the package line puts these keys at the top level of conf/task_command.yaml)
 spiral:
   centre: [0.05, 0.0, 0.17]   # metres; the helix must stay within the arm's reach (0.26 m from the shoulder)
   radius: 0.05

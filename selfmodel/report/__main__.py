@@ -1,16 +1,21 @@
-"""``python -m selfmodel.report SWEEP_DIR [--out DIR]``: gather a sweep, print its main table, write the
-report (default into SWEEP_DIR/report/). A bad directory ends with one line on stderr and exit code 2."""
+"""``python -m selfmodel.report sweep_dir=DIR [out_dir=DIR]``: gather a sweep, print its main table, write the
+report (default into SWEEP_DIR/report/).
+
+The arguments are Hydra overrides of ``conf/report.yaml``; a bad directory or argument ends with one line on
+stderr and exit code 2 (:mod:`selfmodel.commands`).
+"""
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 import pandas as pd
+from omegaconf import DictConfig
 from rich.console import Console
 from rich.table import Table
 
+from selfmodel.commands import run_command
 from selfmodel.report.gather import gather
 from selfmodel.report.html import write_report
 from selfmodel.report.tables import main_table, status_counts
@@ -29,17 +34,14 @@ def rich_table(table: pd.DataFrame, title: str) -> Table:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m selfmodel.report", description=__doc__.split("\n")[0])
-    parser.add_argument("sweep_dir", help="a Hydra multirun folder (train.py -m ...) or a folder of them")
-    parser.add_argument("--out", default=None, help="where to write the report (default: SWEEP_DIR/report)")
-    args = parser.parse_args(argv)
-    try:
-        df = gather(args.sweep_dir)
-    except (ValueError, FileNotFoundError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    out = Path(args.out) if args.out is not None else Path(args.sweep_dir) / "report"
+USAGE = "python -m selfmodel.report sweep_dir=DIR [out_dir=DIR]  (docs/report.md)"
+
+
+def report_from_config(cfg: DictConfig, choices: dict | None = None) -> int:
+    """Gather ``cfg.sweep_dir``, print the job counts, failures and main table, write the report."""
+    sweep_dir = str(cfg.sweep_dir)
+    df = gather(sweep_dir)
+    out = Path(cfg.out_dir) if cfg.out_dir is not None else Path(sweep_dir) / "report"
     console = Console(width=None if sys.stdout.isatty() else 160)
     counts = status_counts(df)
     console.print(f"{len(df)} jobs: " + ", ".join(f"{n} {s}" for s, n in counts.items()))
@@ -52,9 +54,14 @@ def main(argv: list[str] | None = None) -> int:
     else:
         shown = table[[c for c in PRINTED if c in table]]
         console.print(rich_table(shown, "self-model: mask MSE per pipeline and corruption"))
-    path = write_report(df, out, args.sweep_dir)
+    path = write_report(df, out, sweep_dir)
     console.print(f"report: {path}  (per-job table: {path.parent / 'results.csv'})", highlight=False)
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m selfmodel.report``; ``argv`` (default ``sys.argv[1:]``) holds the overrides."""
+    return run_command("report", report_from_config, argv, usage=USAGE)
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""``python -m selfmodel.tasks {trajectory|damage} ckpt_path=PATH [key=value ...]``; see selfmodel/tasks/command.py."""
+"""``python -m selfmodel.tasks task=trajectory|damage ckpt_path=PATH [key=value ...]``; see tasks/command.py."""
 
 import os
 import sys

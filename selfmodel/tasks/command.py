@@ -1,24 +1,25 @@
 """The tasks' command: run a task on a checkpoint written by ``train.py``.
 
-    python -m selfmodel.tasks trajectory ckpt_path=RUN/checkpoints/last.ckpt [key=value ...]
-    python -m selfmodel.tasks damage ckpt_path=RUN/checkpoints/last.ckpt variant=short_link [key=value ...]
+    python -m selfmodel.tasks task=trajectory ckpt_path=RUN/checkpoints/last.ckpt [key=value ...]
+    python -m selfmodel.tasks task=damage ckpt_path=RUN/checkpoints/last.ckpt variant=short_link [key=value ...]
 
-``key=value`` overrides ``conf/task/<task>.yaml`` (dotted keys, e.g. ``spiral.radius=0.04``,
-``recover.frames=[10,100]``); ``out_dir=`` (default: the checkpoint's run directory) and ``cache_dir=`` (default:
-the checkpoint's own render cache) are accepted too.
+The arguments are Hydra overrides of ``conf/task_command.yaml``, whose ``task`` group is ``conf/task/`` (keys as
+named there: ``spiral.radius=0.04``, ``recover.frames=[10,100]``); ``out_dir=`` (default: the checkpoint's run
+directory) and ``cache_dir=`` (default: the checkpoint's own render cache) too. A bad argument is one line and
+exit code 2 (:mod:`selfmodel.commands`).
 """
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
 from selfmodel.checkpoints import checkpoint_config, load_checkpoint
+from selfmodel.commands import run_command
 from selfmodel.ffksm.build import build_ffksm
 from selfmodel.tasks.runners import datamodule_for, run_task
-from selfmodel.tasks.settings import TASKS, task_config
+from selfmodel.tasks.settings import TASKS
 
 
 def load_checkpoint_config(ckpt_path: str | Path) -> tuple[dict, DictConfig]:
@@ -31,22 +32,26 @@ def default_out_dir(ckpt_path: str | Path) -> Path:
     return p.parent if p.name == "checkpoints" else p
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    try:
-        if not argv or argv[0] not in TASKS:
-            raise ValueError(f"usage: python -m selfmodel.tasks {{{'|'.join(TASKS)}}} ckpt_path=PATH [key=value ...]"
-                             f"; got {argv[:1]}")
-        task, cfg = argv[0], task_config(argv[0], argv[1:])
-        if cfg.ckpt_path is None:
-            raise ValueError(f"task {task} needs ckpt_path=PATH (a checkpoint written by train.py)")
-        metrics, out = _run_from_checkpoint(task, cfg)
-    except (ValueError, FileNotFoundError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+USAGE = f"python -m selfmodel.tasks task={'|'.join(TASKS)} ckpt_path=PATH [key=value ...]  (docs/tasks.md)"
+
+
+def run_from_config(cfg: DictConfig, choices: dict) -> int:
+    """Run the task ``choices["task"]`` configured by ``cfg`` (``conf/task_command.yaml`` composed); prints its
+    metrics and where they went."""
+    task = choices["task"]
+    if task not in TASKS:
+        raise ValueError(f"task={task} is not a task; allowed: {', '.join(TASKS)}")
+    if cfg.ckpt_path is None:
+        raise ValueError(f"task {task} needs ckpt_path=PATH (a checkpoint written by train.py)")
+    metrics, out = _run_from_checkpoint(task, cfg)
     print("\n".join(f"{k}: {v}" for k, v in metrics.items()))
     print(f"written: {out}")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m selfmodel.tasks``; ``argv`` (default ``sys.argv[1:]``) holds the overrides."""
+    return run_command("task_command", run_from_config, argv, usage=USAGE)
 
 
 def _run_from_checkpoint(task: str, cfg: DictConfig) -> tuple[dict, Path]:

@@ -56,7 +56,7 @@ def test_rerun_drops_figures_whose_data_is_gone(tmp_path):
 
 def test_cli_prints_the_table_and_where_the_report_is(tmp_path, capsys):
     sweep = paper_sweep(tmp_path)
-    assert main([str(sweep), "--out", str(tmp_path / "out")]) == 0
+    assert main([f"sweep_dir={sweep}", f"out_dir={tmp_path / 'out'}"]) == 0
     printed = capsys.readouterr().out
     assert "6 jobs: 5 ok, 1 failed, 0 missing" in printed
     assert "CUDA out of memory" in printed and "1.125" in printed and "ours" in printed
@@ -67,14 +67,19 @@ def test_cli_prints_the_table_and_where_the_report_is(tmp_path, capsys):
 def test_cli_refuses_bad_directories_with_one_line(tmp_path, capsys):
     (tmp_path / "empty").mkdir()
     for bad in (tmp_path / "nowhere", tmp_path / "empty", ROOT / "conf"):
-        assert main([str(bad)]) == 2
+        assert main([f"sweep_dir={bad}"]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and err.startswith("error: ") and str(bad) in err
     assert not (tmp_path / "empty" / "report").exists()
+    assert main([]) == 2
+    assert "Missing mandatory value: sweep_dir" in capsys.readouterr().err
+    assert main([str(tmp_path)]) == 2  # a bare path is not an override: one line saying so
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "arguments are key=value overrides" in err
 
 
 def test_module_entry_point_exit_code(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "selfmodel.report", str(tmp_path / "nowhere")],
+    proc = subprocess.run([sys.executable, "-m", "selfmodel.report", f"sweep_dir={tmp_path / 'nowhere'}"],
                           cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
