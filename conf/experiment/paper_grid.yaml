@@ -3,7 +3,7 @@
 # FFKSM run scored against the simulator's clean ground truth. Run it, then build the report:
 #   python train.py experiment=paper_grid hydra.sweep.dir=multirun/paper_grid \
 #     hydra/launcher=joblib hydra.launcher.n_jobs=2
-#   python -m selfmodel.report multirun/paper_grid
+#   python -m selfmodel.report sweep_dir=multirun/paper_grid
 # Re-running the first command fills in only jobs that are missing or failed. On a 2-core machine: two jobs at
 # a time, one thread each (docs/study.md has the timings).
 defaults:

@@ -1,10 +1,11 @@
 """The study report: gather a Hydra sweep into one table, draw the paper's figures, write an HTML report.
 
-    python -m selfmodel.report multirun/2026-01-01_12-00-00          # -> multirun/.../report/report.html
+    python -m selfmodel.report sweep_dir=multirun/2026-01-01_12-00-00   # -> multirun/.../report/report.html
 
-    from selfmodel.report import gather, write_report
-    df = gather("multirun/2026-01-01_12-00-00")   # one row per job: status, axes, every metric
-    write_report(df, "out/")                      # report.html, results.csv, summary.csv, figures/*.png
+Example:
+    >>> from selfmodel.report import gather, write_report
+    >>> df = gather("multirun/2026-01-01_12-00-00")   # one row per job: status, axes, every metric  # doctest: +SKIP
+    >>> write_report(df, "out/")                      # report.html, results.csv, summary.csv, figures  # doctest: +SKIP
 """
 
 from __future__ import annotations
