@@ -67,7 +67,8 @@ class BudgetProgressBar(ProgressBar):
             return
         metrics = {k: v for k, v in self.get_metrics(trainer, pl_module).items() if k != "v_num"}
         self._progress.update(
-            self._task, completed=trainer.global_step, left=budget_text(trainer), metrics=_format_metrics(metrics)
+            self._task, completed=trainer.global_step, left=budget_text(trainer), metrics=_format_metrics(metrics),
+            refresh=True,
         )
 
     def on_train_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
@@ -82,6 +83,7 @@ class BudgetProgressBar(ProgressBar):
             TextColumn("{task.fields[metrics]}"),
             console=Console(stderr=True),
             transient=False,
+            auto_refresh=False,  # no drawing thread beside training: redrawn on each update below
         )
         self._task = self._progress.add_task(
             "train", total=total, completed=trainer.global_step, left=budget_text(trainer), metrics=""
