@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 import torch
 from torch import nn
 
-from selfmodel.checkpoint_match import nested_differences
-from selfmodel.io import atomic_write_bytes
+from selfmodel.atomic import atomic_write_bytes
+from selfmodel.checkpoints import nested_differences
 
 
 @dataclass

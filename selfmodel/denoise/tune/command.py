@@ -25,6 +25,7 @@ from rich.console import Console
 from rich.table import Table
 from torch import nn
 
+from selfmodel.builders import build_datamodule
 from selfmodel.denoise.hydra_args import compose_args, positive, run_command
 from selfmodel.denoise.tune.loss import tune_denoiser
 from selfmodel.denoise.tuned_file import save_tuned
@@ -87,11 +88,6 @@ def _params(denoiser: nn.Module) -> dict[str, float]:
         else:
             out[n] = float(p.detach())
     return out
-
-
-def build_datamodule(cfg: DictConfig):
-    """The configured data module with its background and corruption (Hydra instantiates the nested nodes)."""
-    return instantiate(cfg.data, background=cfg.get("background"), noise=cfg.get("noise"))
 
 
 def run(argv: list[str]) -> dict:
