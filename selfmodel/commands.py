@@ -65,6 +65,20 @@ def compose_command(config_name: str, argv: list[str]) -> tuple[DictConfig, dict
     return cfg, choices
 
 
+def positive_option(cfg: DictConfig, key: str, kind: type) -> int | float:
+    """A command's own option ``cfg[key]`` as ``kind`` (int or float), > 0, or a one-line ValueError naming it."""
+    value = cfg.get(key)
+    try:
+        v = kind(value)
+        if kind is int and v != float(value):
+            raise ValueError
+    except (TypeError, ValueError):
+        raise ValueError(f"{key} must be {'an integer' if kind is int else 'a number'}, got {value!r}") from None
+    if not v > 0:
+        raise ValueError(f"{key} must be > 0, got {value}")
+    return v
+
+
 def run_command(config_name: str, run: Callable[[DictConfig, dict], int], argv: list[str] | None = None,
                 usage: str = "") -> int:
     """Compose ``conf/<config_name>.yaml`` with ``argv`` (default: ``sys.argv[1:]``) and return

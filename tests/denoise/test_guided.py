@@ -141,6 +141,6 @@ def test_fit_command_arguments_are_hydra_overrides_with_one_line_errors(capsys) 
         "error: images must be an integer, got 'x'",
         "error: scenes must be one of ['arm', 'synthetic'], got 'photos'",
         "error: report must be true or false, got 'maybe'",
-        "error: bad override: Could not override 'imagez'.",
+        "error: Could not override 'imagez'. Key 'imagez' is not in struct; to append to your config use +imagez=3",
     ]
     assert fit_main(["--help"]) == 0 and "python -m selfmodel.denoise.iftsvm.fit" in capsys.readouterr().out

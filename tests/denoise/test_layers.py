@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[2]
 DENOISE = ROOT / "selfmodel" / "denoise"
 #: Above the filters: the tuning, the IFT-SVM fitting and the commands; they may import the segmenter.
 UPPER = {"tune/loss.py", "tune/command.py", "tune/__main__.py", "iftsvm/fit.py", "iftsvm/scenes.py",
-         "hydra_args.py", "evaluate.py", "build.py", "figures.py"}
+         "evaluate.py", "build.py", "figures.py"}
 OURS = ("selfmodel", "sim", "hardware")
 FORBIDDEN = ("selfmodel.denoise.tune.", "selfmodel.segment.", "selfmodel.runner.", "selfmodel.cli.")
 

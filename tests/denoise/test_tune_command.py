@@ -72,11 +72,11 @@ def test_command_errors_are_one_line(workdir, capsys):
     assert err == [
         "error: denoise= is required (e.g. denoise=nlm noise=gauss)",
         "error: denoise=matched cannot load tuned parameters (its class takes no tuned_path)",
-        "error: bad override: In 'config': Could not find 'denoise/bm3d'",
+        "error: Could not find 'denoise/bm3d'; allowed: auto, matched, median, median_iftsvm, nlm, nlm_iftsvm, none, wiener",
         "error: steps must be an integer, got 'x'",
         "error: steps must be > 0, got 0",
         "error: lr must be > 0, got -1",
-        "error: bad override: Could not override 'stepz'.",
+        "error: Could not override 'stepz'. Key 'stepz' is not in struct; to append to your config use +stepz=3",
     ]
 
 

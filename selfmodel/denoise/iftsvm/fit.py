@@ -17,10 +17,11 @@ from collections.abc import Callable
 from pathlib import Path
 
 import torch
+from omegaconf import DictConfig
 
 from selfmodel.checks import check_odd
+from selfmodel.commands import compose_command, positive_option, run_command
 from selfmodel.corrupt import gaussian_noise, salt_and_pepper
-from selfmodel.denoise.hydra_args import compose_args, positive, run_command
 from selfmodel.denoise.iftsvm.blend import blend_weight
 from selfmodel.denoise.iftsvm.features import IMPULSE_FEATURES, box_filter, flatten_features, impulse_features
 from selfmodel.denoise.iftsvm.guided_nlm import MODEL_NAME as NLM_MODEL
@@ -275,8 +276,12 @@ def report(scenes: str = "arm", n_train: int = 24, n_test: int = 12, seed: int =
 
 def fit(argv: list[str]) -> list[Path]:
     """Fit both filters as the arguments (overrides of ``conf/fit.yaml``) say; returns the files written."""
-    cfg, _ = compose_args("fit", argv)
-    images, seed = int(positive(cfg, "images", int)), int(cfg.seed)
+    return fit_config(compose_command("fit", argv)[0])
+
+
+def fit_config(cfg: DictConfig) -> list[Path]:
+    """Fit both filters as the composed ``conf/fit.yaml`` says; returns the files written."""
+    images, seed = int(positive_option(cfg, "images", int)), int(cfg.seed)
     if images < 2:
         raise ValueError(f"images must be >= 2, got {images}")
     if cfg.scenes not in SCENES:
@@ -300,7 +305,7 @@ def fit(argv: list[str]) -> list[Path]:
 
 def main(argv: list[str] | None = None) -> int:
     """The command: fit, save (and report); 2 with one line on a user error."""
-    return run_command(fit, argv, __doc__ or "")
+    return run_command("fit", lambda cfg, _: fit_config(cfg) and 0, argv, usage=__doc__ or "")
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import inspect
 import os
+import sys
 from pathlib import Path
 
 import torch
@@ -26,7 +27,7 @@ from rich.table import Table
 from torch import nn
 
 from selfmodel.builders import build_datamodule
-from selfmodel.denoise.hydra_args import compose_args, positive, run_command
+from selfmodel.commands import compose_command, positive_option, run_command
 from selfmodel.denoise.tune.loss import tune_denoiser
 from selfmodel.denoise.tuned_file import save_tuned
 from selfmodel.metrics.image import mask_scores, psnr
@@ -39,8 +40,13 @@ OPTIONS: dict[str, type] = {"steps": int, "lr": float, "batch_size": int, "frame
 def compose_config(argv: list[str]) -> tuple[DictConfig, dict, dict[str, str]]:
     """``conf/tune.yaml`` with the overrides ``argv``: the config (paths set, no Hydra run state), the checked
     options, and the group choices (``denoise``, ``noise``, ...)."""
-    cfg, choices = compose_args("tune", argv)
-    opts = {k: positive(cfg, k, kind) for k, kind in OPTIONS.items()}
+    return checked_options(*compose_command("tune", argv))
+
+
+def checked_options(cfg: DictConfig, choices: dict) -> tuple[DictConfig, dict, dict[str, str]]:
+    """The composed ``conf/tune.yaml`` with its paths set, the command's own options checked, and the choices."""
+    choices = {k: str(v) for k, v in choices.items() if v is not None}
+    opts = {k: positive_option(cfg, k, kind) for k, kind in OPTIONS.items()}
     opts["out"] = None if cfg.get("out") is None else str(cfg.out)
     with open_dict(cfg):
         cfg.paths.output_dir = str(Path.cwd())
@@ -92,7 +98,11 @@ def _params(denoiser: nn.Module) -> dict[str, float]:
 
 def run(argv: list[str]) -> dict:
     """Tune as the arguments say; returns what was saved (``path``, ``before``, ``after``, ``params``)."""
-    cfg, opts, choices = compose_config(argv)
+    return run_config(*compose_config(argv), overrides=argv)
+
+
+def run_config(cfg: DictConfig, opts: dict, choices: dict[str, str], overrides: list[str]) -> dict:
+    """Tune as the composed config says (see :func:`run`)."""
     name, noise = choices.get("denoise", "none"), choices.get("noise", "none")
     if name == "none":
         raise ValueError("denoise= is required (e.g. denoise=nlm noise=gauss)")
@@ -112,7 +122,7 @@ def run(argv: list[str]) -> dict:
     out = Path(opts["out"] or f"tuned/{name}-{noise}.pt")
     meta = {
         "denoise": name,
-        "overrides": list(argv),
+        "overrides": list(overrides),
         "options": {k: v for k, v in opts.items() if k != "out"},
         "params_before": start,
         "params_after": _params(denoiser),
@@ -140,7 +150,13 @@ def print_report(res: dict) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """The command: tune, print the report; 2 with one line on a user error."""
-    return run_command(lambda a: print_report(run(a)), argv, __doc__ or "")
+    argv = list(sys.argv[1:] if argv is None else argv)
+
+    def tune(cfg: DictConfig, choices: dict) -> int:
+        print_report(run_config(*checked_options(cfg, choices), overrides=argv))
+        return 0
+
+    return run_command("tune", tune, argv, usage=__doc__ or "")
 
 
 __all__ = ["OPTIONS", "compose_config", "main", "run", "score"]
