@@ -117,11 +117,23 @@ class SimDataModule(L.LightningDataModule):
     def workspace_radius(self) -> float:
         return float(self.simulator.workspace[1])
 
+    @property
+    def renders_scenes(self) -> bool:
+        """True when the background renders whole scenes (``background=scene``) instead of being pasted."""
+        return bool(getattr(self.background, "renders_scenes", False))
+
+    def _render(self, split: str) -> RenderSet:
+        if self.renders_scenes:
+            return self.background.render_split(self.simulator, self.poses(split), split, self.seed, self.progress)
+        return render_poses(self.simulator, self.poses(split), self.progress, f"rendering {split}")
+
     def render_spec(self, split: str) -> dict:
         from sim import source_fingerprint
 
         sim = self.simulator
+        scene = {"scene": self.background.cache_spec()} if self.renders_scenes else {}
         return {
+            **scene,
             "variant": self.variant,
             "model_hash": source_fingerprint(),
             "camera": repr(sim.camera),
@@ -148,7 +160,7 @@ class SimDataModule(L.LightningDataModule):
             renders, built = load_or_build(
                 self.cache_dir,
                 spec,
-                lambda s=split: render_poses(self.simulator, self.poses(s), self.progress, f"rendering {s}"),
+                lambda s=split: self._render(s),
             )
             if built:
                 self.rendered_splits.append(split)
@@ -166,7 +178,7 @@ class SimDataModule(L.LightningDataModule):
             self.renders[split],
             split,
             self.seed,
-            background=self.background,
+            background=None if self.renders_scenes else self.background,  # scenes are in the renders
             noise=self.noise,
             motion_cue=motion_cue,
             fresh_each_epoch=self.fresh_each_epoch,

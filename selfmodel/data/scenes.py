@@ -1,0 +1,323 @@
+"""``background=scene``: the arm rendered inside lit, cluttered 3-D scenes and seen through a camera model.
+
+Unlike the other backgrounds, which are pasted behind a white-wall render, a scene changes the render itself
+(shadows on the wall, objects in front of the arm, the arm's own shading), so :class:`SceneBackground`
+renders whole frames: per pose it draws a scene family, a :class:`sim.scene.SceneSpec` and the camera's
+:class:`selfmodel.sensor.SensorParams` from the sample's seed, renders the centred square of the sensor
+(640 x 480 by default) with :class:`sim.scene.SceneRenderer`, applies the sensor effects, and area-downsamples
+to the data's resolution. The mask is the arm's visible moving parts from MuJoCo's segmentation pass.
+
+:class:`selfmodel.data.sim.SimDataModule` calls :meth:`SceneBackground.render_split` instead of its white-wall
+renderer when the background ``renders_scenes``; the frames are cached on disk like every render (the cache
+key holds every setting of this object), and the ``noise=`` corruptions still apply on top, per epoch.
+Rendering runs in ``workers`` processes (spawned, each with its own OpenGL context).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from multiprocessing import get_context
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+from selfmodel.data.backgrounds import SAMPLE_PHOTOS, ImageFolderBackground, sample_photo
+from selfmodel.data.cache import RenderSet
+from selfmodel.data.clutter import FAMILIES as TEXTURE_FAMILIES
+from selfmodel.data.scene_families import SCENE_FAMILIES, check_families
+from selfmodel.data.seeding import sample_seed
+from selfmodel.sensor import SensorRanges, apply_sensor, area_downsample, sample_sensor
+from sim.scene import SceneRanges, SceneRenderer, pixel_flow, sample_scene, spread_flow
+from sim.variants import variant_xml
+
+SCENE_STREAM = 7
+TEXTURE_SOURCES = ("procedural", "photos", "dir")
+_MIX = 0x9E3779B97F4A7C15
+
+
+def procedural_textures(per_family: int, size: int, seed: int) -> dict[str, list[np.ndarray]]:
+    """``per_family`` (size, size, 3) uint8 textures of every procedural clutter family, from ``seed``."""
+    out: dict[str, list[np.ndarray]] = {}
+    for k, (name, fn) in enumerate(sorted(TEXTURE_FAMILIES.items())):
+        imgs = []
+        for j in range(per_family):
+            g = torch.Generator().manual_seed((seed * 1000 + k * 100 + j) % 2**62)
+            img = fn(g, size, size).clamp(0, 1)
+            imgs.append((img.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8))
+        out[name] = imgs
+    return out
+
+
+@dataclass(frozen=True)
+class _Family:
+    name: str
+    scene: SceneRanges
+    sensor: SensorRanges
+    textures: tuple[int, ...]  # indices into the bank
+    coverage: tuple[float, float] | None
+
+
+class SceneBackground:
+    """The arm in 3-D scenes (``background=scene``; every key documented in ``conf/background/scene.yaml``).
+
+    Args:
+        families: ``mixed`` (every family, ``random`` included), ``hard`` (the eight hard ones), one name or
+            a list (``selfmodel.data.scene_families``).
+        width, height: the sensor in pixels (640 x 480); its centred square is rendered.
+        textures: ``procedural`` (the clutter generators, the default for training), ``photos`` (scikit-image's
+            photographs, the held-out photo grid's: for test sets only) or ``dir`` (every photo in ``dir``).
+        dir: the photo folder for ``textures: dir``.
+        texture_size: side of each wall's texture; textures_per_family: procedural textures per family.
+        shadow_size: shadow-map side in pixels.
+        scene: overrides of :class:`sim.scene.SceneRanges` (the documented ranges).
+        sensor: overrides of :class:`selfmodel.sensor.SensorRanges`.
+        seed_offset: mixed into every frame's seed (another value: other scenes for the same poses).
+        coverage_tries: redraws of an ``occluded`` scene until its front objects cover the wanted share.
+        workers: rendering processes (1: in this process).
+    """
+
+    name = "scene"
+    renders_scenes = True
+
+    def __init__(
+        self,
+        families: str | list[str] = "mixed",
+        width: int = 640,
+        height: int = 480,
+        textures: str = "procedural",
+        dir: str | None = None,
+        texture_size: int = 256,
+        textures_per_family: int = 8,
+        shadow_size: int = 1024,
+        scene: dict | None = None,
+        sensor: dict | None = None,
+        seed_offset: int = 0,
+        coverage_tries: int = 8,
+        workers: int = 2,
+    ) -> None:
+        self.families = check_families(list(families) if not isinstance(families, str) else families)
+        if isinstance(width, bool) or int(width) != width or isinstance(height, bool) or int(height) != height:
+            raise ValueError(f"background.width/height must be integers, got {width!r} x {height!r}")
+        if not 8 <= int(height) <= int(width) <= 4096:
+            raise ValueError(f"background.width x height = {width} x {height}: need 8 <= height <= width <= 4096")
+        if textures not in TEXTURE_SOURCES:
+            raise ValueError(f"background.textures = {textures!r}; allowed: {', '.join(TEXTURE_SOURCES)}")
+        if textures == "dir" and (dir is None or str(dir) in ("", "???")):
+            raise ValueError("background.textures=dir needs background.dir=PATH (a folder of PNG/JPEG photos)")
+        if textures == "dir" and not Path(str(dir)).expanduser().is_dir():
+            raise FileNotFoundError(f"background.dir {dir} is not a folder")
+        for key, value, lo in (("texture_size", texture_size, 4), ("textures_per_family", textures_per_family, 1),
+                               ("shadow_size", shadow_size, 0), ("coverage_tries", coverage_tries, 1),
+                               ("workers", workers, 1)):
+            if isinstance(value, bool) or int(value) != value or int(value) < lo:
+                raise ValueError(f"background.{key} must be an integer >= {lo}, got {value!r}")
+        self.width, self.height = int(width), int(height)
+        self.textures, self.dir = textures, None if dir is None else str(dir)
+        self.texture_size, self.textures_per_family = int(texture_size), int(textures_per_family)
+        self.shadow_size = int(shadow_size)
+        self.scene_overrides, self.sensor_overrides = dict(scene or {}), dict(sensor or {})
+        self.seed_offset, self.coverage_tries, self.workers = int(seed_offset), int(coverage_tries), int(workers)
+        # Validate every family's ranges now: a bad key fails before anything renders.
+        self._presets = {f: self._preset(f, None) for f in self.families}
+        self._bank: list[np.ndarray] | None = None
+        self._bank_groups: dict[str, tuple[int, ...]] = {}
+
+    # -- configuration ------------------------------------------------------------------------------------
+    def _preset(self, family: str, groups: dict[str, tuple[int, ...]] | None) -> _Family:
+        preset = SCENE_FAMILIES[family]
+        scene = SceneRanges.from_config({**self.scene_overrides, **preset["scene"]})
+        # A switched-off part stays off in every family (the user's override wins over the family's).
+        for key in ("backdrops", "clutter_behind", "clutter_front", "lights"):
+            if key in self.scene_overrides and tuple(self.scene_overrides[key]) == (0, 0):
+                scene = scene.__class__(**{**asdict(scene), key: (0, 0)}).checked()
+        sensor_cfg = {**self.sensor_overrides, **preset["sensor"]}
+        if "enabled" in self.sensor_overrides:
+            sensor_cfg["enabled"] = self.sensor_overrides["enabled"]
+        sensor = SensorRanges.from_config(sensor_cfg)
+        textures: tuple[int, ...] = ()
+        if groups is not None:
+            want = preset.get("textures")
+            textures = groups.get(want, ()) if self.textures == "procedural" and want else ()
+            textures = textures or groups["all"]
+        coverage = preset.get("coverage")
+        if coverage is not None and scene.clutter_front[1] == 0:
+            coverage = None
+        return _Family(family, scene, sensor, textures, None if coverage is None else tuple(coverage))
+
+    def cache_spec(self) -> dict:
+        """Everything that changes a frame (the render cache's key holds it)."""
+        digest = hashlib.sha256()
+        here = Path(__file__).parent
+        code = [*sorted((here.parent.parent / "sim" / "scene").glob("*.py")),
+                *sorted((here.parent / "sensor").glob("*.py")), Path(__file__), here / "scene_families.py"]
+        for path in code:
+            digest.update(path.read_bytes())
+        photos = None
+        if self.textures == "dir":
+            photos = [f"{p.name}:{p.stat().st_size}" for p in ImageFolderBackground(self.dir).files]
+        return {
+            "families": self.families, "width": self.width, "height": self.height, "textures": self.textures,
+            "photos": photos, "texture_size": self.texture_size, "textures_per_family": self.textures_per_family,
+            "shadow_size": self.shadow_size, "scene": self.scene_overrides, "sensor": self.sensor_overrides,
+            "seed_offset": self.seed_offset, "coverage_tries": self.coverage_tries,
+            "code": digest.hexdigest()[:16],
+        }
+
+    def sample(self, generator: torch.Generator, height: int, width: int) -> torch.Tensor:
+        raise ValueError(
+            "background=scene renders the arm inside 3-D scenes: it works with data=sim (not as a composited "
+            "background of recorded frames or of an evaluation grid)"
+        )
+
+    # -- textures ---------------------------------------------------------------------------------------------
+    def bank(self) -> tuple[list[np.ndarray], dict[str, tuple[int, ...]]]:
+        """The texture bank (list of (h, w, 3) uint8) and which indices belong to each texture family."""
+        if self._bank is None:
+            if self.textures == "procedural":
+                groups = procedural_textures(self.textures_per_family, self.texture_size, 1 + self.seed_offset)
+                bank: list[np.ndarray] = []
+                idx: dict[str, tuple[int, ...]] = {}
+                for name, imgs in groups.items():
+                    idx[name] = tuple(range(len(bank), len(bank) + len(imgs)))
+                    bank += imgs
+            elif self.textures == "photos":
+                bank = [sample_photo(n).permute(1, 2, 0).numpy() for n in SAMPLE_PHOTOS]
+                idx = {}
+            else:
+                bank = [img.permute(1, 2, 0).numpy() for img in ImageFolderBackground(self.dir).images]
+                idx = {}
+            idx["all"] = tuple(range(len(bank)))
+            self._bank, self._bank_groups = bank, idx
+        return self._bank, self._bank_groups
+
+    # -- rendering --------------------------------------------------------------------------------------------
+    def frame_rng(self, seed: int, split: str, index: int) -> np.random.Generator:
+        base = sample_seed(seed, split, index, stream=SCENE_STREAM)
+        return np.random.default_rng((base + self.seed_offset * _MIX) % 2**63)
+
+    def family_of(self, seed: int, split: str, index: int) -> str:
+        """The family frame ``index`` of ``split`` is drawn from (its first draw, no rendering)."""
+        return self.families[int(self.frame_rng(seed, split, index).integers(len(self.families)))]
+
+    def render_split(self, simulator, q: np.ndarray, split: str, seed: int, progress: bool = True) -> RenderSet:
+        """Render every pose of ``q`` (N, DOF) in its scene; the :class:`RenderSet` the datamodule caches."""
+        n = len(q)
+        resolution = simulator.resolution
+        if resolution > self.height:
+            raise ValueError(
+                f"data.resolution {resolution} is larger than background.height {self.height}: the frames are "
+                "downsampled from the render, never enlarged"
+            )
+        chunks = [c for c in np.array_split(np.arange(n), max(1, min(n, self.workers * 4))) if len(c)]
+        results: dict[int, tuple] = {}
+        bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                       TimeRemainingColumn(), disable=not progress, transient=True)
+        with bar:
+            task = bar.add_task(f"rendering {split} scenes", total=n)
+            if self.workers == 1 or n < 2 * self.workers:
+                worker = _SceneWorker(self, simulator)
+                for c in chunks:
+                    results[int(c[0])] = worker.render(c, q, split, seed)
+                    bar.advance(task, len(c))
+                worker.close()
+            else:
+                with ProcessPoolExecutor(self.workers, mp_context=get_context("spawn"),
+                                         initializer=_init_worker, initargs=(self, simulator)) as pool:
+                    futures = {int(c[0]): pool.submit(_render_chunk, c, q, split, seed) for c in chunks}
+                    for start, fut in futures.items():
+                        results[start] = fut.result()
+                        bar.advance(task, len(results[start][0]))
+        parts = [results[k] for k in sorted(results)]
+        rgb, robot, geom = (np.concatenate([p[j] for p in parts]) for j in range(3))
+        ee = np.stack([simulator.end_effector(qi) for qi in q]).astype(np.float32)
+        return RenderSet(q=q.astype(np.float32), rgb=rgb, robot_mask=robot, geometry_mask=geom, ee=ee)
+
+
+class _SceneWorker:
+    """The renderer, texture bank and family presets of one process."""
+
+    def __init__(self, background: SceneBackground, simulator) -> None:
+        torch.set_num_threads(1)
+        cv2.setNumThreads(1)
+        self.bg, self.sim = background, simulator
+        bank, groups = background.bank()
+        self.presets = {f: background._preset(f, groups) for f in background.families}
+        self.resolution = simulator.resolution
+        self.reach = float(simulator.workspace[1])
+        self.renderer = SceneRenderer(
+            variant_xml(simulator.variant), simulator.camera, background.width, background.height, bank,
+            background.texture_size, background.shadow_size, mask_size=simulator.resolution,
+        )
+
+    def frame(self, i: int, q_all: np.ndarray, split: str, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        bg, r = self.bg, self.renderer
+        rng = bg.frame_rng(seed, split, i)
+        fam = self.presets[bg.families[int(rng.integers(len(bg.families)))]]
+        q = q_all[i].astype(np.float64)
+        points = self.sim.surface_points(q_all[i], 128, rng)
+        frame = r.scene_frame(points, self.reach)
+        for _ in range(bg.coverage_tries if fam.coverage else 1):
+            spec = sample_scene(rng, fam.scene, frame, len(fam.textures), len(r.moving_parts))
+            for b in [*spec.backdrops, *([spec.table] if spec.table is not None else [])]:
+                b.texture = fam.textures[b.texture]
+            out = r.render(q, spec)
+            if fam.coverage is None:
+                break
+            full = int(r.robot_only_mask().sum())
+            covered = 1.0 - int(out.robot.sum()) / max(full, 1)
+            if fam.coverage[0] <= covered <= fam.coverage[1]:
+                break
+        params = sample_sensor(rng, fam.sensor)
+        flow = None
+        if params.motion > 0:
+            # The exposure spans the move towards the previous pose of the split, centred on this pose.
+            q_prev = q_all[i - 1].astype(np.float64)
+            q2 = q + 0.5 * params.motion * (q_prev - q)
+            half = pixel_flow(r.model, r.data, out.geom_id, out.depth, r.is_movable, r.camera_pose(), q, q2)
+            s = r.side
+            scale = s / out.geom_id.shape[0]
+            flow = cv2.resize(2.0 * half, (s, s), interpolation=cv2.INTER_NEAREST) * scale
+            robot_big = cv2.resize(out.robot.astype(np.uint8), (s, s), interpolation=cv2.INTER_NEAREST) > 0
+            flow = spread_flow(flow, robot_big)
+        noise_gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
+        rgb = apply_sensor(out.rgb, params, flow, (bg.width, bg.height), noise_gen)
+        rgb = area_downsample(rgb[None], self.resolution)[0]
+        geometry = (out.geom_id >= 0) & ~r.scene_geoms[np.maximum(out.geom_id, 0)]
+        return rgb, out.robot, geometry
+
+    def render(self, idx: np.ndarray, q_all: np.ndarray, split: str, seed: int):
+        frames = [self.frame(int(i), q_all, split, seed) for i in idx]
+        return tuple(np.stack([f[j] for f in frames]) for j in range(3))
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+_WORKER: _SceneWorker | None = None
+
+
+def _init_worker(background: SceneBackground, simulator) -> None:
+    global _WORKER
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    _WORKER = _SceneWorker(background, simulator)
+
+
+def _render_chunk(idx: np.ndarray, q_all: np.ndarray, split: str, seed: int):
+    if _WORKER is None:
+        raise RuntimeError("scene worker used before its initializer ran")
+    return _WORKER.render(idx, q_all, split, seed)
+
+
+def occlusion(robot: np.ndarray, robot_alone: np.ndarray) -> float:
+    """Share of the robot's pixels a scene covers: 1 - visible / unoccluded (0 when the robot is out of view)."""
+    total = int(robot_alone.sum())
+    return 0.0 if total == 0 else 1.0 - int((robot & robot_alone).sum()) / total
+
+
+__all__ = ["SCENE_STREAM", "SceneBackground", "occlusion", "procedural_textures"]

@@ -1,0 +1,166 @@
+"""The whole camera: one frame's parameters (:class:`SensorParams`), their documented ranges
+(:class:`SensorRanges`), the seeded draw (:func:`sample_sensor`) and the pipeline (:func:`apply_sensor`).
+
+Order (as in a camera): decode to linear light (x^2.2) → defocus → motion blur → exposure → white balance →
+vignetting → Poisson–Gaussian noise → tone curve (x^(1/gamma)) → 8-bit → JPEG. Neutral parameters return the
+frame unchanged, and :meth:`SensorRanges.off` switches every effect off.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+import torch
+
+from selfmodel.sensor.effects import (
+    DISPLAY_GAMMA,
+    defocus,
+    exposure,
+    jpeg,
+    motion_blur,
+    poisson_gaussian_noise,
+    to_uint8,
+    tone_curve,
+    vignetting,
+    white_balance,
+)
+
+# uint8 display value -> linear light, exactly (the renderer's output is display-encoded with gamma 2.2)
+_DECODE = (torch.arange(256, dtype=torch.float32) / 255.0) ** DISPLAY_GAMMA
+
+
+# -- the whole camera ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SensorRanges:
+    """Documented ranges of every effect (uniform draws; ``(x, x)`` fixes a value; ``enabled`` false: off).
+
+    Neutral values: ev 0, gamma 2.2 (the renderer's own encoding), gains 1, vignetting 0, defocus 0,
+    motion 0, noise 0, JPEG quality 0 (no compression).
+    """
+
+    exposure_ev: tuple[float, float] = (-1.0, 0.7)
+    gamma: tuple[float, float] = (1.8, 2.6)
+    white_balance: tuple[float, float] = (0.8, 1.25)  # red and blue gains (green 1)
+    vignetting: tuple[float, float] = (0.0, 0.5)  # darkening of the sensor's corners
+    defocus_px: tuple[float, float] = (0.0, 2.5)  # disc radius at the render's size
+    motion: tuple[float, float] = (0.0, 0.15)  # share of the move to the previous pose during the exposure
+    motion_prob: float = 0.5  # share of frames with motion blur
+    shot_noise: tuple[float, float] = (0.0, 0.01)  # variance per unit intensity
+    read_noise: tuple[float, float] = (0.0, 0.0005)  # variance
+    jpeg_quality: tuple[int, int] = (40, 95)  # 0: no JPEG
+    enabled: tuple[str, ...] = ("exposure", "gamma", "white_balance", "vignetting", "defocus", "motion", "noise",
+                                "jpeg")
+
+    EFFECTS = ("exposure", "gamma", "white_balance", "vignetting", "defocus", "motion", "noise", "jpeg")
+
+    @classmethod
+    def from_config(cls, values: dict | None) -> SensorRanges:
+        values = dict(values or {})
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(
+                f"background.sensor.{unknown[0]} is not a sensor setting; allowed: {', '.join(sorted(known))}"
+            )
+        out = cls(**values)
+        bad = [e for e in out.enabled if e not in cls.EFFECTS]
+        if bad:
+            raise ValueError(f"background.sensor.enabled: unknown effect {bad[0]!r}; allowed: {', '.join(cls.EFFECTS)}")
+        checks = {"exposure_ev": (-8, 8), "gamma": (0.5, 4), "white_balance": (0.3, 3), "vignetting": (0, 1),
+                  "defocus_px": (0, 30), "motion": (0, 1), "shot_noise": (0, 1), "read_noise": (0, 1),
+                  "jpeg_quality": (0, 100)}
+        for name, (lo, hi) in checks.items():
+            a, b = (float(v) for v in getattr(out, name))
+            if not lo <= a <= b <= hi:
+                raise ValueError(f"background.sensor.{name} = [{a}, {b}] must satisfy {lo} <= low <= high <= {hi}")
+        jq = out.jpeg_quality
+        if 0 < jq[0] < 1:
+            raise ValueError("background.sensor.jpeg_quality must be 0 (off) or in [1, 100]")
+        if not 0.0 <= out.motion_prob <= 1.0:
+            raise ValueError(f"background.sensor.motion_prob must be in [0, 1], got {out.motion_prob}")
+        return replace(out, enabled=tuple(out.enabled))
+
+    @classmethod
+    def off(cls) -> SensorRanges:
+        return cls(enabled=())
+
+
+@dataclass
+class SensorParams:
+    """One frame's camera: the neutral defaults change nothing."""
+
+    exposure_ev: float = 0.0
+    gamma: float = DISPLAY_GAMMA
+    gains: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    vignetting: float = 0.0
+    defocus_px: float = 0.0
+    motion: float = 0.0
+    shot_noise: float = 0.0
+    read_noise: float = 0.0
+    jpeg_quality: int = 0
+
+    def is_neutral(self) -> bool:
+        return self == SensorParams()
+
+
+def sample_sensor(rng: np.random.Generator, ranges: SensorRanges) -> SensorParams:
+    """Draw one frame's :class:`SensorParams` (disabled effects stay neutral)."""
+    on = set(ranges.enabled)
+    p = SensorParams()
+    u = lambda pair: float(rng.uniform(*pair))  # noqa: E731
+    if "exposure" in on:
+        p.exposure_ev = u(ranges.exposure_ev)
+    if "gamma" in on:
+        p.gamma = u(ranges.gamma)
+    if "white_balance" in on:
+        p.gains = (u(ranges.white_balance), 1.0, u(ranges.white_balance))
+    if "vignetting" in on:
+        p.vignetting = u(ranges.vignetting)
+    if "defocus" in on:
+        p.defocus_px = u(ranges.defocus_px)
+    if "motion" in on and rng.uniform() < ranges.motion_prob:
+        p.motion = u(ranges.motion)
+    if "noise" in on:
+        p.shot_noise, p.read_noise = u(ranges.shot_noise), u(ranges.read_noise)
+    if "jpeg" in on and ranges.jpeg_quality[1] > 0:
+        p.jpeg_quality = int(rng.integers(max(1, ranges.jpeg_quality[0]), ranges.jpeg_quality[1] + 1))
+    return p
+
+
+def apply_sensor(
+    rgb: np.ndarray,
+    params: SensorParams,
+    flow: np.ndarray | None = None,
+    sensor: tuple[int, int] | None = None,
+    generator: torch.Generator | None = None,
+) -> np.ndarray:
+    """One rendered frame through the camera of ``params`` (see the module docstring for the order).
+
+    Args:
+        rgb: (H, W, 3) uint8, the render (the centred crop of a ``sensor = (width, height)`` sensor).
+        params: the frame's camera; neutral parameters return ``rgb`` unchanged.
+        flow: (H, W, 2) pixel motion over the exposure (for motion blur), or None.
+        generator: for the noise.
+
+    Returns:
+        (H, W, 3) uint8.
+    """
+    if params.is_neutral():
+        return rgb
+    x = _DECODE[torch.from_numpy(np.ascontiguousarray(rgb)).long()].permute(2, 0, 1)[None]
+    x = defocus(x, params.defocus_px)
+    if params.motion > 0 and flow is not None:
+        x = motion_blur(x, torch.from_numpy(np.ascontiguousarray(flow)).permute(2, 0, 1)[None].float())
+    if params.exposure_ev:
+        x = exposure(x, params.exposure_ev)
+    if params.gains != (1.0, 1.0, 1.0):
+        x = white_balance(x, torch.tensor(params.gains))
+    x = vignetting(x, params.vignetting, sensor)
+    x = poisson_gaussian_noise(x, params.shot_noise, params.read_noise, generator)
+    x = tone_curve(x, params.gamma)
+    if params.jpeg_quality:
+        x = jpeg(x, params.jpeg_quality)
+    return to_uint8(x)[0]
+
+

@@ -1,0 +1,93 @@
+"""background=scene through the datamodule: cache, seeds, effects off, occlusion family, config errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from omegaconf import OmegaConf
+
+from selfmodel.data.scenes import SceneBackground
+from selfmodel.data.sim import SimDataModule
+
+ALL_OFF = {
+    "scene": {"backdrops": [0, 0], "table": False, "clutter_behind": [0, 0], "clutter_front": [0, 0],
+              "lights": [0, 0], "arm_colours": [], "camera_shift_m": 0.0, "camera_rotation_deg": 0.0,
+              "fov_jitter_deg": 0.0},
+    "sensor": {"enabled": []},
+}
+SMALL = {"width": 80, "height": 64, "texture_size": 16, "textures_per_family": 1, "shadow_size": 256, "workers": 1}
+
+
+def _dm(tmp_path, background, n=6, seed=0, resolution=32) -> SimDataModule:
+    dm = SimDataModule(resolution=resolution, n_train=n, n_val=2, n_test=2, seed=seed, cache_dir=str(tmp_path),
+                       background=background, progress=False)
+    dm.setup()
+    return dm
+
+
+def test_every_effect_off_equals_the_white_wall_datamodule(tmp_path):
+    bg = SceneBackground(families="random", width=32, height=32, workers=1, **ALL_OFF)
+    scene, white = _dm(tmp_path / "a", bg), _dm(tmp_path / "b", None)
+    for split in ("train", "test"):
+        a, b = scene.renders[split], white.renders[split]
+        assert np.array_equal(a.rgb, b.rgb)
+        assert np.array_equal(a.robot_mask, b.robot_mask)
+        assert np.array_equal(a.q, b.q)
+
+
+def test_scene_frames_are_cached_seeded_and_the_mask_is_visible_robot(tmp_path):
+    bg = SceneBackground(families="mixed", **SMALL)
+    a = _dm(tmp_path, bg)
+    assert a.rendered_splits == ["train", "val", "test"]
+    again = _dm(tmp_path, SceneBackground(families="mixed", **SMALL))
+    assert again.rendered_splits == []  # from the cache
+    assert np.array_equal(a.renders["train"].rgb, again.renders["train"].rgb)
+    fresh = _dm(tmp_path / "fresh", SceneBackground(families="mixed", **SMALL))
+    assert np.array_equal(a.renders["train"].rgb, fresh.renders["train"].rgb)  # same seed, same frames
+    other = _dm(tmp_path / "other", SceneBackground(families="mixed", seed_offset=1, **SMALL))
+    assert not np.array_equal(a.renders["train"].rgb, other.renders["train"].rgb)
+    r = a.renders["train"]
+    assert r.rgb.shape == (6, 32, 32, 3) and r.robot_mask.shape == (6, 32, 32)
+    assert (r.robot_mask & ~r.geometry_mask).sum() == 0
+    sample = a.dataset("train")[0]
+    assert sample["image"].shape == (3, 32, 32) and sample["mask"].sum() > 0
+    # The frame is the rendered scene, not a white wall.
+    assert (r.rgb[~r.geometry_mask] < 250).mean() > 0.5
+
+
+def test_occluded_family_covers_a_tenth_to_two_fifths_of_the_arm(tmp_path):
+    from selfmodel.data.scenes import _SceneWorker
+    from sim.arm import ArmSimulator
+
+    bg = SceneBackground(families="occluded", **{**SMALL, "height": 64, "width": 64})
+    sim = ArmSimulator(resolution=64)
+    worker = _SceneWorker(bg, sim)
+    q = sim.sample_valid_poses(8, 3)
+    covered = []
+    for i in range(len(q)):
+        mask = worker.frame(i, q, "test", 0)[1]
+        full = worker.renderer.robot_only_mask().sum()  # the same scene and pose with the scene hidden
+        covered.append(1 - mask.sum() / max(full, 1))
+    covered = np.array(covered)
+    assert ((covered >= 0.1) & (covered <= 0.4)).mean() >= 0.6, covered  # redrawn until in range
+    worker.close()
+    sim.close()
+
+
+def test_scene_config_loads_and_bad_values_fail_naming_the_key():
+    cfg = OmegaConf.load("conf/background/scene.yaml")
+    kwargs = {k: v for k, v in OmegaConf.to_container(cfg).items() if k != "_target_"}
+    bg = SceneBackground(**kwargs)
+    assert bg.families[0] == "random" and len(bg.families) == 9
+    with pytest.raises(ValueError, match="background.scene_thing|background.bogus"):
+        SceneBackground(scene={"bogus": 1})
+    with pytest.raises(ValueError, match="background.families"):
+        SceneBackground(families="nope")
+    with pytest.raises(ValueError, match="background.textures"):
+        SceneBackground(textures="web")
+    with pytest.raises(ValueError, match="background.dir"):
+        SceneBackground(textures="dir")
+    with pytest.raises(ValueError, match="background.sensor.jpeg_quality"):
+        SceneBackground(sensor={"jpeg_quality": [50, 200]})
+    with pytest.raises(ValueError, match="composited"):
+        SceneBackground().sample(None, 8, 8)

@@ -1,0 +1,125 @@
+"""Each camera-model effect does what it says on a known image."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from selfmodel.sensor import (
+    SensorParams,
+    SensorRanges,
+    apply_sensor,
+    area_downsample,
+    center_crop_square,
+    defocus,
+    exposure,
+    jpeg,
+    motion_blur,
+    poisson_gaussian_noise,
+    sample_sensor,
+    tone_curve,
+    vignetting,
+    white_balance,
+)
+
+
+def _photo(seed: int = 0, size: int = 64) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    low = torch.rand(1, 3, 8, 8, generator=g)
+    return torch.nn.functional.interpolate(low, size=(size, size), mode="bilinear", align_corners=False)
+
+
+def test_jpeg_quality_100_is_near_lossless_and_10_is_not():
+    x = _photo()
+    psnr = lambda y: (10 * torch.log10(1 / ((y - x) ** 2).mean())).item()  # noqa: E731
+    assert psnr(jpeg(x, 100)) > 37.0  # 8-bit rounding and 4:2:0 chroma subsampling only
+    assert (jpeg(x, 100) - x).abs().mean() < 2 / 255
+    assert psnr(jpeg(x, 10)) < psnr(jpeg(x, 100)) - 8.0
+
+
+def test_vignetting_darkens_the_corners_by_the_set_factor():
+    out = vignetting(torch.ones(1, 3, 60, 80), 0.3)
+    corner = out[0, 0, 0, 0].item()
+    assert corner == pytest.approx(0.7, abs=0.02)
+    assert out[0, 0, 30, 40].item() == pytest.approx(1.0, abs=1e-3)
+    # On the centred crop of a wider sensor the crop's corner is darkened less, by the sensor's geometry.
+    crop = vignetting(torch.ones(1, 3, 60, 60), 0.3, sensor=(80, 60))
+    assert 0.7 < crop[0, 0, 0, 0].item() < 0.9
+
+
+def test_exposure_white_balance_and_tone_curve():
+    x = torch.full((1, 3, 2, 2), 0.2)
+    assert exposure(x, 1.0)[0, 0, 0, 0].item() == pytest.approx(0.4)
+    assert exposure(x, 4.0).max().item() == 1.0  # clipped: overexposed
+    wb = white_balance(x, torch.tensor([1.5, 1.0, 0.5]))[0, :, 0, 0]
+    assert wb.tolist() == pytest.approx([0.3, 0.2, 0.1])
+    assert tone_curve(torch.full((1, 1, 1, 1), 0.25), 2.0).item() == pytest.approx(0.5)
+
+
+def test_defocus_keeps_energy_and_spreads_a_point_over_its_disc():
+    x = torch.zeros(1, 1, 21, 21)
+    x[0, 0, 10, 10] = 1.0
+    y = defocus(x, 3.0)
+    assert y.sum().item() == pytest.approx(1.0, abs=1e-5)
+    assert y[0, 0, 10, 13].item() > 0 and y[0, 0, 10, 15].item() == 0  # inside the radius, not beyond
+    assert torch.equal(defocus(x, 0.0), x)
+
+
+def test_motion_blur_smears_along_the_flow_only():
+    x = torch.zeros(1, 1, 9, 21)
+    x[0, 0, 4, 10] = 1.0
+    flow = torch.zeros(1, 2, 9, 21)
+    flow[:, 0, 4, 4:17] = 8.0  # horizontal motion of 8 px over the exposure along row 4
+    y = motion_blur(x, flow, samples=9)
+    assert y[0, 0, 4, 6:15].gt(0).sum() >= 7  # smeared left and right of the point along x
+    assert y[0, 0, 3].abs().sum() == 0 and y[0, 0, 5].abs().sum() == 0  # not across
+    assert y[0, 0, 4, 0] == 0
+    assert torch.equal(motion_blur(x, torch.zeros_like(flow)), x)
+
+
+def test_poisson_gaussian_noise_variance_grows_with_intensity():
+    g = torch.Generator().manual_seed(0)
+    shot, read = 0.01, 0.0004
+    for level in (0.1, 0.5):
+        y = poisson_gaussian_noise(torch.full((1, 1, 300, 300), level), shot, read, g)
+        assert y.var().item() == pytest.approx(shot * level + read, rel=0.05)
+        assert y.mean().item() == pytest.approx(level, abs=0.005)
+
+
+def test_neutral_camera_returns_the_image_bit_exact_and_each_effect_changes_it():
+    rgb = (np.random.default_rng(0).random((32, 32, 3)) * 255).astype(np.uint8)
+    assert apply_sensor(rgb, SensorParams()) is rgb
+    # Round trip through linear light with the display gamma, no effect: the same bytes.
+    assert np.array_equal(apply_sensor(rgb, SensorParams(jpeg_quality=0, exposure_ev=1e-12)), rgb)
+    for change in ({"exposure_ev": 1.0}, {"gamma": 1.5}, {"gains": (1.2, 1.0, 0.8)}, {"vignetting": 0.5},
+                   {"defocus_px": 2.0}, {"shot_noise": 0.01}, {"jpeg_quality": 30}):
+        out = apply_sensor(rgb, SensorParams(**change), generator=torch.Generator().manual_seed(0))
+        assert not np.array_equal(out, rgb), change
+
+
+def test_sampling_respects_ranges_and_switches():
+    rng = np.random.default_rng(0)
+    off = sample_sensor(rng, SensorRanges.off())
+    assert off.is_neutral()
+    r = SensorRanges.from_config(
+        {"jpeg_quality": [50, 60], "vignetting": [0.2, 0.2], "enabled": ["jpeg", "vignetting"]}
+    )
+    for _ in range(20):
+        p = sample_sensor(rng, r)
+        assert 50 <= p.jpeg_quality <= 60 and p.vignetting == 0.2 and p.exposure_ev == 0.0
+    with pytest.raises(ValueError, match="background.sensor.enabled"):
+        SensorRanges.from_config({"enabled": ["bloom"]})
+    with pytest.raises(ValueError, match="background.sensor.gamma"):
+        SensorRanges.from_config({"gamma": [3.0, 2.0]})
+
+
+def test_crop_and_area_downsample():
+    x = torch.arange(2 * 3 * 4 * 6, dtype=torch.float32).reshape(2, 3, 4, 6)
+    c = center_crop_square(x)
+    assert c.shape == (2, 3, 4, 4) and torch.equal(c, x[..., 1:5])
+    frames = np.zeros((1, 480, 480, 3), np.uint8)
+    frames[0, :, :240] = 200
+    small = area_downsample(frames, 100)
+    assert small.shape == (1, 100, 100, 3)
+    assert small[0, 0, :50].min() == 200 and small[0, 0, 50:].max() == 0
