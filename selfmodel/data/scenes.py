@@ -15,6 +15,7 @@ Rendering runs in ``workers`` processes (spawned, each with its own OpenGL conte
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 from concurrent.futures import ProcessPoolExecutor
@@ -41,8 +42,10 @@ TEXTURE_SOURCES = ("procedural", "photos", "dir")
 _MIX = 0x9E3779B97F4A7C15
 
 
+@functools.lru_cache(maxsize=4)
 def procedural_textures(per_family: int, size: int, seed: int) -> dict[str, list[np.ndarray]]:
-    """``per_family`` (size, size, 3) uint8 textures of every procedural clutter family, from ``seed``."""
+    """``per_family`` (size, size, 3) uint8 textures of every procedural clutter family, from ``seed``
+    (kept for the process: making 48 textures of 256 px takes seconds)."""
     out: dict[str, list[np.ndarray]] = {}
     for k, (name, fn) in enumerate(sorted(TEXTURE_FAMILIES.items())):
         imgs = []
@@ -78,6 +81,7 @@ class SceneBackground:
         scene: overrides of :class:`sim.scene.SceneRanges` (the documented ranges).
         sensor: overrides of :class:`selfmodel.sensor.SensorRanges`.
         seed_offset: mixed into every frame's seed (another value: other scenes for the same poses).
+        texture_seed: seeds the procedural textures (None: 1 + seed_offset, so other scenes get other walls).
         coverage_tries: redraws of an ``occluded`` scene until its front objects cover the wanted share.
         workers: rendering processes (1: in this process).
     """
@@ -98,6 +102,7 @@ class SceneBackground:
         scene: dict | None = None,
         sensor: dict | None = None,
         seed_offset: int = 0,
+        texture_seed: int | None = None,
         coverage_tries: int = 8,
         workers: int = 2,
     ) -> None:
@@ -123,6 +128,7 @@ class SceneBackground:
         self.shadow_size = int(shadow_size)
         self.scene_overrides, self.sensor_overrides = dict(scene or {}), dict(sensor or {})
         self.seed_offset, self.coverage_tries, self.workers = int(seed_offset), int(coverage_tries), int(workers)
+        self.texture_seed = 1 + self.seed_offset if texture_seed is None else int(texture_seed)
         # Validate every family's ranges now: a bad key fails before anything renders.
         self._presets = {f: self._preset(f, None) for f in self.families}
         self._bank: list[np.ndarray] | None = None
@@ -165,7 +171,7 @@ class SceneBackground:
             "families": self.families, "width": self.width, "height": self.height, "textures": self.textures,
             "photos": photos, "texture_size": self.texture_size, "textures_per_family": self.textures_per_family,
             "shadow_size": self.shadow_size, "scene": self.scene_overrides, "sensor": self.sensor_overrides,
-            "seed_offset": self.seed_offset, "coverage_tries": self.coverage_tries,
+            "seed_offset": self.seed_offset, "texture_seed": self.texture_seed, "coverage_tries": self.coverage_tries,
             "code": digest.hexdigest()[:16],
         }
 
@@ -180,7 +186,7 @@ class SceneBackground:
         """The texture bank (list of (h, w, 3) uint8) and which indices belong to each texture family."""
         if self._bank is None:
             if self.textures == "procedural":
-                groups = procedural_textures(self.textures_per_family, self.texture_size, 1 + self.seed_offset)
+                groups = procedural_textures(self.textures_per_family, self.texture_size, self.texture_seed)
                 bank: list[np.ndarray] = []
                 idx: dict[str, tuple[int, ...]] = {}
                 for name, imgs in groups.items():
@@ -214,6 +220,7 @@ class SceneBackground:
                 f"data.resolution {resolution} is larger than background.height {self.height}: the frames are "
                 "downsampled from the render, never enlarged"
             )
+        self.bank()  # made once here and sent to the workers with this object
         chunks = [c for c in np.array_split(np.arange(n), max(1, min(n, self.workers * 4))) if len(c)]
         results: dict[int, tuple] = {}
         bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),

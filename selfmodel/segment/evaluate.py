@@ -165,7 +165,17 @@ def evaluate_segmenter(
         "test/color_f1": scores["color"]["f1"],
     }
 
-    grid = ev.get("grid")
+    # A labelled folder's families (data=labelled with families.csv), each scored on its own.
+    family_loaders = getattr(datamodule, "family_loaders", None)
+    for fam, loader in (family_loaders() if family_loaders is not None else {}).items():
+        s, pics = score_segmenters(segmenters, loader, denoiser)
+        results[(f"family:{fam}", key[1])] = s
+        for seg_name, prefix in (("learned", ""), ("color", "color_")):
+            metrics[f"test/{fam}/{prefix}iou"] = s[seg_name]["iou"]
+            metrics[f"test/{fam}/{prefix}f1"] = s[seg_name]["f1"]
+        save_segmentation_grid(out / f"segmentation_{fam}.png", pics["image"], pics["masks"], pics["target"])
+
+    grid = ev.get("grid") if getattr(datamodule, "supports_grid", True) else None
     if grid:
         grid_denoiser = _instantiate(ev.get("denoise")) if ev.get("denoise") is not None else denoiser
         n_poses = int(ev.get("n_poses", 100))

@@ -12,6 +12,7 @@ its 640 × 480 frames.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import cv2
@@ -61,6 +62,14 @@ def white_balance(image: torch.Tensor, gains: torch.Tensor) -> torch.Tensor:
     return (image * g).clamp(0.0, 1.0)
 
 
+@functools.lru_cache(maxsize=8)
+def _radius2(height: int, width: int, sensor: tuple[int, int] | None) -> torch.Tensor:
+    sw, sh = sensor if sensor is not None else (width, height)
+    ys = torch.arange(height, dtype=torch.float32) + 0.5 - height / 2
+    xs = torch.arange(width, dtype=torch.float32) + 0.5 - width / 2
+    return (ys[:, None] ** 2 + xs[None, :] ** 2) / ((sw / 2) ** 2 + (sh / 2) ** 2)
+
+
 def vignetting_field(
     height: int, width: int, strength: float, sensor: tuple[int, int] | None = None
 ) -> torch.Tensor:
@@ -71,12 +80,8 @@ def vignetting_field(
     """
     if not 0.0 <= strength <= 1.0:
         raise ValueError(f"vignetting strength must be in [0, 1], got {strength}")
-    sw, sh = sensor if sensor is not None else (width, height)
-    ys = torch.arange(height, dtype=torch.float32) + 0.5 - height / 2
-    xs = torch.arange(width, dtype=torch.float32) + 0.5 - width / 2
-    r2 = ys[:, None] ** 2 + xs[None, :] ** 2
-    corner2 = (sw / 2) ** 2 + (sh / 2) ** 2
-    return (1.0 - strength * r2 / corner2)[None, None]
+    sensor = None if sensor is None else (int(sensor[0]), int(sensor[1]))
+    return (1.0 - strength * _radius2(int(height), int(width), sensor))[None, None]
 
 
 def vignetting(image: torch.Tensor, strength: float, sensor: tuple[int, int] | None = None) -> torch.Tensor:

@@ -1,0 +1,99 @@
+"""Benchmark: scene frames per second (``background=scene``, every effect on, 640 x 480 -> 100 x 100).
+
+    .venv/bin/python bench/scene_render.py                 # 200 frames, 1 and 2 rendering processes
+    .venv/bin/python bench/scene_render.py --frames 400 --workers 2
+
+It renders the training split of ``data=sim background=scene`` without the cache, as the datamodule does
+(spawned workers, each with its own OpenGL context), and prints frames/s, the projected time of an 8,000-frame
+training set, and the machine's load average before and after each run: on a shared machine the numbers are
+only as good as the load beside them. It also prints the time of each stage of one in-process frame.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+import sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
+from selfmodel.data.scenes import SceneBackground, _SceneWorker
+from selfmodel.data.sim import SimDataModule
+from sim.arm import ArmSimulator
+
+
+def _load() -> str:
+    return "{:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
+
+
+def run(frames: int, workers: int, resolution: int) -> tuple[float, str, str]:
+    bg = SceneBackground(families="mixed", workers=workers)
+    dm = SimDataModule(resolution=resolution, n_train=frames, n_val=1, n_test=1, cache_dir=None, background=bg,
+                       progress=False)
+    q = dm.poses("train")
+    before = _load()
+    t = time.perf_counter()
+    bg.render_split(dm.simulator, q, "train", 0, progress=False)
+    return time.perf_counter() - t, before, _load()
+
+
+def stages(resolution: int, n: int = 20) -> dict[str, float]:
+    """Milliseconds per frame of each stage, in this process (after a warm-up frame)."""
+    bg = SceneBackground(families="mixed", workers=1)
+    arm = ArmSimulator(resolution=resolution)
+    worker = _SceneWorker(bg, arm)
+    q = arm.sample_valid_poses(n + 1, 0)
+    worker.frame(0, q, "train", 0)
+    t = time.perf_counter()
+    for i in range(1, n + 1):
+        worker.frame(i, q, "train", 0)
+    total = (time.perf_counter() - t) / n * 1000
+    r = worker.renderer
+    spec_t = render_t = 0.0
+    from sim.scene import sample_scene
+
+    fam = worker.presets["random"]
+    for i in range(1, n + 1):
+        rng = np.random.default_rng(i)
+        t0 = time.perf_counter()
+        frame = r.scene_frame(arm.surface_points(q[i], 128, rng), worker.reach)
+        spec = sample_scene(rng, fam.scene, frame, len(fam.textures), len(r.moving_parts))
+        t1 = time.perf_counter()
+        r.render(q[i].astype(np.float64), spec)
+        t2 = time.perf_counter()
+        spec_t += t1 - t0
+        render_t += t2 - t1
+    worker.close()
+    return {"whole frame": total, "scene draw": spec_t / n * 1000, "render (lit + ids)": render_t / n * 1000}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=200)
+    parser.add_argument("--workers", type=int, nargs="*", default=[1, 2])
+    parser.add_argument("--resolution", type=int, default=100)
+    args = parser.parse_args()
+    console = Console()
+    table = Table(title=f"scene frames, 640x480 -> {args.resolution}x{args.resolution}, every effect on "
+                        f"({os.cpu_count()} CPUs)")
+    for col in ("workers", "frames", "seconds", "frames/s", "8,000 frames (min)", "load before", "load after"):
+        table.add_column(col, justify="right")
+    for w in args.workers:
+        seconds, before, after = run(args.frames, w, args.resolution)
+        fps = args.frames / seconds
+        table.add_row(str(w), str(args.frames), f"{seconds:.1f}", f"{fps:.1f}", f"{8000 / fps / 60:.1f}", before,
+                      after)
+    console.print(table)
+    st = Table(title="one process, ms per frame by stage")
+    st.add_column("stage")
+    st.add_column("ms", justify="right")
+    for k, v in stages(args.resolution).items():
+        st.add_row(k, f"{v:.1f}")
+    console.print(st)
+
+
+if __name__ == "__main__":
+    main()

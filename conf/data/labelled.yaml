@@ -1,0 +1,16 @@
+# A labelled image folder (held-out or hand-labelled frames; docs/scenes.md, DESIGN.md §8):
+#   python evaluate.py model=segmenter ckpt_path=PATH data=labelled data.path=DIR
+# DIR/frames/NNNNNN.png (RGB), DIR/masks/NNNNNN.png (255 = arm, 0 = not), DIR/joints.csv (index,q0..qN),
+# optional DIR/families.csv (index,family): scored per family. Every frame is in the test split.
+_target_: selfmodel.data.labelled.LabelledDataModule
+path: ???              # the folder (mandatory)
+resolution: 100        # frames are centre-cropped to a square and area-resized to this
+seed: ${seed}
+batch_size: 32
+eval_batch_size: 32
+num_workers: 0
+motion_cue: false
+progress: true
+# false: the frames are scored as they are (background= is never applied to them); true: the configured noise=
+# corrupts them first (model=segmenter's default is noise=random)
+apply_noise: false

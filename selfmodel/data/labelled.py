@@ -1,0 +1,302 @@
+"""Labelled image folders: the format of every held-out or hand-labelled set (``data=labelled data.path=DIR``).
+
+Layout (DESIGN.md §8)::
+
+    DIR/frames/NNNNNN.png   RGB frames (any size, all the same)
+    DIR/masks/NNNNNN.png    uint8, 255 = the arm's visible moving links, 0 = anything else
+    DIR/joints.csv          index,q0,...,qN   (radians; one row per frame, the index names the files)
+    DIR/families.csv        optional: index,family   (the condition each frame belongs to)
+
+:func:`read_labelled` checks everything before anything is scored and fails with one line naming the file
+(a missing frame or mask, a mask of another size than its frame, mask values other than 0 and 255, a bad row).
+:func:`write_labelled` writes a set atomically (into a temporary folder renamed at the end) and never over an
+existing one. :class:`LabelledDataModule` serves a folder as a test split, so
+``evaluate.py model=segmenter ckpt_path=PATH data=labelled data.path=DIR`` scores any segmenter on it, per
+family, beside the colour threshold.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from torch.utils.data import DataLoader, Subset
+
+from selfmodel.data.cache import RenderSet
+from selfmodel.data.sim import SimDataModule
+
+INDEX_DIGITS = 6
+
+
+@dataclass
+class LabelledSet:
+    """A read folder: frames (N, H, W, 3) uint8, masks (N, H, W) bool, q (N, DOF) float32, the file indices
+    (N,), and the family of every frame (None without ``families.csv``)."""
+
+    frames: np.ndarray
+    masks: np.ndarray
+    q: np.ndarray
+    indices: np.ndarray
+    families: list[str] | None
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+
+def _name(index: int) -> str:
+    return f"{index:0{INDEX_DIGITS}d}.png"
+
+
+def _read_csv(path: Path, first: str) -> list[list[str]]:
+    try:
+        rows = list(csv.reader(path.read_text().splitlines()))
+    except (OSError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: cannot be read ({err})") from None
+    rows = [r for r in rows if r and any(c.strip() for c in r)]
+    if not rows or not rows[0] or rows[0][0].strip() != first:
+        raise ValueError(f"{path}: the first line must be a header starting with '{first}'")
+    return rows
+
+
+def _read_joints(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing: a labelled folder needs joints.csv (index,q0..qN)")
+    rows = _read_csv(path, "index")
+    header = [h.strip() for h in rows[0]]
+    want = ["index", *[f"q{k}" for k in range(len(header) - 1)]]
+    if header != want or len(header) < 2:
+        raise ValueError(f"{path}: the header must be index,q0,...,qN, got {','.join(header)}")
+    idx, q = [], []
+    for line, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise ValueError(f"{path} line {line}: {len(row)} values, the header has {len(header)}")
+        try:
+            i = int(row[0])
+            values = [float(v) for v in row[1:]]
+        except ValueError:
+            raise ValueError(f"{path} line {line}: an integer index and numbers expected, got {','.join(row)}") \
+                from None
+        if i < 0 or not all(math.isfinite(v) for v in values):
+            raise ValueError(f"{path} line {line}: index must be >= 0 and angles finite, got {','.join(row)}")
+        idx.append(i)
+        q.append(values)
+    if not idx:
+        raise ValueError(f"{path}: no frames listed")
+    if len(set(idx)) != len(idx):
+        dup = next(i for i in idx if idx.count(i) > 1)
+        raise ValueError(f"{path}: index {dup} is listed twice")
+    return np.array(idx, np.int64), np.array(q, np.float32)
+
+
+def _read_families(path: Path, indices: np.ndarray) -> list[str] | None:
+    if not path.exists():
+        return None
+    rows = _read_csv(path, "index")
+    if [h.strip() for h in rows[0]] != ["index", "family"]:
+        raise ValueError(f"{path}: the header must be index,family")
+    found: dict[int, str] = {}
+    for line, row in enumerate(rows[1:], start=2):
+        if len(row) != 2 or not row[1].strip():
+            raise ValueError(f"{path} line {line}: index,family expected, got {','.join(row)}")
+        try:
+            found[int(row[0])] = row[1].strip()
+        except ValueError:
+            raise ValueError(f"{path} line {line}: the index must be an integer, got {row[0]!r}") from None
+    missing = [int(i) for i in indices if int(i) not in found]
+    if missing:
+        raise ValueError(f"{path}: frame {missing[0]} (listed in joints.csv) has no family")
+    return [found[int(i)] for i in indices]
+
+
+def _read_rgb(path: Path) -> np.ndarray:
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing (joints.csv lists its index)")
+    arr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if arr is None:
+        raise ValueError(f"{path} could not be decoded as an image")
+    return cv2.cvtColor(arr, cv2.COLOR_BGR2RGB)
+
+
+def read_mask(path: Path, shape: tuple[int, int]) -> np.ndarray:
+    """(H, W) bool from a 0/255 mask PNG; ValueError naming the file if it is missing, another size than
+    ``shape`` or holds other values."""
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} is missing: every frame needs a mask (255 = arm, 0 = not)")
+    arr = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if arr is None:
+        raise ValueError(f"{path} could not be decoded as an image")
+    if arr.ndim == 3:
+        if arr.shape[2] == 4:
+            arr = arr[..., :3]
+        if not (arr == arr[..., :1]).all():
+            raise ValueError(f"{path}: a mask must be grey (one channel, 0 or 255), it has colours")
+        arr = arr[..., 0]
+    if arr.shape != shape:
+        raise ValueError(f"{path}: the mask is {arr.shape[1]}x{arr.shape[0]} but its frame is {shape[1]}x{shape[0]}")
+    values = np.unique(arr)
+    bad = values[(values != 0) & (values != 255)]
+    if bad.size:
+        raise ValueError(f"{path}: mask values must be 0 or 255, found {int(bad[0])}"
+                         f"{' and others' if bad.size > 1 else ''}")
+    return arr == 255
+
+
+def read_labelled(path: str | os.PathLike) -> LabelledSet:
+    """Read and check a labelled folder (see the module docstring); frames keep their size."""
+    root = Path(path).expanduser()
+    if not root.is_dir():
+        raise FileNotFoundError(f"data.path {root} is not a folder (a labelled folder: frames/, masks/, joints.csv)")
+    indices, q = _read_joints(root / "joints.csv")
+    families = _read_families(root / "families.csv", indices)
+    frames, masks = [], []
+    for i in indices:
+        rgb = _read_rgb(root / "frames" / _name(int(i)))
+        if frames and rgb.shape != frames[0].shape:
+            raise ValueError(f"{root / 'frames' / _name(int(i))}: {rgb.shape[1]}x{rgb.shape[0]}, the first frame is "
+                             f"{frames[0].shape[1]}x{frames[0].shape[0]}; all frames must be one size")
+        frames.append(rgb)
+        masks.append(read_mask(root / "masks" / _name(int(i)), rgb.shape[:2]))
+    return LabelledSet(np.stack(frames), np.stack(masks), q, indices, families)
+
+
+def write_labelled(
+    path: str | os.PathLike, frames: np.ndarray, masks: np.ndarray, q: np.ndarray,
+    families: list[str] | None = None,
+) -> Path:
+    """Write a labelled folder at ``path`` (which must not exist yet); atomic: a temporary folder beside it
+    is renamed when everything is written.
+
+    Args:
+        frames: (N, H, W, 3) uint8 RGB; masks: (N, H, W) bool; q: (N, DOF) radians; families: N names or None.
+    """
+    out = Path(path).expanduser()
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        raise ValueError(f"{out} already exists and is not empty: choose a new folder (nothing is overwritten)")
+    n = len(frames)
+    if not (len(masks) == len(q) == n) or (families is not None and len(families) != n):
+        raise ValueError("write_labelled: frames, masks, q (and families) must have one entry per frame")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        (tmp / "frames").mkdir()
+        (tmp / "masks").mkdir()
+        for k in range(n):
+            cv2.imwrite(str(tmp / "frames" / _name(k)), cv2.cvtColor(frames[k], cv2.COLOR_RGB2BGR))
+            cv2.imwrite(str(tmp / "masks" / _name(k)), masks[k].astype(np.uint8) * 255)
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(["index", *[f"q{j}" for j in range(q.shape[1])]])
+        for k in range(n):
+            w.writerow([k, *[f"{float(v):.9g}" for v in q[k]]])
+        (tmp / "joints.csv").write_text(buf.getvalue())
+        if families is not None:
+            (tmp / "families.csv").write_text("index,family\n" + "".join(f"{k},{f}\n" for k, f in enumerate(families)))
+        if out.exists():
+            out.rmdir()
+        os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out
+
+
+def _resize(frames: np.ndarray, masks: np.ndarray, resolution: int) -> tuple[np.ndarray, np.ndarray]:
+    h, w = frames.shape[1:3]
+    if (h, w) == (resolution, resolution):
+        return frames, masks
+    if h != w:
+        s = min(h, w)
+        top, left = (h - s) // 2, (w - s) // 2
+        frames, masks = frames[:, top : top + s, left : left + s], masks[:, top : top + s, left : left + s]
+    interp = cv2.INTER_AREA if frames.shape[1] > resolution else cv2.INTER_LINEAR
+    f = np.stack([cv2.resize(x, (resolution, resolution), interpolation=interp) for x in frames])
+    m = np.stack([cv2.resize(x.astype(np.float32), (resolution, resolution), interpolation=interp) for x in masks])
+    return f, m >= 0.5
+
+
+class LabelledDataModule(SimDataModule):
+    """A labelled folder as a test split (``data=labelled data.path=DIR``): every frame, in index order.
+
+    Frames that are not square are centre-cropped, then resized to ``resolution`` (area interpolation when
+    shrinking; the masks by the same area average, >= 0.5 is arm). The frames keep their own backgrounds
+    (``background=`` is not applied) and are scored as they are unless ``apply_noise`` adds the configured
+    ``noise=`` (``model=segmenter`` sets ``noise=random``, which would otherwise corrupt them). ``families``
+    (from ``families.csv``) lets scorers report each condition on its own (:meth:`family_loaders`). The folder is a held-out set: asking for
+    a training or validation split fails.
+    """
+
+    supports_grid = False  # composited backgrounds need white-wall renders, not labelled photographs
+
+    def __init__(
+        self, path: str, resolution: int = 100, seed: int = 0, background=None, noise=None, batch_size: int = 32,
+        eval_batch_size: int = 32, num_workers: int = 0, motion_cue: bool = False, progress: bool = True,
+        apply_noise: bool = False,
+    ) -> None:
+        super().__init__(variant="intact", resolution=resolution, n_train=1, n_val=1, n_test=1, seed=seed,
+                         cache_dir=None, background=None, noise=noise if apply_noise else None,
+                         batch_size=batch_size,
+                         eval_batch_size=eval_batch_size, num_workers=num_workers, val_subset=None,
+                         motion_cue=False, progress=progress, fresh_each_epoch=True)
+        if motion_cue:
+            raise ValueError("data=labelled has no reference frames: data.motion_cue must be false")
+        if path is None or str(path) in ("", "???"):
+            raise ValueError("data.path is not set: pass data.path=DIR (frames/, masks/, joints.csv)")
+        self.path = Path(path)
+        self.labelled = read_labelled(self.path)  # checked now: a bad folder fails before anything is scored
+        self.counts = {"train": 0, "val": 0, "test": len(self.labelled)}
+        self.families = self.labelled.families
+
+    @property
+    def simulator(self):
+        raise AttributeError("a labelled folder has no simulator")
+
+    @property
+    def camera(self):
+        from sim.camera import CameraSpec
+
+        return CameraSpec(resolution=self.resolution)
+
+    @property
+    def workspace_radius(self) -> float:
+        from sim.arm import WORKSPACE_RADIUS
+
+        return float(WORKSPACE_RADIUS)
+
+    def setup(self, stage: str | None = None) -> None:
+        if "test" in self.renders:
+            return
+        frames, masks = _resize(self.labelled.frames, self.labelled.masks, self.resolution)
+        n = len(frames)
+        self.renders["test"] = RenderSet(
+            q=self.labelled.q, rgb=frames, robot_mask=masks, geometry_mask=masks,
+            ee=np.full((n, 3), np.nan, np.float32),
+        )
+
+    def dataset(self, split: str, motion_cue: bool | None = None):
+        if split != "test":
+            raise ValueError(f"data=labelled is a held-out test set ({self.path}): it has no {split} split; "
+                             "score on it with evaluate.py")
+        return super().dataset(split, motion_cue)
+
+    def family_loaders(self) -> dict[str, DataLoader]:
+        """One test loader per family, in order of first appearance (empty without ``families.csv``)."""
+        if self.families is None:
+            return {}
+        ds = self.dataset("test")
+        out = {}
+        for fam in dict.fromkeys(self.families):
+            idx = [k for k, f in enumerate(self.families) if f == fam]
+            out[fam] = DataLoader(Subset(ds, idx), batch_size=self.eval_batch_size)
+        return out
+
+
+__all__ = ["LabelledDataModule", "LabelledSet", "read_labelled", "read_mask", "write_labelled"]
+

@@ -1,0 +1,113 @@
+"""Labelled image folders: round trip, one-line errors naming the file, scoring per family, the exporter."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from selfmodel.data.labelled import LabelledDataModule, read_labelled, write_labelled
+from tests.helpers import compose_config
+
+
+def _set(n: int = 4, size: int = 24, dof: int = 4):
+    rng = np.random.default_rng(0)
+    frames = rng.integers(0, 256, (n, size, size, 3), dtype=np.uint8)
+    masks = np.zeros((n, size, size), bool)
+    for k in range(n):
+        masks[k, 5 + k : 15, 8:12] = True
+    q = rng.uniform(-1, 1, (n, dof)).astype(np.float32)
+    return frames, masks, q
+
+
+@pytest.fixture
+def folder(tmp_path) -> Path:
+    frames, masks, q = _set()
+    return write_labelled(tmp_path / "set", frames, masks, q, ["dark", "dark", "motion", "lab"])
+
+
+def test_write_then_read_round_trips(folder):
+    frames, masks, q = _set()
+    s = read_labelled(folder)
+    assert np.array_equal(s.frames, frames) and np.array_equal(s.masks, masks)
+    assert np.allclose(s.q, q) and s.families == ["dark", "dark", "motion", "lab"]
+    assert sorted(p.name for p in (folder / "masks").iterdir())[0] == "000000.png"
+    with pytest.raises(ValueError, match="already exists"):
+        write_labelled(folder, frames, masks, q)
+
+
+def test_a_missing_mask_fails_naming_the_file(folder):
+    (folder / "masks" / "000002.png").unlink()
+    with pytest.raises(FileNotFoundError, match=r"masks/000002\.png is missing"):
+        read_labelled(folder)
+
+
+def test_a_mask_of_the_wrong_size_fails_naming_the_file(folder):
+    cv2.imwrite(str(folder / "masks" / "000001.png"), np.zeros((10, 12), np.uint8))
+    with pytest.raises(ValueError, match=r"masks/000001\.png: the mask is 12x10 but its frame is 24x24"):
+        read_labelled(folder)
+
+
+def test_mask_values_other_than_0_and_255_fail_naming_the_file(folder):
+    bad = np.zeros((24, 24), np.uint8)
+    bad[3, 3] = 128
+    cv2.imwrite(str(folder / "masks" / "000003.png"), bad)
+    with pytest.raises(ValueError, match=r"masks/000003\.png: mask values must be 0 or 255, found 128"):
+        read_labelled(folder)
+
+
+def test_bad_tables_fail_naming_the_file(folder):
+    (folder / "families.csv").write_text("index,family\n0,dark\n")
+    with pytest.raises(ValueError, match=r"families\.csv: frame 1 .* has no family"):
+        read_labelled(folder)
+    (folder / "families.csv").unlink()
+    (folder / "joints.csv").write_text("index,q0\n0,nan\n")
+    with pytest.raises(ValueError, match=r"joints\.csv line 2"):
+        read_labelled(folder)
+    (folder / "joints.csv").unlink()
+    with pytest.raises(FileNotFoundError, match=r"joints\.csv is missing"):
+        read_labelled(folder)
+
+
+def test_datamodule_serves_a_test_split_per_family(folder):
+    dm = LabelledDataModule(str(folder), resolution=16, progress=False)
+    dm.setup()
+    assert dm.renders["test"].rgb.shape == (4, 16, 16, 3)
+    loaders = dm.family_loaders()
+    assert list(loaders) == ["dark", "motion", "lab"]
+    assert sum(len(b["image"]) for b in loaders["dark"]) == 2
+    with pytest.raises(ValueError, match="held-out test set"):
+        dm.train_dataloader()
+
+
+def test_export_then_evaluate_the_shipped_segmenter_per_family(tmp_path):
+    out = tmp_path / "scenes"
+    cmd = [sys.executable, "-m", "selfmodel.data.export_labelled", "--out", str(out), "--families", "dark",
+           "occluded", "--per-family", "3", "--resolution", "32", "--width", "64", "--height", "48",
+           "--workers", "1", "--textures", "procedural", "--texture-size", "16",
+           "--textures-per-family", "1"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    s = read_labelled(out)
+    assert len(s) == 6 and s.families == ["dark"] * 3 + ["occluded"] * 3 and s.masks.any()
+    bad = subprocess.run([*cmd[:3], "--out", str(tmp_path / "x"), "--families", "nope"], capture_output=True,
+                         text=True, timeout=120)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "nope" in bad.stderr
+
+    from selfmodel.runner import evaluate
+
+    cfg = compose_config(tmp_path / "eval", tmp_path / "cache", [
+        "model=segmenter", "ckpt_path=selfmodel/segment/weights/segmenter.ckpt", "data=labelled",
+        f"data.path={out}", "data.resolution=32", "data.progress=false", "logger=none",
+    ])
+    metrics = evaluate(cfg)
+    for fam in ("dark", "occluded"):
+        for key in ("iou", "f1", "color_iou", "color_f1"):
+            assert 0.0 <= metrics[f"test/{fam}/{key}"] <= 1.0
+    assert (tmp_path / "eval" / "segmentation_dark.png").is_file()
+    table = (tmp_path / "eval" / "segmentation.md").read_text()
+    assert "family:dark" in table and "family:occluded" in table
