@@ -229,8 +229,8 @@ class LabelledDataModule(SimDataModule):
     shrinking; the masks by the same area average, >= 0.5 is arm). The frames keep their own backgrounds
     (``background=`` is not applied) and are scored as they are unless ``apply_noise`` adds the configured
     ``noise=`` (``model=segmenter`` sets ``noise=random``, which would otherwise corrupt them). ``families``
-    (from ``families.csv``) lets scorers report each condition on its own (:meth:`family_loaders`). The folder is a held-out set: asking for
-    a training or validation split fails.
+    (from ``families.csv``) lets scorers report each condition on its own (:meth:`family_loaders`). The
+    folder is a held-out set: asking for a training or validation split fails.
     """
 
     supports_grid = False  # composited backgrounds need white-wall renders, not labelled photographs
