@@ -91,3 +91,15 @@ def test_scene_config_loads_and_bad_values_fail_naming_the_key():
         SceneBackground(sensor={"jpeg_quality": [50, 200]})
     with pytest.raises(ValueError, match="composited"):
         SceneBackground().sample(None, 8, 8)
+
+
+def test_background_scene_composes_with_the_segmenter_and_data_labelled_with_evaluate(tmp_path):
+    from hydra.utils import instantiate
+
+    from tests.helpers import compose_config
+
+    cfg = compose_config(tmp_path, tmp_path, ["model=segmenter", "background=scene", "background.workers=1"])
+    bg = instantiate(cfg.background)
+    assert isinstance(bg, SceneBackground) and bg.renders_scenes and bg.workers == 1
+    cfg = compose_config(tmp_path, tmp_path, ["model=segmenter", "data=labelled", "data.path=/nowhere"])
+    assert cfg.data._target_.endswith("LabelledDataModule") and cfg.data.apply_noise is False
