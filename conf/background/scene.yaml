@@ -55,3 +55,11 @@ sensor:                  # selfmodel.sensor.SensorRanges, applied at the render'
   read_noise: [0.0, 0.0005]        # Gaussian read-noise variance
   jpeg_quality: [40, 95]           # 1-100; [0, 0]: no JPEG
   enabled: [exposure, gamma, white_balance, vignetting, defocus, motion, noise, jpeg]   # []: every effect off
+# Training on a mix: this share of frames (drawn per frame) is today's white-wall render pasted onto
+# `composite` instead of a scene, e.g. background.composite_share=0.5 (0: scenes only).
+composite_share: 0.0
+composite:
+  _target_: selfmodel.data.backgrounds.ProceduralBackground
+  families: mixed
+  seed_offset: 0
+  blur_prob: 0.3

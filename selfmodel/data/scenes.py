@@ -84,6 +84,10 @@ class SceneBackground:
         texture_seed: seeds the procedural textures (None: 1 + seed_offset, so other scenes get other walls).
         coverage_tries: redraws of an ``occluded`` scene until its front objects cover the wanted share.
         workers: rendering processes (1: in this process).
+        composite_share: share of the frames (drawn per frame) that are instead today's white-wall render
+            pasted onto ``composite`` (a background object, e.g. procedural clutter): training on a mix of
+            scenes and composites. Those frames are made once, like the scenes; ``noise=`` still applies.
+        composite: the background of the composited frames (required when ``composite_share > 0``).
     """
 
     name = "scene"
@@ -105,6 +109,8 @@ class SceneBackground:
         texture_seed: int | None = None,
         coverage_tries: int = 8,
         workers: int = 2,
+        composite_share: float = 0.0,
+        composite=None,
     ) -> None:
         self.families = check_families(list(families) if not isinstance(families, str) else families)
         if isinstance(width, bool) or int(width) != width or isinstance(height, bool) or int(height) != height:
@@ -129,6 +135,15 @@ class SceneBackground:
         self.scene_overrides, self.sensor_overrides = dict(scene or {}), dict(sensor or {})
         self.seed_offset, self.coverage_tries, self.workers = int(seed_offset), int(coverage_tries), int(workers)
         self.texture_seed = 1 + self.seed_offset if texture_seed is None else int(texture_seed)
+        if not 0.0 <= float(composite_share) <= 1.0:
+            raise ValueError(f"background.composite_share must be in [0, 1], got {composite_share!r}")
+        if composite_share > 0 and not hasattr(composite, "sample"):
+            raise ValueError("background.composite_share > 0 needs background.composite: a background config "
+                             "(e.g. _target_: selfmodel.data.backgrounds.ProceduralBackground)")
+        if getattr(composite, "renders_scenes", False):
+            raise ValueError("background.composite must be a pasted background (clutter, images), not a scene")
+        self.composite_share = float(composite_share)
+        self.composite = composite if composite_share > 0 else None
         # Validate every family's ranges now: a bad key fails before anything renders.
         self._presets = {f: self._preset(f, None) for f in self.families}
         self._bank: list[np.ndarray] | None = None
@@ -172,6 +187,11 @@ class SceneBackground:
             "photos": photos, "texture_size": self.texture_size, "textures_per_family": self.textures_per_family,
             "shadow_size": self.shadow_size, "scene": self.scene_overrides, "sensor": self.sensor_overrides,
             "seed_offset": self.seed_offset, "texture_seed": self.texture_seed, "coverage_tries": self.coverage_tries,
+            "composite_share": self.composite_share,
+            "composite": None if self.composite is None else {
+                "type": type(self.composite).__name__,
+                **{k: v for k, v in vars(self.composite).items() if isinstance(v, (int, float, str, list, tuple))},
+            },
             "code": digest.hexdigest()[:16],
         }
 
@@ -208,8 +228,11 @@ class SceneBackground:
         return np.random.default_rng((base + self.seed_offset * _MIX) % 2**63)
 
     def family_of(self, seed: int, split: str, index: int) -> str:
-        """The family frame ``index`` of ``split`` is drawn from (its first draw, no rendering)."""
-        return self.families[int(self.frame_rng(seed, split, index).integers(len(self.families)))]
+        """The family frame ``index`` of ``split`` is drawn from (its first draws, no rendering):
+        ``composite`` for a composited frame."""
+        rng = self.frame_rng(seed, split, index)
+        family = self.families[int(rng.integers(len(self.families)))]
+        return "composite" if self.composite is not None and rng.uniform() < self.composite_share else family
 
     def render_split(self, simulator, q: np.ndarray, split: str, seed: int, progress: bool = True) -> RenderSet:
         """Render every pose of ``q`` (N, DOF) in its scene; the :class:`RenderSet` the datamodule caches."""
@@ -266,6 +289,8 @@ class _SceneWorker:
         bg, r = self.bg, self.renderer
         rng = bg.frame_rng(seed, split, i)
         fam = self.presets[bg.families[int(rng.integers(len(bg.families)))]]
+        if bg.composite is not None and rng.uniform() < bg.composite_share:
+            return self._composited(q_all[i], rng)
         q = q_all[i].astype(np.float64)
         points = self.sim.surface_points(q_all[i], 128, rng)
         frame = r.scene_frame(points, self.reach)
@@ -297,6 +322,16 @@ class _SceneWorker:
         rgb = area_downsample(rgb[None], self.resolution)[0]
         geometry = (out.geom_id >= 0) & ~r.scene_geoms[np.maximum(out.geom_id, 0)]
         return rgb, out.robot, geometry
+
+    def _composited(self, q: np.ndarray, rng: np.random.Generator):
+        """Today's white-wall render of ``q`` pasted onto the composite background."""
+        out = self.sim.render(q)
+        g = torch.Generator().manual_seed(int(rng.integers(2**62)))
+        h, w = out.rgb.shape[:2]
+        back = self.bg.composite.sample(g, h, w).float().clamp(0, 1)
+        back = (back.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
+        rgb = np.where(out.geometry_mask[..., None], out.rgb, back)
+        return rgb, out.robot_mask, out.geometry_mask
 
     def render(self, idx: np.ndarray, q_all: np.ndarray, split: str, seed: int):
         frames = [self.frame(int(i), q_all, split, seed) for i in idx]

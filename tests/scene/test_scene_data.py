@@ -103,3 +103,21 @@ def test_background_scene_composes_with_the_segmenter_and_data_labelled_with_eva
     assert isinstance(bg, SceneBackground) and bg.renders_scenes and bg.workers == 1
     cfg = compose_config(tmp_path, tmp_path, ["model=segmenter", "data=labelled", "data.path=/nowhere"])
     assert cfg.data._target_.endswith("LabelledDataModule") and cfg.data.apply_noise is False
+
+
+def test_a_mix_pastes_the_white_wall_render_onto_the_composite_background(tmp_path):
+    from selfmodel.data.backgrounds import ProceduralBackground
+
+    bg = SceneBackground(families="random", composite_share=0.5, composite=ProceduralBackground("blobs"), **SMALL)
+    scene, white = _dm(tmp_path / "mix", bg, n=12), _dm(tmp_path / "white", None, n=12)
+    composited = [i for i in range(12) if bg.family_of(0, "train", i) == "composite"]
+    assert 0 < len(composited) < 12
+    a, b = scene.renders["train"], white.renders["train"]
+    for i in range(12):
+        same_fg = np.array_equal(a.rgb[i][b.geometry_mask[i]], b.rgb[i][b.geometry_mask[i]])
+        assert same_fg == (i in composited)  # the arm exactly as on the white wall only when composited
+        if i in composited:
+            assert np.array_equal(a.robot_mask[i], b.robot_mask[i])
+            assert (a.rgb[i][~b.geometry_mask[i]] < 250).any()  # and not on white
+    with pytest.raises(ValueError, match="background.composite"):
+        SceneBackground(composite_share=0.5)
