@@ -253,6 +253,7 @@ class LabelledDataModule(SimDataModule):
         self.labelled = read_labelled(self.path)  # checked now: a bad folder fails before anything is scored
         self.counts = {"train": 0, "val": 0, "test": len(self.labelled)}
         self.families = self.labelled.families
+        self.set_name = f"labelled:{self.path.name}"  # how scorers name the whole set
 
     @property
     def simulator(self):

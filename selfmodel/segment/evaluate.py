@@ -150,7 +150,7 @@ def evaluate_segmenter(
 
     results: dict[tuple[str, str], dict] = {}
     key = (
-        _name(getattr(datamodule, "background", None), "white"),
+        getattr(datamodule, "set_name", None) or _name(getattr(datamodule, "background", None), "white"),
         _name(getattr(datamodule, "noise", None), "none"),
     )
     scores, pictures = score_segmenters(segmenters, datamodule.test_dataloader(), denoiser, max_batches)

@@ -151,7 +151,10 @@ def apply_sensor(
     x = _DECODE[torch.from_numpy(np.ascontiguousarray(rgb)).long()].permute(2, 0, 1)[None]
     x = defocus(x, params.defocus_px)
     if params.motion > 0 and flow is not None:
-        x = motion_blur(x, torch.from_numpy(np.ascontiguousarray(flow)).permute(2, 0, 1)[None].float())
+        f = torch.from_numpy(np.ascontiguousarray(flow)).permute(2, 0, 1)[None].float()
+        # A sample per pixel of the longest motion (9 to 64): long streaks stay smooth, not ghosted copies.
+        samples = int(min(64, max(9, np.ceil(float(np.abs(flow).max())))))
+        x = motion_blur(x, f, samples)
     if params.exposure_ev:
         x = exposure(x, params.exposure_ev)
     if params.gains != (1.0, 1.0, 1.0):

@@ -110,4 +110,4 @@ def test_export_then_evaluate_the_shipped_segmenter_per_family(tmp_path):
             assert 0.0 <= metrics[f"test/{fam}/{key}"] <= 1.0
     assert (tmp_path / "eval" / "segmentation_dark.png").is_file()
     table = (tmp_path / "eval" / "segmentation.md").read_text()
-    assert "family:dark" in table and "family:occluded" in table
+    assert "family:dark" in table and "family:occluded" in table and "labelled:scenes" in table
