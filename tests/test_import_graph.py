@@ -26,7 +26,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
               "selfmodel.commands", "selfmodel.schedule")),
     # pure operations and the file formats: the simulator, corruption, metrics, the colour threshold, the
     # recording format that the data modules read and hardware writes
-    ("ops", ("sim", "selfmodel.encoding", "selfmodel.corrupt", "selfmodel.checks", "selfmodel.metrics",
+    ("ops", ("sim", "selfmodel.encoding", "selfmodel.corrupt", "selfmodel.sensor", "selfmodel.checks",
+             "selfmodel.metrics",
              "selfmodel.segment.color", "hardware.recording")),
     ("data", ("selfmodel.data",)),
     # the parts of the pipeline, and the drivers of the real arm

@@ -32,6 +32,8 @@ from torch.utils.data import DataLoader, Subset
 
 from selfmodel.data.cache import RenderSet
 from selfmodel.data.sim import SimDataModule
+from sim.arm import WORKSPACE_RADIUS
+from sim.camera import CameraSpec
 
 INDEX_DIGITS = 6
 
@@ -261,14 +263,10 @@ class LabelledDataModule(SimDataModule):
 
     @property
     def camera(self):
-        from sim.camera import CameraSpec
-
-        return CameraSpec(resolution=self.resolution)
+        return CameraSpec().with_resolution(self.resolution)
 
     @property
     def workspace_radius(self) -> float:
-        from sim.arm import WORKSPACE_RADIUS
-
         return float(WORKSPACE_RADIUS)
 
     def setup(self, stage: str | None = None) -> None:

@@ -75,6 +75,13 @@ def _plane_quat(normal: np.ndarray, spin: float) -> np.ndarray:
     return _quat_from_matrix(np.stack([x, y, z], axis=1))
 
 
+def aim_point(camera: CameraSpec) -> np.ndarray:
+    """(3,) the point of the camera's optical axis nearest the base origin (the origin itself for FFKSM's camera):
+    where the scene is arranged around."""
+    position = np.asarray(camera.position, float)
+    return position + camera.forward * max(float(-position @ camera.forward), 0.1)
+
+
 class SceneRenderer:
     """A robot (MJCF text) in re-dressable scenes, seen by ``camera`` at ``width`` x ``height`` pixels.
 
@@ -165,8 +172,8 @@ class SceneRenderer:
             floor = float(min(lows))
         c = self.camera
         return SceneFrame(
-            camera_pos=np.asarray(c.position, float), look_at=np.asarray(c.look_at, float),
-            up=np.asarray(c.up, float), arm_points=np.asarray(arm_points, float).reshape(-1, 3),
+            camera_pos=np.asarray(c.position, float), look_at=aim_point(c),
+            up=-c.rotation_matrix()[:, 1], arm_points=np.asarray(arm_points, float).reshape(-1, 3),
             floor_z=floor, reach=float(reach),
         )
 
@@ -269,7 +276,7 @@ class SceneRenderer:
             m.geom_matid[self.static_parts] = self._mat["scene_base"]
             m.geom_rgba[self.static_parts] = a.base_rgba
         c = self.camera
-        rot = rotation_from_rotvec(spec.camera_rotvec) @ c.rotation()
+        rot = rotation_from_rotvec(spec.camera_rotvec) @ c.gl_rotation()
         m.cam_pos[self._cam] = np.asarray(c.position, float) + spec.camera_shift
         m.cam_quat[self._cam] = _quat_from_matrix(rot)
         m.cam_fovy[self._cam] = c.fovy_deg + spec.fov_delta_deg
@@ -278,10 +285,9 @@ class SceneRenderer:
         self._sky_on = bool(spec.backdrops) or spec.table is not None
         sky = self._sky
         if self._sky_on:
-            view = np.asarray(c.look_at, float) - np.asarray(c.position, float)
-            view /= np.linalg.norm(view)
+            view = c.forward
             m.geom_group[sky] = VISIBLE_GROUP
-            m.geom_pos[sky] = np.asarray(c.look_at, float) + 3.0 * view
+            m.geom_pos[sky] = aim_point(c) + 3.0 * view
             m.geom_quat[sky] = _plane_quat(-view, 0.0)
             m.geom_rgba[sky] = (*(self._empty / 255.0), 1.0)
             m.mat_rgba[m.geom_matid[sky]] = m.geom_rgba[sky]

@@ -72,7 +72,8 @@ def test_command_errors_are_one_line(workdir, capsys):
     assert err == [
         "error: denoise= is required (e.g. denoise=nlm noise=gauss)",
         "error: denoise=matched cannot load tuned parameters (its class takes no tuned_path)",
-        "error: Could not find 'denoise/bm3d'; allowed: auto, matched, median, median_iftsvm, nlm, nlm_iftsvm, none, wiener",
+        "error: Could not find 'denoise/bm3d'; allowed: "
+        "auto, matched, median, median_iftsvm, nlm, nlm_iftsvm, none, wiener",
         "error: steps must be an integer, got 'x'",
         "error: steps must be > 0, got 0",
         "error: lr must be > 0, got -1",
