@@ -40,6 +40,13 @@ paths:
   cache_dir: ${oc.env:SELFMODEL_CACHE,${hydra:runtime.cwd}/.cache}
 
 hydra:
+  # The run records Hydra's .hydra/ itself (selfmodel.run_folder.write_record), only once the config was checked
+  # and the run built: a failed run never rewrites the record of a finished one.
+  output_subdir: null
+  callbacks:
+    # a sweep's exit code is the number of its failed jobs (selfmodel/sweep_status.py)
+    sweep_status:
+      _target_: selfmodel.sweep_status.SweepStatus
   run:
     dir: outputs/${task_name}/${now:%Y-%m-%d_%H-%M-%S}
   sweep:

@@ -19,6 +19,8 @@ from rich.console import Console
 from rich.table import Table
 
 from selfmodel.io import atomic_write_json
+from selfmodel.run_folder import FolderInUseError, same_run
+from selfmodel.sweep_status import record_failure
 
 
 def job_dirname(override_dirname: str, max_len: int = 120) -> str:
@@ -53,7 +55,8 @@ def print_metrics(metrics: dict, out_dir: str) -> None:
     table.add_column("value", justify="right")
     keys = [k for k in HEADLINE if k in metrics] or sorted(k for k in metrics if k.startswith("test/"))
     for k in keys:
-        table.add_row(k, f"{metrics[k]:.5g}")
+        value = metrics[k]
+        table.add_row(k, f"{value:.5g}" if isinstance(value, (int, float)) else str(value))
     Console().print(table)
 
 
@@ -69,13 +72,15 @@ def user_error(err: BaseException) -> BaseException | None:
 
 
 def finished_metrics(cfg: DictConfig, out_dir: Path) -> dict | None:
-    """The metrics of an earlier run of exactly this config in ``out_dir``, if it finished."""
-    from selfmodel.runner import same_run_config
-
+    """The metrics of an earlier run of exactly this config in ``out_dir``, if it finished (by content: a moved
+    or copied folder counts, see ``selfmodel.run_folder``)."""
     metrics = out_dir / "metrics.json"
-    if not (metrics.is_file() and same_run_config(cfg, out_dir)):
+    if not (metrics.is_file() and same_run(cfg, out_dir)):
         return None
-    return json.loads(metrics.read_text())
+    try:
+        return json.loads(metrics.read_text())
+    except ValueError:  # an unreadable result is no result: run the job again
+        return None
 
 
 def run_entry(command: str, cfg: DictConfig, in_sweep: bool = False) -> float | None:
@@ -95,6 +100,10 @@ def run_entry(command: str, cfg: DictConfig, in_sweep: bool = False) -> float | 
     except Exception as err:  # noqa: BLE001 - sorted below into user errors, sweep records and real bugs
         cause = user_error(err)
         if in_sweep:
+            record_failure(out_dir, str(cause or err))  # issue 14: the sweep's exit code counts it
+            if isinstance(cause, FolderInUseError):  # that folder holds another run's results: leave it
+                print(f"error: {cause} (the sweep goes on)", file=sys.stderr)
+                return None
             atomic_write_json(
                 out_dir / "error.json",
                 {

@@ -6,7 +6,9 @@ else (seeding, the datamodule, loggers, checkpoints, ``metrics.json``) is shared
 
 from __future__ import annotations
 
+import re
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -15,10 +17,14 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
+from selfmodel import run_folder
 from selfmodel.checkpoint_match import check_resumable
-from selfmodel.io import atomic_write_json, atomic_write_text
+from selfmodel.config_check import check_config
+from selfmodel.guards import FiniteGuard, check_finite_state
+from selfmodel.io import atomic_write_text
 from selfmodel.kinds import KINDS, get_kind
 from selfmodel.loggers import build_loggers, finish_loggers
+from selfmodel.training_history import MID_EPOCH_NOTE, MID_EPOCH_WARNING, FitClock, keep_csv_history
 
 CHECKPOINT_KEY = "selfmodel"
 
@@ -47,17 +53,9 @@ def build_datamodule(cfg: DictConfig):
     return instantiate(cfg.data, background=background, noise=noise)
 
 
-def _without_paths(resolved: dict) -> dict:
-    return {k: v for k, v in resolved.items() if k != "paths"}
-
-
 def same_run_config(cfg: DictConfig, out_dir: Path) -> bool:
-    """True when ``out_dir`` holds a run of exactly ``cfg`` (output paths aside)."""
-    path = out_dir / "config_resolved.yaml"
-    if not path.is_file():
-        return False
-    before = OmegaConf.to_container(OmegaConf.load(path), resolve=False)
-    return _without_paths(before) == _without_paths(OmegaConf.to_container(cfg, resolve=True))
+    """True when ``out_dir`` holds a run of exactly ``cfg``, by content (see ``selfmodel.run_folder``)."""
+    return run_folder.same_run(cfg, out_dir)
 
 
 def apply_threads(cfg: DictConfig) -> None:
@@ -88,14 +86,14 @@ def load_checkpoint(path: str | Path, kind: str) -> dict:
         raise ValueError(f"checkpoint {path} was not written by this project (no '{CHECKPOINT_KEY}' entry)")
     if meta["kind"] != kind:
         raise ValueError(f"checkpoint {path} holds a '{meta['kind']}' model, but model={kind} was asked for")
+    check_finite_state(ckpt.get("state_dict", {}), f"checkpoint {path}")  # issue 14: no NaN model is scored
     return ckpt
 
 
 def _finish(metrics: dict[str, Any], out_dir: Path, started: float) -> dict[str, Any]:
     metrics = {k: (float(v) if isinstance(v, (int, float, torch.Tensor)) else v) for k, v in metrics.items()}
     metrics["time/total_s"] = time.time() - started
-    atomic_write_json(out_dir / "metrics.json", metrics)
-    return metrics
+    return run_folder.write_metrics(out_dir, metrics)  # strict JSON: null + reason for NaN
 
 
 def train(cfg: DictConfig) -> dict[str, Any]:
@@ -103,12 +101,14 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     started = time.time()
     out_dir = Path(cfg.paths.output_dir)
     ckpt_dir = out_dir / "checkpoints"
+    check_config(cfg, "train")  # issue 14: the whole config (and the tasks' settings) before any work
+    run_folder.claim(cfg, out_dir)  # issue 14: never into a folder holding another config's results
     # An interrupted run of the same config in the same folder (a sweep re-run) resumes from its checkpoint.
     interrupted = ckpt_dir / "last.ckpt"
     resume = cfg.get("ckpt_path")
     if resume is None and interrupted.is_file() and same_run_config(cfg, out_dir):
         resume = str(interrupted)
-    resolved = write_run_config(cfg, out_dir)
+    resolved = OmegaConf.to_container(cfg, resolve=True)
     kind = get_kind(cfg.model.kind)
     apply_threads(cfg)
     L.seed_everything(cfg.seed, workers=True)
@@ -116,16 +116,15 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         raise ValueError(
             f"model={cfg.model.kind} has nothing to train; use evaluate.py model={cfg.model.kind}"
         )
-    if cfg.model.kind == "ffksm":
-        from selfmodel.tasks.run import configured_task_configs
-
-        configured_task_configs(cfg)  # a bad tasks.* setting fails now, not after training
     dm = build_datamodule(cfg)
     dm.setup()
     module = kind.build(cfg, dm)
     loggers = build_loggers(cfg.get("logger"))
+    clock = FitClock()  # issue 14: total fit time over resumes
     callbacks = [
         ConfigInCheckpoint(cfg.model.kind, resolved),
+        FiniteGuard(),  # issue 14: stop at the first non-finite loss or parameter
+        clock,
         L.pytorch.callbacks.ModelCheckpoint(
             dirpath=ckpt_dir, save_last=True, save_top_k=0, every_n_train_steps=500
         ),
@@ -136,12 +135,20 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         cfg.trainer, logger=loggers or False, callbacks=callbacks, default_root_dir=str(out_dir)
     )
     if resume is not None:
-        check_resumable(module, load_checkpoint(resume, cfg.model.kind), resume)
-    fit_started = time.time()
-    trainer.fit(module, datamodule=dm, ckpt_path=resume)
-    fit_seconds = time.time() - fit_started
+        saved = load_checkpoint(resume, cfg.model.kind)
+        check_resumable(module, saved, resume)
+        keep_csv_history(loggers, int(saved.get("global_step", 0)))  # issue 14: the whole CSV history
+    run_folder.write_record(cfg, out_dir)  # issue 14: the folder is written only once the run is built
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.filterwarnings("always", message=MID_EPOCH_WARNING)
+        trainer.fit(module, datamodule=dm, ckpt_path=resume)
+    for w in caught:  # re-issue what was caught, the mid-epoch warning as one explaining line
+        if re.match(MID_EPOCH_WARNING, str(w.message), re.S):
+            print(MID_EPOCH_NOTE)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     trainer.save_checkpoint(ckpt_dir / "last.ckpt")
-    metrics = {"time/fit_s": fit_seconds, "train/steps": trainer.global_step}
+    metrics = {"time/fit_s": clock.total(), "train/steps": trainer.global_step}
     metrics.update(kind.evaluate(module, dm, out_dir, cfg))
     finish_loggers(loggers, metrics)
     return _finish(metrics, out_dir, started)
@@ -151,7 +158,8 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     """Score a trained checkpoint (or a training-free model such as a denoiser) and write ``metrics.json``."""
     started = time.time()
     out_dir = Path(cfg.paths.output_dir)
-    write_run_config(cfg, out_dir)
+    check_config(cfg, "evaluate")  # issue 14: the whole config before any work
+    run_folder.claim(cfg, out_dir)  # issue 14: never into a folder holding another config's results
     kind = get_kind(cfg.model.kind)
     apply_threads(cfg)
     L.seed_everything(cfg.seed, workers=True)
@@ -167,6 +175,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     else:
         module = kind.build(cfg, dm)
     loggers = build_loggers(cfg.get("logger"))
+    run_folder.write_record(cfg, out_dir)  # issue 14: the folder is written only once the run is built
     metrics = kind.evaluate(module, dm, out_dir, cfg)
     finish_loggers(loggers, metrics)
     return _finish(metrics, out_dir, started)

@@ -1,8 +1,13 @@
-"""On-disk cache of clean renders, keyed by everything that changes a render.
+"""On-disk cache of clean renders, keyed by everything that changes a render, and verified on every load.
 
 Rendering is deterministic in (robot variant, model source, camera, resolution, poses), so each pose is rendered
 once; backgrounds and corruptions are applied on the fly. A cache file is written atomically, so a killed run
-never leaves a truncated cache behind.
+never leaves a truncated cache behind; a temporary file a kill left behind is removed by the next load.
+
+A cache file is not trusted on load: it must be readable (a truncated or bit-flipped zip fails here, whatever
+the exception), carry the key of the spec it is loaded for (a valid file of another split copied over it is
+refused), hold as many poses as the spec and images of the spec's resolution, and its arrays must hash to the
+digest stored in it. A file that fails any check is rendered again, once, with a one-line warning naming why.
 """
 
 from __future__ import annotations
@@ -10,12 +15,14 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from selfmodel.io import atomic_write_bytes
+from selfmodel.io import atomic_write_bytes, atomic_write_text
 
 CACHE_VERSION = 1
 
@@ -41,7 +48,17 @@ class RenderSet:
     def __len__(self) -> int:
         return len(self.q)
 
-    def to_bytes(self) -> bytes:
+    def digest(self) -> str:
+        """A content hash of every array (BLAKE2b over shapes, dtypes and bytes)."""
+        h = hashlib.blake2b(digest_size=16)
+        for a in (self.q, self.rgb, self.robot_mask, self.geometry_mask, self.ee):
+            a = np.ascontiguousarray(a)
+            h.update(f"{a.dtype.str}{a.shape}".encode())
+            h.update(a.data)
+        return h.hexdigest()
+
+    def to_bytes(self, key: str = "") -> bytes:
+        """The npz bytes, with the spec ``key`` it was rendered for and the :meth:`digest` of its arrays."""
         buf = io.BytesIO()
         np.savez(
             buf,
@@ -51,20 +68,91 @@ class RenderSet:
             geometry_mask=np.packbits(self.geometry_mask, axis=-1),
             ee=self.ee,
             width=np.array(self.rgb.shape[2]),
+            spec_key=np.array(key),
+            digest=np.array(self.digest()),
         )
         return buf.getvalue()
 
     @classmethod
     def from_file(cls, path: Path) -> RenderSet:
-        with np.load(path) as z:
-            w = int(z["width"])
-            return cls(
-                q=z["q"],
-                rgb=z["rgb"],
-                robot_mask=np.unpackbits(z["robot_mask"], axis=-1, count=w).astype(bool),
-                geometry_mask=np.unpackbits(z["geometry_mask"], axis=-1, count=w).astype(bool),
-                ee=z["ee"],
-            )
+        return _read(path)[0]
+
+
+class CacheInvalidError(ValueError):
+    """A cache file that cannot serve the spec it was looked up for (the message says why)."""
+
+
+def _read(path: Path) -> tuple[RenderSet, str | None, str | None]:
+    """(renders, stored spec key, stored digest); the key and digest are None in files of older versions."""
+    with np.load(path, allow_pickle=False) as z:
+        w = int(z["width"])
+        renders = RenderSet(
+            q=z["q"],
+            rgb=z["rgb"],
+            robot_mask=np.unpackbits(z["robot_mask"], axis=-1, count=w).astype(bool),
+            geometry_mask=np.unpackbits(z["geometry_mask"], axis=-1, count=w).astype(bool),
+            ee=z["ee"],
+        )
+        key = str(z["spec_key"]) if "spec_key" in z.files else None
+        digest = str(z["digest"]) if "digest" in z.files else None
+    return renders, key, digest
+
+
+def check_renders(renders: RenderSet, spec: dict) -> None:
+    """Raise :class:`CacheInvalidError` unless ``renders`` has the spec's pose count and resolution and consistent
+    array shapes (the spec's ``count`` and ``resolution`` are checked when it has them)."""
+    n = len(renders.q)
+    count, res = spec.get("count"), spec.get("resolution")
+    if count is not None and n != int(count):
+        raise CacheInvalidError(f"it holds {n} poses, the spec asks for {count}")
+    if renders.q.ndim != 2:
+        raise CacheInvalidError(f"its joint angles have shape {renders.q.shape}, expected (N, joints)")
+    rgb = renders.rgb
+    if rgb.ndim != 4 or rgb.shape[0] != n or rgb.shape[3] != 3 or rgb.dtype != np.uint8:
+        raise CacheInvalidError(f"its images have shape {rgb.shape} ({rgb.dtype}), expected ({n}, H, W, 3) uint8")
+    if res is not None and rgb.shape[1:3] != (int(res), int(res)):
+        raise CacheInvalidError(f"its images are {rgb.shape[1]}x{rgb.shape[2]}, the spec asks for {res}x{res}")
+    for name in ("robot_mask", "geometry_mask"):
+        m = getattr(renders, name)
+        if m.shape != renders.rgb.shape[:3]:
+            raise CacheInvalidError(f"its {name} has shape {m.shape}, expected {renders.rgb.shape[:3]}")
+    if renders.ee.shape != (n, 3):
+        raise CacheInvalidError(f"its end-effector positions have shape {renders.ee.shape}, expected ({n}, 3)")
+    if not (np.isfinite(renders.q).all() and np.isfinite(renders.ee).all()):
+        raise CacheInvalidError("its joint angles or end-effector positions are not finite")
+
+
+def verified_load(path: Path, spec: dict) -> tuple[RenderSet, bool]:
+    """Load ``path`` and check it against ``spec``: (renders, upgraded) where ``upgraded`` says the file was
+    of an older version (no key and digest) and passed the shape checks. Raises :class:`CacheInvalidError`."""
+    try:
+        renders, key, digest = _read(path)
+    except Exception as err:  # noqa: BLE001 - any read failure (BadZipFile, EOFError, zlib, ...) means "damaged"
+        raise CacheInvalidError(f"it cannot be read ({type(err).__name__}: {err})") from err
+    expected = cache_key(spec)
+    if key is not None and key != expected:
+        raise CacheInvalidError(f"it was written for another spec (key {key}, expected {expected})")
+    check_renders(renders, spec)
+    if digest is not None and digest != renders.digest():
+        raise CacheInvalidError("its content does not match the digest stored in it")
+    return renders, key is None or digest is None
+
+
+STALE_TMP_S = 60.0  # a temporary file not modified for this long belongs to a killed writer
+
+
+def clean_stale_tmp(cache_dir: Path, max_age_s: float = STALE_TMP_S) -> list[Path]:
+    """Remove temporary files of interrupted cache writes (``.renders-*.tmp`` idle for ``max_age_s``)."""
+    removed = []
+    now = time.time()
+    for tmp in Path(cache_dir).glob(".renders-*.tmp"):
+        try:
+            if now - tmp.stat().st_mtime > max_age_s:
+                tmp.unlink()
+                removed.append(tmp)
+        except OSError:
+            pass  # another process removed or renamed it first
+    return removed
 
 
 def cache_key(spec: dict) -> str:
@@ -81,14 +169,26 @@ def load_or_build(cache_dir: str | Path | None, spec: dict, build) -> tuple[Rend
     """
     if cache_dir is None:
         return build(), True
-    path = Path(cache_dir) / f"renders-{cache_key(spec)}.npz"
+    key = cache_key(spec)
+    path = Path(cache_dir) / f"renders-{key}.npz"
+    if Path(cache_dir).is_dir():
+        clean_stale_tmp(Path(cache_dir))
     if path.exists():
         try:
-            return RenderSet.from_file(path), False
-        except (OSError, ValueError, KeyError) as err:
-            # A corrupt cache is not the user's data: rebuild it rather than fail.
-            print(f"warning: render cache {path} is unreadable ({err}); rendering again")
+            renders, upgraded = verified_load(path, spec)
+        except CacheInvalidError as err:
+            # A damaged cache is not the user's data: render it again (once) rather than fail or use it.
+            print(f"warning: render cache {path} is invalid: {err}; rendering it again", file=sys.stderr)
+        else:
+            if upgraded:  # an older file without key and digest: store them, no need to render again
+                _store(path, renders, spec, key)
+            return renders, False
     renders = build()
-    atomic_write_bytes(path, renders.to_bytes())
-    (path.with_suffix(".json")).write_text(json.dumps(spec, indent=2, sort_keys=True, default=str))
+    check_renders(renders, spec)
+    _store(path, renders, spec, key)
     return renders, True
+
+
+def _store(path: Path, renders: RenderSet, spec: dict, key: str) -> None:
+    atomic_write_bytes(path, renders.to_bytes(key))
+    atomic_write_text(path.with_suffix(".json"), json.dumps(spec, indent=2, sort_keys=True, default=str))

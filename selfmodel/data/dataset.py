@@ -17,6 +17,7 @@ from torch.utils.data import Dataset, Sampler
 
 from selfmodel.data.cache import RenderSet
 from selfmodel.data.seeding import sample_generator
+from selfmodel.guards import check_finite
 
 # Index of each corruption in selfmodel.corrupt.CORRUPTIONS (kept here so data does not import the filters).
 CORRUPTION_CODES = {"none": 0, "blur": 1, "sp": 2, "gauss": 3}
@@ -93,9 +94,10 @@ class CompositedDataset(Dataset):
             return x, 0
         if hasattr(self.noise, "sample"):  # a corruption drawn per sample reports what it drew
             out = self.noise.sample(x[None], generator=g)
-            return out.image[0].clamp(0.0, 1.0), int(out.kind[0])
+            return check_finite("corruption", out.image[0]).clamp(0.0, 1.0), int(out.kind[0])
         kind = getattr(self.noise, "kind", "none")
-        return self.noise(x[None], generator=g)[0].clamp(0.0, 1.0), CORRUPTION_CODES.get(kind, -1)
+        out = check_finite("corruption", self.noise(x[None], generator=g)[0])
+        return out.clamp(0.0, 1.0), CORRUPTION_CODES.get(kind, -1)
 
     def __getitem__(self, item: int | tuple[int, int]) -> dict:
         i, epoch = item if isinstance(item, tuple) else (item, 0)
@@ -110,7 +112,7 @@ class CompositedDataset(Dataset):
         h, w = self.renders.rgb.shape[1:3]
         bg = None
         if self.background is not None:
-            bg = self.background.sample(gen(BACKGROUND_STREAM), h, w).float()
+            bg = check_finite("background", self.background.sample(gen(BACKGROUND_STREAM), h, w).float())
         clean = self._frame(i, bg)
         image, noise_kind = self._corrupt(clean, gen(NOISE_STREAM))
         sample = {

@@ -10,6 +10,7 @@ from selfmodel.ffksm.field import FFKSMField
 from selfmodel.ffksm.memo import MaskMemo
 from selfmodel.ffksm.rays import PinholeCamera, dilate_masks, sample_pixels
 from selfmodel.ffksm.render import SilhouetteRenderer
+from selfmodel.guards import guard_stage
 from selfmodel.metrics.mask import mask_mse
 
 
@@ -27,6 +28,8 @@ class MaskPipeline(nn.Module):
 
             segmenter = ColorThresholdSegmenter()
         self.segmenter = segmenter
+        guard_stage(self.denoiser, "denoiser")  # issue 14: a NaN out of a stage raises, naming the stage
+        guard_stage(self.segmenter, "segmenter")
 
     def forward(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
         if not torch.isfinite(image).all():

@@ -5,6 +5,7 @@ from __future__ import annotations
 from hydra.utils import instantiate
 
 from selfmodel.checkpoint_match import hparam_mismatch_message
+from selfmodel.guards import guard_stage
 from selfmodel.segment.module import SegmenterModule
 
 
@@ -30,7 +31,8 @@ def build_segmenter(cfg, datamodule, trained: dict | None = None) -> SegmenterMo
             raise ValueError(message)
         module.load_state_dict(trained["state_dict"])
     elif train_denoise_fraction(cfg) > 0:
-        module.set_input_denoiser(training_denoiser(cfg), train_denoise_fraction(cfg))
+        denoiser = guard_stage(training_denoiser(cfg), "denoiser")  # issue 14
+        module.set_input_denoiser(denoiser, train_denoise_fraction(cfg))
     return module
 
 

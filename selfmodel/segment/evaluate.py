@@ -20,6 +20,7 @@ from torch import nn
 from torch.utils.data import DataLoader, Subset
 from torchmetrics.classification import BinaryF1Score, BinaryJaccardIndex
 
+from selfmodel.guards import guard_stage
 from selfmodel.io import atomic_write_text
 from selfmodel.segment.color import ColorThresholdSegmenter
 from selfmodel.segment.visualize import save_segmentation_grid
@@ -51,6 +52,9 @@ def score_segmenters(
     """
     if not segmenters:
         raise ValueError("score_segmenters needs at least one segmenter")
+    guard_stage(denoiser, "denoiser")  # issue 14: a NaN out of a stage raises, naming the stage
+    for s in segmenters.values():
+        guard_stage(s, "segmenter")
     metrics = {n: (BinaryJaccardIndex(), BinaryF1Score()) for n in segmenters}
     for s in segmenters.values():
         s.eval()

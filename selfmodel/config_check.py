@@ -1,0 +1,346 @@
+"""The whole config checked in one place, before any work: every refusal is one line naming the full key.
+
+:func:`check_config` runs before a run writes, renders or trains anything. In order:
+
+1. everything resolves: a mandatory value left at ``???`` (``background=images`` without ``background.dir``)
+   or a broken interpolation is named by its full key;
+2. no unknown key: the top level has a fixed set of keys, and every ``_target_`` node may hold only the
+   parameters of the class it builds (``+noise.pp=0.1`` is refused, naming ``noise.pp`` and the allowed keys);
+3. every value has the type its constructor's type hint asks for (``denoise.search_size=abc``), for every
+   ``_target_`` node, so a new option is type-checked with no entry anywhere;
+4. the ranges of :data:`selfmodel.config_schema.RULES` (``seed=-1``, ``noise.kernel_size=4``,
+   ``model.module.lr=0``);
+5. the image pipeline's nodes (noise, background, denoise, segment, the segmenter's grid) and the segmenter's
+   network are built once, dry, so their own checks run now; their messages are given the full key;
+6. the model kind fits the command (``evaluate.py`` of a trainable kind needs ``ckpt_path``), and for a
+   self-model training, the downstream tasks' settings, including whether the trajectory's targets are
+   within the arm's reach, are checked before the training budget is spent.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import math
+import re
+from fnmatch import fnmatchcase
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from hydra.errors import InstantiationException
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import InterpolationResolutionError, MissingMandatoryValue, OmegaConfBaseException
+
+from selfmodel.config_schema import RULES
+from selfmodel.kinds import KINDS
+from selfmodel.tasks.run import configured_task_configs
+from selfmodel.tasks.trajectory import check_reachable, spiral
+from sim.arm import ArmSimulator
+
+
+class ConfigError(ValueError):
+    """A config value that cannot run (the message names the full key)."""
+
+
+#: keys the main config, the presets and the experiments may set at the top level
+TOP_LEVEL = {
+    "seed", "num_threads", "ckpt_path", "task_name", "tasks", "optimized_metric", "paths", "data", "model",
+    "noise", "corruption", "corruption_name", "background", "denoise", "segment", "trainer", "logger",
+    "pipeline", "pipeline_name", "experiment", "hydra",
+}
+#: pipeline nodes built dry (cheap, and their constructors hold the checks)
+DRY_RUN = ("noise", "background", "denoise", "segment", "model.evaluation.denoise")
+#: ``dict`` parameters whose keys are another class's parameters
+NESTED = {
+    ("selfmodel.ffksm.module.FFKSMModule", "field"): "selfmodel.ffksm.field.FFKSMField",
+    ("selfmodel.ffksm.module.FFKSMModule", "renderer"): "selfmodel.ffksm.render.SilhouetteRenderer",
+}
+#: parameters the code passes itself (not config keys)
+INJECTED = {"self", "background", "noise", "camera", "pipeline", "logger", "callbacks", "default_root_dir"}
+
+
+def _resolve(cfg: DictConfig) -> dict:
+    try:
+        return OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+    except MissingMandatoryValue as err:
+        key = err.full_key
+        raise ConfigError(f"{key} must be set (it has no default): add {key}=VALUE to the command") from None
+    except InterpolationResolutionError as err:
+        raise ConfigError(f"{err.full_key} cannot be resolved: {str(err).splitlines()[0]}") from None
+    except OmegaConfBaseException as err:
+        raise ConfigError(f"{getattr(err, 'full_key', '') or 'config'}: {str(err).splitlines()[0]}") from None
+
+
+def _flat(node: Any, prefix: str = "") -> dict[str, Any]:
+    if not isinstance(node, dict):
+        return {prefix: node}
+    out: dict[str, Any] = {}
+    for k, v in node.items():
+        key = f"{prefix}.{k}" if prefix else str(k)
+        if isinstance(v, dict) and v:
+            out.update(_flat(v, key))
+        else:
+            out[key] = v
+    return out
+
+
+def _nodes_with_target(node: Any, prefix: str = ""):
+    """(dotted key, node) of every dict holding ``_target_``, depth first."""
+    if isinstance(node, dict):
+        if "_target_" in node:
+            yield prefix, node
+        for k, v in node.items():
+            yield from _nodes_with_target(v, f"{prefix}.{k}" if prefix else str(k))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield from _nodes_with_target(v, f"{prefix}[{i}]")
+
+
+def _import(path: str):
+    module, _, name = path.rpartition(".")
+    try:
+        return getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError, ValueError):
+        return None
+
+
+def _parameters(target: Any) -> tuple[dict[str, inspect.Parameter], bool] | None:
+    """The constructor's named parameters and whether it takes ``**kwargs``; None when not inspectable."""
+    try:
+        sig = inspect.signature(target)
+    except (TypeError, ValueError):
+        return None
+    params = {n: p for n, p in sig.parameters.items() if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)}
+    return params, any(p.kind == p.VAR_KEYWORD for p in sig.parameters.values())
+
+
+# -- types from type hints ----------------------------------------------------------------------------------
+def _split_union(hint: str) -> list[str]:
+    parts, depth, cur = [], 0, ""
+    for ch in hint:
+        depth += ch in "[("
+        depth -= ch in "])"
+        if ch == "|" and depth == 0:
+            parts.append(cur.strip())
+            cur = ""
+        else:
+            cur += ch
+    return parts + [cur.strip()]
+
+
+def _accepts(token: str, value: Any) -> bool | None:
+    """Whether ``value`` fits one type of a hint; None when the token names a type this check does not know."""
+    base = token.split("[")[0].strip().strip("'\"")
+    if base in ("None", "NoneType"):
+        return value is None
+    if base == "bool":
+        return isinstance(value, bool)
+    if base == "int":
+        return isinstance(value, int) and not isinstance(value, bool)
+    if base == "float":
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if base in ("str", "os.PathLike", "PathLike", "Path"):
+        return isinstance(value, str)
+    if base in ("list", "tuple", "Sequence", "typing.Sequence"):
+        return isinstance(value, list)
+    if base in ("dict", "Mapping"):
+        return isinstance(value, dict)
+    return None
+
+
+_WORDS = {"int": "an integer", "float": "a number", "bool": "true or false", "str": "a string", "None": "null",
+          "list": "a list", "tuple": "a list", "Sequence": "a list", "dict": "a mapping"}
+
+
+def _type_error(key: str, hint: Any, value: Any) -> str | None:
+    if value is None:  # null: "derive it" in this project's configs (the rules say where null is not allowed)
+        return None
+    if not isinstance(hint, str):
+        hint = getattr(hint, "__name__", None) or str(hint)
+    tokens = _split_union(hint.replace("typing.", "").replace("Optional[", "None | ").rstrip("]")
+                          if hint.startswith("Optional[") else hint)
+    verdicts = [_accepts(t, value) for t in tokens]
+    if any(v is None for v in verdicts) or any(verdicts):
+        return None
+    words = " or ".join(dict.fromkeys(_WORDS.get(t.split("[")[0].strip(), t) for t in tokens))
+    return f"{key} must be {words}, got {value!r}"
+
+
+def _check_node(key: str, node: dict, target_path: str) -> None:
+    target = _import(str(target_path))
+    if target is None:
+        raise ConfigError(f"{key}._target_ names {target_path!r}, which cannot be imported")
+    found = _parameters(target)
+    if found is None:
+        return
+    params, takes_any = found
+    for name, value in node.items():
+        if name.startswith("_") and name.endswith("_"):
+            continue
+        full = f"{key}.{name}" if key else name
+        if name not in params:
+            if takes_any:
+                continue
+            allowed = ", ".join(n for n in params if n not in INJECTED)
+            raise ConfigError(f"{full} is not a setting of {target.__name__} ({key}); allowed: {allowed}")
+        if name in INJECTED and key != "model.module":
+            continue
+        nested = NESTED.get((target_path, name))
+        if nested is not None and isinstance(value, dict):
+            _check_node(full, value, nested)
+            continue
+        if isinstance(value, dict) and "_target_" in value:
+            continue  # a node of its own, checked on its own
+        hint = params[name].annotation
+        if hint is inspect.Parameter.empty:
+            continue
+        message = _type_error(full, hint, value)
+        if message:
+            raise ConfigError(message)
+
+
+def _check_rules(flat: dict[str, Any]) -> None:
+    for key, value in flat.items():
+        for pattern, rule in RULES.items():
+            if fnmatchcase(key, pattern):
+                if not rule.ok(value):
+                    raise ConfigError(f"{key} must be {rule.allowed}, got {value!r}")
+                break
+
+
+def _with_key(key: str, node: dict, message: str) -> str:
+    """``message`` of a constructor of the node at ``key``, with its first bare parameter name made full."""
+    if f"{key}." in message:
+        return message
+    for name in sorted((n for n in node if not n.startswith("_")), key=len, reverse=True):
+        pattern = rf"(?<![\w.]){re.escape(name)}\b"
+        if re.search(pattern, message):
+            return re.sub(pattern, f"{key}.{name}", message, count=1)
+        dotted = re.search(rf"\b\w+\.{re.escape(name)}\b", message)  # e.g. "model.lr" for model.module.lr
+        if dotted:
+            return message.replace(dotted.group(0), f"{key}.{name}", 1)
+    return f"{key}: {message}"
+
+
+def _user_cause(err: BaseException) -> BaseException | None:
+    seen: BaseException | None = err
+    while seen is not None:
+        if isinstance(seen, (ValueError, TypeError, FileNotFoundError, NotADirectoryError)) and not isinstance(
+            seen, InstantiationException
+        ):
+            return seen
+        seen = seen.__cause__ or seen.__context__
+    return None
+
+
+def _dry_run(key: str, node: Any) -> None:
+    if not isinstance(node, dict) or "_target_" not in node:
+        return
+    try:
+        instantiate(OmegaConf.create(node))
+    except Exception as err:  # noqa: BLE001 - sorted: user errors get the key, anything else is a bug
+        cause = _user_cause(err)
+        if cause is None:
+            raise
+        first = str(cause).strip().splitlines()[0] if str(cause).strip() else type(cause).__name__
+        raise ConfigError(_with_key(key, node, first)) from None
+
+
+def _get(tree: dict, key: str) -> Any:
+    node: Any = tree
+    for part in key.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    return node
+
+
+def _check_kind(tree: dict, command: str) -> None:
+    kind = _get(tree, "model.kind")
+    if kind not in KINDS:
+        raise ConfigError(f"model.kind must be one of {', '.join(KINDS)}, got {kind!r}")
+    trainable = KINDS[kind].trainable
+    if command == "train" and not trainable:
+        raise ConfigError(f"model={kind} has nothing to train; use evaluate.py model={kind}")
+    ckpt = tree.get("ckpt_path")
+    if command == "evaluate" and trainable and ckpt is None:
+        raise ConfigError(f"evaluate.py model={kind} needs ckpt_path=PATH (a checkpoint from train.py)")
+    if ckpt is not None and not Path(str(ckpt)).is_file():
+        raise ConfigError(f"ckpt_path: checkpoint not found: {ckpt}")
+
+
+def _check_trainer(tree: dict) -> None:
+    accelerator = _get(tree, "trainer.accelerator")
+    if accelerator in ("gpu", "cuda") and not torch.cuda.is_available():
+        raise ConfigError(f"trainer.accelerator={accelerator} but no CUDA GPU is available here; use "
+                          "trainer=default (CPU)")
+
+
+def arm_reach(variant: str = "intact") -> float:
+    """How far the variant's end effector reaches from the shoulder (metres): its distance in the straight pose."""
+    sim = ArmSimulator(variant=variant, resolution=8)
+    return float(np.linalg.norm(sim.end_effector(np.zeros(4))))
+
+
+def check_tasks(cfg: DictConfig, tree: dict) -> None:
+    """The downstream tasks a self-model run will do after training: names, keys, values, reachability."""
+    try:
+        configs = configured_task_configs(cfg)
+    except ValueError as err:
+        raise ConfigError(f"tasks: {err}") from None
+    if "trajectory" in configs:
+        c = OmegaConf.to_container(configs["trajectory"], resolve=True)
+        for name in ("steps", "first_steps", "restarts", "floor_restarts"):
+            if not (isinstance(c.get(name), int) and not isinstance(c.get(name), bool) and c[name] >= 1):
+                raise ConfigError(f"tasks.trajectory.{name} must be an integer >= 1, got {c.get(name)!r}")
+        for name in ("lr", "rest_weight"):
+            v = c.get(name)
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
+                raise ConfigError(f"tasks.trajectory.{name} must be a number >= 0, got {v!r}")
+        try:
+            sp = c["spiral"]
+            targets = spiral(**{**sp, "centre": tuple(sp["centre"]) if isinstance(sp.get("centre"), list)
+                                else sp.get("centre")})
+            check_reachable(targets, arm_reach(str(_get(tree, "data.variant") or "intact")))
+        except (ValueError, TypeError) as err:
+            raise ConfigError(f"tasks.trajectory.spiral: {err}") from None
+    if "damage" in configs:
+        c = OmegaConf.to_container(configs["damage"], resolve=True)
+        if c.get("variant") not in ("short_link", "bent_link", "no_end_effector"):
+            raise ConfigError("tasks.damage.variant must be one of short_link, bent_link, no_end_effector, "
+                              f"got {c.get('variant')!r}")
+        frames = c.get("recover", {}).get("frames")
+        if not (isinstance(frames, list) and frames and all(isinstance(n, int) and n >= 1 for n in frames)):
+            raise ConfigError(f"tasks.damage.recover.frames must be a list of integers >= 1, got {frames!r}")
+        for name in ("n_calibration", "n_intact", "n_damaged", "window"):
+            v = c.get("detect", {}).get(name)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+                raise ConfigError(f"tasks.damage.detect.{name} must be an integer >= 1, got {v!r}")
+
+
+def check_config(cfg: DictConfig, command: str = "train") -> None:
+    """Refuse, with one :class:`ConfigError` line naming the full key, anything in ``cfg`` that cannot run
+    ``command`` (``train`` or ``evaluate``); see the module docstring for what is checked."""
+    tree = _resolve(cfg)
+    unknown = sorted(set(tree) - TOP_LEVEL)
+    if unknown:
+        raise ConfigError(f"unknown top-level key {unknown[0]!r}; allowed: {', '.join(sorted(TOP_LEVEL))}")
+    _check_kind(tree, command)
+    for key, node in _nodes_with_target(tree):
+        _check_node(key, node, str(node["_target_"]))
+    _check_rules(_flat(tree))
+    _check_trainer(tree)
+    for key in DRY_RUN:
+        _dry_run(key, _get(tree, key))
+    grid = _get(tree, "model.evaluation.grid") or {}
+    for group in ("backgrounds", "corruptions"):
+        for name, node in (grid.get(group) or {}).items():
+            _dry_run(f"model.evaluation.grid.{group}.{name}", node)
+    module = _get(tree, "model.module")
+    if _get(tree, "model.kind") == "segmenter" and isinstance(module, dict):
+        _dry_run("model.module", module)
+    if command == "train" and _get(tree, "model.kind") == "ffksm":
+        check_tasks(cfg, tree)
