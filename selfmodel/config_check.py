@@ -109,6 +109,8 @@ def _import(path: str):
 
 def _parameters(target: Any) -> tuple[dict[str, inspect.Parameter], bool] | None:
     """The constructor's named parameters and whether it takes ``**kwargs``; None when not inspectable."""
+    if isinstance(target, type) and target.__init__ in (object.__init__, torch.nn.Module.__init__):
+        return {}, False  # no settings of its own (nn.Module's *args, **kwargs take none)
     try:
         sig = inspect.signature(target)
     except (TypeError, ValueError):
@@ -184,7 +186,7 @@ def _check_node(key: str, node: dict, target_path: str) -> None:
         if name not in params:
             if takes_any:
                 continue
-            allowed = ", ".join(n for n in params if n not in INJECTED)
+            allowed = ", ".join(n for n in params if n not in INJECTED) or "none"
             raise ConfigError(f"{full} is not a setting of {target.__name__} ({key}); allowed: {allowed}")
         if name in INJECTED and key != "model.module":
             continue
@@ -195,8 +197,8 @@ def _check_node(key: str, node: dict, target_path: str) -> None:
         if isinstance(value, dict) and "_target_" in value:
             continue  # a node of its own, checked on its own
         hint = params[name].annotation
-        if hint is inspect.Parameter.empty:
-            continue
+        if hint is inspect.Parameter.empty or any(fnmatchcase(full, p) for p in RULES):
+            continue  # a rule of the schema, where there is one, decides (it may allow more, e.g. "auto")
         message = _type_error(full, hint, value)
         if message:
             raise ConfigError(message)

@@ -137,6 +137,8 @@ RULES: dict[str, Rule] = {
     "trainer.enable_model_summary": Bool(),
     "trainer.deterministic": Rule("true, false or warn", lambda v: v in (True, False, "warn")),
     "trainer.accelerator": Choice("cpu", "gpu", "cuda", "mps", "tpu", "auto"),
+    "logger.*.offline": Rule("true, false or auto (offline unless a wandb key is configured)",
+                             lambda v: v in (True, False, "auto")),
     # the self-model and the segmenter (model.module)
     "model.module.lr": POSITIVE,
     "model.module.lr_final": POSITIVE,
