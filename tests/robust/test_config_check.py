@@ -104,7 +104,8 @@ def _cli(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
 def test_the_command_line_gets_one_line_exit_2_and_no_folder(tmp_path):
     res = _cli(tmp_path, "+noise.pp=0.1")  # Hydra's multi-line TypeError with exit 1 before
     assert res.returncode == 2, res.stderr[-2000:]
-    assert res.stderr.strip().splitlines()[-1] == "error: noise.pp is not a setting of NoCorruption (noise); allowed: none"
+    last = res.stderr.strip().splitlines()[-1]
+    assert last == "error: noise.pp is not a setting of NoCorruption (noise); allowed: none"
     assert "Traceback" not in res.stderr
     assert not (tmp_path / "run" / "config_resolved.yaml").exists()
     assert not (tmp_path / "run" / ".hydra").exists()
