@@ -39,12 +39,19 @@ class FitClock(L.Callback):
     def __init__(self) -> None:
         self.before = 0.0
         self._started: float | None = None
+        self._stopped: float | None = None
 
     def on_train_start(self, trainer, pl_module) -> None:
-        self._started = time.time()
+        self._started, self._stopped = time.time(), None
+
+    def on_train_end(self, trainer, pl_module) -> None:
+        self._stopped = time.time()
 
     def total(self) -> float:
-        return self.before + (time.time() - self._started if self._started is not None else 0.0)
+        """Seconds of every earlier part (from the checkpoint) plus this fit's, up to its end."""
+        if self._started is None:
+            return self.before
+        return self.before + ((self._stopped or time.time()) - self._started)
 
     def state_dict(self) -> dict:
         return {"fit_s": self.total()}
