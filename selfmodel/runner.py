@@ -6,9 +6,7 @@ else (seeding, the datamodule, loggers, checkpoints, ``metrics.json``) is shared
 
 from __future__ import annotations
 
-import re
 import time
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +22,7 @@ from selfmodel.guards import FiniteGuard, check_finite_state
 from selfmodel.io import atomic_write_text
 from selfmodel.kinds import KINDS, get_kind
 from selfmodel.loggers import build_loggers, finish_loggers
-from selfmodel.training_history import MID_EPOCH_NOTE, MID_EPOCH_WARNING, FitClock, keep_csv_history
+from selfmodel.training_history import RunHistory, keep_csv_history, resume_warnings_explained
 
 CHECKPOINT_KEY = "selfmodel"
 
@@ -120,7 +118,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     dm.setup()
     module = kind.build(cfg, dm)
     loggers = build_loggers(cfg.get("logger"))
-    clock = FitClock()  # issue 14: total fit time over resumes
+    clock = RunHistory()  # issue 14: total fit time over resumes, logs flushed with each checkpoint
     callbacks = [
         ConfigInCheckpoint(cfg.model.kind, resolved),
         FiniteGuard(),  # issue 14: stop at the first non-finite loss or parameter
@@ -139,14 +137,8 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         check_resumable(module, saved, resume)
         keep_csv_history(loggers, int(saved.get("global_step", 0)))  # issue 14: the whole CSV history
     run_folder.write_record(cfg, out_dir)  # issue 14: the folder is written only once the run is built
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.filterwarnings("always", message=MID_EPOCH_WARNING)
+    with resume_warnings_explained():  # issue 14: Lightning's resume warnings as one line each, or none
         trainer.fit(module, datamodule=dm, ckpt_path=resume)
-    for w in caught:  # re-issue what was caught, the mid-epoch warning as one explaining line
-        if re.match(MID_EPOCH_WARNING, str(w.message), re.S):
-            print(MID_EPOCH_NOTE)
-        else:
-            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     trainer.save_checkpoint(ckpt_dir / "last.ckpt")
     metrics = {"time/fit_s": clock.total(), "train/steps": trainer.global_step}
     metrics.update(kind.evaluate(module, dm, out_dir, cfg))

@@ -6,9 +6,9 @@ the rows after the resume, and ``time/fit_s`` measured only the last part. Here:
 - :func:`keep_csv_history` (called before a resumed fit) writes back the rows logged before the checkpoint's
   step, so the file holds the whole run once; rows after the checkpoint are dropped, because the resumed run
   logs those steps again;
-- :class:`FitClock` keeps the fit seconds in every checkpoint, so ``time/fit_s`` is the total over every part
-  of the run that the final weights went through (the part after the last checkpoint of a killed run is redone,
-  and counted once).
+- :class:`RunHistory` flushes the loggers with every checkpoint and keeps the fit seconds in it, so
+  ``time/fit_s`` is the total over every part of the run that the final weights went through (the part after
+  the last checkpoint of a killed run is redone, and counted once).
 
 Resuming in the middle of an epoch: the data loaders restart that epoch from its first batch (each sample's
 background and noise are drawn from its own (seed, index, epoch) stream, so the result is the same whatever
@@ -20,8 +20,10 @@ from __future__ import annotations
 
 import csv
 import io
+import re
 import time
 import warnings
+from contextlib import contextmanager
 from pathlib import Path
 
 import lightning as L
@@ -31,15 +33,47 @@ from selfmodel.io import atomic_write_text
 MID_EPOCH_WARNING = r".*resuming from a checkpoint that ended before the epoch ended.*"
 MID_EPOCH_NOTE = ("note: resumed in the middle of an epoch; that epoch's remaining steps draw from its start again "
                   "(docs: selfmodel/training_history.py)")
+#: Lightning's warnings on resuming that this project answers itself: pattern -> the line shown (None: nothing)
+RESUME_WARNINGS: dict[str, str | None] = {
+    MID_EPOCH_WARNING: MID_EPOCH_NOTE,
+    # a moved run folder is recognised by content (selfmodel.run_folder); its checkpoints are where it is now
+    r"The dirpath has changed from .*": None,
+}
 
 
-class FitClock(L.Callback):
-    """Seconds spent fitting, summed over resumes (stored in checkpoints under this callback's state)."""
+@contextmanager
+def resume_warnings_explained():
+    """Run a fit with Lightning's resume warnings of :data:`RESUME_WARNINGS` replaced by their line (or
+    dropped); every other warning is shown as it would have been."""
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("default")
+            yield
+    finally:
+        _reissue(caught)
+
+
+def _reissue(caught: list) -> None:
+    for w in caught:
+        text = str(w.message)
+        match = next((line for pattern, line in RESUME_WARNINGS.items() if re.match(pattern, text, re.S)), False)
+        if match is False:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+        elif match is not None:
+            print(match)
+
+
+class RunHistory(L.Callback):
+    """Seconds spent fitting, summed over resumes (stored in checkpoints under this callback's state); and the
+    loggers flushed with every checkpoint (and once more at the next step, when the checkpoint step's own row has
+    been logged), so a kill loses no log row of a step the checkpoint holds (Lightning's CSV logger otherwise
+    writes every 100 steps)."""
 
     def __init__(self) -> None:
         self.before = 0.0
         self._started: float | None = None
         self._stopped: float | None = None
+        self._flush = False
 
     def on_train_start(self, trainer, pl_module) -> None:
         self._started, self._stopped = time.time(), None
@@ -52,6 +86,18 @@ class FitClock(L.Callback):
         if self._started is None:
             return self.before
         return self.before + ((self._stopped or time.time()) - self._started)
+
+    def on_save_checkpoint(self, trainer, pl_module, checkpoint: dict) -> None:
+        # Lightning logs a step's row after the checkpoint callbacks of that step: flush at the next step's start
+        self._flush = True
+        for logger in trainer.loggers:
+            logger.save()
+
+    def on_train_batch_start(self, trainer, pl_module, batch, batch_idx: int) -> None:
+        if self._flush:
+            self._flush = False
+            for logger in trainer.loggers:
+                logger.save()
 
     def state_dict(self) -> dict:
         return {"fit_s": self.total()}

@@ -37,7 +37,8 @@ def _job(sweep: Path, override: str) -> Path:
 def test_a_failing_job_leaves_the_others_and_a_rerun_fills_in_only_the_missing(tmp_path):
     sweep, cache = tmp_path / "sweep", tmp_path / "cache"
     res = _sweep(sweep, cache, "noise=sp", "noise.p=0.05,1.5")
-    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.returncode == 1, res.stderr[-2000:]  # the exit code counts the failed jobs (issue 14)
+    assert "1 job(s) failed" in res.stderr
     good, bad = _job(sweep, "noise.p=0.05"), _job(sweep, "noise.p=1.5")
     metrics = json.loads((good / "metrics.json").read_text())
     assert metrics["test/mask_mse"] >= 0
