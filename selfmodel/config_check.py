@@ -327,14 +327,23 @@ def check_config(cfg: DictConfig, command: str = "train") -> None:
     """Refuse, with one :class:`ConfigError` line naming the full key, anything in ``cfg`` that cannot run
     ``command`` (``train`` or ``evaluate``); see the module docstring for what is checked."""
     tree = _resolve(cfg)
+    _check_kind(tree, command)
+    check_values(cfg, tree)
+    _check_trainer(tree)
+    if command == "train" and _get(tree, "model.kind") == "ffksm":
+        check_tasks(cfg, tree)
+
+
+def check_values(cfg: DictConfig, tree: dict | None = None) -> None:
+    """Steps 1-5 of the module docstring: keys, types, ranges and the pipeline's own checks, for a command that
+    uses the project's config without training or scoring a model kind (e.g. the denoiser tuning command)."""
+    tree = _resolve(cfg) if tree is None else tree
     unknown = sorted(set(tree) - TOP_LEVEL)
     if unknown:
         raise ConfigError(f"unknown top-level key {unknown[0]!r}; allowed: {', '.join(sorted(TOP_LEVEL))}")
-    _check_kind(tree, command)
     for key, node in _nodes_with_target(tree):
         _check_node(key, node, str(node["_target_"]))
     _check_rules(_flat(tree))
-    _check_trainer(tree)
     for key in DRY_RUN:
         _dry_run(key, _get(tree, key))
     grid = _get(tree, "model.evaluation.grid") or {}
@@ -344,5 +353,3 @@ def check_config(cfg: DictConfig, command: str = "train") -> None:
     module = _get(tree, "model.module")
     if _get(tree, "model.kind") == "segmenter" and isinstance(module, dict):
         _dry_run("model.module", module)
-    if command == "train" and _get(tree, "model.kind") == "ffksm":
-        check_tasks(cfg, tree)

@@ -25,6 +25,7 @@ from rich.console import Console
 from rich.table import Table
 from torch import nn
 
+from selfmodel.config_check import check_values
 from selfmodel.denoise.tune import save_tuned, tune_denoiser
 from selfmodel.metrics.image import colour_threshold_scores, psnr
 
@@ -139,6 +140,7 @@ def run(argv: list[str]) -> dict:
 
     opts, overrides = parse_args(argv)
     cfg = compose_config(overrides, opts)
+    check_values(cfg)  # issue 14: every value checked, by its full key, before any work
     choices = {o.split("=", 1)[0]: o.split("=", 1)[1] for o in overrides if "=" in o and "." not in o.split("=")[0]}
     if "denoise" not in choices:
         raise ValueError("denoise= is required (e.g. denoise=nlm noise=gauss)")

@@ -115,3 +115,15 @@ def test_a_sweep_exits_with_its_failure_count_and_a_copied_sweep_is_recognised(t
     res = _sweep(copy, cache, "noise=sp", "noise.p=0.05")
     assert res.returncode == 0, res.stderr[-3000:]
     assert "already finished, skipped" in res.stdout
+
+
+def test_the_report_reads_sweeps_whose_metrics_hold_nulls(tmp_path, capsys):
+    from selfmodel.report.__main__ import main
+    from tests.report.fake_sweep import write_job
+
+    for noise, level in (("none", None), ("sp", 0.1)):
+        write_job(tmp_path / noise, noise=noise, level=level, pipeline="ffksm",
+                  metrics={"test/mask_mse": 0.01, "test/nn_mask_mse": 0.02, "test/ee_error_m": None,
+                           "test/ee_error_m/undefined": "NaN: no ground truth in this data"})
+    assert main([str(tmp_path)]) == 0
+    assert "2 jobs: 2 ok" in capsys.readouterr().out
