@@ -19,7 +19,7 @@ from rich.console import Console
 from rich.table import Table
 
 from selfmodel.io import atomic_write_json
-from selfmodel.run_folder import FolderInUseError, same_run
+from selfmodel.run_folder import FolderInUseError, holds_results, same_run, write_hydra_record
 from selfmodel.sweep_status import record_failure
 
 
@@ -46,7 +46,8 @@ HEADLINE = (
     "test/chamfer_l2",
     "test/ee_error_m",
 )
-USER_ERRORS = (ValueError, FileNotFoundError, OmegaConfBaseException)
+USER_ERRORS = (ValueError, FileNotFoundError, PermissionError, NotADirectoryError, IsADirectoryError,
+               OmegaConfBaseException)
 
 
 def print_metrics(metrics: dict, out_dir: str) -> None:
@@ -101,9 +102,11 @@ def run_entry(command: str, cfg: DictConfig, in_sweep: bool = False) -> float | 
         cause = user_error(err)
         if in_sweep:
             record_failure(out_dir, str(cause or err))  # issue 14: the sweep's exit code counts it
-            if isinstance(cause, FolderInUseError):  # that folder holds another run's results: leave it
-                print(f"error: {cause} (the sweep goes on)", file=sys.stderr)
+            theirs = holds_results(out_dir) and not same_run(cfg, out_dir)
+            if isinstance(cause, FolderInUseError) or theirs:  # that folder holds another run's results: leave it
+                print(f"error: {cause or err} (the sweep goes on)", file=sys.stderr)
                 return None
+            write_hydra_record(cfg, out_dir)  # the report lists the failed job by its overrides
             atomic_write_json(
                 out_dir / "error.json",
                 {

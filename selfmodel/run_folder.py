@@ -141,14 +141,20 @@ def write_record(cfg: DictConfig, out_dir: Path) -> dict:
     """
     out_dir = Path(out_dir)
     resolved = OmegaConf.to_container(cfg, resolve=True)
+    write_hydra_record(cfg, out_dir)
+    atomic_write_text(out_dir / RESOLVED, OmegaConf.to_yaml(resolved))
+    return resolved
+
+
+def write_hydra_record(cfg: DictConfig, out_dir: Path) -> None:
+    """Hydra's ``.hydra/{config,hydra,overrides}.yaml`` (nothing when not running under Hydra). Also written
+    for a sweep job that failed, into a folder holding no results, so the report lists the failed job."""
     record = _hydra_record()
     if record:
-        hydra_dir = out_dir / ".hydra"
+        hydra_dir = Path(out_dir) / ".hydra"
         atomic_write_text(hydra_dir / "config.yaml", OmegaConf.to_yaml(cfg))
         atomic_write_text(hydra_dir / "hydra.yaml", record["hydra"])
         atomic_write_text(hydra_dir / "overrides.yaml", record["overrides"])
-    atomic_write_text(out_dir / RESOLVED, OmegaConf.to_yaml(resolved))
-    return resolved
 
 
 def _reason(value: float) -> str:
