@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 import torch
+import yaml
 from hydra.errors import InstantiationException
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
@@ -45,12 +46,26 @@ class ConfigError(ValueError):
     """A config value that cannot run (the message names the full key)."""
 
 
-#: keys the main config, the presets and the experiments may set at the top level
-TOP_LEVEL = {
-    "seed", "num_threads", "ckpt_path", "task_name", "tasks", "optimized_metric", "paths", "data", "model",
-    "noise", "corruption", "corruption_name", "background", "denoise", "segment", "trainer", "logger",
-    "pipeline", "pipeline_name", "experiment", "hydra",
-}
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+
+
+def known_top_level(conf_dir: Path = CONF_DIR) -> set[str]:
+    """The keys a config may hold at the top level: conf/config.yaml's own, one per config group (folder), and
+    those the global-package presets set (experiments, pipelines, corruptions). Read from conf/, so a new group
+    or preset key is known with no entry here."""
+    keys = {"hydra"}
+    main = yaml.safe_load((conf_dir / "config.yaml").read_text()) or {}
+    keys |= {k for k in main if k != "defaults"}
+    keys |= {p.name for p in conf_dir.iterdir() if p.is_dir()}
+    for path in conf_dir.rglob("*.yaml"):
+        text = path.read_text()
+        if "@package _global_" in "\n".join(text.splitlines()[:3]):  # the package header opens the file
+            node = yaml.safe_load(text) or {}
+            keys |= {k for k in node if k != "defaults"} if isinstance(node, dict) else set()
+    return keys
+
+
+TOP_LEVEL = known_top_level()
 #: pipeline nodes built dry (cheap, and their constructors hold the checks)
 DRY_RUN = ("noise", "background", "denoise", "segment", "model.evaluation.denoise")
 #: ``dict`` parameters whose keys are another class's parameters
