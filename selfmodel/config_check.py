@@ -1,15 +1,15 @@
 """The whole config checked in one place, before any work: every refusal is one line naming the full key.
 
-:func:`check_config` runs before a run writes, renders or trains anything. In order:
+:func:`check_config` runs before a run writes, renders or trains anything. It checks that:
 
 1. everything resolves: a mandatory value left at ``???`` (``background=images`` without ``background.dir``)
    or a broken interpolation is named by its full key;
-2. no unknown key: the top level has a fixed set of keys, and every ``_target_`` node may hold only the
+2. no unknown key: the top level has the keys conf/ defines, and every ``_target_`` node may hold only the
    parameters of the class it builds (``+noise.pp=0.1`` is refused, naming ``noise.pp`` and the allowed keys);
-3. every value has the type its constructor's type hint asks for (``denoise.search_size=abc``), for every
-   ``_target_`` node, so a new option is type-checked with no entry anywhere;
-4. the ranges of :data:`selfmodel.config_schema.RULES` (``seed=-1``, ``noise.kernel_size=4``,
+3. the ranges of :data:`selfmodel.config_schema.RULES` (``seed=-1``, ``noise.kernel_size=4``,
    ``model.module.lr=0``);
+4. every other value has the type its constructor's type hint asks for, for every ``_target_`` node, so a new
+   option is type-checked with no entry anywhere;
 5. the image pipeline's nodes (noise, background, denoise, segment, the segmenter's grid) and the segmenter's
    network are built once, dry, so their own checks run now; their messages are given the full key;
 6. the model kind fits the command (``evaluate.py`` of a trainable kind needs ``ckpt_path``), and for a
@@ -356,9 +356,9 @@ def check_values(cfg: DictConfig, tree: dict | None = None) -> None:
     unknown = sorted(set(tree) - TOP_LEVEL)
     if unknown:
         raise ConfigError(f"unknown top-level key {unknown[0]!r}; allowed: {', '.join(sorted(TOP_LEVEL))}")
+    _check_rules(_flat(tree))  # first: a value given once (seed) is named where it was given, not where it lands
     for key, node in _nodes_with_target(tree):
         _check_node(key, node, str(node["_target_"]))
-    _check_rules(_flat(tree))
     for key in DRY_RUN:
         _dry_run(key, _get(tree, key))
     grid = _get(tree, "model.evaluation.grid") or {}

@@ -59,6 +59,11 @@ UNSEEN = [
     (["model=denoise"], r"^model=denoise has nothing to train; use evaluate.py model=denoise$"),
     (["ckpt_path=/nonexistent/last.ckpt"], r"^ckpt_path: checkpoint not found: /nonexistent/last.ckpt$"),
     (["logger=wandb", "logger.wandb.offline=maybe"], r"^logger.wandb.offline must be true, false or auto"),
+    (["seed=1.5"], r"^seed must be an integer in \[0, 4294967295\], got 1.5$"),  # named where given, not data.seed
+    (["model.module.lr=nan"], r"^model.module.lr must be a number > 0, got nan$"),
+    (["data.batch_size=true"], r"^data.batch_size must be an integer >= 1, got True$"),
+    (["denoise=wiener", "denoise.reg=foo"], r"^denoise.reg must be one of \['none', 'laplacian'\], got 'foo'$"),
+    (["model=segmenter", "model.train_denoise=2"], r"^model.train_denoise must be true, false or a fraction"),
 ]
 
 
