@@ -68,10 +68,12 @@ def known_top_level(conf_dir: Path = CONF_DIR) -> set[str]:
 TOP_LEVEL = known_top_level()
 #: pipeline nodes built dry (cheap, and their constructors hold the checks)
 DRY_RUN = ("noise", "background", "denoise", "segment", "model.evaluation.denoise")
-#: ``dict`` parameters whose keys are another class's parameters
-NESTED = {
-    ("selfmodel.ffksm.module.FFKSMModule", "field"): "selfmodel.ffksm.field.FFKSMField",
-    ("selfmodel.ffksm.module.FFKSMModule", "renderer"): "selfmodel.ffksm.render.SilhouetteRenderer",
+#: ``dict`` parameters whose keys are other classes' parameters (the classes that are importable count), and
+#: whether a key none of them takes is refused (strict) or left to the module, which may rename it
+NESTED: dict[tuple[str, str], tuple[tuple[str, ...], bool]] = {
+    ("selfmodel.ffksm.module.FFKSMModule", "field"): (("selfmodel.ffksm.field.FFKSMField",), True),
+    ("selfmodel.ffksm.module.FFKSMModule", "renderer"): (("selfmodel.ffksm.render.SilhouetteRenderer",
+                                                          "selfmodel.ffksm.samplers.SphereSampler"), False),
 }
 #: parameters the code passes itself (not config keys)
 INJECTED = {"self", "background", "noise", "camera", "pipeline", "logger", "callbacks", "default_root_dir"}
@@ -186,28 +188,38 @@ def _type_error(key: str, hint: Any, value: Any) -> str | None:
     return f"{key} must be {words}, got {value!r}"
 
 
-def _check_node(key: str, node: dict, target_path: str) -> None:
-    target = _import(str(target_path))
-    if target is None:
-        raise ConfigError(f"{key}._target_ names {target_path!r}, which cannot be imported")
-    found = _parameters(target)
-    if found is None:
-        return
-    params, takes_any = found
+def _check_node(key: str, node: dict, target_paths: str | tuple[str, ...], strict: bool = True) -> None:
+    """Unknown keys (when ``strict``) and types of a node that builds ``target_paths`` (one class, or several
+    that share a node's keys: the union of their parameters)."""
+    paths = (target_paths,) if isinstance(target_paths, str) else target_paths
+    targets = [t for t in (_import(str(p)) for p in paths) if t is not None]
+    if not targets:
+        if isinstance(target_paths, str):
+            raise ConfigError(f"{key}._target_ names {target_paths!r}, which cannot be imported")
+        return  # a nested node whose classes moved: nothing to check against
+    params: dict[str, inspect.Parameter] = {}
+    takes_any = False
+    for target in targets:
+        found = _parameters(target)
+        if found is None:
+            return
+        params = {**found[0], **params}
+        takes_any = takes_any or found[1]
+    names = "/".join(t.__name__ for t in targets)
     for name, value in node.items():
         if name.startswith("_") and name.endswith("_"):
             continue
         full = f"{key}.{name}" if key else name
         if name not in params:
-            if takes_any:
+            if takes_any or not strict:
                 continue
             allowed = ", ".join(n for n in params if n not in INJECTED) or "none"
-            raise ConfigError(f"{full} is not a setting of {target.__name__} ({key}); allowed: {allowed}")
+            raise ConfigError(f"{full} is not a setting of {names} ({key}); allowed: {allowed}")
         if name in INJECTED and key != "model.module":
             continue
-        nested = NESTED.get((target_path, name))
+        nested = NESTED.get((paths[0], name))
         if nested is not None and isinstance(value, dict):
-            _check_node(full, value, nested)
+            _check_node(full, value, *nested)
             continue
         if isinstance(value, dict) and "_target_" in value:
             continue  # a node of its own, checked on its own
@@ -349,13 +361,15 @@ def check_config(cfg: DictConfig, command: str = "train") -> None:
         check_tasks(cfg, tree)
 
 
-def check_values(cfg: DictConfig, tree: dict | None = None) -> None:
+def check_values(cfg: DictConfig, tree: dict | None = None, extra_top_level: set[str] = frozenset()) -> None:
     """Steps 1-5 of the module docstring: keys, types, ranges and the pipeline's own checks, for a command that
-    uses the project's config without training or scoring a model kind (e.g. the denoiser tuning command)."""
+    uses the project's config without training or scoring a model kind (e.g. the denoiser tuning command, whose
+    own keys are ``extra_top_level``)."""
     tree = _resolve(cfg) if tree is None else tree
-    unknown = sorted(set(tree) - TOP_LEVEL)
+    allowed = TOP_LEVEL | set(extra_top_level)
+    unknown = sorted(set(tree) - allowed)
     if unknown:
-        raise ConfigError(f"unknown top-level key {unknown[0]!r}; allowed: {', '.join(sorted(TOP_LEVEL))}")
+        raise ConfigError(f"unknown top-level key {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}")
     _check_rules(_flat(tree))  # first: a value given once (seed) is named where it was given, not where it lands
     for key, node in _nodes_with_target(tree):
         _check_node(key, node, str(node["_target_"]))
