@@ -58,7 +58,7 @@ def Num(lo: float | None = None, hi: float | None = None, null: bool = False,  #
     left = "(" if lo_open else "["
     right = ")" if hi_open else "]"
     if lo is not None and hi is not None:
-        words = f"a number in {left}{lo}, {hi}{right}"
+        words = f"in {left}{lo}, {hi}{right}"
     elif lo is not None:
         words = f"a number {'>' if lo_open else '>='} {lo}"
     elif hi is not None:

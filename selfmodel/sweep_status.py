@@ -1,15 +1,15 @@
 """A sweep's exit code says how many of its jobs failed (Hydra's own is 0 whenever the sweep itself ran).
 
-A failing job of a sweep records its error and the sweep goes on (``selfmodel.cli``); it also leaves a marker in
-``<sweep dir>/.failed/`` (:func:`record_failure`). :class:`SweepStatus`, a Hydra callback (``hydra.callbacks`` in
-conf/config.yaml), empties that folder when a sweep starts and, when it ends, prints one line and exits with the
+A failing job of a sweep records its error and the sweep goes on (``selfmodel.cli``); it also leaves a marker file
+``<sweep dir>/.failed-<job>.txt`` (:func:`record_failure`). :class:`SweepStatus`, a Hydra callback
+(``hydra.callbacks`` in conf/config.yaml), removes the markers when a sweep starts and, when it ends, prints one
+line and exits with the
 number of failed jobs (capped at 100; 0 when all ran or were already finished). Markers are files, so jobs run
 by a launcher in other processes (joblib) count too.
 """
 
 from __future__ import annotations
 
-import shutil
 import sys
 from pathlib import Path
 from typing import Any
@@ -20,7 +20,7 @@ from omegaconf import DictConfig
 
 from selfmodel.io import atomic_write_text
 
-MARKERS = ".failed"
+MARKER_PREFIX = ".failed-"  # files, not folders: nothing under the sweep looks like a job folder
 MAX_CODE = 100
 
 
@@ -38,11 +38,12 @@ def record_failure(job_dir: Path, message: str) -> None:
     if sweep is None:
         return
     name = Path(job_dir).name or "job"
-    atomic_write_text(sweep / MARKERS / f"{name}.txt", message.strip().splitlines()[0] + "\n" if message else "\n")
+    line = message.strip().splitlines()[0] if message.strip() else ""
+    atomic_write_text(sweep / f"{MARKER_PREFIX}{name}.txt", line + "\n")
 
 
 def failures(sweep_dir: Path) -> list[Path]:
-    return sorted((Path(sweep_dir) / MARKERS).glob("*.txt"))
+    return sorted(Path(sweep_dir).glob(f"{MARKER_PREFIX}*.txt"))
 
 
 class SweepStatus(Callback):
@@ -50,8 +51,8 @@ class SweepStatus(Callback):
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
         sweep = _sweep_dir(config)
-        if sweep is not None:
-            shutil.rmtree(sweep / MARKERS, ignore_errors=True)
+        for marker in failures(sweep) if sweep is not None else []:
+            marker.unlink(missing_ok=True)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         sweep = _sweep_dir(config)
@@ -59,7 +60,7 @@ class SweepStatus(Callback):
             return
         failed = failures(sweep)
         if failed:
-            names = ", ".join(p.stem for p in failed[:5]) + (" ..." if len(failed) > 5 else "")
+            names = ", ".join(p.stem[len(MARKER_PREFIX):] for p in failed[:5]) + (" ..." if len(failed) > 5 else "")
             print(f"sweep {sweep}: {len(failed)} job(s) failed ({names}); each job's error.json says why "
                   f"(exit code {min(len(failed), MAX_CODE)})", file=sys.stderr)
             sys.exit(min(len(failed), MAX_CODE))

@@ -21,7 +21,7 @@ REPRODUCTIONS = [
     (["+noise.pp=0.1"], r"^noise.pp is not a setting of NoCorruption \(noise\); allowed: none$"),
     (["background=images"], r"^background.dir must be set \(it has no default\)"),
     (["model.module.lr=0"], r"^model.module.lr must be a number > 0, got 0$"),
-    (["noise=sp", "noise.p=1.5"], r"^noise.p must be a number in \[0, 1\], got 1.5$"),
+    (["noise=sp", "noise.p=1.5"], r"^noise.p must be in \[0, 1\], got 1.5$"),
     (["tasks.run=[trajectory]", "+tasks.trajectory.spiral.centre=[1.0,0.0,0.0]"],
      r"^tasks.trajectory.spiral: target 0 .* from the shoulder; the arm reaches at most 0.2\d\d m$"),
 ]
@@ -34,7 +34,7 @@ UNSEEN = [
     (["+model.module.field.depth=3"], r"^model.module.field.depth is not a setting of FFKSMField"),
     (["model.module.renderer.mode=fancy"], r"^model.module.renderer.mode must be one of ffksm, nerf"),
     (["model.module.lr_final=-1"], r"^model.module.lr_final must be a number > 0"),
-    (["model.module.focus_fraction=2"], r"^model.module.focus_fraction must be a number in \[0, 1\]"),
+    (["model.module.focus_fraction=2"], r"^model.module.focus_fraction must be in \[0, 1\]"),
     (["data.batch_size=0"], r"^data.batch_size must be an integer >= 1, got 0$"),
     (["data.variant=broken"], r"^data.variant must be one of intact, short_link"),
     (["trainer.max_steps=0"], r"^trainer.max_steps must be an integer >= 1, or -1"),

@@ -56,11 +56,11 @@ def test_bad_task_settings_fail_before_training(tmp_path):
     assert not (tmp_path / "checkpoints").exists()  # nothing was trained
 
 
-def test_a_failing_task_leaves_the_run_s_scores(tmp_path):
+def test_an_unreachable_task_target_is_refused_before_training(tmp_path):
+    # issue 14: found before the training budget is spent, not after (it was a task error in metrics.json)
     cfg = compose_config(tmp_path, tmp_path / "cache", [
         *TINY, "tasks.run=[trajectory]", "+tasks.trajectory.spiral.centre=[0,0,0.4]",
         "+tasks.trajectory.spiral.n_waypoints=2"])
-    runner.train(cfg)
-    on_disk = json.loads((tmp_path / "metrics.json").read_text())
-    assert "the arm reaches at most" in on_disk["task/trajectory_error"]
-    assert on_disk["test/mask_mse"] >= 0.0
+    with pytest.raises(ValueError, match=r"^tasks.trajectory.spiral: .* the arm reaches at most"):
+        runner.train(cfg)
+    assert not (tmp_path / "metrics.json").exists() and not (tmp_path / "config_resolved.yaml").exists()
