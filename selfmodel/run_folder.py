@@ -11,7 +11,7 @@ another config: :func:`claim` refuses with one line naming the first differing s
 ``hydra.run.dir``, or delete the folder). A folder that holds only a failed run's record (no results, no
 checkpoint) is free. Nothing is written before the config was checked and the folder claimed, and the run's
 record (``config_resolved.yaml`` and Hydra's ``.hydra/``, which Hydra itself is told not to write:
-``hydra.output_subdir: null``) is written by :func:`write_record` only when the run has been built, so a run
+``hydra.output_subdir: null``) is written by :func:`write_run_config` only when the run has been built, so a run
 that fails on a bad value leaves a folder exactly as it found it.
 
 Results. ``metrics.json`` is strict JSON: a value that is not a finite number becomes ``null``, with the reason
@@ -22,14 +22,17 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from pathlib import Path
 from typing import Any
 
+import torch
 from omegaconf import DictConfig, OmegaConf
 
 from selfmodel.io import atomic_write_text
 
-RESOLVED = "config_resolved.yaml"
+CONFIG_FILE = RESOLVED = "config_resolved.yaml"
+METRICS_FILE = "metrics.json"
 UNDEFINED_SUFFIX = "/undefined"
 
 
@@ -74,6 +77,9 @@ def same_run(cfg: DictConfig, out_dir: Path) -> bool:
     """True when ``out_dir`` holds a run of exactly ``cfg``'s content, wherever either folder is."""
     held = folder_identity(out_dir)
     return held is not None and held == config_identity(cfg)
+
+
+same_run_config = same_run  # the name the runner and the sweep skip use
 
 
 def _flat(d: Any, prefix: str = "") -> dict:
@@ -133,10 +139,11 @@ def _hydra_record() -> dict[str, Any]:
             OmegaConf.to_yaml(OmegaConf.create(overrides)), "subdir": hydra_cfg.get("output_subdir")}
 
 
-def write_record(cfg: DictConfig, out_dir: Path) -> dict:
+def write_run_config(cfg: DictConfig, out_dir: Path) -> dict:
     """Write ``config_resolved.yaml`` and Hydra's ``.hydra/`` record of the run; return the resolved config.
 
     Called once the run is built (config checked, folder claimed), so a failing run never rewrites them.
+    (Named as before; it now also writes Hydra's record.)
     Hydra's record goes where Hydra would have put it had ``hydra.output_subdir`` not been null (``.hydra``).
     """
     out_dir = Path(out_dir)
@@ -176,9 +183,13 @@ def strict_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def write_metrics(out_dir: Path, metrics: dict[str, Any]) -> dict[str, Any]:
-    """Write ``metrics.json`` as strict JSON (see :func:`strict_metrics`); return what was written."""
+def write_metrics(metrics: dict[str, Any], out_dir: Path, started: float | None = None) -> dict[str, Any]:
+    """Numbers as floats, ``time/total_s`` since ``started`` (``time.time()``; none when None), written to
+    ``metrics.json`` as strict JSON (see :func:`strict_metrics`); returns what was written."""
+    metrics = {k: (float(v) if isinstance(v, (int, float, torch.Tensor)) else v) for k, v in metrics.items()}
+    if started is not None:
+        metrics["time/total_s"] = time.time() - started
     strict = strict_metrics(metrics)
-    atomic_write_text(Path(out_dir) / "metrics.json",
+    atomic_write_text(Path(out_dir) / METRICS_FILE,
                       json.dumps(strict, indent=2, sort_keys=True, allow_nan=False) + "\n")
     return strict

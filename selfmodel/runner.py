@@ -19,7 +19,6 @@ from selfmodel import run_folder
 from selfmodel.checkpoint_match import check_resumable
 from selfmodel.config_check import check_config
 from selfmodel.guards import FiniteGuard, check_finite_state
-from selfmodel.io import atomic_write_text
 from selfmodel.kinds import KINDS, get_kind
 from selfmodel.loggers import build_loggers, finish_loggers
 from selfmodel.training_history import RunHistory, keep_csv_history, resume_warnings_explained
@@ -64,12 +63,6 @@ def apply_threads(cfg: DictConfig) -> None:
         torch.set_num_threads(int(n))
 
 
-def write_run_config(cfg: DictConfig, out_dir: Path) -> dict:
-    resolved = OmegaConf.to_container(cfg, resolve=True)
-    atomic_write_text(out_dir / "config_resolved.yaml", OmegaConf.to_yaml(resolved))
-    return resolved
-
-
 def load_checkpoint(path: str | Path, kind: str) -> dict:
     """Load a checkpoint and check that it was written for ``kind``; one clear error otherwise."""
     path = Path(path)
@@ -89,9 +82,7 @@ def load_checkpoint(path: str | Path, kind: str) -> dict:
 
 
 def _finish(metrics: dict[str, Any], out_dir: Path, started: float) -> dict[str, Any]:
-    metrics = {k: (float(v) if isinstance(v, (int, float, torch.Tensor)) else v) for k, v in metrics.items()}
-    metrics["time/total_s"] = time.time() - started
-    return run_folder.write_metrics(out_dir, metrics)  # strict JSON: null + reason for NaN
+    return run_folder.write_metrics(metrics, out_dir, started)  # issue 14: strict JSON, null + reason for NaN
 
 
 def train(cfg: DictConfig) -> dict[str, Any]:
@@ -136,7 +127,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         saved = load_checkpoint(resume, cfg.model.kind)
         check_resumable(module, saved, resume)
         keep_csv_history(loggers, int(saved.get("global_step", 0)))  # issue 14: the whole CSV history
-    run_folder.write_record(cfg, out_dir)  # issue 14: the folder is written only once the run is built
+    run_folder.write_run_config(cfg, out_dir)  # issue 14: written only once the run is built (+ .hydra/)
     with resume_warnings_explained():  # issue 14: Lightning's resume warnings as one line each, or none
         trainer.fit(module, datamodule=dm, ckpt_path=resume)
     trainer.save_checkpoint(ckpt_dir / "last.ckpt")
@@ -167,7 +158,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     else:
         module = kind.build(cfg, dm)
     loggers = build_loggers(cfg.get("logger"))
-    run_folder.write_record(cfg, out_dir)  # issue 14: the folder is written only once the run is built
+    run_folder.write_run_config(cfg, out_dir)  # issue 14: written only once the run is built (+ .hydra/)
     metrics = kind.evaluate(module, dm, out_dir, cfg)
     finish_loggers(loggers, metrics)
     return _finish(metrics, out_dir, started)

@@ -78,8 +78,8 @@ def test_a_moved_run_folder_is_recognised_and_re_run_keeps_history_and_total_tim
 
 
 def test_metrics_json_is_strict_with_null_and_a_reason(tmp_path):
-    written = write_metrics(tmp_path, {"a": 1.0, "b": float("nan"), "c": float("inf"), "d/undefined": None,
-                                       "e": float("nan"), "e/undefined": "no ground truth"})
+    written = write_metrics({"a": 1.0, "b": float("nan"), "c": float("inf"), "d/undefined": None,
+                                       "e": float("nan"), "e/undefined": "no ground truth"}, tmp_path)
     text = (tmp_path / "metrics.json").read_text()
     strict = json.loads(text, parse_constant=lambda c: pytest.fail(f"non-strict JSON constant {c}"))
     assert strict == written and strict["b"] is None and strict["c"] is None and strict["a"] == 1.0
