@@ -40,7 +40,7 @@ paths:
   cache_dir: ${oc.env:SELFMODEL_CACHE,${hydra:runtime.cwd}/.cache}
 
 hydra:
-  # The run records Hydra's .hydra/ itself (selfmodel.run_folder.write_record), only once the config was checked
+  # The run records Hydra's .hydra/ itself (selfmodel.run_folder.write_run_config), only once the config was checked
   # and the run built: a failed run never rewrites the record of a finished one.
   output_subdir: null
   callbacks:
