@@ -4,7 +4,8 @@ the network the config builds.
 Every checkpoint written by ``train.py`` holds, under :data:`CHECKPOINT_KEY`, the model kind and the run's
 resolved config (written by :class:`ConfigInCheckpoint`), so a checkpoint rebuilds itself. A checkpoint whose
 network does not fit the one configured is refused with one line naming the override that matches it, instead
-of the framework's list of tensor size mismatches. A leaf module (no project imports).
+of the framework's list of tensor size mismatches; one whose weights are not finite is refused too. A leaf
+module (only the finite guards, another leaf, below it).
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ from pathlib import Path
 import lightning as L
 import torch
 from torch import nn
+
+from selfmodel.guards import check_finite_state
 
 # The entry of every checkpoint that holds {"kind": model kind, "config": the run's resolved config}.
 CHECKPOINT_KEY = "selfmodel"
@@ -44,6 +47,7 @@ def load_checkpoint(path: str | Path, kind: str) -> dict:
         raise ValueError(f"checkpoint {path} was not written by this project (no '{CHECKPOINT_KEY}' entry)")
     if meta["kind"] != kind:
         raise ValueError(f"checkpoint {path} holds a '{meta['kind']}' model, but model={kind} was asked for")
+    check_finite_state(ckpt.get("state_dict", {}), f"checkpoint {path}")  # issue 14: no NaN model is scored
     return ckpt
 
 

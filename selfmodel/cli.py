@@ -20,7 +20,8 @@ from rich.table import Table
 from selfmodel import runner
 from selfmodel.atomic import atomic_write_json
 from selfmodel.errors import USER_ERRORS, user_error
-from selfmodel.run_folder import METRICS_FILE, same_run_config
+from selfmodel.run_folder import METRICS_FILE, FolderInUseError, holds_results, same_run, write_hydra_record
+from selfmodel.sweep_status import record_failure
 from selfmodel.terminal import configure_run_output
 
 
@@ -55,16 +56,21 @@ def print_metrics(metrics: dict, out_dir: str) -> None:
     table.add_column("value", justify="right")
     keys = [k for k in HEADLINE if k in metrics] or sorted(k for k in metrics if k.startswith("test/"))
     for k in keys:
-        table.add_row(k, f"{metrics[k]:.5g}")
+        value = metrics[k]
+        table.add_row(k, f"{value:.5g}" if isinstance(value, (int, float)) else str(value))
     Console().print(table)
 
 
 def finished_metrics(cfg: DictConfig, out_dir: Path) -> dict | None:
-    """The metrics of an earlier run of exactly this config in ``out_dir``, if it finished."""
+    """The metrics of an earlier run of exactly this config in ``out_dir``, if it finished (by content: a moved
+    or copied folder counts, see ``selfmodel.run_folder``)."""
     metrics = out_dir / METRICS_FILE
-    if not (metrics.is_file() and same_run_config(cfg, out_dir)):
+    if not (metrics.is_file() and same_run(cfg, out_dir)):
         return None
-    return json.loads(metrics.read_text())
+    try:
+        return json.loads(metrics.read_text())
+    except ValueError:  # an unreadable result is no result: run the job again
+        return None
 
 
 def run_entry(command: str, cfg: DictConfig, in_sweep: bool = False) -> float | None:
@@ -83,6 +89,12 @@ def run_entry(command: str, cfg: DictConfig, in_sweep: bool = False) -> float | 
     except Exception as err:  # noqa: BLE001 - sorted below into user errors, sweep records and real bugs
         cause = user_error(err)
         if in_sweep:
+            record_failure(out_dir, str(cause or err))  # issue 14: the sweep's exit code counts it
+            theirs = holds_results(out_dir) and not same_run(cfg, out_dir)
+            if isinstance(cause, FolderInUseError) or theirs:  # that folder holds another run's results: leave it
+                print(f"error: {cause or err} (the sweep goes on)", file=sys.stderr)
+                return None
+            write_hydra_record(cfg, out_dir)  # the report lists the failed job by its overrides
             atomic_write_json(
                 out_dir / "error.json",
                 {

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 from omegaconf.errors import OmegaConfBaseException
 
-USER_ERRORS = (ValueError, FileNotFoundError, OmegaConfBaseException)
+# a bad value, a missing file, a folder that cannot be written or a path of the wrong kind (issue 14)
+USER_ERRORS = (ValueError, FileNotFoundError, PermissionError, NotADirectoryError, IsADirectoryError,
+               OmegaConfBaseException)
 
 
 def user_error(err: BaseException) -> BaseException | None:

@@ -23,7 +23,11 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     # leaves: no project imports but each other (hardware may use these)
     ("leaf", ("=selfmodel", "selfmodel.atomic", "selfmodel.errors", "selfmodel.builders", "selfmodel.checkpoints",
               "selfmodel.run_folder", "selfmodel.loggers", "selfmodel.progress", "selfmodel.terminal",
-              "selfmodel.commands", "selfmodel.schedule")),
+              "selfmodel.commands", "selfmodel.schedule",
+              # issue 14's guards: finite checks, a run's history over resumes, a sweep's exit code, the checks
+              # of config values (the classes they check are named by the config, imported by name)
+              "selfmodel.guards", "selfmodel.training_history", "selfmodel.sweep_status",
+              "selfmodel.config_schema", "selfmodel.config_values")),
     # pure operations and the file formats: the simulator, corruption, metrics, the colour threshold, the
     # recording format that the data modules read and hardware writes
     ("ops", ("sim", "selfmodel.encoding", "selfmodel.corrupt", "selfmodel.sensor", "selfmodel.checks",
@@ -34,6 +38,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("parts", ("selfmodel.ffksm", "selfmodel.segment", "selfmodel.denoise", "hardware")),
     ("tasks", ("selfmodel.tasks",)),
     ("kinds", ("selfmodel.model_kinds",)),
+    # the whole-run config check: knows the model kinds and the tasks' settings
+    ("config", ("selfmodel.config_check",)),
     ("runner", ("selfmodel.runner",)),
     ("entry", ("selfmodel.cli", "selfmodel.report")),
 )

@@ -6,8 +6,10 @@ from torch import nn
 
 from selfmodel.builders import instantiate_optional
 from selfmodel.denoise.base import Identity
+from selfmodel.guards import guard_stage
 
 
 def build_denoiser(cfg, datamodule, trained: dict | None = None) -> nn.Module:
-    """``cfg.denoise`` instantiated; :class:`Identity` when the node is absent or names no ``_target_``."""
-    return instantiate_optional(cfg.get("denoise")) or Identity()
+    """``cfg.denoise`` instantiated; :class:`Identity` when the node is absent or names no ``_target_``. Its
+    output is checked to be finite on every call (a NaN raises, naming the denoiser stage; issue 14)."""
+    return guard_stage(instantiate_optional(cfg.get("denoise")) or Identity(), "denoiser")

@@ -23,6 +23,7 @@ from torchmetrics.classification import BinaryF1Score, BinaryJaccardIndex
 
 from selfmodel.atomic import atomic_write_text
 from selfmodel.data.dataset import CompositedDataset
+from selfmodel.guards import guard_stage
 from selfmodel.segment.color import ColorThresholdSegmenter
 from selfmodel.segment.visualize import save_segmentation_grid
 
@@ -53,6 +54,9 @@ def score_segmenters(
     """
     if not segmenters:
         raise ValueError("score_segmenters needs at least one segmenter")
+    guard_stage(denoiser, "denoiser")  # issue 14: a NaN out of a stage raises, naming the stage
+    for s in segmenters.values():
+        guard_stage(s, "segmenter")
     metrics = {n: (BinaryJaccardIndex(), BinaryF1Score()) for n in segmenters}
     for s in segmenters.values():
         s.eval()
