@@ -12,28 +12,54 @@ on SIGTERM/SIGHUP (which are turned into ``SystemExit`` so the ``with`` block un
 from __future__ import annotations
 
 import atexit
+import math
 import os
 import signal
 import threading
 import time
 import warnings
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
+from hardware import protocol as p
 from hardware.config import ArmConfig, check_within_limits
+from hardware.motion import interpolate, plan
 
 # XL330-M288 control table, Protocol 2.0 (ROBOTIS e-manual)
 ADDR_MODEL_NUMBER = 0  # 2 bytes, 1200 for XL330-M288
+ADDR_DRIVE_MODE = 10  # 1 byte, EEPROM; bit 2: 0 = velocity-based profile, 1 = time-based profile
 ADDR_OPERATING_MODE = 11  # 1 byte, 3 = position control (EEPROM: write with torque off)
+ADDR_MAX_POSITION_LIMIT = 48  # 4 bytes, EEPROM, ticks
+ADDR_MIN_POSITION_LIMIT = 52  # 4 bytes, EEPROM, ticks
 ADDR_TORQUE_ENABLE = 64  # 1 byte
-ADDR_HARDWARE_ERROR = 70  # 1 byte
+ADDR_HARDWARE_ERROR = 70  # 1 byte: HW_* bits of hardware.protocol
+ADDR_PROFILE_ACCELERATION = 108  # 4 bytes; velocity-based: 214.577 rev/min^2 per unit, 0 = unlimited
+ADDR_PROFILE_VELOCITY = 112  # 4 bytes; velocity-based: 0.229 rev/min per unit, 0 = unlimited
 ADDR_GOAL_POSITION = 116  # 4 bytes
 ADDR_MOVING = 122  # 1 byte
 ADDR_PRESENT_POSITION = 132  # 4 bytes, signed
 POSITION_CONTROL_MODE = 3
+DRIVE_MODE_TIME_BASED = 0x04
+VELOCITY_UNIT = 0.229 * 2 * math.pi / 60  # rad/s per Profile Velocity unit
+ACCELERATION_UNIT = 214.577 * 2 * math.pi / 3600  # rad/s^2 per Profile Acceleration unit
+
+FAULT_ADVICE = {
+    p.HW_OVERLOAD: "free the joint (a jam, a cable, a collision) and lower arm.max_acceleration or the load",
+    p.HW_OVERHEATING: "let the servo cool down and pace the recording (record.min_frame_interval)",
+    p.HW_INPUT_VOLTAGE: "check the 5 V supply and its cable (3.7-6 V at the servo)",
+    p.HW_ELECTRICAL_SHOCK: "check the wiring and the supply for a short",
+    p.HW_ENCODER: "check the servo (an encoder error that returns after a reboot means a broken servo)",
+}
+
+
+def profile_units(max_velocity: float, max_acceleration: float) -> tuple[int, int]:
+    """(Profile Velocity, Profile Acceleration) register values, velocity-based profile, never above the
+    limits (rounded down) and never 0 (which would mean unlimited)."""
+    return (max(1, math.floor(max_velocity / VELOCITY_UNIT + 1e-9)),
+            max(1, math.floor(max_acceleration / ACCELERATION_UNIT + 1e-9)))
 
 
 class BusError(RuntimeError):
@@ -42,6 +68,24 @@ class BusError(RuntimeError):
 
 class BusTimeoutError(BusError, TimeoutError):
     """No answer: the servo is unpowered, unplugged, or has another ID or baud rate."""
+
+
+class ServoFaultError(BusError):
+    """A servo shut itself down (Hardware Error Status != 0): which one, why, and what to do."""
+
+    def __init__(self, dxl_id: int, joint: str, status: int) -> None:
+        self.dxl_id, self.joint, self.status = dxl_id, joint, status
+        advice = "; ".join(text for bit, text in FAULT_ADVICE.items() if status & bit) or "check the servo"
+        super().__init__(
+            f"servo ID {dxl_id} ({joint}) shut down: {p.describe_hardware_error(status)} (Hardware Error Status "
+            f"0x{status:02x}, address 70); its torque is off. What to do: {advice}; then power-cycle the arm or "
+            f"reboot the servo (python -m hardware.reboot ids=[{dxl_id}]) and run the same command again "
+            "(a recording resumes where it stopped)"
+        )
+
+
+class SettleTimeoutError(TimeoutError):
+    """The joints did not reach their goal within ``settle_timeout`` and no servo reports a fault."""
 
 
 class ServoBus(ABC):
@@ -75,11 +119,53 @@ class ServoBus(ABC):
     def _send_goals(self, q: np.ndarray) -> None:
         """Send already-checked goals (n,) radians to all joints at once."""
 
+    def check_faults(self) -> None:  # noqa: B027 - a bus without fault reporting has nothing to check
+        """Raise :class:`ServoFaultError` if a servo reports a hardware error (nothing to check here)."""
+
     def write_goals(self, q: np.ndarray) -> None:
-        """Command all joints at once; ValueError (and nothing sent) if any goal is outside the limits."""
+        """Command all joints at once; ValueError (and nothing sent) if any goal is outside the limits.
+
+        This is one step: :meth:`move_to` is the way to go somewhere within the speed limits.
+        """
         q = check_within_limits(q, self.limits, self.config.joint_names)
         self._send_goals(q)
         self._goal = q.copy()
+
+    def move_to(
+        self,
+        q: np.ndarray,
+        is_valid: Callable[[np.ndarray], bool] | None = None,
+        via: np.ndarray | None = None,
+        max_velocity: float | None = None,
+    ) -> int:
+        """Go to ``q`` (n,) rad along a collision-free path (:func:`hardware.motion.plan`), one interpolated
+        goal every ``config.command_period`` s within ``arm.max_velocity`` / ``arm.max_acceleration``
+        (``max_velocity`` may only lower the speed). Every waypoint is checked against the limits before the
+        first one is sent; faults are polled about every 0.25 s. Returns the number of goals sent.
+        """
+        cfg = self.config
+        q = check_within_limits(q, self.limits, cfg.joint_names)
+        v = cfg.max_velocity if max_velocity is None else min(float(max_velocity), cfg.max_velocity)
+        start = self._goal if self._goal is not None else self.read_positions()
+        waypoints = plan(start, q, is_valid, via)
+        goals, prev = [], start
+        for w in waypoints:
+            goals.append(interpolate(prev, w, v, cfg.max_acceleration, cfg.command_period))
+            prev = w
+        steps = np.concatenate(goals)
+        for row in steps:
+            check_within_limits(row, self.limits, cfg.joint_names)
+        poll_every = max(1, round(0.25 / cfg.command_period))
+        deadline = self._now()
+        for k, row in enumerate(steps):
+            self.write_goals(row)
+            deadline += cfg.command_period
+            if (k + 1) % poll_every == 0:
+                self.read_positions()  # a shut-down servo reports itself here (ServoFaultError)
+            wait = deadline - self._now()
+            if wait > 0:
+                self._sleep(wait)
+        return len(steps)
 
     def _now(self) -> float:
         return time.monotonic()
@@ -90,7 +176,8 @@ class ServoBus(ABC):
     def wait_until_settled(self, tol: float | None = None, timeout: float | None = None) -> np.ndarray:
         """Poll until every joint is within ``tol`` rad of its goal; return the measured angles (n,).
 
-        Raises TimeoutError naming the joints still off after ``timeout`` seconds (defaults from the config).
+        After ``timeout`` seconds (defaults from the config) the servos' hardware errors are read: a fault
+        raises :class:`ServoFaultError`, otherwise :class:`SettleTimeoutError` names the joints still off.
         """
         if self._goal is None:
             raise ValueError("wait_until_settled called before any write_goals")
@@ -103,11 +190,12 @@ class ServoBus(ABC):
             if np.all(err <= tol):
                 return q
             if self._now() >= deadline:
+                self.check_faults()
                 off = ", ".join(
                     f"joint {j} ({self.config.joint_names[j]}) off by {err[j]:.4f} rad"
                     for j in np.flatnonzero(err > tol)
                 )
-                raise TimeoutError(f"arm did not settle within {timeout} s (tol {tol} rad): {off}")
+                raise SettleTimeoutError(f"arm did not settle within {timeout} s (tol {tol} rad): {off}")
             self._sleep(self.config.poll_interval)
 
     def close(self) -> None:
@@ -130,54 +218,74 @@ def _import_sdk() -> Any:
 
 
 class DynamixelBus(ServoBus):
-    """XL330-M288 servos on one U2D2 / USB serial port, Protocol 2.0, group sync read and write.
+    """XL330-M288 servos on one U2D2 / USB serial port, Protocol 2.0, sync read and sync write.
 
-    Opening pings every ID (checking the model number when ``config.model_number`` is set) and switches a
-    servo to position-control mode if it is in another mode. Torque stays off until :meth:`enable_torque`.
+    Opening checks every servo before anything moves: ping (and the model number when
+    ``config.model_number`` is set), no pending hardware error, position-control mode (a servo in another
+    mode is switched to it), a velocity-based profile (Drive Mode bit 2 cleared), and the configured
+    ``arm.limits`` inside the servo's EEPROM Min/Max Position Limit (refused otherwise). Then Profile
+    Velocity and Profile Acceleration are written from ``arm.max_velocity`` / ``arm.max_acceleration``.
+    Torque stays off until :meth:`enable_torque`. ``check=False`` only pings (for ``hardware.calibrate``
+    and ``hardware.reboot``, which move nothing and must reach a servo that is in a fault).
+
+    A status packet with the alert bit (bit 7 of its error byte) makes the bus read that servo's Hardware
+    Error Status (address 70) and raise :class:`ServoFaultError`; only torque-off accepts it silently.
     """
 
-    def __init__(self, config: ArmConfig) -> None:
+    def __init__(self, config: ArmConfig, check: bool = True) -> None:
         super().__init__(config)
         sdk = _import_sdk()
         self._sdk = sdk
         if config.port.startswith("/dev/") and not os.path.exists(config.port):
-            raise FileNotFoundError(f"serial port {config.port} does not exist (is the U2D2 plugged in?)")
+            raise FileNotFoundError(
+                f"arm.port: serial port {config.port} does not exist (is the U2D2 plugged in?)"
+            )
         self._port = sdk.PortHandler(config.port)
         self._ph = sdk.PacketHandler(2.0)
         try:
             opened = self._port.openPort() and self._port.setBaudRate(config.baudrate)
         except Exception as e:  # pyserial raises SerialException (an OSError) with its own text
-            raise ConnectionError(f"cannot open serial port {config.port}: {e}") from e
+            raise ConnectionError(f"arm.port: cannot open serial port {config.port}: {e}") from e
         if not opened:
-            raise ConnectionError(f"cannot open serial port {config.port} at {config.baudrate} baud")
+            raise ConnectionError(f"arm.port: cannot open serial port {config.port} at {config.baudrate} baud")
         self._open = True
         self._torque_on = False
         self._prev_handlers: dict[int, Any] = {}
+        self._names = dict(zip(config.ids, config.joint_names, strict=True))
         atexit.register(self._emergency_off)
         self._install_signal_handlers()
         try:
-            self._reader = sdk.GroupSyncRead(self._port, self._ph, ADDR_PRESENT_POSITION, 4)
             self._writer = sdk.GroupSyncWrite(self._port, self._ph, ADDR_GOAL_POSITION, 4)
-            for dxl_id in config.ids:
-                self._reader.addParam(dxl_id)
-            self._check_servos()
+            self._check_servos(full=check)
         except BaseException:
             self._release()
             raise
 
     # -- low level -----------------------------------------------------------------------------------------
 
-    def _call(self, what: str, fn: Callable[[], tuple[Any, int, int]]) -> Any:
-        """One SDK transaction with bounded retries; its value, or BusError / BusTimeoutError."""
+    def _call(
+        self, what: str, fn: Callable[[], tuple[Any, int, int]], dxl_id: int | None = None,
+        alert: str = "fault",
+    ) -> Any:
+        """One SDK transaction with bounded retries; its value, or BusError / BusTimeoutError.
+
+        ``alert``: what a reply with the alert bit means: ``"fault"`` (read address 70 of ``dxl_id`` and raise
+        :class:`ServoFaultError`) or ``"ignore"`` (the reply is still a success: torque-off, reading 70).
+        """
         sdk = self._sdk
         results = []
-        for _ in range(self.config.retries + 1):
+        for attempt in range(self.config.retries + 1):
+            if attempt:
+                time.sleep(0.002)  # let the rest of a broken reply arrive, then drop it
+                self._port.clearPort()
             self._port.is_using = False  # left set by the SDK when a transfer was interrupted
             value, result, error = fn()
             if result == sdk.COMM_SUCCESS:
-                if error:
-                    text = self._ph.getRxPacketError(error)
+                if error & ~p.ERRBIT_ALERT:
+                    text = self._ph.getRxPacketError(error & ~p.ERRBIT_ALERT)
                     raise BusError(f"{what}: servo reported {text} (error {error})")
+                if error & p.ERRBIT_ALERT and alert == "fault" and dxl_id is not None:
+                    self._raise_fault(dxl_id)
                 return value
             results.append(result)
         attempts = len(results)
@@ -188,56 +296,157 @@ class DynamixelBus(ServoBus):
             )
         raise BusError(f"{what}: failed after {attempts} attempts: {self._ph.getTxRxResult(results[-1])}")
 
+    def _write(self, dxl_id: int, address: int, size: int, value: int, what: str, alert: str = "fault") -> None:
+        fn = {1: self._ph.write1ByteTxRx, 2: self._ph.write2ByteTxRx, 4: self._ph.write4ByteTxRx}[size]
+        self._call(what, lambda: (None, *fn(self._port, dxl_id, address, value)), dxl_id, alert)
+
+    def _read(self, dxl_id: int, address: int, size: int, what: str, alert: str = "fault") -> int:
+        fn = {1: self._ph.read1ByteTxRx, 2: self._ph.read2ByteTxRx, 4: self._ph.read4ByteTxRx}[size]
+        return self._call(what, lambda: fn(self._port, dxl_id, address), dxl_id, alert)
+
     def _write1(self, dxl_id: int, address: int, value: int, what: str) -> None:
-        self._call(what, lambda: (None, *self._ph.write1ByteTxRx(self._port, dxl_id, address, value)))
+        self._write(dxl_id, address, 1, value, what)
 
     def _read1(self, dxl_id: int, address: int, what: str) -> int:
-        return self._call(what, lambda: self._ph.read1ByteTxRx(self._port, dxl_id, address))
+        return self._read(dxl_id, address, 1, what)
 
-    def _check_servos(self) -> None:
+    def hardware_error(self, dxl_id: int) -> int:
+        """Hardware Error Status (address 70) of one servo: 0, or HW_* bits of :mod:`hardware.protocol`."""
+        return self._read(dxl_id, ADDR_HARDWARE_ERROR, 1, f"read hardware error status of ID {dxl_id}",
+                          alert="ignore")
+
+    def _raise_fault(self, dxl_id: int) -> None:
+        status = self.hardware_error(dxl_id)
+        raise ServoFaultError(dxl_id, self._names[dxl_id], status or p.ERRBIT_ALERT)
+
+    def check_faults(self) -> None:
         for dxl_id in self.config.ids:
-            model = self._call(f"ping ID {dxl_id}", lambda i=dxl_id: self._ph.ping(self._port, i))
-            if self.config.model_number is not None and model != self.config.model_number:
+            if status := self.hardware_error(dxl_id):
+                raise ServoFaultError(dxl_id, self._names[dxl_id], status)
+
+    def reboot(self, ids: Sequence[int] | None = None) -> None:
+        """Send the Reboot instruction (0x08) to ``ids`` (default: all), which clears a hardware error.
+
+        The servos come back with torque off and their RAM at factory values, so the profile limits are
+        written again. Raises :class:`ServoFaultError` if the error is still there after the reboot.
+        """
+        ids = list(self.config.ids if ids is None else ids)
+        for dxl_id in ids:
+            if dxl_id not in self._names:
+                raise ValueError(f"ids: {dxl_id} is not one of arm.ids {list(self.config.ids)}")
+            self._call(f"reboot ID {dxl_id}", lambda i=dxl_id: (None, *self._ph.reboot(self._port, i)), dxl_id,
+                       alert="ignore")
+        time.sleep(0.5)  # the servo answers again about 0.3 s after a reboot
+        for dxl_id in ids:
+            if status := self.hardware_error(dxl_id):
+                raise ServoFaultError(dxl_id, self._names[dxl_id], status)
+            self._write_profile(dxl_id)
+        self._torque_on = False
+
+    def _write_profile(self, dxl_id: int) -> None:
+        velocity, acceleration = profile_units(self.config.max_velocity, self.config.max_acceleration)
+        self._write(dxl_id, ADDR_PROFILE_ACCELERATION, 4, acceleration, f"write profile acceleration of ID {dxl_id}")
+        self._write(dxl_id, ADDR_PROFILE_VELOCITY, 4, velocity, f"write profile velocity of ID {dxl_id}")
+
+    def _check_servos(self, full: bool = True) -> None:
+        cfg = self.config
+        for j, dxl_id in enumerate(cfg.ids):
+            model = self._call(f"ping ID {dxl_id}", lambda i=dxl_id: self._ph.ping(self._port, i), dxl_id,
+                               alert="ignore")
+            if cfg.model_number is not None and model != cfg.model_number:
                 raise BusError(
-                    f"ID {dxl_id} is model {model}, expected {self.config.model_number} (XL330-M288); "
+                    f"ID {dxl_id} is model {model}, expected {cfg.model_number} (XL330-M288); "
                     "set arm.model_number (or null to skip the check)"
                 )
+            if not full:
+                continue
+            if status := self.hardware_error(dxl_id):
+                raise ServoFaultError(dxl_id, self._names[dxl_id], status)
             mode = self._read1(dxl_id, ADDR_OPERATING_MODE, f"read operating mode of ID {dxl_id}")
-            if mode != POSITION_CONTROL_MODE:
+            drive = self._read1(dxl_id, ADDR_DRIVE_MODE, f"read drive mode of ID {dxl_id}")
+            if mode != POSITION_CONTROL_MODE or drive & DRIVE_MODE_TIME_BASED:
                 self._write1(dxl_id, ADDR_TORQUE_ENABLE, 0, f"torque off ID {dxl_id}")
+            if mode != POSITION_CONTROL_MODE:
                 self._write1(dxl_id, ADDR_OPERATING_MODE, POSITION_CONTROL_MODE,
                              f"set position mode on ID {dxl_id}")
+            if drive & DRIVE_MODE_TIME_BASED:  # Profile Velocity/Acceleration must be rev/min, not ms
+                self._write1(dxl_id, ADDR_DRIVE_MODE, drive & ~DRIVE_MODE_TIME_BASED,
+                             f"set velocity-based profile on ID {dxl_id}")
+            hi = self._read(dxl_id, ADDR_MAX_POSITION_LIMIT, 4, f"read max position limit of ID {dxl_id}")
+            lo = self._read(dxl_id, ADDR_MIN_POSITION_LIMIT, 4, f"read min position limit of ID {dxl_id}")
+            want = cfg.tick_range(j)
+            if want[0] < lo or want[1] > hi:
+                raise ValueError(
+                    f"arm.limits[{j}] = [{cfg.limits[j][0]:.4f}, {cfg.limits[j][1]:.4f}] rad ({cfg.joint_names[j]}, "
+                    f"ID {dxl_id}) is ticks [{want[0]}, {want[1]}], outside the servo's EEPROM Min/Max Position "
+                    f"Limit [{lo}, {hi}] (addresses 52/48); narrow arm.limits or widen the servo's limits in "
+                    "Dynamixel Wizard"
+                )
+            self._write_profile(dxl_id)
 
     # -- ServoBus --------------------------------------------------------------------------------------------
 
     def enable_torque(self) -> None:
+        """Torque on, holding where the joints are: Goal Position is first set to the present position, so an
+        old goal left in the register (the arm sagged after the last torque-off) cannot make it jump."""
+        replies = self.sync_read(ADDR_PRESENT_POSITION, 4, "sync read present position")
+        self._writer.clearParam()
+        for dxl_id in self.config.ids:
+            self._writer.addParam(dxl_id, list(replies[dxl_id][0].to_bytes(4, "little")))
+        self._call("sync write goal position", lambda: (None, self._writer.txPacket(), 0))
+        self._goal = None  # the next move starts from the measured pose
         for dxl_id in self.config.ids:
             self._write1(dxl_id, ADDR_TORQUE_ENABLE, 1, f"torque on ID {dxl_id}")
         self._torque_on = True
 
     def disable_torque(self) -> None:
-        """Torque off on every servo; tries them all even if one fails, then raises the first error."""
+        """Torque off on every servo; tries them all even if one fails, then raises the first error.
+
+        A reply carrying the alert bit is a success: a shut-down servo is already limp.
+        """
         first: BaseException | None = None
         for dxl_id in self.config.ids:
             try:
-                self._write1(dxl_id, ADDR_TORQUE_ENABLE, 0, f"torque off ID {dxl_id}")
+                self._write(dxl_id, ADDR_TORQUE_ENABLE, 1, 0, f"torque off ID {dxl_id}", alert="ignore")
             except BusError as e:
                 first = first or e
         self._torque_on = False
         if first is not None:
             raise first
 
-    def read_positions(self) -> np.ndarray:
-        def txrx() -> tuple[None, int, int]:
-            return None, self._reader.txRxPacket(), 0
+    def sync_read(self, address: int, size: int, what: str) -> dict[int, tuple[int, int]]:
+        """One Sync Read (0x82) of ``size`` bytes at ``address``: {ID: (unsigned value, error byte)}.
 
-        self._call("sync read present position", txrx)
-        ticks = []
-        for dxl_id in self.config.ids:
-            if not self._reader.isAvailable(dxl_id, ADDR_PRESENT_POSITION, 4):
-                raise BusError(f"sync read present position: no data from ID {dxl_id}")
-            v = self._reader.getData(dxl_id, ADDR_PRESENT_POSITION, 4)
-            ticks.append(v - (1 << 32) if v >= 1 << 31 else v)
+        The SDK's GroupSyncRead drops each status packet's error byte, so the packets are read one by one.
+        """
+        ids = list(self.config.ids)
+
+        def txrx() -> tuple[dict[int, tuple[int, int]] | None, int, int]:
+            result = self._ph.syncReadTx(self._port, address, size, ids, len(ids), False)
+            if result != self._sdk.COMM_SUCCESS:
+                return None, result, 0
+            out = {}
+            for dxl_id in ids:
+                data, result, error = self._ph.readRx(self._port, dxl_id, size)
+                if result != self._sdk.COMM_SUCCESS:
+                    return None, result, 0
+                if len(data) != size and not error & ~p.ERRBIT_ALERT:
+                    return None, self._sdk.COMM_RX_CORRUPT, 0
+                out[dxl_id] = (int.from_bytes(bytes(data), "little"), error)
+            return out, result, 0
+
+        replies = self._call(what, txrx)
+        for dxl_id, (_, error) in replies.items():
+            if error & ~p.ERRBIT_ALERT:
+                raise BusError(f"{what}: ID {dxl_id} reported {self._ph.getRxPacketError(error)} (error {error})")
+        for dxl_id, (_, error) in replies.items():
+            if error & p.ERRBIT_ALERT:
+                self._raise_fault(dxl_id)
+        return replies
+
+    def read_positions(self) -> np.ndarray:
+        replies = self.sync_read(ADDR_PRESENT_POSITION, 4, "sync read present position")
+        ticks = [v - (1 << 32) if v >= 1 << 31 else v for v, _ in (replies[i] for i in self.config.ids)]
         return self.config.to_radians(ticks)
 
     def _send_goals(self, q: np.ndarray) -> None:

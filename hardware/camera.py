@@ -14,6 +14,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from hardware.camera_yaml import CameraCalibration, read_camera_yaml
+
 
 def center_square(frame: np.ndarray) -> np.ndarray:
     """The largest centred square of an (H, W, C) image."""
@@ -46,6 +48,8 @@ class OpenCVCamera:
         crop: centre-crop to a square before resizing.
     """
 
+    calibration: CameraCalibration | None = None  # set by open_camera from camera.calibration
+
     def __init__(
         self,
         source: int | str = 0,
@@ -64,6 +68,7 @@ class OpenCVCamera:
             source = int(source)
         self.source, self.resolution, self.timeout = source, resolution, timeout
         self.flush, self.crop = flush, crop
+        self.capture_size, self.exposure = capture_size, None if exposure is None else float(exposure)
         self.is_file = isinstance(source, str) and not source.startswith("/dev/")
         if isinstance(source, str) and not Path(source).exists():
             raise FileNotFoundError(f"camera source {source} does not exist")
@@ -113,15 +118,23 @@ class OpenCVCamera:
         """The next frame: (resolution, resolution, 3) uint8 RGB."""
         return to_training_frame(self._grab(), self.resolution, self.crop)
 
+    def read_full(self) -> np.ndarray:
+        """The next frame as the sensor gives it: (H, W, 3) uint8 BGR (what the camera calibration sees)."""
+        return self._grab()
+
     def info(self) -> dict:
+        """Structured settings stored in a recording's manifest (what resuming must not change)."""
         return {
             "type": "opencv",
             "source": self.source,
             "resolution": self.resolution,
+            "capture_size": None if self.capture_size is None else [int(v) for v in self.capture_size],
             "sensor_size": [int(self._cap.get(cv2.CAP_PROP_FRAME_WIDTH)),
                             int(self._cap.get(cv2.CAP_PROP_FRAME_HEIGHT))],
-            "exposure": float(self._cap.get(cv2.CAP_PROP_EXPOSURE)),
+            "exposure": self.exposure,
             "crop": self.crop,
+            "flush": self.flush,
+            "calibration": None if self.calibration is None else self.calibration.to_dict(),
         }
 
     def close(self) -> None:
@@ -137,6 +150,8 @@ class OpenCVCamera:
 class SimCamera:
     """Frames of a :class:`~hardware.sim_arm.SimArmBus` in its current pose, at the bus's resolution."""
 
+    calibration: CameraCalibration | None = None
+
     def __init__(self, bus) -> None:
         self.bus = bus
         self.resolution = bus.resolution
@@ -145,10 +160,19 @@ class SimCamera:
         """(resolution, resolution, 3) uint8 RGB."""
         return self.bus.render()
 
+    def read_full(self) -> np.ndarray:
+        """The rendered frame as BGR (H, W, 3) uint8, like :meth:`OpenCVCamera.read_full`."""
+        return np.ascontiguousarray(self.read()[:, :, ::-1])
+
     def info(self) -> dict:
+        """Structured settings of the simulated camera (``sim.camera.CameraSpec`` fields), never a repr."""
         cam = self.bus.simulator.camera
-        return {"type": "sim", "resolution": self.resolution, "variant": self.bus.variant,
-                "camera": repr(cam)}
+        return {
+            "type": "sim", "resolution": self.resolution, "variant": self.bus.variant,
+            "camera": {"position": list(cam.position), "look_at": list(cam.look_at), "up": list(cam.up),
+                       "fovy_deg": cam.fovy_deg, "near": cam.near, "far": cam.far},
+            "calibration": None if self.calibration is None else self.calibration.to_dict(),
+        }
 
     def close(self) -> None:
         pass
@@ -158,3 +182,15 @@ class SimCamera:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def open_camera(settings: dict, resolution: int, sim_bus=None):
+    """The camera of a command: ``SimCamera(sim_bus)`` when a simulated bus is given, else an
+    :class:`OpenCVCamera` from the ``camera`` settings. ``camera.calibration`` (a camera YAML of
+    ``python -m hardware.calibrate_camera``, or null) is read and its values stored in ``info()``."""
+    settings = dict(settings)
+    calibration = settings.pop("calibration", None)
+    cam = SimCamera(sim_bus) if sim_bus is not None else OpenCVCamera(resolution=resolution, **settings)
+    if calibration is not None:
+        cam.calibration = read_camera_yaml(calibration)
+    return cam

@@ -23,6 +23,8 @@ CENTER_TICK = 2048
 MAX_TICK = 4095
 BAUDRATES = (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000)
 DEFAULT_LIMITS = ((-math.pi / 2, math.pi / 2),) * 4
+MAX_VELOCITY = 10.0  # rad/s: XL330-M288 no-load speed at 5 V (103 rev/min) is 10.8 rad/s
+MAX_ACCELERATION = 200.0  # rad/s^2
 
 
 @dataclass(frozen=True)
@@ -42,6 +44,9 @@ class ArmConfig:
     settle_tol: float = 0.02
     settle_timeout: float = 3.0
     poll_interval: float = 0.01
+    max_velocity: float = 1.5  # rad/s per joint: about 86 deg/s, gentle on a printed arm
+    max_acceleration: float = 6.0  # rad/s^2
+    command_period: float = 0.02  # s between interpolated goals on the wire
 
     def __post_init__(self) -> None:
         n = len(self.ids)
@@ -63,6 +68,17 @@ class ArmConfig:
                 f"arm.settle_tol/settle_timeout/poll_interval = {self.settle_tol}/{self.settle_timeout}/"
                 f"{self.poll_interval}; all must be > 0"
             )
+        if not 0 < self.max_velocity <= MAX_VELOCITY:
+            raise ValueError(
+                f"arm.max_velocity = {self.max_velocity} rad/s; allowed: (0, {MAX_VELOCITY}] "
+                "(the XL330-M288's no-load speed)"
+            )
+        if not 0 < self.max_acceleration <= MAX_ACCELERATION:
+            raise ValueError(
+                f"arm.max_acceleration = {self.max_acceleration} rad/s^2; allowed: (0, {MAX_ACCELERATION}]"
+            )
+        if not 0.001 <= self.command_period <= 0.5:
+            raise ValueError(f"arm.command_period = {self.command_period} s; allowed: [0.001, 0.5]")
         for j, (lo, hi) in enumerate(self.limits):
             if not lo < hi:
                 raise ValueError(f"arm.limits[{j}] = [{lo}, {hi}]; need low < high")
@@ -101,6 +117,11 @@ class ArmConfig:
             * (t - CENTER_TICK - np.asarray(self.offsets, dtype=np.float64))
             * (2 * math.pi / TICKS_PER_REV)
         )
+
+    def tick_range(self, j: int) -> tuple[int, int]:
+        """The configured limits of joint ``j`` as (lowest, highest) raw ticks."""
+        a, b = self._to_tick(j, self.limits[j][0]), self._to_tick(j, self.limits[j][1])
+        return min(a, b), max(a, b)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

@@ -1,10 +1,14 @@
 """A fake Dynamixel bus on a pseudo-terminal, for tests that exercise the unmodified ``dynamixel_sdk``.
 
 :class:`FakeDynamixelBus` opens a pty pair and serves simulated XL330-M288 servos on the master side from a
-background thread, speaking real Protocol 2.0 (ping, read, write, sync read, sync write; CRC, byte stuffing,
-status packets). ``dynamixel_sdk.PortHandler(fake.port)`` opens the slave path like a real U2D2. Servos move
-towards their goal at a finite speed while torque is on. For failure tests the bus can go silent (no replies)
-or corrupt the next replies (bad CRC); every instruction packet received is kept in :attr:`packets`.
+background thread, speaking real Protocol 2.0 (ping, read, write, sync read, sync write, reboot; CRC, byte
+stuffing, status packets). ``dynamixel_sdk.PortHandler(fake.port)`` opens the slave path like a real U2D2.
+Servos move towards their goal at a finite speed while torque is on, no faster than their Profile Velocity
+(address 112) when one is set. For failure tests the bus can go silent (no replies), corrupt the next replies
+(bad CRC), or shut a servo down as a real XL330 does (:meth:`FakeDynamixelBus.inject_fault`: the Hardware
+Error Status bit is set at address 70, torque drops and stays off until a reboot, and every status packet of
+that servo carries the alert bit, bit 7 of its error byte). Every instruction packet received is kept in
+:attr:`packets`, with its arrival time (``time.monotonic()``) in :attr:`packet_times`.
 """
 
 from __future__ import annotations
@@ -47,6 +51,8 @@ class FakeServo:
         self._put(116, 4, position)
         self.speed = speed  # ticks per second
         self.position = float(position)
+        self.goal_writes = 0  # accepted writes of Goal Position, single or sync
+        self.fault_plan: tuple[int, int] | None = None  # (after this many goal writes, Hardware Error bits)
         self._t = time.monotonic()
         self._put(132, 4, position)
 
@@ -71,13 +77,40 @@ class FakeServo:
         goal = self.get(116, 4, signed=True)
         velocity = 0.0
         if self.torque:
-            step = self.speed * dt
+            profile = self.get(112, 4)  # 0.229 rev/min per unit; 0 = unlimited
+            speed = min(self.speed, profile * 0.229 * 4096 / 60) if profile else self.speed
+            step = speed * dt
             delta = goal - self.position
             self.position = goal if abs(delta) <= step else self.position + step * (1 if delta > 0 else -1)
-            velocity = 0.0 if self.position == goal else self.speed
+            velocity = 0.0 if self.position == goal else speed
         self._put(132, 4, int(round(self.position)))
         self._put(128, 4, int(velocity / (0.229 * 4096 / 60)))  # units of 0.229 rpm
         self.table[122] = int(velocity > 0)
+
+    @property
+    def hardware_error(self) -> int:
+        return self.table[70]
+
+    def error_byte(self, error: int) -> int:
+        """A status packet's error byte: the error number plus the alert bit while a hardware error is set."""
+        return error | (p.ERRBIT_ALERT if self.table[70] else 0)
+
+    def fault(self, bits: int) -> None:
+        """Shut down as the firmware does: set Hardware Error Status, drop torque, hold the position."""
+        self.update()
+        self.table[70] |= bits
+        self.table[64] = 0
+
+    def reboot(self) -> None:
+        """Reboot instruction: hardware error cleared, RAM back to its defaults (torque off, goal = here)."""
+        self.update()
+        self.table[64] = 0
+        self.table[70] = 0
+        self._put(108, 4, 0)
+        self._put(112, 4, 0)
+        self._put(116, 4, int(round(self.position)))
+        self.goal_writes = 0
+        self.fault_plan = None
 
     def read(self, address: int, length: int) -> tuple[int, bytes]:
         if length == 0 or address + length > TABLE_SIZE:
@@ -97,7 +130,14 @@ class FakeServo:
             goal = int.from_bytes(data, "little", signed=True)
             if not self.get(52, 4, signed=True) <= goal <= self.get(48, 4, signed=True):
                 return p.ERR_DATA_LIMIT
+        if address == 64 and data[0] == 1 and self.table[70]:
+            return 0  # in shutdown torque cannot come back on (the reply carries the alert bit)
         self.table[address : address + len(data)] = data
+        if address == 116:
+            self.goal_writes += 1
+            if self.fault_plan is not None and self.goal_writes >= self.fault_plan[0]:
+                self.fault(self.fault_plan[1])
+                self.fault_plan = None
         return 0
 
 
@@ -116,6 +156,7 @@ class FakeDynamixelBus:
         self.silent = False
         self.corrupt_replies = 0
         self.packets: list[p.Packet] = []
+        self.packet_times: list[float] = []
         self._lock = threading.Lock()
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)
@@ -130,6 +171,16 @@ class FakeDynamixelBus:
     def torque(self) -> list[bool]:
         with self._lock:
             return [s.torque for s in self.servos.values()]
+
+    def inject_fault(self, dxl_id: int, bits: int = p.HW_OVERLOAD, after_goal_writes: int = 0) -> None:
+        """Shut servo ``dxl_id`` down with Hardware Error ``bits`` once it has accepted ``after_goal_writes``
+        more Goal Position writes (0: now)."""
+        with self._lock:
+            servo = self.servos[dxl_id]
+            if after_goal_writes <= 0:
+                servo.fault(bits)
+            else:
+                servo.fault_plan = (servo.goal_writes + after_goal_writes, bits)
 
     def corrupt_next(self, n: int = 1) -> None:
         """Send the next ``n`` status packets with a wrong CRC."""
@@ -168,12 +219,14 @@ class FakeDynamixelBus:
                     break
                 with self._lock:
                     self.packets.append(packet)
+                    self.packet_times.append(time.monotonic())
                     reply = b"" if self.silent else self._handle(packet)
                 if reply:
                     os.write(self._master, reply)
 
     def _status(self, dxl_id: int, error: int = 0, params: bytes = b"") -> bytes:
-        raw = p.encode_status(dxl_id, error, params)
+        servo = self.servos.get(dxl_id)
+        raw = p.encode_status(dxl_id, servo.error_byte(error) if servo else error, params)
         if self.corrupt_replies > 0:
             self.corrupt_replies -= 1
             raw = raw[:-1] + bytes(((raw[-1] + 1) & 0xFF,))
@@ -195,6 +248,10 @@ class FakeDynamixelBus:
         if pkt.instruction == p.INST_WRITE and pkt.id in self.servos and len(prm) >= 3:
             err = self.servos[pkt.id].write(prm[0] | prm[1] << 8, prm[2:])
             return self._status(pkt.id, err)
+        if pkt.instruction == p.INST_REBOOT:
+            for i in targets:
+                self.servos[i].reboot()
+            return b"" if pkt.id == p.BROADCAST_ID else b"".join(self._status(i) for i in targets)
         if pkt.instruction == p.INST_SYNC_READ and pkt.id == p.BROADCAST_ID and len(prm) >= 4:
             address, length = prm[0] | prm[1] << 8, prm[2] | prm[3] << 8
             out = []

@@ -19,6 +19,7 @@ BROADCAST_ID = 0xFE
 INST_PING = 0x01
 INST_READ = 0x02
 INST_WRITE = 0x03
+INST_REBOOT = 0x08
 INST_STATUS = 0x55
 INST_SYNC_READ = 0x82
 INST_SYNC_WRITE = 0x83
@@ -31,6 +32,31 @@ ERR_DATA_RANGE = 4
 ERR_DATA_LENGTH = 5
 ERR_DATA_LIMIT = 6
 ERR_ACCESS = 7
+# bit 7 of the error byte: the servo has a hardware error (read Hardware Error Status, address 70)
+ERRBIT_ALERT = 0x80
+
+# Hardware Error Status bits (XL330 control table, address 70) and what each means for the user
+HW_INPUT_VOLTAGE = 0x01
+HW_OVERHEATING = 0x04
+HW_ENCODER = 0x08
+HW_ELECTRICAL_SHOCK = 0x10
+HW_OVERLOAD = 0x20
+HARDWARE_ERRORS = {
+    HW_INPUT_VOLTAGE: "input voltage error (supply outside 3.7-6 V)",
+    HW_OVERHEATING: "overheating",
+    HW_ENCODER: "motor encoder error",
+    HW_ELECTRICAL_SHOCK: "electrical shock (short circuit or power surge)",
+    HW_OVERLOAD: "overload (the load exceeded the servo's torque)",
+}
+
+
+def describe_hardware_error(status: int) -> str:
+    """The faults set in a Hardware Error Status byte, e.g. ``"overload (...)"``; ``"unknown bits 0x02"``."""
+    names = [text for bit, text in HARDWARE_ERRORS.items() if status & bit]
+    rest = status & ~sum(HARDWARE_ERRORS)
+    if rest:
+        names.append(f"unknown bits 0x{rest:02x}")
+    return " and ".join(names) if names else "no hardware error"
 
 
 def _crc_table(poly: int = 0x8005) -> list[int]:

@@ -1,28 +1,39 @@
-"""Record random poses of the arm: ``python -m hardware.record --out DIR --frames N [--sim] [key=value ...]``.
+"""Record random poses of the arm: ``python -m hardware.record out=DIR frames=N [--sim] [key=value ...]``.
 
 For each frame index i the recorder draws pose i from ``(seed, i)`` alone (uniform within the configured
-limits, rejecting poses the simulator says self-collide or hit the ground), commands it, waits until the arm
-settles, grabs a camera frame and appends frame + measured angles to the recording. Because pose i depends
-only on (seed, i), a recording that was killed resumes with exactly the poses it would have had: run the same
-command again. Settings come from ``conf/hardware/xl330.yaml`` (``--config``), overridden by ``key=value``
-arguments such as ``arm.port=/dev/ttyUSB1 camera.source=1 record.seed=3``.
+limits, rejecting poses the simulator says self-collide or hit the ground, or cannot be reached from the rest
+pose on a straight collision-free path), moves there within ``arm.max_velocity`` / ``arm.max_acceleration``
+(straight if that path is free, else through the rest pose), waits until the arm settles, grabs a camera
+frame and appends frame + measured angles to the recording. Because pose i depends only on (seed, i), a
+recording that was killed resumes with exactly the poses it would have had: run the same command again.
+
+A servo fault stops the recording at once with one line naming the servo, the fault and what to do; a frame
+whose joints did not settle is never recorded unless ``record.allow_unsettled=true``. Every frame recorded
+before stays as it is. Settings: ``conf/hardware/record.yaml`` (+ ``xl330.yaml``), Hydra overrides such as
+``arm.port=/dev/ttyUSB1 camera.source=1 record.seed=3``.
 """
 
 from __future__ import annotations
 
-import argparse
 import time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from omegaconf import DictConfig
 
-from hardware.bus import ServoBus
+from hardware.bus import ServoBus, ServoFaultError, SettleTimeoutError
+from hardware.cli import StoppedError, as_dict, run_command
+from hardware.config import ArmConfig
+from hardware.motion import path_is_valid
 from hardware.recording import RecordingWriter
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "conf" / "hardware" / "xl330.yaml"
+# How pose i is drawn (stored in the manifest; resuming needs the same rule)
+POSE_RULE = "uniform-in-limits, valid, straight free path from rest/2"
 
 
 def pose_for_index(
@@ -35,7 +46,18 @@ def pose_for_index(
         q = rng.uniform(limits[:, 0], limits[:, 1])
         if is_valid is None or is_valid(q):
             return q
-    raise RuntimeError(f"no valid pose found in {max_tries} draws for index {index}; check arm.limits")
+    raise ValueError(f"no valid pose found in {max_tries} draws for index {index}; check arm.limits and arm.rest")
+
+
+def reachable_from_rest(
+    rest: np.ndarray, is_valid: Callable[[np.ndarray], bool] | None
+) -> Callable[[np.ndarray], bool] | None:
+    """The pose test of the recorder: valid, and reachable from ``rest`` along a collision-free straight line
+    (so that the route through the rest pose is always there)."""
+    if is_valid is None:
+        return None
+    rest = np.asarray(rest, dtype=np.float64)
+    return lambda q: bool(is_valid(q)) and path_is_valid(rest, q, is_valid)
 
 
 @dataclass
@@ -64,11 +86,14 @@ def record(
     min_frame_interval: float = 0.0,
     progress: bool = True,
     on_frame: Callable[[int], None] | None = None,
+    allow_unsettled: bool = False,
 ) -> RecordSummary:
     """Record frames ``len(writer) .. n_frames - 1``; torque is off when this returns or raises.
 
     ``settle_delay`` (s, on the bus's clock) lets vibrations die down after settling; ``min_frame_interval``
-    (s, wall clock) paces the recording, e.g. to keep the servos cool.
+    (s, wall clock) paces the recording, e.g. to keep the servos cool. A servo fault or (unless
+    ``allow_unsettled``) a settle timeout raises :class:`~hardware.cli.StoppedError` naming the frame;
+    nothing is written for that frame and every earlier one is kept.
     """
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
@@ -76,28 +101,33 @@ def record(
     start = len(writer)
     errors: list[float] = []
     unsettled = 0
+    rest = np.asarray(bus.config.rest, dtype=np.float64)
+    pose_ok = reachable_from_rest(rest, is_valid)
     t0 = time.monotonic()
     columns = (TextColumn("[bold]recording"), BarColumn(), MofNCompleteColumn(),
                TextColumn("{task.fields[fps]:.1f} frames/s"), TimeRemainingColumn())
     completed = False
+    i = start
     try:
         bus.enable_torque()
         with Progress(*columns, disable=not progress, console=Console(stderr=True)) as bar:
             task = bar.add_task("record", total=n_frames, completed=start, fps=0.0)
             for i in range(start, n_frames):
                 tick = time.monotonic()
-                goal = pose_for_index(seed, i, bus.limits, is_valid)
-                bus.write_goals(goal)
+                goal = pose_for_index(seed, i, bus.limits, pose_ok)
+                bus.move_to(goal, is_valid, via=rest)
                 try:
                     q = bus.wait_until_settled()
-                except TimeoutError:
+                except SettleTimeoutError:
+                    if not allow_unsettled:
+                        raise
                     unsettled += 1
                     q = bus.read_positions()
                 if settle_delay > 0:
                     bus._sleep(settle_delay)
                     q = bus.read_positions()
                 frame = camera.read()
-                writer.append(q, goal, frame, time.time())
+                writer.append(q, goal, frame, max(time.time(), writer.last_timestamp + 1e-6))
                 errors.append(float(np.abs(q - goal).max()))
                 if on_frame is not None:
                     on_frame(i)
@@ -106,12 +136,19 @@ def record(
                 wait = min_frame_interval - (time.monotonic() - tick)
                 if wait > 0:
                     time.sleep(wait)
-        bus.write_goals(np.asarray(bus.config.rest))
+        bus.move_to(rest, is_valid, via=rest)
         try:
             bus.wait_until_settled()
-        except TimeoutError:
+        except SettleTimeoutError:
             warnings.warn("arm did not reach the rest pose before torque off", stacklevel=2)
         completed = True
+    except (ServoFaultError, SettleTimeoutError) as err:
+        hint = "" if isinstance(err, ServoFaultError) else (
+            "; check for an obstruction, or set record.allow_unsettled=true to record such frames anyway"
+        )
+        raise StoppedError(
+            f"recording {writer.path} stopped at frame {i} ({len(writer)} frames kept, torque off): {err}{hint}"
+        ) from err
     finally:
         try:
             bus.disable_torque()
@@ -125,84 +162,92 @@ def record(
     )
 
 
-def load_config(path: str | Path, overrides: list[str]):
+def load_config(path: str | Path, overrides: list[str]) -> dict[str, Any]:
+    """A hardware YAML merged with ``key=value`` overrides, as plain containers (for scripts and tests)."""
     from omegaconf import OmegaConf
 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"hardware config {path} does not exist")
-    cfg = OmegaConf.load(path)
-    bad = [o for o in overrides if "=" not in o]
-    if bad:
-        raise ValueError(f"override {bad[0]!r} is not key=value (e.g. arm.port=/dev/ttyUSB1)")
-    cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist(overrides))
+    cfg = OmegaConf.merge(OmegaConf.load(path), OmegaConf.from_dotlist(overrides))
     return OmegaConf.to_container(cfg, resolve=True)
 
 
-def main(argv: list[str] | None = None) -> RecordSummary:
-    parser = argparse.ArgumentParser(prog="python -m hardware.record", description=__doc__.split("\n")[0])
-    parser.add_argument("--out", required=True, help="recording folder (created, or resumed if it exists)")
-    parser.add_argument("--frames", type=int, required=True, help="total frames the recording should hold")
-    parser.add_argument("--sim", action="store_true", help="record the simulated arm instead of the real one")
-    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="hardware YAML (default: %(default)s)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument("overrides", nargs="*", help="config overrides key=value, e.g. arm.port=/dev/ttyUSB1")
-    args = parser.parse_args(argv)
-    if args.frames < 1:
-        parser.error(f"--frames must be >= 1, got {args.frames}")
+def open_arm(cfg: DictConfig, resolution: int, sim: bool):
+    """(bus, camera, validity test) for ``source=sim`` or the real arm; nothing moves yet."""
+    from hardware.camera import open_camera
 
-    from hardware.config import ArmConfig
-
-    cfg = load_config(args.config, args.overrides)
-    arm_cfg = ArmConfig.from_dict(cfg["arm"])
-    rec = cfg["record"]
-    resolution = int(rec["resolution"])
-    if args.sim:
-        from hardware.camera import SimCamera
+    arm_cfg = ArmConfig.from_dict(as_dict(cfg.arm))
+    if sim:
         from hardware.sim_arm import SimArmBus
 
-        bus: ServoBus = SimArmBus(arm_cfg, resolution=resolution, **cfg.get("sim", {}))
-        camera = SimCamera(bus)
-        source = "sim"
+        bus: ServoBus = SimArmBus(arm_cfg, resolution=resolution, **as_dict(cfg.sim))
     else:
         from hardware.bus import DynamixelBus
-        from hardware.camera import OpenCVCamera
 
-        camera = OpenCVCamera(resolution=resolution, **cfg["camera"])
         bus = DynamixelBus(arm_cfg)
-        source = "dynamixel"
+    try:
+        camera = open_camera(as_dict(cfg.camera), resolution, bus if sim else None)
+    except BaseException:
+        bus.close()
+        raise
+    validity = cfg.record.get("validity", "sim")
+    if validity not in ("sim", "none"):
+        bus.close()
+        raise ValueError(f"record.validity = {validity!r}; allowed: sim, none")
     is_valid = None
-    if rec.get("validity", "sim") == "sim":
-        if args.sim:
+    if validity == "sim":
+        if sim:
             is_valid = bus.is_valid  # type: ignore[attr-defined]
         else:
             from sim.arm import ArmSimulator
 
             is_valid = ArmSimulator(resolution=16).is_valid
-    elif rec.get("validity") != "none":
-        raise ValueError(f"record.validity = {rec.get('validity')!r}; allowed: sim, none")
+    return bus, camera, is_valid
 
+
+def check_source(source: str) -> bool:
+    """True for ``source=sim``; ValueError unless ``sim`` or ``dynamixel``."""
+    if source not in ("sim", "dynamixel"):
+        raise ValueError(f"source = {source!r}; allowed: dynamixel, sim (--sim is short for source=sim)")
+    return source == "sim"
+
+
+def run(cfg: DictConfig) -> RecordSummary:
+    """The command: record ``cfg.frames`` frames into ``cfg.out``."""
+    frames = int(cfg.frames)
+    if frames < 1:
+        raise ValueError(f"frames = {frames}; must be >= 1")
+    sim = check_source(cfg.source)
+    rec = cfg.record
+    resolution = int(rec.resolution)
+    bus, camera, is_valid = open_arm(cfg, resolution, sim)
     manifest = {
-        "joint_names": list(arm_cfg.joint_names),
+        "joint_names": list(bus.config.joint_names),
         "resolution": resolution,
-        "seed": int(rec["seed"]),
-        "source": source,
-        "arm": arm_cfg.to_dict(),
+        "seed": int(rec.seed),
+        "poses": POSE_RULE if is_valid is not None else "uniform-in-limits/2",
+        "source": "sim" if sim else "dynamixel",
+        "arm": bus.config.to_dict(),
         "camera": camera.info(),
         "white_wall": bool(rec.get("white_wall", True)),
     }
-    with bus, camera, RecordingWriter(args.out, manifest) as writer:
+    with bus, camera, RecordingWriter(cfg.out, manifest) as writer:
         summary = record(
-            bus, camera, writer, args.frames, int(rec["seed"]), is_valid=is_valid,
-            settle_delay=float(rec.get("settle_delay", 0.0)),
-            min_frame_interval=float(rec.get("min_frame_interval", 0.0)), progress=not args.no_progress,
+            bus, camera, writer, frames, int(rec.seed), is_valid=is_valid,
+            settle_delay=float(rec.settle_delay), min_frame_interval=float(rec.min_frame_interval),
+            progress=bool(cfg.progress), allow_unsettled=bool(rec.allow_unsettled),
         )
     print(
-        f"{args.out}: {summary.total} frames ({summary.recorded} new, resumed at {summary.start}), "
+        f"{cfg.out}: {summary.total} frames ({summary.recorded} new, resumed at {summary.start}), "
         f"{summary.elapsed_s:.1f} s, {summary.fps:.1f} frames/s, settle timeouts {summary.unsettled}, "
         f"|measured - goal| max {summary.max_error:.4f} rad, mean {summary.mean_error:.4f} rad"
     )
     return summary
+
+
+def main(argv: list[str] | None = None) -> RecordSummary | None:
+    return run_command("record", run, __doc__, argv)
 
 
 if __name__ == "__main__":

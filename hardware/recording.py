@@ -9,7 +9,14 @@ A recording is a folder::
 Frame i is written atomically (temporary file, fsync, rename) *before* row i is appended and fsynced, so a
 row never exists without its frame. A killed recorder leaves at most a truncated last line and an orphan
 frame or temporary file; :class:`RecordingWriter` repairs both when it resumes. :func:`read_recording`
-refuses anything else with a one-line error naming the file.
+refuses anything else with a one-line error naming the file: besides a damaged table or a missing frame, a
+measured or commanded angle outside the manifest's ``arm.limits`` (by more than :data:`ANGLE_TOLERANCE`) and a
+timestamp that does not increase. :meth:`Recording.load_frames` warns, with counts, about near-uniform
+frames (black, blown out or flat: a lens cap, a lamp, a camera that lost its exposure).
+
+Resuming refuses any change of what the frames mean (:func:`resume_difference`): seed, pose rule, source,
+resolution, joint set, the arm's calibration (offsets, directions), limits and rest pose, and the camera
+settings (stored as structured values, never a repr).
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ import datetime
 import io
 import json
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,8 +38,53 @@ from selfmodel.io import atomic_write_bytes, atomic_write_json
 FORMAT = "selfmodel-recording"
 VERSION = 1
 MANIFEST, JOINTS, FRAMES = "manifest.json", "joints.csv", "frames"
-# manifest keys that must agree when a recording is resumed
-RESUME_KEYS = ("format", "version", "joint_names", "resolution", "seed", "source")
+# manifest keys that must agree when a recording is resumed (arm: only the keys that change what q means)
+RESUME_KEYS = ("format", "version", "joint_names", "resolution", "seed", "poses", "source", "camera")
+ARM_RESUME_KEYS = ("ids", "joint_names", "offsets", "directions", "limits", "rest")
+# how far (rad) a stored angle may lie outside the manifest's arm.limits: overshoot and settling, no more
+ANGLE_TOLERANCE = 0.05
+# a frame whose grey levels have a standard deviation below this (0..255 scale) is near-uniform
+UNIFORM_STD = 3.0
+
+
+def _plain(value: Any) -> Any:
+    """JSON's view of a value (tuples become lists), so a new manifest compares equal to a stored one."""
+    return json.loads(json.dumps(value))
+
+
+def first_difference(old: Any, new: Any, key: str) -> tuple[str, Any, Any] | None:
+    """The first setting (dotted key) where two nested manifest values differ, with both values."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        for k in sorted(set(old) | set(new), key=str):
+            if (d := first_difference(old.get(k), new.get(k), f"{key}.{k}")) is not None:
+                return d
+        return None
+    return None if old == new else (key, old, new)
+
+
+def resume_difference(stored: dict[str, Any], new: dict[str, Any]) -> tuple[str, Any, Any] | None:
+    """The first setting that differs between a stored manifest and the one a resumed session would write."""
+    new = _plain(new)
+    for key in RESUME_KEYS:
+        if (d := first_difference(stored.get(key), new.get(key), key)) is not None:
+            return d
+    old_arm, new_arm = stored.get("arm") or {}, new.get("arm") or {}
+    for key in ARM_RESUME_KEYS:
+        if (d := first_difference(old_arm.get(key), new_arm.get(key), f"arm.{key}")) is not None:
+            return d
+    return None
+
+
+def uniform_frames(frames: np.ndarray) -> dict[str, np.ndarray]:
+    """Indices of near-uniform frames among (N, H, W, 3) uint8: ``black``, ``blown_out`` and ``flat`` (the rest)."""
+    grey = frames.astype(np.float32).mean(axis=-1).reshape(len(frames), -1)
+    std, mean = grey.std(axis=1), grey.mean(axis=1)
+    uniform = std < UNIFORM_STD
+    return {
+        "black": np.flatnonzero(uniform & (mean < 40)),
+        "blown_out": np.flatnonzero(uniform & (mean > 215)),
+        "flat": np.flatnonzero(uniform & (mean >= 40) & (mean <= 215)),
+    }
 
 
 def csv_header(n_joints: int) -> list[str]:
@@ -93,10 +146,20 @@ class Recording:
         return frame
 
     def load_frames(self) -> np.ndarray:
-        """All frames, (N, H, W, 3) uint8."""
+        """All frames, (N, H, W, 3) uint8; warns (counts and the first file) if some are near-uniform."""
         out = np.empty((len(self), self.resolution, self.resolution, 3), np.uint8)
         for i in range(len(self)):
             out[i] = self.load_frame(i)
+        bad = uniform_frames(out)
+        n_bad = sum(len(v) for v in bad.values())
+        if n_bad:
+            first = min(int(v[0]) for v in bad.values() if len(v))
+            warnings.warn(
+                f"{self.path}: {n_bad} of {len(self)} frames are near-uniform ({len(bad['black'])} black, "
+                f"{len(bad['blown_out'])} blown out, {len(bad['flat'])} flat; first {self.frame_path(first)}): "
+                "check the camera, its exposure and the lighting",
+                stacklevel=2,
+            )
         return out
 
 
@@ -159,6 +222,38 @@ def _parse_rows(file: Path, n_joints: int) -> tuple[np.ndarray, bool]:
     return np.asarray(rows, np.float64).reshape(-1, len(expected)), False
 
 
+def _check_values(path: Path, manifest: dict[str, Any], rows: np.ndarray, n: int) -> None:
+    """Angles inside the manifest's arm.limits (within ANGLE_TOLERANCE), timestamps strictly increasing."""
+    file = path / JOINTS
+    limits = (manifest.get("arm") or {}).get("limits")
+    try:
+        lim = np.asarray(limits, dtype=np.float64)
+    except (TypeError, ValueError):
+        lim = np.zeros(0)
+    if lim.shape != (n, 2):
+        raise ValueError(
+            f"{path / MANIFEST} has arm.limits {limits!r}; need {n} [low, high] pairs in radians to check the angles"
+        )
+    for name, cols in (("measured", slice(1, 1 + n)), ("commanded", slice(1 + n, 1 + 2 * n))):
+        q = rows[:, cols]
+        outside = (q < lim[:, 0] - ANGLE_TOLERANCE) | (q > lim[:, 1] + ANGLE_TOLERANCE)
+        if outside.any():
+            i, j = (int(v) for v in np.argwhere(outside)[0])
+            raise ValueError(
+                f"{file} line {i + 2}: {name} angle of joint {j} ({manifest['joint_names'][j]}) = {q[i, j]:.4f} rad "
+                f"is outside arm.limits [{lim[j, 0]:.4f}, {lim[j, 1]:.4f}] of {MANIFEST} (tolerance "
+                f"{ANGLE_TOLERANCE} rad): wrong calibration or a corrupt table"
+            )
+    ts = rows[:, -1]
+    back = np.flatnonzero(np.diff(ts) <= 0)
+    if len(back):
+        k = int(back[0]) + 1
+        raise ValueError(
+            f"{file} line {k + 2}: timestamp {ts[k]:.6f} is not after the previous row's {ts[k - 1]:.6f}; "
+            "rows must be in recording order"
+        )
+
+
 def read_recording(path: str | os.PathLike) -> Recording:
     """Open and validate a recording (manifest, joint table, every frame file present; frames decode lazily).
 
@@ -174,6 +269,7 @@ def read_recording(path: str | os.PathLike) -> Recording:
             f"{file} line {len(rows) + 2} is truncated (the recorder was interrupted); resume it with "
             f"`python -m hardware.record --out {path} ...` to repair the recording"
         )
+    _check_values(path, manifest, rows, n)
     for i in range(len(rows)):
         frame = path / FRAMES / frame_name(i)
         if not frame.is_file():
@@ -202,21 +298,22 @@ class RecordingWriter:
         self.resolution = int(manifest["resolution"])
         new = {"format": FORMAT, "version": VERSION, **manifest}
         session = {"started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
+        self.last_timestamp = -np.inf
         if (self.path / MANIFEST).exists():
             stored = read_manifest(self.path)
-            for key in RESUME_KEYS:
-                if stored.get(key) != new.get(key):
-                    raise ValueError(
-                        f"cannot resume {self.path}: {key} is {new.get(key)!r} now but "
-                        f"{stored.get(key)!r} in {MANIFEST}; use another --out or the same settings"
-                    )
+            if (diff := resume_difference(stored, new)) is not None:
+                key, old, now = diff
+                raise ValueError(
+                    f"cannot resume {self.path}: {key} is {now!r} now but {old!r} in {MANIFEST}; "
+                    "use another out= folder or the same settings"
+                )
             self.manifest = stored
             self._count = self._repair()
         else:
             if self.path.exists() and any(self.path.iterdir()):
                 raise ValueError(f"{self.path} exists and is not a recording; choose an empty or new --out")
             (self.path / FRAMES).mkdir(parents=True, exist_ok=True)
-            self.manifest = {**new, "sessions": []}
+            self.manifest = {**_plain(new), "sessions": []}
             atomic_write_bytes(self.path / JOINTS, (",".join(csv_header(self.n_joints)) + "\n").encode())
             self._count = 0
         session["start_index"] = self._count
@@ -238,6 +335,8 @@ class RecordingWriter:
         for tmp in (self.path / FRAMES).glob(".*.tmp"):
             tmp.unlink()
         n = len(rows)
+        if n:
+            self.last_timestamp = float(rows[-1, -1])
         if n and not (self.path / FRAMES / frame_name(n - 1)).is_file():
             raise FileNotFoundError(f"missing frame {self.path / FRAMES / frame_name(n - 1)} (row {n - 1})")
         return n
@@ -255,6 +354,11 @@ class RecordingWriter:
                 f"frame must be ({self.resolution}, {self.resolution}, 3) uint8, "
                 f"got {frame.shape} {frame.dtype}"
             )
+        if not float(f"{timestamp:.6f}") > self.last_timestamp:  # as stored: microseconds
+            raise ValueError(
+                f"timestamp {timestamp:.6f} is not after the last row's {self.last_timestamp:.6f} "
+                f"in {self.path / JOINTS}"
+            )
         i = self._count
         atomic_write_bytes(self.path / FRAMES / frame_name(i), encode_png(frame))
         _fsync_dir(self.path / FRAMES)  # the rename must be durable before the row that points at it
@@ -263,6 +367,7 @@ class RecordingWriter:
         self._csv.flush()
         os.fsync(self._csv.fileno())
         self._count += 1
+        self.last_timestamp = float(f"{timestamp:.6f}")
         return i
 
     def close(self) -> None:

@@ -1,5 +1,6 @@
 # The real arm: four Dynamixel XL330-M288-T on a U2D2 (see docs/real_arm.md).
-# Used by `python -m hardware.record`; override any key on its command line, e.g. arm.port=/dev/ttyUSB1.
+# Shared by the hardware commands (conf/hardware/{record,calibrate,reboot,calibrate_camera,preview}.yaml);
+# override any key on their command line, e.g. python -m hardware.record out=DIR frames=100 arm.port=/dev/ttyUSB1.
 arm:
   port: /dev/ttyUSB0          # U2D2 serial device (Windows: COM3, macOS: /dev/tty.usbserial-XXXX)
   baudrate: 57600             # the XL330 factory default; 1000000 is faster once set in Dynamixel Wizard
@@ -18,6 +19,9 @@ arm:
   settle_tol: 0.02            # rad (about 13 ticks)
   settle_timeout: 3.0         # s
   poll_interval: 0.01         # s
+  max_velocity: 1.5           # rad/s per joint (~86 deg/s): written as Profile Velocity at connect
+  max_acceleration: 6.0       # rad/s^2: written as Profile Acceleration; goals are interpolated within both
+  command_period: 0.02        # s between interpolated goals on the wire (50 Hz)
 camera:
   source: 0                   # device index, /dev/videoN, or a video file to replay
   capture_size: [640, 480]
@@ -25,6 +29,7 @@ camera:
   timeout: 2.0                # s without a frame -> TimeoutError
   flush: 2                    # stale frames dropped after each move
   crop: true                  # centre square crop before resizing
+  calibration: null           # camera YAML of python -m hardware.calibrate_camera (stored in the manifest)
 record:
   resolution: 100             # square frame side stored on disk
   seed: 0                     # pose sequence; resuming needs the same seed
@@ -32,6 +37,7 @@ record:
   settle_delay: 0.1           # s to let the arm stop swinging after it reached the goal
   min_frame_interval: 0.0     # s, wall clock, between frames (pacing)
   white_wall: true            # recorded in front of a plain white wall (enables background compositing)
+  allow_unsettled: false      # true: record a frame even when the joints did not settle (else: stop)
 sim:                          # only with --sim
   speed: 6.0                  # rad/s
   variant: intact

@@ -13,7 +13,8 @@ def fake():
 
 @pytest.fixture
 def arm_config(fake):
-    return ArmConfig(port=fake.port, baudrate=1_000_000, retries=2, settle_timeout=1.0)
+    return ArmConfig(port=fake.port, baudrate=1_000_000, retries=2, settle_timeout=1.0, max_velocity=8.0,
+                     max_acceleration=80.0)
 
 
 class ConstantCamera:
@@ -41,7 +42,7 @@ def sim_recording(tmp_path_factory):
     path = tmp_path_factory.mktemp("rec") / "sim"
     bus = SimArmBus(ArmConfig(), resolution=32)
     manifest = {"joint_names": list(bus.config.joint_names), "resolution": 32, "seed": 5, "source": "sim",
-                "white_wall": True}
+                "white_wall": True, "arm": bus.config.to_dict()}
     with RecordingWriter(path, manifest) as writer:
         record(bus, SimCamera(bus), writer, 20, seed=5, is_valid=bus.is_valid, progress=False)
     return path

@@ -45,7 +45,8 @@ def test_calibration_offsets_and_directions(fake):
     with DynamixelBus(cfg) as bus:
         bus.enable_torque()
         bus.write_goals(goals)
-        np.testing.assert_allclose(bus.wait_until_settled(), goals, atol=2 * math.pi / 4096)
+        q = bus.wait_until_settled(tol=2 * math.pi / 4096)
+        np.testing.assert_allclose(q, goals, atol=2 * math.pi / 4096)
 
 
 def test_goal_outside_limits_is_refused_before_anything_is_sent(fake, arm_config):
@@ -109,7 +110,8 @@ def test_torque_off_after_an_exception_inside_a_recording(fake, arm_config, tmp_
             raise RuntimeError("camera unplugged")
 
     names = list(arm_config.joint_names)
-    manifest = {"joint_names": names, "resolution": 16, "seed": 1, "source": "dynamixel"}
+    manifest = {"joint_names": names, "resolution": 16, "seed": 1, "source": "dynamixel",
+                "arm": arm_config.to_dict()}
     bus = DynamixelBus(arm_config)
     writer = RecordingWriter(tmp_path / "r", manifest)
     with pytest.raises(RuntimeError, match="camera unplugged"), writer as w:

@@ -10,7 +10,7 @@ import pytest
 
 from hardware.camera import SimCamera
 from hardware.config import ArmConfig
-from hardware.record import DEFAULT_CONFIG, load_config, pose_for_index, record
+from hardware.record import DEFAULT_CONFIG, load_config, pose_for_index, reachable_from_rest, record
 from hardware.recording import RecordingWriter, read_recording
 from hardware.sim_arm import SimArmBus
 
@@ -27,7 +27,8 @@ def _rows(path: Path) -> int:
 def _check_complete(path: Path, n: int, seed: int, bus: SimArmBus) -> None:
     rec = read_recording(path)
     assert len(rec) == n
-    expected = np.stack([pose_for_index(seed, i, bus.limits, bus.is_valid) for i in range(n)])
+    pose_ok = reachable_from_rest(np.asarray(bus.config.rest), bus.is_valid)
+    expected = np.stack([pose_for_index(seed, i, bus.limits, pose_ok) for i in range(n)])
     np.testing.assert_allclose(rec.goal, expected, atol=1e-7)  # same pose sequence, none lost or repeated
     np.testing.assert_allclose(rec.q, rec.goal, atol=bus.config.settle_tol)
     assert rec.load_frames().shape == (n, 32, 32, 3)
@@ -36,8 +37,8 @@ def _check_complete(path: Path, n: int, seed: int, bus: SimArmBus) -> None:
 
 def test_sim_recording_killed_with_sigkill_resumes_without_lost_or_duplicated_frames(tmp_path):
     out = tmp_path / "rec"
-    cmd = [sys.executable, "-m", "hardware.record", "--sim", "--out", str(out), "--frames", "20",
-           "--no-progress", "record.resolution=32", "record.seed=11", "record.min_frame_interval=0.05"]
+    cmd = [sys.executable, "-m", "hardware.record", "--sim", f"out={out}", "frames=20",
+           "progress=false", "record.resolution=32", "record.seed=11", "record.min_frame_interval=0.05"]
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 60
@@ -57,7 +58,8 @@ def test_sim_recording_killed_with_sigkill_resumes_without_lost_or_duplicated_fr
 
 def test_exception_after_k_frames_then_resume(tmp_path):
     bus = SimArmBus(ArmConfig(), resolution=32)
-    manifest = {"joint_names": list(bus.config.joint_names), "resolution": 32, "seed": 4, "source": "sim"}
+    manifest = {"joint_names": list(bus.config.joint_names), "resolution": 32, "seed": 4, "source": "sim",
+                "arm": bus.config.to_dict()}
 
     def crash(i):
         if i == 4:

@@ -6,7 +6,8 @@ import pytest
 
 from hardware.recording import JOINTS, MANIFEST, RecordingWriter, frame_name, read_recording
 
-MANIFEST_BASE = {"joint_names": ["a", "b", "c", "d"], "resolution": 8, "seed": 0, "source": "test"}
+MANIFEST_BASE = {"joint_names": ["a", "b", "c", "d"], "resolution": 8, "seed": 0, "source": "test",
+                 "arm": {"limits": [[-1.6, 1.6]] * 4}}
 
 
 def _write(path, n):
