@@ -100,6 +100,7 @@ class FakeServo:
         self.update()
         self.table[70] |= bits
         self.table[64] = 0
+        self.fault_time = time.monotonic()
 
     def reboot(self) -> None:
         """Reboot instruction: hardware error cleared, RAM back to its defaults (torque off, goal = here)."""
@@ -154,6 +155,7 @@ class FakeDynamixelBus:
         positions = list(positions) if positions is not None else [2048] * len(ids)
         self.servos = {i: FakeServo(i, pos, speed) for i, pos in zip(ids, positions, strict=True)}
         self.silent = False
+        self.alert_bit = True  # False: a faulted servo's status packets lack bit 7 (only address 70 tells)
         self.corrupt_replies = 0
         self.packets: list[p.Packet] = []
         self.packet_times: list[float] = []
@@ -226,7 +228,9 @@ class FakeDynamixelBus:
 
     def _status(self, dxl_id: int, error: int = 0, params: bytes = b"") -> bytes:
         servo = self.servos.get(dxl_id)
-        raw = p.encode_status(dxl_id, servo.error_byte(error) if servo else error, params)
+        if servo is not None and self.alert_bit:
+            error = servo.error_byte(error)
+        raw = p.encode_status(dxl_id, error, params)
         if self.corrupt_replies > 0:
             self.corrupt_replies -= 1
             raw = raw[:-1] + bytes(((raw[-1] + 1) & 0xFF,))

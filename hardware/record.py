@@ -215,6 +215,7 @@ def check_source(source: str) -> bool:
 
 def run(cfg: DictConfig) -> RecordSummary:
     """The command: record ``cfg.frames`` frames into ``cfg.out``."""
+    out = str(cfg.out)  # a missing mandatory value fails here, before the arm is touched
     frames = int(cfg.frames)
     if frames < 1:
         raise ValueError(f"frames = {frames}; must be >= 1")
@@ -232,14 +233,14 @@ def run(cfg: DictConfig) -> RecordSummary:
         "camera": camera.info(),
         "white_wall": bool(rec.get("white_wall", True)),
     }
-    with bus, camera, RecordingWriter(cfg.out, manifest) as writer:
+    with bus, camera, RecordingWriter(out, manifest) as writer:
         summary = record(
             bus, camera, writer, frames, int(rec.seed), is_valid=is_valid,
             settle_delay=float(rec.settle_delay), min_frame_interval=float(rec.min_frame_interval),
             progress=bool(cfg.progress), allow_unsettled=bool(rec.allow_unsettled),
         )
     print(
-        f"{cfg.out}: {summary.total} frames ({summary.recorded} new, resumed at {summary.start}), "
+        f"{out}: {summary.total} frames ({summary.recorded} new, resumed at {summary.start}), "
         f"{summary.elapsed_s:.1f} s, {summary.fps:.1f} frames/s, settle timeouts {summary.unsettled}, "
         f"|measured - goal| max {summary.max_error:.4f} rad, mean {summary.mean_error:.4f} rad"
     )
