@@ -88,7 +88,8 @@ def test_near_uniform_frames_are_counted_in_a_warning(tmp_path):
     frames[2] = np.full((8, 8, 3), 3, np.uint8)
     frames[4] = np.full((8, 8, 3), 255, np.uint8)
     _write(tmp_path / "r", 6, frames=frames)
-    with pytest.warns(UserWarning, match=r"3 of 6 frames are near-uniform \(2 black, 1 blown out, 0 flat; first .*000001\.png"):
+    expected = r"3 of 6 frames are near-uniform \(2 black, 1 blown out, 0 flat; first .*000001\.png"
+    with pytest.warns(UserWarning, match=expected):
         read_recording(tmp_path / "r").load_frames()
     _write(tmp_path / "ok", 2)
     with warnings.catch_warnings():
