@@ -1,0 +1,52 @@
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from hardware.camera_yaml import from_camera_spec
+from hardware.preview import main as preview_main
+from sim.camera import CameraSpec
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_sim_camera_calibration_projects_like_the_simulator():
+    spec = CameraSpec(position=(0.9, 0.2, 0.3), look_at=(0, 0, 0.1), resolution=64)
+    calib = from_camera_spec(spec)
+    pts = np.random.default_rng(0).uniform(-0.15, 0.15, (50, 3))
+    uv_sim, _ = spec.project(pts)
+    np.testing.assert_allclose(calib.project(pts), uv_sim - 0.5, atol=1e-9)  # OpenCV pixel centres
+
+
+def test_preview_runs_in_sim_and_writes_its_contact_sheet(tmp_path, capsys):
+    out = tmp_path / "sheet.png"
+    rows = preview_main(["--sim", f"out={out}", "preview.poses=2", "preview.sim_resolution=96",
+                         "record.resolution=48", "preview.points=800"])
+    sheet = cv2.imread(str(out))
+    assert sheet.shape == (2 * 240, 3 * 240, 3)
+    assert len(rows) == 2 and all(r.on_mask > 0.9 for r in rows)  # the silhouette sits on the arm
+    np.testing.assert_allclose(rows[0].q, 0.0, atol=0.02)
+    assert "contact sheet of 2 poses" in capsys.readouterr().out
+
+
+def test_preview_errors_are_one_line_exit_2(tmp_path):
+    done = subprocess.run([sys.executable, "-m", "hardware.preview", f"out={tmp_path / 'x.png'}",
+                           "arm.port=/dev/ttyNOPE"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "arm.port: serial port /dev/ttyNOPE does not exist" in lines[0], done.stderr
+
+
+def test_a_wrong_calibration_shows_in_the_on_mask_share():
+    from hardware.preview import on_mask_share, silhouette_points
+    from sim.arm import ArmSimulator
+
+    simulator = ArmSimulator(resolution=96)
+    q = np.array([0.3, 0.6, -0.4, 0.2])
+    mask = simulator.render(q).rgb.max(axis=-1) < 0.35 * 255
+    good = from_camera_spec(simulator.camera)
+    moved = from_camera_spec(CameraSpec(look_at=(0.0, 0.1, 0.0), resolution=96))  # turned by 5.7 degrees
+    assert on_mask_share(silhouette_points(simulator, good, q, 800), mask) > 0.9
+    assert on_mask_share(silhouette_points(simulator, moved, q, 800), mask) < 0.6
