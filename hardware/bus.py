@@ -20,6 +20,7 @@ import time
 import warnings
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -43,6 +44,7 @@ ADDR_MOVING = 122  # 1 byte
 ADDR_PRESENT_POSITION = 132  # 4 bytes, signed
 POSITION_CONTROL_MODE = 3
 DRIVE_MODE_TIME_BASED = 0x04
+FOLLOWING_ERROR = 0.3  # rad behind the goal sent 0.25 s earlier: reason to read the hardware error status
 VELOCITY_UNIT = 0.229 * 2 * math.pi / 60  # rad/s per Profile Velocity unit
 ACCELERATION_UNIT = 214.577 * 2 * math.pi / 3600  # rad/s^2 per Profile Acceleration unit
 
@@ -60,6 +62,21 @@ def profile_units(max_velocity: float, max_acceleration: float) -> tuple[int, in
     limits (rounded down) and never 0 (which would mean unlimited)."""
     return (max(1, math.floor(max_velocity / VELOCITY_UNIT + 1e-9)),
             max(1, math.floor(max_acceleration / ACCELERATION_UNIT + 1e-9)))
+
+
+LATENCY_SYSFS = Path("/sys/bus/usb-serial/devices")
+
+
+def latency_timer_ms(port: str, sysfs: Path = LATENCY_SYSFS) -> int | None:
+    """The FTDI latency timer (ms) of a USB serial port such as the U2D2's, or None where there is none.
+
+    Linux's default is 16 ms: every reply then waits up to 16 ms in the adapter, so one sync read takes
+    about 16 ms instead of about 1 ms at 1 Mbps. 1 ms is what ROBOTIS recommends.
+    """
+    try:
+        return int((sysfs / Path(os.path.realpath(port)).name / "latency_timer").read_text().strip())
+    except (OSError, ValueError):
+        return None
 
 
 class BusError(RuntimeError):
@@ -161,7 +178,11 @@ class ServoBus(ABC):
             self.write_goals(row)
             deadline += cfg.command_period
             if (k + 1) % poll_every == 0:
-                self.read_positions()  # a shut-down servo reports itself here (ServoFaultError)
+                # a shut-down servo reports itself here (alert bit: ServoFaultError); one that lags far
+                # behind its goals is asked for its hardware error, in case the bus does not set the bit
+                lag = np.abs(self.read_positions() - steps[max(0, k - poll_every)])
+                if lag.max() > FOLLOWING_ERROR:
+                    self.check_faults()
             wait = deadline - self._now()
             if wait > 0:
                 self._sleep(wait)
@@ -240,6 +261,14 @@ class DynamixelBus(ServoBus):
             raise FileNotFoundError(
                 f"arm.port: serial port {config.port} does not exist (is the U2D2 plugged in?)"
             )
+        latency = latency_timer_ms(config.port)
+        if latency is not None and latency > 1:
+            name = Path(os.path.realpath(config.port)).name
+            warnings.warn(
+                f"the latency timer of {name} is {latency} ms, so every servo read waits for it; set it to 1 ms: "
+                f"echo 1 | sudo tee {LATENCY_SYSFS / name / 'latency_timer'} (docs/real_arm.md)",
+                stacklevel=2,
+            )
         self._port = sdk.PortHandler(config.port)
         self._ph = sdk.PacketHandler(2.0)
         try:
@@ -281,11 +310,14 @@ class DynamixelBus(ServoBus):
             self._port.is_using = False  # left set by the SDK when a transfer was interrupted
             value, result, error = fn()
             if result == sdk.COMM_SUCCESS:
+                if error & p.ERRBIT_ALERT:  # the hardware error explains whatever else the reply says
+                    if alert == "ignore":
+                        return value
+                    if dxl_id is not None:
+                        self._raise_fault(dxl_id)
                 if error & ~p.ERRBIT_ALERT:
                     text = self._ph.getRxPacketError(error & ~p.ERRBIT_ALERT)
                     raise BusError(f"{what}: servo reported {text} (error {error})")
-                if error & p.ERRBIT_ALERT and alert == "fault" and dxl_id is not None:
-                    self._raise_fault(dxl_id)
                 return value
             results.append(result)
         attempts = len(results)
@@ -430,18 +462,18 @@ class DynamixelBus(ServoBus):
                 data, result, error = self._ph.readRx(self._port, dxl_id, size)
                 if result != self._sdk.COMM_SUCCESS:
                     return None, result, 0
-                if len(data) != size and not error & ~p.ERRBIT_ALERT:
+                if len(data) != size and not error:
                     return None, self._sdk.COMM_RX_CORRUPT, 0
-                out[dxl_id] = (int.from_bytes(bytes(data), "little"), error)
+                out[dxl_id] = (int.from_bytes(bytes(data), "little") if len(data) == size else 0, error)
             return out, result, 0
 
         replies = self._call(what, txrx)
         for dxl_id, (_, error) in replies.items():
-            if error & ~p.ERRBIT_ALERT:
-                raise BusError(f"{what}: ID {dxl_id} reported {self._ph.getRxPacketError(error)} (error {error})")
-        for dxl_id, (_, error) in replies.items():
             if error & p.ERRBIT_ALERT:
                 self._raise_fault(dxl_id)
+        for dxl_id, (_, error) in replies.items():
+            if error:
+                raise BusError(f"{what}: ID {dxl_id} reported {self._ph.getRxPacketError(error)} (error {error})")
         return replies
 
     def read_positions(self) -> np.ndarray:

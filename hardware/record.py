@@ -28,12 +28,14 @@ from omegaconf import DictConfig
 from hardware.bus import ServoBus, ServoFaultError, SettleTimeoutError
 from hardware.cli import StoppedError, as_dict, run_command
 from hardware.config import ArmConfig
-from hardware.motion import path_is_valid
+from hardware.motion import path_is_valid, plan, profile_duration
 from hardware.recording import RecordingWriter
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "conf" / "hardware" / "xl330.yaml"
 # How pose i is drawn (stored in the manifest; resuming needs the same rule)
 POSE_RULE = "uniform-in-limits, valid, straight free path from rest/2"
+# per frame besides the move, on the real arm (s): servo lag and settling, camera flush and read, disk
+FRAME_OVERHEAD_S = 0.3
 
 
 def pose_for_index(
@@ -58,6 +60,31 @@ def reachable_from_rest(
         return None
     rest = np.asarray(rest, dtype=np.float64)
     return lambda q: bool(is_valid(q)) and path_is_valid(rest, q, is_valid)
+
+
+def estimate_seconds(
+    config: ArmConfig, seed: int, n_frames: int, is_valid: Callable[[np.ndarray], bool] | None,
+    per_frame_s: float, sample: int = 200,
+) -> tuple[float, float]:
+    """(motion seconds per frame, estimated total seconds) of recording ``n_frames`` frames.
+
+    Motion: the mean duration of the planned, profile-limited moves between the first ``sample`` poses of the
+    sequence (through the rest pose where the recorder would take that route). ``per_frame_s``: everything
+    else per frame (the servos' lag behind the profile and settling, ``record.settle_delay``, camera flush and
+    read, writing the frame).
+    """
+    rest = np.asarray(config.rest, dtype=np.float64)
+    pose_ok = reachable_from_rest(rest, is_valid)
+    limits = config.limits_array
+    prev, total = rest, 0.0
+    k = max(1, min(sample, n_frames))
+    for i in range(k):
+        goal = pose_for_index(seed, i, limits, pose_ok)
+        for w in plan(prev, goal, is_valid, via=rest):
+            total += profile_duration(float(np.abs(w - prev).max()), config.max_velocity, config.max_acceleration)
+            prev = w
+    motion = total / k
+    return motion, n_frames * (motion + per_frame_s)
 
 
 @dataclass
@@ -234,6 +261,11 @@ def run(cfg: DictConfig) -> RecordSummary:
         "white_wall": bool(rec.get("white_wall", True)),
     }
     with bus, camera, RecordingWriter(out, manifest) as writer:
+        if not sim and len(writer) < frames:
+            motion, total = estimate_seconds(bus.config, int(rec.seed), frames - len(writer), is_valid,
+                                             FRAME_OVERHEAD_S + float(rec.settle_delay))
+            print(f"{out}: {frames - len(writer)} frames to record, about {total / 3600:.1f} h "
+                  f"({motion:.2f} s of motion per frame at arm.max_velocity={bus.config.max_velocity} rad/s)")
         summary = record(
             bus, camera, writer, frames, int(rec.seed), is_valid=is_valid,
             settle_delay=float(rec.settle_delay), min_frame_interval=float(rec.min_frame_interval),

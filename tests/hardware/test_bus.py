@@ -146,3 +146,12 @@ def test_calibrate_reads_the_offsets_of_the_zero_pose():
         cfg = ArmConfig(port=other.port, baudrate=1_000_000, offsets=(7, 7, 7, 7), directions=(-1, 1, 1, 1))
         assert measure_offsets(cfg) == [100, 0, -50, 1024]
         assert other.torque() == [False] * 4
+
+
+def test_latency_timer_is_read_from_sysfs(tmp_path):
+    from hardware.bus import latency_timer_ms
+
+    (tmp_path / "ttyUSB7").mkdir()
+    (tmp_path / "ttyUSB7" / "latency_timer").write_text("16\n")
+    assert latency_timer_ms("/dev/ttyUSB7", sysfs=tmp_path) == 16
+    assert latency_timer_ms("/dev/ttyUSB8", sysfs=tmp_path) is None

@@ -128,3 +128,16 @@ def test_record_errors_are_one_line_exit_2(args, expected):
     assert done.returncode == 2, done.stderr
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and expected in lines[0], done.stderr
+
+
+def test_fault_without_alert_bit_during_a_long_move_is_caught_within_one_settle_timeout(fake, arm_config):
+    import dataclasses
+
+    cfg = dataclasses.replace(arm_config, max_velocity=1.0, max_acceleration=10.0)
+    fake.alert_bit = False
+    with DynamixelBus(cfg) as bus:
+        bus.enable_torque()
+        fake.inject_fault(1, p.HW_OVERLOAD, after_goal_writes=5)
+        with pytest.raises(ServoFaultError, match=r"ID 1 \(base_yaw\).*overload"):
+            bus.move_to(np.array([1.4, 0.0, 0.0, 0.0]))  # 1.5 s of motion
+        assert time.monotonic() - fake.servo(1).fault_time < cfg.settle_timeout

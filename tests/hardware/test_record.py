@@ -96,3 +96,17 @@ def test_sim_arm_moves_at_finite_speed_and_only_with_torque():
     assert abs(q[0] - 1.0) < 2e-3 and bus._now() == pytest.approx(1.5, abs=0.02)
     with pytest.raises(ValueError, match="joint 1"):
         bus.write_goals(np.array([0.0, 2.0, 0.0, 0.0]))
+
+
+def test_time_estimate_is_the_profile_time_of_the_pose_sequence():
+    from hardware.motion import profile_duration
+    from hardware.record import estimate_seconds
+
+    cfg = ArmConfig(max_velocity=1.0, max_acceleration=4.0)
+    motion, total = estimate_seconds(cfg, seed=2, n_frames=10, is_valid=None, per_frame_s=0.5, sample=10)
+    poses = [np.zeros(4)] + [pose_for_index(2, i, cfg.limits_array) for i in range(10)]
+    expected = np.mean([profile_duration(float(np.abs(b - a).max()), 1.0, 4.0) 
+                        for a, b in zip(poses[:-1], poses[1:], strict=True)])
+    assert motion == pytest.approx(expected) and total == pytest.approx(10 * (expected + 0.5))
+    slower, _ = estimate_seconds(ArmConfig(max_velocity=0.5, max_acceleration=4.0), 2, 10, None, 0.0, 10)
+    assert slower > 1.8 * motion
