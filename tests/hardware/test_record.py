@@ -105,7 +105,7 @@ def test_time_estimate_is_the_profile_time_of_the_pose_sequence():
     cfg = ArmConfig(max_velocity=1.0, max_acceleration=4.0)
     motion, total = estimate_seconds(cfg, seed=2, n_frames=10, is_valid=None, per_frame_s=0.5, sample=10)
     poses = [np.zeros(4)] + [pose_for_index(2, i, cfg.limits_array) for i in range(10)]
-    expected = np.mean([profile_duration(float(np.abs(b - a).max()), 1.0, 4.0) 
+    expected = np.mean([profile_duration(float(np.abs(b - a).max()), 1.0, 4.0)
                         for a, b in zip(poses[:-1], poses[1:], strict=True)])
     assert motion == pytest.approx(expected) and total == pytest.approx(10 * (expected + 0.5))
     slower, _ = estimate_seconds(ArmConfig(max_velocity=0.5, max_acceleration=4.0), 2, 10, None, 0.0, 10)
