@@ -17,7 +17,10 @@ board:                # must match the printed board
   square: 0.04        # m, measured on the print
   marker: 0.03        # m
   dictionary: DICT_4X4_50
-board_pose:           # where the board lies on the base: its frame (origin = outer top-left chessboard corner,
+board_pose:           # where the board stands for pose_image: its frame (origin = outer top-left chessboard corner,
                       # x along the printed rows, y down the page, z into the board) in the arm's base frame
-  position: [0.15, -0.14, 0.0]                      # m
-  rotation: [[0, 1, 0], [1, 0, 0], [0, 0, -1]]      # columns: board x, y, z in the base frame (flat, face up)
+                      # (the simulator's world: origin on the yaw axis at shoulder height, z up, x towards the
+                      # camera; the table is at z = -0.12). Default: upright, face towards the camera, against
+                      # the front of the base, centred, the chessboard's top edge 0.10 m above the origin.
+  position: [0.06, -0.14, 0.10]                     # m
+  rotation: [[0, 0, -1], [1, 0, 0], [0, -1, 0]]     # columns: board x (+y), y (down, -z), z (away from camera, -x)

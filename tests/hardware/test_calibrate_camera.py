@@ -94,6 +94,11 @@ def views(tmp_path_factory):
     t_body = np.array([0.05, 0.0, 0.0])
     Image.fromarray(scene.render(r_body, t_body)[:, :, ::-1]).save(folder / "pose.png")
     rb, tb = scene.board_frame_in_body()
+    # the default board_pose of conf/hardware/calibrate_camera.yaml: upright against the base, facing +x
+    r_default = np.array([[0, 0, -1], [1, 0, 0], [0, -1, 0]], float)
+    r_up = r_default @ rb.T
+    Image.fromarray(scene.render(r_up, np.array([0.06, -0.14, 0.10]) - r_up @ tb)[:, :, ::-1]).save(
+        folder / "pose_default.png")
     truth = {"r_base_from_board": r_body @ rb, "t_base_from_board": r_body @ tb + t_body,
              "rotation": scene.cam_rotation_cv, "fy": (H / 2) / math.tan(math.radians(FOVY) / 2)}
     scene.close()
@@ -120,6 +125,16 @@ def test_calibration_recovers_the_known_camera(views, tmp_path, capsys):
 
 
 calib_main = calibrate_main
+
+
+def test_default_board_pose_is_the_documented_upright_placement(views, tmp_path):
+    folder, truth = views
+    out = tmp_path / "camera.yaml"
+    calibrate_main([f"images={folder}", f"pose_image={folder / 'pose_default.png'}", f"out={out}"])
+    calib = read_camera_yaml(out)
+    assert np.linalg.norm(calib.position - CAM_POS) < 0.005
+    cos = (np.trace(calib.R.T @ truth["rotation"]) - 1) / 2
+    assert math.degrees(math.acos(min(1.0, cos))) < 0.5
 
 
 def test_board_prints_at_true_size(tmp_path):
