@@ -135,6 +135,9 @@ class OpenCVCamera:
             "crop": self.crop,
             "flush": self.flush,
             "calibration": None if self.calibration is None else self.calibration.to_dict(),
+            # the same camera for the stored (cropped, resized) frames: what the self-model's rays need
+            "frame_calibration": None if self.calibration is None
+            else self.calibration.for_training_frames(self.resolution, self.crop).to_dict(),
         }
 
     def close(self) -> None:

@@ -82,6 +82,21 @@ class CameraCalibration:
         uv, _ = cv2.projectPoints(np.asarray(points, np.float64).reshape(-1, 1, 3), rvec, tvec, self.K, self.dist)
         return uv.reshape(-1, 2)
 
+    def for_training_frames(self, resolution: int, crop: bool = True) -> CameraCalibration:
+        """The camera of the frames a recording stores: the centre square of this calibrated image (``crop``,
+        as :func:`hardware.camera.to_training_frame` does) resized to ``resolution`` pixels. Pose and distortion
+        (in normalised coordinates) stay; the camera matrix is cropped and scaled (pixel centres at integers:
+        u' = (u - left + 0.5) * s - 0.5)."""
+        w, h = (min(self.width, self.height),) * 2 if crop else (self.width, self.height)
+        left, top = (self.width - w) // 2, (self.height - h) // 2
+        sx, sy = resolution / w, resolution / h
+        return CameraCalibration(
+            width=resolution, height=resolution, fx=self.fx * sx, fy=self.fy * sy,
+            cx=(self.cx - left + 0.5) * sx - 0.5, cy=(self.cy - top + 0.5) * sy - 0.5,
+            distortion=self.distortion, rotation=self.rotation, translation=self.translation,
+            rms_reprojection_px=None if self.rms_reprojection_px is None else self.rms_reprojection_px * sx,
+        )
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "format": FORMAT, "width": int(self.width), "height": int(self.height),

@@ -24,7 +24,7 @@ from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from hardware.bus import BusError
+from hardware.servo import BusError
 from selfmodel.cli import user_error
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf" / "hardware"

@@ -90,61 +90,68 @@ def _masks(frame_rgb: np.ndarray, threshold: float, segmenter: LearnedSegmenter 
     return color, learned
 
 
+def preview_row(
+    frame_bgr: np.ndarray, q: np.ndarray, simulator: ArmSimulator, calib: CameraCalibration, resolution: int,
+    crop: bool, threshold: float, segmenter: LearnedSegmenter | None, points: int,
+) -> PreviewRow:
+    """One row of the contact sheet for a camera frame (H, W, 3) BGR taken at measured angles ``q`` (n,) rad."""
+    if (frame_bgr.shape[1], frame_bgr.shape[0]) != (calib.width, calib.height):
+        raise ValueError(
+            f"camera gives {frame_bgr.shape[1]}x{frame_bgr.shape[0]} images but camera.calibration is for "
+            f"{calib.width}x{calib.height}; set camera.capture_size or calibrate again"
+        )
+    color, learned = _masks(to_training_frame(frame_bgr, resolution, crop), threshold, segmenter)
+    full_color, _ = _masks(np.ascontiguousarray(frame_bgr[:, :, ::-1]), threshold, None)
+    uv = silhouette_points(simulator, calib, q, points)
+    share = on_mask_share(uv, full_color)
+    overlay = frame_bgr.copy()
+    ij = np.round(uv).astype(int)
+    keep = (ij[:, 0] >= 0) & (ij[:, 0] < overlay.shape[1]) & (ij[:, 1] >= 0) & (ij[:, 1] < overlay.shape[0])
+    overlay[ij[keep, 1], ij[keep, 0]] = SILHOUETTE
+    overlay = cv2.addWeighted(frame_bgr, 0.4, overlay, 0.6, 0)
+    label = "q " + " ".join(f"{v:+.2f}" for v in q)
+    learned_img = np.zeros_like(color, np.uint8) if learned is None else learned.astype(np.uint8) * 255
+    tiles = [_tile(overlay, f"{label}  on mask {share:.0%}"), _tile(color.astype(np.uint8) * 255, "colour"),
+             _tile(learned_img, "learned" if learned is not None else "learned: off")]
+    return PreviewRow(q=q, on_mask=share, tiles=tiles)
+
+
 def run(cfg: DictConfig) -> list[PreviewRow]:
+    """The command: move through the preview poses, one contact-sheet row each, write the PNG."""
     out = Path(str(cfg.out))
     if out.suffix.lower() != ".png":
         raise ValueError(f"out = {out}; the contact sheet is a .png file")
     sim = check_source(cfg.source)
     pv = cfg.preview
-    n_poses = int(pv.poses)
-    if n_poses < 1:
-        raise ValueError(f"preview.poses = {n_poses}; must be >= 1")
+    if int(pv.poses) < 1:
+        raise ValueError(f"preview.poses = {pv.poses}; must be >= 1")
     segmenter = None if pv.segmenter is None else LearnedSegmenter(str(pv.segmenter))
     resolution = int(cfg.record.resolution)
     bus, camera, is_valid = open_arm(cfg, int(pv.sim_resolution) if sim else resolution, sim)
     simulator = bus.simulator if sim else ArmSimulator(resolution=16)  # type: ignore[attr-defined]
     calib = camera.calibration
-    if calib is None:
-        if not sim:
-            bus.close()
-            raise ValueError("camera.calibration is null; the preview needs the camera YAML of "
-                             "python -m hardware.calibrate_camera to draw the silhouette")
-        calib = from_camera_spec(simulator.camera)
+    if calib is None and not sim:
+        bus.close()
+        raise ValueError("camera.calibration is null; the preview needs the camera YAML of "
+                         "python -m hardware.calibrate_camera to draw the silhouette")
+    calib = calib or from_camera_spec(simulator.camera)
     rest = np.asarray(bus.config.rest, dtype=np.float64)
     pose_ok = reachable_from_rest(rest, is_valid)
-    poses = [rest] + [pose_for_index(int(cfg.record.seed), i, bus.limits, pose_ok) for i in range(n_poses - 1)]
+    poses = [rest] + [pose_for_index(int(cfg.record.seed), i, bus.limits, pose_ok) for i in range(int(pv.poses) - 1)]
+    crop = bool(cfg.camera.get("crop", True)) and not sim
     rows: list[PreviewRow] = []
     with bus, camera:
         bus.enable_torque()
         try:
-            for goal in poses:
+            for goal in [*poses, rest]:
                 bus.move_to(goal, is_valid, via=rest, max_velocity=float(pv.max_velocity))
                 q = bus.wait_until_settled()
-                full = camera.read_full()
-                if (full.shape[1], full.shape[0]) != (calib.width, calib.height):
-                    raise ValueError(
-                        f"camera gives {full.shape[1]}x{full.shape[0]} images but camera.calibration is for "
-                        f"{calib.width}x{calib.height}; set camera.capture_size or calibrate again"
-                    )
-                crop = bool(cfg.camera.get("crop", True)) and not sim
-                frame_rgb = to_training_frame(full, resolution, crop)  # what a recording stores
-                color, learned = _masks(frame_rgb, float(pv.mask_threshold), segmenter)
-                full_color, _ = _masks(np.ascontiguousarray(full[:, :, ::-1]), float(pv.mask_threshold), None)
-                uv = silhouette_points(simulator, calib, q, int(pv.points))
-                share = on_mask_share(uv, full_color)
-                overlay = full.copy()
-                for u, v in np.round(uv).astype(int):
-                    if 0 <= u < overlay.shape[1] and 0 <= v < overlay.shape[0]:
-                        overlay[v, u] = SILHOUETTE
-                overlay = cv2.addWeighted(full, 0.4, overlay, 0.6, 0)
-                label = "q " + " ".join(f"{v:+.2f}" for v in q)
-                tiles = [_tile(overlay, f"{label}  on mask {share:.0%}"), _tile(color.astype(np.uint8) * 255, "colour"),
-                         _tile(np.zeros_like(color, np.uint8) if learned is None else learned.astype(np.uint8) * 255,
-                               "learned" if learned is not None else "learned: off")]
-                rows.append(PreviewRow(q=q, on_mask=share, tiles=tiles))
-                print(f"pose {len(rows)}: q = {np.round(q, 3).tolist()} rad, silhouette on the colour mask {share:.0%}")
-            bus.move_to(rest, is_valid, via=rest, max_velocity=float(pv.max_velocity))
-            bus.wait_until_settled()
+                if len(rows) == len(poses):
+                    break  # back at rest
+                rows.append(preview_row(camera.read_full(), q, simulator, calib, resolution, crop,
+                                        float(pv.mask_threshold), segmenter, int(pv.points)))
+                print(f"pose {len(rows)}: q = {np.round(q, 3).tolist()} rad, "
+                      f"silhouette on the colour mask {rows[-1].on_mask:.0%}")
         finally:
             bus.disable_torque()
     ok, png = cv2.imencode(".png", contact_sheet(rows))

@@ -25,11 +25,11 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig
 
-from hardware.bus import ServoBus, ServoFaultError, SettleTimeoutError
 from hardware.cli import StoppedError, as_dict, run_command
 from hardware.config import ArmConfig
 from hardware.motion import path_is_valid, plan, profile_duration
 from hardware.recording import RecordingWriter
+from hardware.servo import ServoBus, ServoFaultError, SettleTimeoutError
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "conf" / "hardware" / "xl330.yaml"
 # How pose i is drawn (stored in the manifest; resuming needs the same rule)

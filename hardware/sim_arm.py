@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hardware.bus import ServoBus
 from hardware.config import ArmConfig
+from hardware.servo import ServoBus
 
 
 class SimArmBus(ServoBus):

@@ -50,3 +50,23 @@ def test_a_wrong_calibration_shows_in_the_on_mask_share():
     moved = from_camera_spec(CameraSpec(look_at=(0.0, 0.1, 0.0), resolution=96))  # turned by 5.7 degrees
     assert on_mask_share(silhouette_points(simulator, good, q, 800), mask) > 0.9
     assert on_mask_share(silhouette_points(simulator, moved, q, 800), mask) < 0.6
+
+
+def test_calibration_of_the_stored_frames_follows_the_crop_and_resize():
+    import cv2 as cv
+
+    from hardware.camera import to_training_frame
+    from hardware.camera_yaml import CameraCalibration
+
+    calib = CameraCalibration(640, 480, 600.0, 590.0, 322.0, 236.0, (0.0,) * 5,
+                              ((0, 0, -1), (1, 0, 0), (0, -1, 0)), (1.0, 0.0, 0.0))
+    frames = calib.for_training_frames(96)
+    pts = np.array([[0.0, 0.05, 0.03], [0.0, -0.1, -0.08], [0.05, 0.12, 0.1]])
+    for point, expected in zip(pts, frames.project(pts), strict=True):
+        img = np.zeros((480, 640, 3), np.uint8)
+        u, v = calib.project(point[None])[0]
+        cv.circle(img, (int(round(u * 16)), int(round(v * 16))), 80, (255, 255, 255), -1, cv.LINE_AA, shift=4)
+        small = to_training_frame(img, 96).astype(np.float64)[..., 0]
+        ys, xs = np.mgrid[:96, :96]
+        centroid = np.array([(xs * small).sum(), (ys * small).sum()]) / small.sum()
+        np.testing.assert_allclose(centroid, expected, atol=0.05)
