@@ -25,6 +25,7 @@ from hardware.camera import OpenCVCamera
 from hardware.camera_yaml import CameraCalibration, write_camera_yaml
 from hardware.charuco import BoardSpec, calibrate
 from hardware.cli import as_dict, run_command
+from selfmodel.io import atomic_write
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
 GOOD_RMS_PX = 0.5  # reprojection residual below which a calibration is good (see docs/real_arm.md)
@@ -36,8 +37,6 @@ def board_spec(cfg: DictConfig) -> BoardSpec:
 
 def print_board(spec: BoardSpec, path: str | Path, dpi: int) -> Path:
     """Write the board at true size (``spec.square`` metres per square at ``dpi``) as PNG or PDF; atomically."""
-    from selfmodel.io import atomic_write
-
     path = Path(path)
     if path.suffix.lower() not in (".png", ".pdf"):
         raise ValueError(f"print = {path}; the board is written as .png or .pdf")

@@ -81,6 +81,9 @@ def run_command(
             return None
         cfg = compose_config(config_name, argv)
         return fn(cfg)
+    except KeyboardInterrupt:
+        print("interrupted (torque is off); run the same command again to resume a recording", file=sys.stderr)
+        sys.exit(130)
     except Exception as err:  # noqa: BLE001 - sorted into user/hardware errors and bugs below
         cause = user_error(err)
         if cause is None and isinstance(err, (HydraException, *HARDWARE_ERRORS)):

@@ -25,11 +25,15 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig
 
+from hardware.bus import DynamixelBus
+from hardware.camera import open_camera
 from hardware.cli import StoppedError, as_dict, run_command
 from hardware.config import ArmConfig
 from hardware.motion import path_is_valid, plan, profile_duration
 from hardware.recording import RecordingWriter
 from hardware.servo import ServoBus, ServoFaultError, SettleTimeoutError
+from hardware.sim_arm import SimArmBus
+from sim.arm import ArmSimulator
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "conf" / "hardware" / "xl330.yaml"
 # How pose i is drawn (stored in the manifest; resuming needs the same rule)
@@ -202,33 +206,24 @@ def load_config(path: str | Path, overrides: list[str]) -> dict[str, Any]:
 
 def open_arm(cfg: DictConfig, resolution: int, sim: bool):
     """(bus, camera, validity test) for ``source=sim`` or the real arm; nothing moves yet."""
-    from hardware.camera import open_camera
-
     arm_cfg = ArmConfig.from_dict(as_dict(cfg.arm))
+    validity = cfg.record.get("validity", "sim")
+    if validity not in ("sim", "none"):
+        raise ValueError(f"record.validity = {validity!r}; allowed: sim, none")
     if sim:
-        from hardware.sim_arm import SimArmBus
-
         bus: ServoBus = SimArmBus(arm_cfg, resolution=resolution, **as_dict(cfg.sim))
     else:
-        from hardware.bus import DynamixelBus
-
         bus = DynamixelBus(arm_cfg)
     try:
         camera = open_camera(as_dict(cfg.camera), resolution, bus if sim else None)
     except BaseException:
         bus.close()
         raise
-    validity = cfg.record.get("validity", "sim")
-    if validity not in ("sim", "none"):
-        bus.close()
-        raise ValueError(f"record.validity = {validity!r}; allowed: sim, none")
     is_valid = None
     if validity == "sim":
         if sim:
             is_valid = bus.is_valid  # type: ignore[attr-defined]
         else:
-            from sim.arm import ArmSimulator
-
             is_valid = ArmSimulator(resolution=16).is_valid
     return bus, camera, is_valid
 

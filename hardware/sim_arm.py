@@ -13,6 +13,7 @@ import numpy as np
 
 from hardware.config import ArmConfig
 from hardware.servo import ServoBus
+from sim.arm import ArmSimulator
 
 
 class SimArmBus(ServoBus):
@@ -44,8 +45,6 @@ class SimArmBus(ServoBus):
     @property
     def simulator(self):
         if self._simulator is None:
-            from sim.arm import ArmSimulator
-
             self._simulator = ArmSimulator(variant=self.variant, resolution=self.resolution)
         return self._simulator
 

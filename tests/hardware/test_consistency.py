@@ -91,6 +91,8 @@ def test_near_uniform_frames_are_counted_in_a_warning(tmp_path):
     expected = r"3 of 6 frames are near-uniform \(2 black, 1 blown out, 0 flat; first .*000001\.png"
     with pytest.warns(UserWarning, match=expected):
         read_recording(tmp_path / "r").load_frames()
+    with pytest.warns(UserWarning, match="3 of 6 frames are near-uniform"):
+        RecordedDataModule(str(tmp_path / "r"), resolution=8, progress=False).setup()  # data=recorded
     _write(tmp_path / "ok", 2)
     with warnings.catch_warnings():
         warnings.simplefilter("error")

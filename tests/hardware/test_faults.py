@@ -9,6 +9,7 @@ import pytest
 from hardware import protocol as p
 from hardware.bus import ADDR_PROFILE_VELOCITY, DynamixelBus, ServoFaultError, profile_units
 from hardware.cli import StoppedError
+from hardware.fake_bus import FakeDynamixelBus
 from hardware.reboot import main as reboot_main
 from hardware.record import record
 from hardware.recording import RecordingWriter, read_recording
@@ -141,3 +142,30 @@ def test_fault_without_alert_bit_during_a_long_move_is_caught_within_one_settle_
         with pytest.raises(ServoFaultError, match=r"ID 1 \(base_yaw\).*overload"):
             bus.move_to(np.array([1.4, 0.0, 0.0, 0.0]))  # 1.5 s of motion
         assert time.monotonic() - fake.servo(1).fault_time < cfg.settle_timeout
+
+
+def test_record_command_stops_on_a_fault_with_one_line(tmp_path):
+    import cv2
+
+    video = str(tmp_path / "v.avi")
+    writer = cv2.VideoWriter(video, cv2.VideoWriter_fourcc(*"MJPG"), 10, (64, 48))
+    rng = np.random.default_rng(0)
+    for _ in range(12):
+        writer.write(rng.integers(0, 256, (48, 64, 3), dtype=np.uint8))
+    writer.release()
+    out = tmp_path / "rec"
+    with FakeDynamixelBus() as fake:
+        fake.inject_fault(2, p.HW_OVERHEATING, after_goal_writes=40)
+        done = subprocess.run(
+            [sys.executable, "-m", "hardware.record", f"out={out}", "frames=8", "progress=false",
+             f"arm.port={fake.port}", "arm.baudrate=1000000", "arm.max_velocity=8", "arm.max_acceleration=80",
+             f"camera.source={video}", "record.resolution=16", "record.validity=none", "record.settle_delay=0"],
+            cwd=ROOT, capture_output=True, text=True, timeout=120,
+        )
+        torque = fake.torque()
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "ID 2 (shoulder) shut down: overheating" in lines[0], done.stderr
+    assert torque == [False] * 4
+    kept = len(read_recording(out))
+    assert 1 <= kept < 8 and f"({kept} frames kept" in lines[0]
