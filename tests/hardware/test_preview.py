@@ -1,15 +1,10 @@
-import subprocess
-import sys
-from pathlib import Path
-
 import cv2
 import numpy as np
+import pytest
 
 from hardware.camera_yaml import from_camera_spec
 from hardware.preview import main as preview_main
 from sim.camera import CameraSpec
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_sim_camera_calibration_projects_like_the_simulator():
@@ -31,12 +26,17 @@ def test_preview_runs_in_sim_and_writes_its_contact_sheet(tmp_path, capsys):
     assert "contact sheet of 2 poses" in capsys.readouterr().out
 
 
-def test_preview_errors_are_one_line_exit_2(tmp_path):
-    done = subprocess.run([sys.executable, "-m", "hardware.preview", f"out={tmp_path / 'x.png'}",
-                           "arm.port=/dev/ttyNOPE"], cwd=ROOT, capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2
-    lines = done.stderr.strip().splitlines()
-    assert len(lines) == 1 and "arm.port: serial port /dev/ttyNOPE does not exist" in lines[0], done.stderr
+def test_preview_errors_are_one_line_exit_2(tmp_path, capsys):
+    for argv, expected in (
+        ([f"out={tmp_path / 'x.png'}", "arm.port=/dev/ttyNOPE"], "arm.port: serial port /dev/ttyNOPE does not exist"),
+        ([f"out={tmp_path / 'x.jpg'}", "--sim"], "the contact sheet is a .png file"),
+        ([f"out={tmp_path / 'x.png'}", "--sim", "preview.segmenter=/nope.ckpt"], "/nope.ckpt does not exist"),
+    ):
+        with pytest.raises(SystemExit) as e:
+            preview_main(argv)
+        assert e.value.code == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and expected in lines[0], lines
 
 
 def test_a_wrong_calibration_shows_in_the_on_mask_share():
