@@ -6,7 +6,7 @@
   Protocol 2.0 framing and the Hardware Error Status bits; ``hardware.fake_bus``: Protocol 2.0 servos on a
   pseudo-terminal, with fault injection, for tests with the unmodified SDK.
 - ``hardware.sim_arm``: a MuJoCo arm behind the same interface; ``hardware.camera``: OpenCV and sim cameras.
-- ``hardware.camera_yaml``: the calibrated-camera file; ``hardware.charuco``: ChArUco calibration.
+- ``hardware.charuco``: ChArUco calibration (the camera file itself is ``sim.camera_file``'s).
 - ``hardware.recording``: the on-disk format and its checks.
 - Commands (Hydra, ``conf/hardware/``; ``hardware.cli``): ``hardware.record``, ``hardware.calibrate``,
   ``hardware.reboot``, ``hardware.calibrate_camera``, ``hardware.preview``.

@@ -22,10 +22,11 @@ from omegaconf import DictConfig
 from PIL import Image
 
 from hardware.camera import OpenCVCamera
-from hardware.camera_yaml import CameraCalibration, write_camera_yaml
 from hardware.charuco import BoardSpec, calibrate
 from hardware.cli import as_dict, run_command
 from selfmodel.io import atomic_write
+from sim.camera import CameraSpec
+from sim.camera_file import save_camera
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
 GOOD_RMS_PX = 0.5  # reprojection residual below which a calibration is good (see docs/real_arm.md)
@@ -75,7 +76,7 @@ def capture(cfg: DictConfig, n: int, folder: Path) -> None:
             print(f"captured {folder / f'view_{i:03d}.png'}")
 
 
-def run(cfg: DictConfig) -> CameraCalibration | Path:
+def run(cfg: DictConfig) -> CameraSpec | Path:
     spec = board_spec(cfg)
     if cfg.print:
         path = print_board(spec, cfg.print, int(cfg.print_dpi))
@@ -91,17 +92,17 @@ def run(cfg: DictConfig) -> CameraCalibration | Path:
     if r_base_from_board.shape != (3, 3) or not np.allclose(r_base_from_board.T @ r_base_from_board, np.eye(3),
                                                               atol=1e-6):
         raise ValueError(f"board_pose.rotation = {pose['rotation']}; need a 3x3 rotation matrix")
-    calib, used = calibrate(spec, load_images(cfg.images), read_image(cfg.pose_image), r_base_from_board,
-                            np.asarray(pose["position"], np.float64), fix_k3=bool(cfg.fix_k3))
-    write_camera_yaml(cfg.out, calib, comment=f"python -m hardware.calibrate_camera: {used} views")
-    verdict = "good" if calib.rms_reprojection_px <= GOOD_RMS_PX else "too high: retake the views (docs/real_arm.md)"
-    print(f"{cfg.out}: fx {calib.fx:.1f} fy {calib.fy:.1f} px, centre ({calib.cx:.1f}, {calib.cy:.1f}), camera at "
-          f"{np.round(calib.position, 4).tolist()} m in the base frame, {used} views, residual "
-          f"{calib.rms_reprojection_px:.3f} px ({verdict})")
-    return calib
+    camera, rms, used = calibrate(spec, load_images(cfg.images), read_image(cfg.pose_image), r_base_from_board,
+                                  np.asarray(pose["position"], np.float64), fix_k3=bool(cfg.fix_k3))
+    save_camera(camera, cfg.out, rms_reprojection_px=rms)
+    verdict = "good" if rms <= GOOD_RMS_PX else "too high: retake the views (docs/real_arm.md)"
+    print(f"{cfg.out}: fx {camera.fx:.1f} fy {camera.fy:.1f} px, centre ({camera.cx - 0.5:.1f}, {camera.cy - 0.5:.1f}) "
+          f"(OpenCV), camera at {np.round(camera.position, 4).tolist()} m in the base frame, {used} views, "
+          f"residual {rms:.3f} px ({verdict})")
+    return camera
 
 
-def main(argv: list[str] | None = None) -> CameraCalibration | Path | None:
+def main(argv: list[str] | None = None) -> CameraSpec | Path | None:
     return run_command("calibrate_camera", run, __doc__, argv)
 
 

@@ -14,7 +14,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from hardware.camera_yaml import CameraCalibration, read_camera_yaml
+from sim.camera import CameraSpec
+from sim.camera_file import camera_to_mapping, load_camera
 
 
 def center_square(frame: np.ndarray) -> np.ndarray:
@@ -48,7 +49,7 @@ class OpenCVCamera:
         crop: centre-crop to a square before resizing.
     """
 
-    calibration: CameraCalibration | None = None  # set by open_camera from camera.calibration
+    calibration: CameraSpec | None = None  # the calibrated camera (camera.calibration), set by open_camera
 
     def __init__(
         self,
@@ -134,10 +135,7 @@ class OpenCVCamera:
             "exposure": self.exposure,
             "crop": self.crop,
             "flush": self.flush,
-            "calibration": None if self.calibration is None else self.calibration.to_dict(),
-            # the same camera for the stored (cropped, resized) frames: what the self-model's rays need
-            "frame_calibration": None if self.calibration is None
-            else self.calibration.for_training_frames(self.resolution, self.crop).to_dict(),
+            "calibration": None if self.calibration is None else camera_to_mapping(self.calibration),
         }
 
     def close(self) -> None:
@@ -153,7 +151,7 @@ class OpenCVCamera:
 class SimCamera:
     """Frames of a :class:`~hardware.sim_arm.SimArmBus` in its current pose, at the bus's resolution."""
 
-    calibration: CameraCalibration | None = None
+    calibration: CameraSpec | None = None
 
     def __init__(self, bus) -> None:
         self.bus = bus
@@ -168,13 +166,11 @@ class SimCamera:
         return np.ascontiguousarray(self.read()[:, :, ::-1])
 
     def info(self) -> dict:
-        """Structured settings of the simulated camera (``sim.camera.CameraSpec`` fields), never a repr."""
-        cam = self.bus.simulator.camera
+        """Structured settings of the simulated camera (its camera-YAML mapping), never a repr."""
         return {
             "type": "sim", "resolution": self.resolution, "variant": self.bus.variant,
-            "camera": {"position": list(cam.position), "look_at": list(cam.look_at), "up": list(cam.up),
-                       "fovy_deg": cam.fovy_deg, "near": cam.near, "far": cam.far},
-            "calibration": None if self.calibration is None else self.calibration.to_dict(),
+            "camera": camera_to_mapping(self.bus.simulator.camera),
+            "calibration": None if self.calibration is None else camera_to_mapping(self.calibration),
         }
 
     def close(self) -> None:
@@ -190,10 +186,15 @@ class SimCamera:
 def open_camera(settings: dict, resolution: int, sim_bus=None):
     """The camera of a command: ``SimCamera(sim_bus)`` when a simulated bus is given, else an
     :class:`OpenCVCamera` from the ``camera`` settings. ``camera.calibration`` (a camera YAML of
-    ``python -m hardware.calibrate_camera``, or null) is read and its values stored in ``info()``."""
+    ``python -m hardware.calibrate_camera``, or null) is read with ``sim.camera_file.load_camera`` and its
+    values stored in ``info()``."""
     settings = dict(settings)
     calibration = settings.pop("calibration", None)
     cam = SimCamera(sim_bus) if sim_bus is not None else OpenCVCamera(resolution=resolution, **settings)
     if calibration is not None:
-        cam.calibration = read_camera_yaml(calibration)
+        try:
+            cam.calibration = load_camera(calibration)
+        except (FileNotFoundError, ValueError) as err:
+            cam.close()
+            raise type(err)(f"camera.calibration: {err}") from None
     return cam

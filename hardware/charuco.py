@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from hardware.camera_yaml import CameraCalibration
+from sim.camera import CameraSpec, default_depth_range
 
 MIN_CORNERS = 6  # fewer corners in a view say nothing reliable about it
 
@@ -118,14 +118,16 @@ def camera_pose(
 def calibrate(
     spec: BoardSpec, views: list[np.ndarray], pose_view: np.ndarray,
     r_base_from_board: np.ndarray, t_base_from_board: np.ndarray, fix_k3: bool = True,
-) -> tuple[CameraCalibration, int]:
-    """The full calibration (and the number of views used): intrinsics from ``views``, pose from ``pose_view``."""
+) -> tuple[CameraSpec, float, int]:
+    """(the calibrated camera, RMS reprojection error px, views used): intrinsics from ``views`` (and the pose
+    view), pose from ``pose_view``. The camera is a :class:`sim.camera.CameraSpec` (pixel centres at +0.5, so
+    its cx = OpenCV's cx + 0.5), ready for ``sim.camera_file.save_camera``."""
     K, dist, rms, used = calibrate_intrinsics(spec, [*views, pose_view], fix_k3)
     rotation, centre, _ = camera_pose(spec, pose_view, K, dist, r_base_from_board, t_base_from_board)
     h, w = pose_view.shape[:2]
-    calib = CameraCalibration(
-        width=w, height=h, fx=float(K[0, 0]), fy=float(K[1, 1]), cx=float(K[0, 2]), cy=float(K[1, 2]),
-        distortion=tuple(float(v) for v in dist), rotation=tuple(tuple(r) for r in rotation.tolist()),
-        translation=tuple(float(v) for v in centre), rms_reprojection_px=rms,
+    near, far = default_depth_range(centre)
+    camera = CameraSpec(
+        fx=float(K[0, 0]), fy=float(K[1, 1]), cx=float(K[0, 2]) + 0.5, cy=float(K[1, 2]) + 0.5, width=w, height=h,
+        rotation=rotation, position=centre, distortion=tuple(float(v) for v in dist), near=near, far=far,
     )
-    return calib, used
+    return camera, rms, used

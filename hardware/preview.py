@@ -28,13 +28,13 @@ import torch
 from omegaconf import DictConfig
 
 from hardware.camera import to_training_frame
-from hardware.camera_yaml import CameraCalibration, from_camera_spec
 from hardware.cli import run_command
 from hardware.record import check_source, open_arm, pose_for_index, reachable_from_rest
 from selfmodel.io import atomic_write_bytes
 from selfmodel.segment.color import color_threshold_mask
 from selfmodel.segment.learned import LearnedSegmenter
 from sim.arm import ArmSimulator
+from sim.camera import CameraSpec
 
 TILE = 240  # contact-sheet tile side, pixels
 SILHOUETTE = (0, 255, 0)  # BGR
@@ -47,10 +47,12 @@ class PreviewRow:
     tiles: list[np.ndarray]  # BGR tiles (TILE, TILE, 3)
 
 
-def silhouette_points(simulator: ArmSimulator, calib: CameraCalibration, q: np.ndarray, n: int) -> np.ndarray:
-    """(n, 2) pixel coordinates of the simulated arm's surface at ``q`` in the calibrated camera's image."""
+def silhouette_points(simulator: ArmSimulator, camera: CameraSpec, q: np.ndarray, n: int) -> np.ndarray:
+    """(n, 2) pixel coordinates (OpenCV's: pixel centres at integers) of the simulated arm's surface at ``q`` in
+    the raw (distorted) image of the calibrated ``camera``."""
     pts = simulator.surface_points(q, n, rng=0).astype(np.float64)
-    return calib.project(pts)
+    uv, _ = camera.project(pts, distort=True)
+    return uv - 0.5
 
 
 def on_mask_share(uv: np.ndarray, mask: np.ndarray, slack_px: int = 1) -> float:
@@ -91,7 +93,7 @@ def _masks(frame_rgb: np.ndarray, threshold: float, segmenter: LearnedSegmenter 
 
 
 def preview_row(
-    frame_bgr: np.ndarray, q: np.ndarray, simulator: ArmSimulator, calib: CameraCalibration, resolution: int,
+    frame_bgr: np.ndarray, q: np.ndarray, simulator: ArmSimulator, calib: CameraSpec, resolution: int,
     crop: bool, threshold: float, segmenter: LearnedSegmenter | None, points: int,
 ) -> PreviewRow:
     """One row of the contact sheet for a camera frame (H, W, 3) BGR taken at measured angles ``q`` (n,) rad."""
@@ -134,7 +136,7 @@ def run(cfg: DictConfig) -> list[PreviewRow]:
         bus.close()
         raise ValueError("camera.calibration is null; the preview needs the camera YAML of "
                          "python -m hardware.calibrate_camera to draw the silhouette")
-    calib = calib or from_camera_spec(simulator.camera)
+    calib = calib or simulator.camera
     rest = np.asarray(bus.config.rest, dtype=np.float64)
     pose_ok = reachable_from_rest(rest, is_valid)
     poses = [rest] + [pose_for_index(int(cfg.record.seed), i, bus.limits, pose_ok) for i in range(int(pv.poses) - 1)]

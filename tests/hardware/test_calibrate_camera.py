@@ -6,12 +6,13 @@ import math
 import mujoco
 import numpy as np
 import pytest
+import yaml
 from PIL import Image
 
 import sim  # noqa: F401 - sets MUJOCO_GL before mujoco is imported
 from hardware.calibrate_camera import main as calibrate_main
-from hardware.camera_yaml import GL_TO_CV, read_camera_yaml
 from hardware.charuco import BoardSpec
+from sim.camera_file import load_camera
 
 W, H, FOVY = 640, 480, 45.0
 PX, MARGIN = 100, 50  # texture pixels per square and white margin
@@ -56,7 +57,7 @@ class BoardScene:
         self.model = mujoco.MjModel.from_xml_string(xml, {"board.png": buf.getvalue()})
         self.data = mujoco.MjData(self.model)
         self.renderer = mujoco.Renderer(self.model, H, W)
-        self.cam_rotation_cv = r @ GL_TO_CV
+        self.cam_rotation_cv = r @ np.diag([1.0, -1.0, -1.0])  # OpenGL camera axes -> OpenCV's
 
     def board_frame_in_body(self):
         """(R, t) of the OpenCV board frame in the box body: origin at the outer top-left chessboard corner
@@ -112,13 +113,13 @@ def test_calibration_recovers_the_known_camera(views, tmp_path, capsys):
     rot = truth["r_base_from_board"].tolist()
     calib_main([f"images={folder}", f"pose_image={folder / 'pose.png'}", f"out={out}",
                 f"board_pose.position={pose}", f"board_pose.rotation={rot}"])
-    calib = read_camera_yaml(out)
+    calib = load_camera(out)
     assert (calib.width, calib.height) == (W, H)
     assert abs(calib.fx / truth["fy"] - 1) < 0.01 and abs(calib.fy / truth["fy"] - 1) < 0.01
-    assert np.linalg.norm(calib.position - CAM_POS) < 0.005
-    cos = (np.trace(calib.R.T @ truth["rotation"]) - 1) / 2
+    assert np.linalg.norm(np.asarray(calib.position) - CAM_POS) < 0.005
+    cos = (np.trace(calib.rotation_matrix().T @ truth["rotation"]) - 1) / 2
     assert math.degrees(math.acos(min(1.0, cos))) < 0.5
-    assert calib.rms_reprojection_px < 0.5
+    assert yaml.safe_load(out.read_text())["rms_reprojection_px"] < 0.5
     assert "residual" in capsys.readouterr().out
     text = out.read_text()
     assert "format: selfmodel-camera/1" in text and not list(tmp_path.glob(".*tmp"))
@@ -131,9 +132,9 @@ def test_default_board_pose_is_the_documented_upright_placement(views, tmp_path)
     folder, truth = views
     out = tmp_path / "camera.yaml"
     calibrate_main([f"images={folder}", f"pose_image={folder / 'pose_default.png'}", f"out={out}"])
-    calib = read_camera_yaml(out)
-    assert np.linalg.norm(calib.position - CAM_POS) < 0.005
-    cos = (np.trace(calib.R.T @ truth["rotation"]) - 1) / 2
+    calib = load_camera(out)
+    assert np.linalg.norm(np.asarray(calib.position) - CAM_POS) < 0.005
+    cos = (np.trace(calib.rotation_matrix().T @ truth["rotation"]) - 1) / 2
     assert math.degrees(math.acos(min(1.0, cos))) < 0.5
 
 

@@ -9,6 +9,7 @@ from hardware.config import ArmConfig
 from hardware.recording import JOINTS, MANIFEST, RecordingWriter, read_recording
 from hardware.sim_arm import SimArmBus
 from selfmodel.data.recorded import RecordedDataModule
+from sim.camera_file import camera_to_mapping
 
 
 def _manifest(**arm):
@@ -102,8 +103,8 @@ def test_near_uniform_frames_are_counted_in_a_warning(tmp_path):
 def test_manifest_stores_structured_camera_settings(sim_recording, tmp_path):
     bus = SimArmBus(ArmConfig(), resolution=16)
     info = SimCamera(bus).info()
-    assert info["camera"] == {"position": [1.0, 0.0, 0.0], "look_at": [0.0, 0.0, 0.0], "up": [0.0, 0.0, 1.0],
-                              "fovy_deg": 42.0, "near": 0.6, "far": 1.4}
+    assert info["camera"] == camera_to_mapping(bus.simulator.camera)
+    assert info["camera"]["fx"] == pytest.approx(8 / np.tan(np.radians(21))) and info["camera"]["cx"] == 7.5
     manifest = {"joint_names": list(bus.config.joint_names), "resolution": 16, "seed": 0, "source": "sim",
                 "arm": bus.config.to_dict(), "camera": info}
     with RecordingWriter(tmp_path / "s", manifest):

@@ -2,17 +2,8 @@ import cv2
 import numpy as np
 import pytest
 
-from hardware.camera_yaml import from_camera_spec
 from hardware.preview import main as preview_main
 from sim.camera import CameraSpec
-
-
-def test_sim_camera_calibration_projects_like_the_simulator():
-    spec = CameraSpec(position=(0.9, 0.2, 0.3), look_at=(0, 0, 0.1), resolution=64)
-    calib = from_camera_spec(spec)
-    pts = np.random.default_rng(0).uniform(-0.15, 0.15, (50, 3))
-    uv_sim, _ = spec.project(pts)
-    np.testing.assert_allclose(calib.project(pts), uv_sim - 0.5, atol=1e-9)  # OpenCV pixel centres
 
 
 def test_preview_runs_in_sim_and_writes_its_contact_sheet(tmp_path, capsys):
@@ -46,27 +37,7 @@ def test_a_wrong_calibration_shows_in_the_on_mask_share():
     simulator = ArmSimulator(resolution=96)
     q = np.array([0.3, 0.6, -0.4, 0.2])
     mask = simulator.render(q).rgb.max(axis=-1) < 0.35 * 255
-    good = from_camera_spec(simulator.camera)
-    moved = from_camera_spec(CameraSpec(look_at=(0.0, 0.1, 0.0), resolution=96))  # turned by 5.7 degrees
+    good = simulator.camera
+    moved = CameraSpec.look_at(target=(0.0, 0.1, 0.0), width=96)  # turned by 5.7 degrees
     assert on_mask_share(silhouette_points(simulator, good, q, 800), mask) > 0.9
     assert on_mask_share(silhouette_points(simulator, moved, q, 800), mask) < 0.6
-
-
-def test_calibration_of_the_stored_frames_follows_the_crop_and_resize():
-    import cv2 as cv
-
-    from hardware.camera import to_training_frame
-    from hardware.camera_yaml import CameraCalibration
-
-    calib = CameraCalibration(640, 480, 600.0, 590.0, 322.0, 236.0, (0.0,) * 5,
-                              ((0, 0, -1), (1, 0, 0), (0, -1, 0)), (1.0, 0.0, 0.0))
-    frames = calib.for_training_frames(96)
-    pts = np.array([[0.0, 0.05, 0.03], [0.0, -0.1, -0.08], [0.05, 0.12, 0.1]])
-    for point, expected in zip(pts, frames.project(pts), strict=True):
-        img = np.zeros((480, 640, 3), np.uint8)
-        u, v = calib.project(point[None])[0]
-        cv.circle(img, (int(round(u * 16)), int(round(v * 16))), 80, (255, 255, 255), -1, cv.LINE_AA, shift=4)
-        small = to_training_frame(img, 96).astype(np.float64)[..., 0]
-        ys, xs = np.mgrid[:96, :96]
-        centroid = np.array([(xs * small).sum(), (ys * small).sum()]) / small.sum()
-        np.testing.assert_allclose(centroid, expected, atol=0.05)
