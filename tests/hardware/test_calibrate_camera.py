@@ -3,13 +3,13 @@
 import io
 import math
 
-import mujoco
 import numpy as np
 import pytest
+import torch
 import yaml
 from PIL import Image
 
-import sim  # noqa: F401 - sets MUJOCO_GL before mujoco is imported
+import sim  # noqa: F401 - sets MUJOCO_GL; mujoco itself is imported after it, inside BoardScene
 from hardware.calibrate_camera import main as calibrate_main
 from hardware.charuco import BoardSpec
 from sim.camera_file import load_camera
@@ -40,6 +40,9 @@ class BoardScene:
     """A textured board (box) that can be placed anywhere, seen by a fixed known camera."""
 
     def __init__(self):
+        import mujoco  # after sim (MUJOCO_GL)
+
+        self.mj = mujoco
         img = SPEC.image(PX, MARGIN)
         buf = io.BytesIO()
         Image.fromarray(img).convert("RGB").save(buf, "PNG")
@@ -67,9 +70,9 @@ class BoardScene:
 
     def render(self, rotation, position):
         quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, np.asarray(rotation, float).reshape(-1))
+        self.mj.mju_mat2Quat(quat, np.asarray(rotation, float).reshape(-1))
         self.data.mocap_pos[0], self.data.mocap_quat[0] = position, quat
-        mujoco.mj_forward(self.model, self.data)
+        self.mj.mj_forward(self.model, self.data)
         self.renderer.update_scene(self.data, camera="c")
         return np.ascontiguousarray(self.renderer.render()[:, :, ::-1])  # BGR like a camera
 
@@ -154,3 +157,23 @@ def test_calibration_errors_are_one_line(tmp_path, capsys):
     assert e.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "holds no" in err[0]
+
+
+def test_the_calibrated_yaml_gives_the_self_model_the_true_camera_rays(views, tmp_path, sim_recording):
+    from selfmodel.data.recorded import RecordedDataModule
+    from sim.camera import CameraSpec
+
+    folder, truth = views
+    out = tmp_path / "camera.yaml"
+    calibrate_main([f"images={folder}", f"pose_image={folder / 'pose_default.png'}", f"out={out}"])
+    f = truth["fy"]
+    true_camera = CameraSpec(fx=f, fy=f, cx=W / 2, cy=H / 2, width=W, height=H, rotation=truth["rotation"],
+                             position=CAM_POS).with_resolution(32)
+    dm = RecordedDataModule(str(sim_recording), resolution=32, progress=False, camera=str(out))  # data.camera=
+    origins, dirs = dm.camera.rays()
+    true_origins, true_dirs = true_camera.rays()
+    assert float((origins - true_origins).norm(dim=1).max()) < 0.005
+    angle = torch.rad2deg(torch.acos((dirs * true_dirs).sum(dim=1).clamp(max=1.0)))
+    assert float(angle.max()) < 0.5  # every pixel's ray within half a degree of the true camera's
+    _, default_dirs = CameraSpec().with_resolution(32).rays()
+    assert float(torch.rad2deg(torch.acos((dirs * default_dirs).sum(dim=1).clamp(max=1.0))).min()) > 5.0
