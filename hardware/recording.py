@@ -10,7 +10,8 @@ Frame i is written atomically (temporary file, fsync, rename) *before* row i is 
 row never exists without its frame. A killed recorder leaves at most a truncated last line and an orphan
 frame or temporary file; :class:`RecordingWriter` repairs both when it resumes. :func:`read_recording`
 refuses anything else with a one-line error naming the file: besides a damaged table or a missing frame, a
-measured or commanded angle outside the manifest's ``arm.limits`` (by more than :data:`ANGLE_TOLERANCE`) and a
+measured or commanded angle outside the manifest's ``arm.limits`` (by more than :data:`ANGLE_TOLERANCE`; the
+simulated arm's ±π/2 for a manifest without them, i.e. not written by ``hardware.record``) and a
 timestamp that does not increase. :meth:`Recording.load_frames` warns, with counts, about near-uniform
 frames (black, blown out or flat: a lens cap, a lamp, a camera that lost its exposure).
 
@@ -24,6 +25,7 @@ from __future__ import annotations
 import datetime
 import io
 import json
+import math
 import os
 import warnings
 from dataclasses import dataclass
@@ -43,6 +45,8 @@ RESUME_KEYS = ("format", "version", "joint_names", "resolution", "seed", "poses"
 ARM_RESUME_KEYS = ("ids", "joint_names", "offsets", "directions", "limits", "rest")
 # how far (rad) a stored angle may lie outside the manifest's arm.limits: overshoot and settling, no more
 ANGLE_TOLERANCE = 0.05
+# the simulated arm's joint range (sim.arm.JOINT_LIMITS), for manifests without arm.limits
+SIM_JOINT_LIMIT = math.pi / 2
 # a frame whose grey levels have a standard deviation below this (0..255 scale) is near-uniform
 UNIFORM_STD = 3.0
 
@@ -226,6 +230,8 @@ def _check_values(path: Path, manifest: dict[str, Any], rows: np.ndarray, n: int
     """Angles inside the manifest's arm.limits (within ANGLE_TOLERANCE), timestamps strictly increasing."""
     file = path / JOINTS
     limits = (manifest.get("arm") or {}).get("limits")
+    if limits is None:  # not made by hardware.record: the simulated arm's joint range
+        limits = [[-SIM_JOINT_LIMIT, SIM_JOINT_LIMIT]] * n
     try:
         lim = np.asarray(limits, dtype=np.float64)
     except (TypeError, ValueError):

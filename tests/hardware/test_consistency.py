@@ -76,6 +76,18 @@ def test_angles_outside_the_limits_and_backwards_timestamps_are_refused_on_read(
     assert len(read_recording(path)) == 3
 
 
+def test_a_manifest_without_arm_limits_is_checked_against_the_simulated_arm(tmp_path):
+    manifest = {k: v for k, v in _manifest().items() if k != "arm"}
+    _write(tmp_path / "r", 3, manifest=manifest)
+    assert len(read_recording(tmp_path / "r")) == 3
+    rows = (tmp_path / "r" / JOINTS).read_text().splitlines()
+    fields = rows[1].split(",")
+    fields[4] = "1.7"
+    (tmp_path / "r" / JOINTS).write_text("\n".join([rows[0], ",".join(fields), *rows[2:]]) + "\n")
+    with pytest.raises(ValueError, match=r"line 2: measured angle of joint 3 .* = 1\.7000 rad .*\[-1\.5708, 1\.5708\]"):
+        read_recording(tmp_path / "r")
+
+
 def test_writer_refuses_a_timestamp_that_does_not_increase(tmp_path):
     _write(tmp_path / "r", 2)
     with RecordingWriter(tmp_path / "r", _manifest()) as w, pytest.raises(ValueError, match="not after"):
