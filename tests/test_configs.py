@@ -3,7 +3,7 @@
 import pytest
 from hydra.utils import instantiate
 
-from selfmodel.runner import instantiate_optional
+from selfmodel.builders import instantiate_optional
 from tests.helpers import compose_config
 
 COMBINATIONS = [
@@ -17,7 +17,7 @@ COMBINATIONS = [
     ["pipeline=ffksm_denoised", "corruption=blur_2"],
     ["pipeline=ours", "corruption=gauss_25", "background=clutter"],
     ["denoise=auto", "noise=random"],
-    ["denoise=auto", "denoise.sp=median"],
+    ["denoise=auto", "denoise/sp=median"],
     ["denoise=median_iftsvm"],
     ["model=segmenter"],
     ["model=denoise", "denoise=wiener"],
