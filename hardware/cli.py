@@ -25,7 +25,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from hardware.servo import BusError
-from selfmodel.cli import user_error
+from selfmodel.errors import user_error
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf" / "hardware"
 ALIASES = {"--sim": "source=sim"}

@@ -30,7 +30,7 @@ from omegaconf import DictConfig
 from hardware.camera import to_training_frame
 from hardware.cli import run_command
 from hardware.record import check_source, open_arm, pose_for_index, reachable_from_rest
-from selfmodel.io import atomic_write_bytes
+from selfmodel.atomic import atomic_write_bytes
 from selfmodel.segment.color import color_threshold_mask
 from selfmodel.segment.learned import LearnedSegmenter
 from sim.arm import ArmSimulator

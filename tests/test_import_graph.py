@@ -47,15 +47,6 @@ KNOWN_FUNCTION_LEVEL: frozenset[tuple[str, str]] = frozenset({
     # data (selfmodel/data/sim.py: the simulator only when renders are missing from the cache)
     ("selfmodel.data.sim", "sim.arm"),
     ("selfmodel.data.sim", "sim"),
-    # hardware (hardware/**: optional drivers imported only when opened)
-    ("hardware.calibrate", "hardware.bus"),
-    ("hardware.calibrate", "hardware.record"),
-    ("hardware.record", "hardware.config"),
-    ("hardware.record", "hardware.camera"),
-    ("hardware.record", "hardware.sim_arm"),
-    ("hardware.record", "hardware.bus"),
-    ("hardware.record", "sim.arm"),
-    ("hardware.sim_arm", "sim.arm"),
 })
 
 # Import edges that close a cycle today, in files of other parts of the redesign; left out of the cycle check
