@@ -20,12 +20,11 @@ from pathlib import Path
 from typing import Any
 
 from hydra import compose, initialize_config_dir
-from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from hardware.servo import BusError
-from selfmodel.errors import user_error
+from selfmodel.commands import error_line
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf" / "hardware"
 ALIASES = {"--sim": "source=sim"}
@@ -85,10 +84,10 @@ def run_command(
         print("interrupted (torque is off); run the same command again to resume a recording", file=sys.stderr)
         sys.exit(130)
     except Exception as err:  # noqa: BLE001 - sorted into user/hardware errors and bugs below
-        cause = user_error(err)
-        if cause is None and isinstance(err, (HydraException, *HARDWARE_ERRORS)):
-            cause = err
-        if cause is None:
+        line = error_line(err)  # the project's one error style (selfmodel.commands) for Hydra and user errors
+        if line is None and isinstance(err, HARDWARE_ERRORS):
+            line = one_line(err)
+        if line is None:
             raise
-        print(f"error: {one_line(cause)}", file=sys.stderr)
+        print(f"error: {line}", file=sys.stderr)
         sys.exit(2)
