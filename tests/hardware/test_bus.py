@@ -45,7 +45,8 @@ def test_calibration_offsets_and_directions(fake):
     with DynamixelBus(cfg) as bus:
         bus.enable_torque()
         bus.write_goals(goals)
-        np.testing.assert_allclose(bus.wait_until_settled(), goals, atol=2 * math.pi / 4096)
+        q = bus.wait_until_settled(tol=2 * math.pi / 4096)
+        np.testing.assert_allclose(q, goals, atol=2 * math.pi / 4096)
 
 
 def test_goal_outside_limits_is_refused_before_anything_is_sent(fake, arm_config):
@@ -109,7 +110,8 @@ def test_torque_off_after_an_exception_inside_a_recording(fake, arm_config, tmp_
             raise RuntimeError("camera unplugged")
 
     names = list(arm_config.joint_names)
-    manifest = {"joint_names": names, "resolution": 16, "seed": 1, "source": "dynamixel"}
+    manifest = {"joint_names": names, "resolution": 16, "seed": 1, "source": "dynamixel",
+                "arm": arm_config.to_dict()}
     bus = DynamixelBus(arm_config)
     writer = RecordingWriter(tmp_path / "r", manifest)
     with pytest.raises(RuntimeError, match="camera unplugged"), writer as w:
@@ -144,3 +146,12 @@ def test_calibrate_reads_the_offsets_of_the_zero_pose():
         cfg = ArmConfig(port=other.port, baudrate=1_000_000, offsets=(7, 7, 7, 7), directions=(-1, 1, 1, 1))
         assert measure_offsets(cfg) == [100, 0, -50, 1024]
         assert other.torque() == [False] * 4
+
+
+def test_latency_timer_is_read_from_sysfs(tmp_path):
+    from hardware.bus import latency_timer_ms
+
+    (tmp_path / "ttyUSB7").mkdir()
+    (tmp_path / "ttyUSB7" / "latency_timer").write_text("16\n")
+    assert latency_timer_ms("/dev/ttyUSB7", sysfs=tmp_path) == 16
+    assert latency_timer_ms("/dev/ttyUSB8", sysfs=tmp_path) is None
