@@ -6,8 +6,10 @@ The one place that sets ``MUJOCO_GL``: every use of MuJoCo in the project goes t
 
 import os
 
-# Headless rendering: MuJoCo picks its GL backend when it is first imported.
-os.environ.setdefault("MUJOCO_GL", "egl")
+# Headless rendering: MuJoCo picks its GL backend when it is first imported (an exported but empty value
+# counts as unset, or MuJoCo would look for a display).
+if not os.environ.get("MUJOCO_GL"):
+    os.environ["MUJOCO_GL"] = "egl"
 # Single-threaded llvmpipe: as fast for 100x100 frames, and a process forked after rendering (DataLoader
 # workers) can still render; with worker threads Mesa hangs in the child. Read when the first context opens.
 os.environ.setdefault("LP_NUM_THREADS", "0")
