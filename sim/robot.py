@@ -21,9 +21,13 @@ Example:
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -481,3 +485,68 @@ def options_from_config(
         package_dirs=tuple(package_dirs or ()),
         ee_body=ee_body,
     )
+
+
+@dataclass(frozen=True)
+class VirtualFrameCheck:
+    """Whether FFKSM's virtual frame fits a robot: joints 0 and 1 of ``q`` a yaw (vertical axis) and a pitch
+    (horizontal axis) that meet at the world origin, at rest.
+
+    Attributes:
+        ok: the virtual frame applies. axes: (2, 3) world axes of joints 0 and 1 at rest (when ``ok``).
+        reason: one line saying what was found.
+    """
+
+    ok: bool
+    axes: tuple[tuple[float, float, float], tuple[float, float, float]] | None
+    reason: str
+
+
+def check_virtual_frame(model: mujoco.MjModel, joints: JointTable, tol: float = 1e-4) -> VirtualFrameCheck:
+    """Check from the kinematics (MuJoCo joint axes and anchors at rest) whether the first two joints of
+    ``q`` are a yaw and a pitch through one point at the origin (see :class:`VirtualFrameCheck`)."""
+    if len(joints.ids) < 3:
+        return VirtualFrameCheck(False, None, f"{len(joints.ids)} joints: the virtual frame needs 3 or more")
+    data = mujoco.MjData(model)
+    data.qpos[:] = joints.rest_qpos
+    mujoco.mj_kinematics(model, data)
+    j0, j1 = int(joints.ids[0]), int(joints.ids[1])
+    names = joints.names
+    hinge = int(mujoco.mjtJoint.mjJNT_HINGE)
+    if int(model.jnt_type[j0]) != hinge or int(model.jnt_type[j1]) != hinge:
+        return VirtualFrameCheck(False, None, f"joints {names[0]!r}, {names[1]!r} are not both revolute")
+    a0, a1 = data.xaxis[j0].copy(), data.xaxis[j1].copy()
+    if abs(a0[2]) < 1 - 1e-6:
+        return VirtualFrameCheck(False, None, f"joint {names[0]!r} is not a yaw (its axis {np.round(a0, 3).tolist()} "
+                                 "is not vertical)")
+    if abs(float(a0 @ a1)) > 1e-6:
+        return VirtualFrameCheck(False, None, f"joint {names[1]!r} is not a pitch (its axis "
+                                 f"{np.round(a1, 3).tolist()} is not horizontal)")
+    point = closest_point_of_axes(data.xanchor[j0], a0, data.xanchor[j1], a1, tol)
+    if point is None or np.linalg.norm(point) > tol:
+        return VirtualFrameCheck(False, None, f"the axes of {names[0]!r} and {names[1]!r} do not meet at the origin")
+    # A pitch that is not the file's first child joint still carries the yaw: check that j1 follows j0.
+    b0, b = model.jnt_bodyid[j0], model.jnt_bodyid[j1]
+    while b not in (0, b0):
+        b = model.body_parentid[b]
+    if b != b0:
+        return VirtualFrameCheck(False, None, f"joint {names[1]!r} is not carried by joint {names[0]!r}")
+    axes = (tuple(float(v) for v in a0), tuple(float(v) for v in a1))
+    return VirtualFrameCheck(True, axes, f"yaw {names[0]!r} about {np.round(a0, 3).tolist()} and pitch "
+                             f"{names[1]!r} about {np.round(a1, 3).tolist()} meet at the origin")
+
+
+def robot_fingerprint(options: RobotOptions) -> str:
+    """A short hash of everything in a robot file that changes its renders (the file, its meshes, the options)."""
+    digest = hashlib.sha256(repr(options).encode())
+    if not options.is_default_arm:
+        text = robot_file_text(options.path, options.package_dirs)
+        digest.update(text.encode())
+        for path in sorted(set(_asset_paths(text))):
+            digest.update(Path(path).read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _asset_paths(text: str) -> list[str]:
+    root = ET.fromstring(text)
+    return [el.get(k) for el in root.iter() for k in ("filename", "file") if el.get(k) and os.path.isfile(el.get(k))]

@@ -17,3 +17,13 @@ progress: true
 # true: each training epoch draws new backgrounds and corruptions; false: one fixed corrupted image per pose
 # (FFKSM's and the paper's datasets), made once and kept in memory, so the pipeline's masks can be kept too
 fresh_each_epoch: true
+# Any robot (docs/robots.md): a URDF (.urdf) or MJCF (.xml) file instead of the project's arm.
+robot: null            # path to the robot file; null: the project's 4-DOF arm (sim/arm.xml)
+package_dirs: []       # folders holding ROS packages, for package://NAME/... mesh URIs
+joints: null           # names of the joints that form q, in order; null: every moving joint of the file
+joint_limits: null     # [[lo, hi], ...] radians per joint of q (null entries keep the file's); needed for continuous
+rest: null             # value of every moving joint of the file when not in q (null: 0, clipped to its limits)
+mask_base: null        # the static base in the mask (drawn black); null: true for a robot file, false for the arm
+variant_link: null     # the link a damage variant alters on a robot file (null: chosen from the chain's end)
+ee_body: null          # the link whose tip is the end-effector (null: ee_tip site, else the deepest link)
+camera: null           # CameraSpec fields, e.g. {position: [1.5, 0, 0.3], look_at: [0, 0, 0.3], near: 0.9, far: 2.1}

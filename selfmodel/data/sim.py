@@ -12,6 +12,7 @@ from torch.utils.data import DataLoader
 from selfmodel.data.cache import RenderSet, load_or_build
 from selfmodel.data.dataset import CompositedDataset, EpochSampler
 from selfmodel.data.seeding import sample_seed
+from sim.robot import RobotOptions, check_virtual_frame, options_from_config, robot_fingerprint
 
 SPLIT_NAMES = ("train", "val", "test")
 
@@ -23,7 +24,7 @@ def _check_count(name: str, value: int, minimum: int) -> int:
 
 
 def render_poses(simulator, q: np.ndarray, progress: bool = True, label: str = "rendering") -> RenderSet:
-    """Render every pose of ``q`` (N, 4) with ``simulator``; a progress bar while it runs."""
+    """Render every pose of ``q`` (N, n_joints) with ``simulator``; a progress bar while it runs."""
     n = len(q)
     h = w = simulator.resolution
     rgb = np.empty((n, h, w, 3), np.uint8)
@@ -48,10 +49,13 @@ def render_poses(simulator, q: np.ndarray, progress: bool = True, label: str = "
 
 
 class SimDataModule(L.LightningDataModule):
-    """Frames of the simulated 4-DOF arm.
+    """Frames of the simulated arm (the project's 4-DOF arm, or any robot file with ``robot``).
 
     Args:
         variant: robot variant (``intact`` or a damaged one, see ``sim.variants``).
+        robot, package_dirs, joints, joint_limits, rest, mask_base, variant_link, ee_body: which robot
+            (``sim.robot.options_from_config``; docs/robots.md). ``robot`` None: the project's arm.
+        camera: ``sim.camera.CameraSpec`` fields of the camera (None: FFKSM's, 1 m along +x).
         resolution: square image side in pixels.
         n_train, n_val, n_test: valid poses per split (FFKSM: 8,000 / 2,000 / 2,000).
         seed: seeds the poses and every per-sample random stream.
@@ -82,8 +86,20 @@ class SimDataModule(L.LightningDataModule):
         motion_cue: bool = False,
         progress: bool = True,
         fresh_each_epoch: bool = True,
+        robot: str | None = None,
+        package_dirs: list[str] | None = None,
+        joints: list[str] | None = None,
+        joint_limits: list | None = None,
+        rest: list[float] | None = None,
+        mask_base: bool | None = None,
+        variant_link: str | None = None,
+        ee_body: str | None = None,
+        camera: dict | None = None,
     ) -> None:
         super().__init__()
+        self.robot = options_from_config(robot, variant, variant_link, joints, joint_limits, rest, mask_base,
+                                         package_dirs or (), ee_body)
+        self._camera_fields = None if camera is None else dict(camera)
         _check_count("resolution", resolution, 8)
         for name, value in (("n_train", n_train), ("n_val", n_val), ("n_test", n_test)):
             _check_count(name, value, 1)
@@ -105,9 +121,26 @@ class SimDataModule(L.LightningDataModule):
     def simulator(self):
         if self._simulator is None:
             from sim.arm import ArmSimulator
+            from sim.camera import CameraSpec
 
-            self._simulator = ArmSimulator(variant=self.variant, resolution=self.resolution)
+            cam = None if self._camera_fields is None else CameraSpec(**self._camera_fields)
+            self._simulator = ArmSimulator(self.variant, self.resolution, camera=cam, robot=self.robot)
         return self._simulator
+
+    @property
+    def n_joints(self) -> int:
+        """How many joint angles ``q`` holds."""
+        return int(self.simulator.n_joints)
+
+    @property
+    def joint_limits(self) -> np.ndarray:
+        """(n_joints, 2) [lo, hi] radians."""
+        return np.asarray(self.simulator.joint_limits)
+
+    def virtual_frame(self):
+        """``sim.robot.VirtualFrameCheck`` from the robot's kinematics: may the self-model rotate query
+        points by joints 0 and 1?"""
+        return check_virtual_frame(self.simulator.model, self.simulator.joints)
 
     @property
     def camera(self):
@@ -119,9 +152,11 @@ class SimDataModule(L.LightningDataModule):
 
     def render_spec(self, split: str) -> dict:
         from sim import source_fingerprint
-
         sim = self.simulator
+        default = self.robot == RobotOptions(variant=self.variant)
+        robot = {} if default else {"robot": robot_fingerprint(self.robot)}
         return {
+            **robot,
             "variant": self.variant,
             "model_hash": source_fingerprint(),
             "camera": repr(sim.camera),

@@ -1,0 +1,295 @@
+"""SelfSimRobot's (FFKSM's) data set format as a LightningDataModule: ``data=npz data.path=FILE.npz``.
+
+Why: researchers who ran FFKSM's public code hold their images and angles in one ``.npz``; this reads it into
+the same sample dict as simulated and recorded frames, so noise, backgrounds, denoisers, segmenters, the
+self-model and every metric run on it unchanged, and :mod:`selfmodel.data.export_npz` writes any project data
+set back out in it, so results compare with FFKSM's own training code.
+
+The format (docs/robots.md):
+
+- ``images`` (N, H, W) float in [0, 1], square, the robot = 1 on 0 (FFKSM inverts its renders; a base in view
+  is in the image). The mask *is* the image (>= 0.5), no colour threshold; the frame the pipeline sees is its
+  inverse, a black robot on white, as in FFKSM's camera images.
+- ``angles`` (N, DOF) in degrees, 1 to 7 joints.
+- ``focal`` in pixels of the square image: FFKSM's camera on +x at 1 m looking at the origin, z up.
+- ``poses`` (optional): (4, 4) or (N, 4, 4) camera-to-world of that one camera in NeRF's (OpenGL) convention.
+
+The split is a permutation of the frames drawn from the seed: ``fractions`` (train, val, test), default
+78 / 2 / 20 %: FFKSM's 80/20 train/test, with 2 % of its training share kept for the validation monitor.
+
+Example:
+    >>> dm = NpzDataModule("robot.npz")  # doctest: +SKIP
+    >>> dm.setup(); dm.n_joints  # doctest: +SKIP
+    4
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from selfmodel.data.cache import RenderSet
+from selfmodel.data.recorded import split_counts
+from selfmodel.data.seeding import sample_seed
+from selfmodel.data.sim import SPLIT_NAMES, SimDataModule
+from selfmodel.io import atomic_write_bytes
+from sim.camera import CameraSpec
+
+SPLIT_STREAM = 96
+REQUIRED_KEYS = ("images", "angles", "focal")
+FFKSM_DISTANCE = 1.0  # metres from the camera to the origin
+
+
+@dataclass
+class NpzData:
+    """The arrays of one SelfSimRobot file.
+
+    images: (N, H, W) float32 in [0, 1], robot = 1. angles: (N, DOF) float64 degrees. focal: pixels.
+    poses: None, (4, 4) or (N, 4, 4) float64 camera-to-world.
+    """
+
+    images: np.ndarray
+    angles: np.ndarray
+    focal: float
+    poses: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+
+def read_npz(path: str | Path) -> NpzData:
+    """Read and check a SelfSimRobot ``.npz``.
+
+    Raises:
+        FileNotFoundError / ValueError: one line naming the file and the key at fault (missing key, NaN
+        angles, images outside [0, 1], mismatched counts, non-square images, bad focal or poses).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"data.path={path}: no such file (a SelfSimRobot .npz)")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile) as err:
+        raise ValueError(f"data.path={path} is not a readable .npz ({err})") from None
+    for key in REQUIRED_KEYS:
+        if key not in arrays:
+            raise ValueError(f"data.path={path} has no key {key!r}; a SelfSimRobot file holds "
+                             f"{', '.join(REQUIRED_KEYS)} (and optionally poses); it has {', '.join(arrays) or 'none'}")
+    images = np.asarray(arrays["images"])
+    angles = np.asarray(arrays["angles"])
+    if images.ndim != 3 or images.shape[1] != images.shape[2] or images.shape[1] < 8:
+        raise ValueError(f"{path}: images must be (N, H, W) with square frames H = W >= 8, got shape {images.shape}")
+    if not np.issubdtype(images.dtype, np.number) or images.dtype == np.bool_:
+        images = images.astype(np.float32)
+    images = images.astype(np.float32, copy=False)
+    if not np.isfinite(images).all() or images.min() < 0.0 or images.max() > 1.0:
+        bad = int(np.flatnonzero(~np.isfinite(images.reshape(len(images), -1)).all(1)
+                                 | (images.reshape(len(images), -1).min(1) < 0)
+                                 | (images.reshape(len(images), -1).max(1) > 1))[0])
+        raise ValueError(f"{path}: images must be floats in [0, 1] (robot = 1 on 0); image {bad} has values in "
+                         f"[{np.nanmin(images[bad]):.4g}, {np.nanmax(images[bad]):.4g}]")
+    if angles.ndim != 2 or not 1 <= angles.shape[1] <= 7:
+        raise ValueError(f"{path}: angles must be (N, DOF) degrees with 1 to 7 joints, got shape {angles.shape}")
+    if len(angles) != len(images):
+        raise ValueError(f"{path}: {len(images)} images but {len(angles)} rows of angles; the counts must match")
+    angles = angles.astype(np.float64, copy=False)
+    if not np.isfinite(angles).all():
+        row = int(np.flatnonzero(~np.isfinite(angles).all(1))[0])
+        raise ValueError(f"{path}: angles row {row} is not finite ({angles[row].tolist()}); every angle must be a "
+                         "number of degrees")
+    focal = np.asarray(arrays["focal"], dtype=np.float64)
+    if focal.size != 1 or not np.isfinite(focal).all() or float(focal.reshape(-1)[0]) <= 0:
+        raise ValueError(f"{path}: focal must be one positive number of pixels, got {arrays['focal']!r}")
+    poses = arrays.get("poses")
+    if poses is not None:
+        poses = np.asarray(poses, dtype=np.float64)
+        if poses.shape not in ((4, 4), (len(images), 4, 4)) or not np.isfinite(poses).all():
+            raise ValueError(f"{path}: poses must be a finite (4, 4) or ({len(images)}, 4, 4) camera-to-world, "
+                             f"got shape {poses.shape}")
+        if poses.ndim == 3 and np.abs(poses - poses[:1]).max() > 1e-6:
+            raise ValueError(f"{path}: poses change from frame to frame; one fixed camera is supported")
+    return NpzData(images, angles, float(focal.reshape(-1)[0]), poses)
+
+
+def write_npz(path: str | Path, data: NpzData) -> Path:
+    """Write ``data`` as a SelfSimRobot ``.npz`` (atomically: a killed write leaves no partial file)."""
+    buf = io.BytesIO()
+    extra = {} if data.poses is None else {"poses": np.asarray(data.poses, dtype=np.float64)}
+    np.savez(buf, images=np.asarray(data.images, dtype=np.float32), angles=np.asarray(data.angles, np.float64),
+             focal=np.asarray(data.focal, dtype=np.float64), **extra)
+    return atomic_write_bytes(path, buf.getvalue())
+
+
+def ffksm_pose(position=(FFKSM_DISTANCE, 0.0, 0.0)) -> np.ndarray:
+    """(4, 4) camera-to-world of FFKSM's camera (OpenGL: the camera looks along its -z, y up)."""
+    return camera_pose(CameraSpec(position=tuple(position)))
+
+
+def camera_pose(camera: CameraSpec) -> np.ndarray:
+    """(4, 4) camera-to-world of a ``CameraSpec`` (its rotation's columns are the camera's x, y, z)."""
+    pose = np.eye(4)
+    pose[:3, :3] = camera.rotation()
+    pose[:3, 3] = camera.position
+    return pose
+
+
+def camera_from_npz(focal: float, size: int, poses: np.ndarray | None, resolution: int,
+                    near: float = 0.6, far: float = 1.4) -> CameraSpec:
+    """The ``CameraSpec`` of a SelfSimRobot file: square ``size`` px at ``focal`` px, rendered at
+    ``resolution``; placed by ``poses`` (first frame) or FFKSM's (1, 0, 0) looking at the origin."""
+    fovy = math.degrees(2.0 * math.atan(0.5 * size / focal))
+    if poses is None:
+        return CameraSpec(fovy_deg=fovy, resolution=resolution, near=near, far=far)
+    pose = poses if poses.ndim == 2 else poses[0]
+    rot, pos = pose[:3, :3], pose[:3, 3]
+    return CameraSpec(position=tuple(pos), look_at=tuple(pos - rot[:, 2]), up=tuple(rot[:, 1]), fovy_deg=fovy,
+                      resolution=resolution, near=near, far=far)
+
+
+def estimate_workspace_radius(masks: np.ndarray, camera: CameraSpec, margin: float = 1.15) -> float:
+    """Radius (m) of a sphere about the origin that holds what the masks show: every robot pixel's ray passes
+    within that radius of the origin, so the farthest such ray bounds it from below; ``margin`` widens it
+    for depth (a part may lie off the ray's closest point). Capped by what the camera's near/far allow."""
+    seen = masks.any(0).reshape(-1)
+    dirs = camera.ray_directions().reshape(-1, 3)[seen]
+    origin = np.asarray(camera.position)
+    if len(dirs) == 0:
+        return 0.25
+    closest = np.linalg.norm(np.cross(dirs, -origin[None]), axis=1)
+    cap = min(np.linalg.norm(origin) - camera.near, camera.far - np.linalg.norm(origin))
+    return float(min(cap, max(0.05, margin * closest.max())))
+
+
+class NpzDataModule(SimDataModule):
+    """Frames of a SelfSimRobot ``.npz`` (see the module docstring).
+
+    Args:
+        path: the ``.npz`` file (mandatory).
+        resolution: square side of the frames it yields; None: the file's (frames are resized otherwise).
+        fractions: (train, val, test) shares of the frames, drawn from the seed (default 0.78 / 0.02 / 0.2).
+        workspace_radius: metres about the origin holding the robot; None: estimated from the masks.
+        near, far: depth range of the camera's rays, metres (FFKSM: 0.6 and 1.4).
+        seed, background, noise, batch_size, eval_batch_size, num_workers, val_subset, motion_cue, progress,
+        fresh_each_epoch: as for :class:`SimDataModule`.
+    """
+
+    def __init__(
+        self,
+        path: str,
+        resolution: int | None = None,
+        fractions: tuple[float, float, float] = (0.78, 0.02, 0.2),
+        workspace_radius: float | None = None,
+        near: float = 0.6,
+        far: float = 1.4,
+        seed: int = 0,
+        background=None,
+        noise=None,
+        batch_size: int = 32,
+        eval_batch_size: int = 64,
+        num_workers: int = 0,
+        val_subset: int | None = 64,
+        motion_cue: bool = False,
+        progress: bool = True,
+        fresh_each_epoch: bool = True,
+    ) -> None:
+        self.path = Path(path)
+        self.npz = read_npz(self.path)  # validates now: a bad file fails before anything else
+        size = self.npz.images.shape[1]
+        res = size if resolution is None else resolution
+        super().__init__(
+            variant="intact", resolution=res, n_train=1, n_val=1, n_test=1, seed=seed, cache_dir=None,
+            background=background, noise=noise, batch_size=batch_size, eval_batch_size=eval_batch_size,
+            num_workers=num_workers, val_subset=val_subset, motion_cue=motion_cue, progress=progress,
+            fresh_each_epoch=fresh_each_epoch,
+        )
+        if not 0 < near < far:
+            raise ValueError(f"data.near/data.far must satisfy 0 < near < far, got {near}, {far}")
+        self.fractions = tuple(float(f) for f in fractions)
+        self.counts = dict(zip(SPLIT_NAMES, split_counts(len(self.npz), (1, 1, 1), self.fractions), strict=True))
+        self._cam = camera_from_npz(self.npz.focal, size, self.npz.poses, self.resolution, near, far)
+        if workspace_radius is not None and workspace_radius <= 0:
+            raise ValueError(f"data.workspace_radius must be > 0 metres, got {workspace_radius}")
+        self._workspace_radius = workspace_radius
+        self.split_indices: dict[str, np.ndarray] = {}
+
+    @property
+    def simulator(self):
+        raise AttributeError("an npz data set has no simulator: no ground-truth surface points or end-effector")
+
+    @property
+    def camera(self) -> CameraSpec:
+        return self._cam
+
+    @property
+    def n_joints(self) -> int:
+        return int(self.npz.angles.shape[1])
+
+    @property
+    def joint_limits(self) -> np.ndarray:
+        """(n_joints, 2) radians: the range the file's angles span."""
+        q = np.radians(self.npz.angles)
+        return np.stack([q.min(0), q.max(0)], axis=1)
+
+    def virtual_frame(self):
+        """Unknown: a data file carries no kinematics (the self-model checks the joint convention on the data)."""
+        return None
+
+    @property
+    def workspace_radius(self) -> float:
+        if self._workspace_radius is None:
+            self._workspace_radius = estimate_workspace_radius(self._masks(), self._cam)
+        return float(self._workspace_radius)
+
+    def render_spec(self, split: str) -> dict:
+        return {"npz": str(self.path), "resolution": self.resolution, "seed": self.seed, "split": split,
+                "count": self.counts[split]}
+
+    def _split(self) -> dict[str, np.ndarray]:
+        g = torch.Generator().manual_seed(sample_seed(self.seed, "train", 0, stream=SPLIT_STREAM))
+        order = torch.randperm(len(self.npz), generator=g).numpy()
+        out, start = {}, 0
+        for split in SPLIT_NAMES:
+            out[split] = np.sort(order[start : start + self.counts[split]])
+            start += self.counts[split]
+        return out
+
+    def _images(self) -> np.ndarray:
+        """(N, R, R) float32 images at the module's resolution (area-resized when smaller)."""
+        imgs = self.npz.images
+        if imgs.shape[1] == self.resolution:
+            return imgs
+        interp = cv2.INTER_AREA if imgs.shape[1] > self.resolution else cv2.INTER_LINEAR
+        return np.stack([cv2.resize(f, (self.resolution, self.resolution), interpolation=interp) for f in imgs])
+
+    def _masks(self) -> np.ndarray:
+        return self._images() >= 0.5
+
+    def setup(self, stage: str | None = None) -> None:
+        if self.renders:
+            return
+        self.split_indices = self._split()
+        imgs = self._images()
+        masks = imgs >= 0.5
+        gray = np.round((1.0 - imgs) * 255.0).astype(np.uint8)
+        rgb = np.repeat(gray[..., None], 3, axis=-1)
+        q = np.radians(self.npz.angles).astype(np.float32)
+        for split, idx in self.split_indices.items():
+            self.renders[split] = RenderSet(
+                q=q[idx], rgb=rgb[idx], robot_mask=masks[idx], geometry_mask=masks[idx],
+                ee=np.full((len(idx), 3), np.nan, np.float32),
+            )
+
+    def export_arrays(self) -> NpzData:
+        """The file's frames at this module's resolution, in the file's order (what the exporter writes)."""
+        imgs = self._images()
+        poses = None if self.npz.poses is None else self.npz.poses
+        focal = self.npz.focal * self.resolution / self.npz.images.shape[1]
+        return NpzData(imgs, self.npz.angles, focal, poses)
