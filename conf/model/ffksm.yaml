@@ -8,7 +8,12 @@ module:
     # octaves of the joint-angle encoding; FFKSM uses 10, whose finest wavelength (0.006 rad) is far below the
     # spacing of 8,000 training poses: 4 measured test MSE / NN 0.82 against 1.04 with 10 (same seed, 11 min)
     joint_frequencies: 4
-    virtual_frame_prior: true
+    n_joints: null           # null: the data's joint count (2 to 7)
+    # auto: the virtual frame (rotate query points by a yaw and a pitch through the origin) when the robot's
+    # kinematics have one, or, for data without kinematics (npz, recordings), when the joint-convention check
+    # at the start finds which joints turn about which axes; else free-form on all joints. true: FFKSM's
+    # layout with virtual_frame_axes (default [[0,0,1],[0,1,0]]) and virtual_frame_joints (default [0,1]).
+    virtual_frame_prior: auto
     # where the joints enter: trunk (FFKSM: one per-pose bias on the trunk layer) | every_layer (per-pose biases
     # on every hidden layer) | gated (every_layer + per-pose gains). 700-step study, same seed: trunk ignored
     # joints 2 and 3 (test MSE / NN 1.00), every_layer 0.43, gated 0.42.
@@ -36,6 +41,11 @@ module:
   collapse_patience: 50
   eval_coarse_to_fine: true
   train_pipeline: false
+  # pixels robot in >= this share of the first prepare_frames training masks are static parts (a base in the
+  # mask), predicted directly so the field learns only what moves; null: none
+  static_threshold: 0.95
+  prepare_frames: 512
+  convention_frames: 128   # frames of the joint-convention check (virtual_frame_prior=auto, data without kinematics)
   seed: ${seed}
 evaluation:
   n_3d_poses: 50           # test poses scored in 3-D (voxel grid + surface points)

@@ -134,6 +134,14 @@ class RecordedDataModule(SimDataModule):
         raise AttributeError("a recording has no simulator: no ground-truth masks, surface points or EE")
 
     @property
+    def n_joints(self) -> int:
+        return int(self.recording.q.shape[1])
+
+    def virtual_frame(self):
+        """Unknown: a recording carries no kinematics (the self-model checks the convention on the data)."""
+        return None
+
+    @property
     def camera(self):
         from sim.camera import CameraSpec
 

@@ -45,6 +45,9 @@ def build_ffksm(cfg: DictConfig, datamodule, trained: dict | None = None) -> FFK
     """
     model_cfg = cfg.model if trained is None else OmegaConf.create(trained["selfmodel"]["config"]["model"])
     module_cfg = OmegaConf.to_container(model_cfg.module, resolve=True)
+    field = module_cfg.setdefault("field", {})
+    if field.get("n_joints") is None:  # the self-model's input size follows the data's joint count
+        field["n_joints"] = int(getattr(datamodule, "n_joints", 4))
     renderer = module_cfg.setdefault("renderer", {})
     if renderer.get("workspace_radius") is None:
         renderer["workspace_radius"] = float(datamodule.workspace_radius)

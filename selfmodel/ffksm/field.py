@@ -1,10 +1,17 @@
-"""The FFKSM field: (query point, joint angles) -> (density, visibility).
+"""The FFKSM field: (query point, joint angles) -> (density, visibility), for 2 to 7 joints.
 
 Layout as in FFKSM: a coordinate encoder on the positional encoding of xyz, a kinematic encoder on the
 positional encoding of the joint angles, and a prediction network on their concatenation. With the
-virtual-frame prior the first two joints (yaw about z, pitch about y, both through the origin) are not learned:
-the query points are rotated into the frame after those joints, and only joints 2 and 3 enter the kinematic
-encoder.
+virtual-frame prior two joints (FFKSM: joint 0 a yaw about z, joint 1 a pitch about y, both through the
+origin) are not learned: the query points are rotated into the frame after those joints, and only the other
+joints enter the kinematic encoder. The axes and which joints they are can be any (``virtual_frame_axes``,
+``virtual_frame_joints``), because robots and data sets differ in sign and order conventions.
+
+``virtual_frame_prior="auto"`` leaves the choice to the data: the kinematic encoder then takes every joint,
+those of the virtual frame multiplied by zero (the same function class as FFKSM's layout), and the choice,
+made once before training (``FFKSMModule``: from the robot's kinematics, or checked on the data by
+``selfmodel.ffksm.convention``), lives in buffers that travel with the checkpoint. ``static`` holds the pixels
+that never change over the training set (a base, a mount): see ``selfmodel.ffksm.static``.
 """
 
 from __future__ import annotations
@@ -15,17 +22,40 @@ import torch
 from torch import nn
 
 from selfmodel.encoding import encoded_dim, positional_encoding
+from selfmodel.ffksm.static import StaticParts
+
+FFKSM_AXES = ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0))
 
 
-def rotate_into_virtual_frame(points: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
-    """Express world points in the frame that joints 0 (yaw, z) and 1 (pitch, y) carry.
+def rotate_about_axis(points: torch.Tensor, axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
+    """Rotate points (P, N, 3) by ``angle`` (P,) radians about the unit ``axis`` (3,) through the origin
+    (Rodrigues; right-handed)."""
+    c, s = torch.cos(angle)[:, None, None], torch.sin(angle)[:, None, None]
+    k = axis.to(points.dtype).expand_as(points)
+    return points * c + torch.linalg.cross(k, points) * s + k * (points * k).sum(-1, keepdim=True) * (1 - c)
+
+
+def rotate_into_virtual_frame(
+    points: torch.Tensor, q: torch.Tensor, axes: torch.Tensor | None = None, joints: tuple[int, int] = (0, 1)
+) -> torch.Tensor:
+    """Express world points in the frame that two joints carry (FFKSM: joint 0 a yaw about z, then joint 1 a
+    pitch about y, both through the origin).
 
     Args:
         points: (P, N, 3) world points, grouped by pose.
-        q: (P, 4) joint angles, radians.
+        q: (P, J) joint angles, radians.
+        axes: (2, 3) world axes of the two joints at rest (None: z then y, FFKSM's).
+        joints: which entries of ``q`` turn about them.
     Returns:
-        (P, N, 3) points p' = R_y(q1)^T R_z(q0)^T p.
+        (P, N, 3) points p' = R_1(q_b)^T R_0(q_a)^T p.
+
+    Example:
+        >>> p = rotate_into_virtual_frame(torch.zeros(1, 5, 3), torch.zeros(1, 4))
     """
+    if axes is not None:
+        a, b = joints
+        p = rotate_about_axis(points, axes[0], -q[:, a])
+        return rotate_about_axis(p, axes[1], -q[:, b])
     c0, s0 = torch.cos(q[:, 0])[:, None], torch.sin(q[:, 0])[:, None]
     c1, s1 = torch.cos(q[:, 1])[:, None], torch.sin(q[:, 1])[:, None]
     x, y, z = points.unbind(-1)
@@ -38,7 +68,18 @@ def rotate_into_virtual_frame(points: torch.Tensor, q: torch.Tensor) -> torch.Te
     return torch.stack([xb, ya, zb], dim=-1)
 
 
+def rotate_out_of_virtual_frame(
+    points: torch.Tensor, q: torch.Tensor, axes: torch.Tensor | None = None, joints: tuple[int, int] = (0, 1)
+) -> torch.Tensor:
+    """The inverse of :func:`rotate_into_virtual_frame`: world points R_0(q_a) R_1(q_b) p of (P, N, 3)."""
+    if axes is None:
+        axes = torch.tensor(FFKSM_AXES, dtype=points.dtype, device=points.device)
+    a, b = joints
+    return rotate_about_axis(rotate_about_axis(points, axes[1], q[:, b]), axes[0], q[:, a])
+
+
 KINEMATIC_INJECTIONS = ("trunk", "every_layer", "gated")
+VIRTUAL_FRAME_MODES = (True, False, "auto")
 
 
 class FFKSMField(nn.Module):
@@ -48,7 +89,12 @@ class FFKSMField(nn.Module):
         width: hidden width (128 in FFKSM; 64 is the CPU default).
         num_frequencies: positional-encoding octaves for points and joints (10 in FFKSM, identity included).
         joint_frequencies: octaves for the joint angles only (default: ``num_frequencies``).
-        virtual_frame_prior: rotate query points by joints 0 and 1 instead of learning them.
+        n_joints: how many joint angles ``q`` holds (2 to 7).
+        virtual_frame_prior: True: rotate query points by two joints instead of learning them (FFKSM's layout:
+            the kinematic encoder takes only the other joints); False: free-form on every joint; ``auto``:
+            decided before training (see the module docstring), free-form until then.
+        virtual_frame_axes: (2, 3) world axes of the virtual frame's joints at rest (default z, y).
+        virtual_frame_joints: which two entries of ``q`` they are (default 0, 1).
         density_bias: initial bias of the density output. Slightly positive keeps the density ReLU alive at
             the start; much larger makes every ray's sum of 24+ samples saturate, and the first large gradient
             step then kills the ReLU everywhere (the collapse to an all-black model).
@@ -71,8 +117,22 @@ class FFKSMField(nn.Module):
         joint_scale: float = 2.0 / math.pi,
         joint_frequencies: int | None = None,
         kinematic_injection: str = "trunk",
+        n_joints: int = 4,
+        virtual_frame_axes: list | None = None,
+        virtual_frame_joints: tuple[int, int] = (0, 1),
     ) -> None:
         super().__init__()
+        if virtual_frame_prior not in VIRTUAL_FRAME_MODES:
+            raise ValueError(f"field virtual_frame_prior must be true, false or auto, got {virtual_frame_prior!r}")
+        if isinstance(n_joints, bool) or not isinstance(n_joints, int) or not 1 <= n_joints <= 7:
+            raise ValueError(f"field n_joints must be an int from 1 to 7, got {n_joints!r}")
+        joints_vf = tuple(int(j) for j in virtual_frame_joints)
+        if virtual_frame_prior is not False and (len(joints_vf) != 2 or len(set(joints_vf)) != 2
+                                                 or not all(0 <= j < n_joints for j in joints_vf)):
+            raise ValueError(f"field virtual_frame_joints must be two different joints of {n_joints}, got "
+                             f"{list(virtual_frame_joints)}")
+        if virtual_frame_prior is True and n_joints < 2:
+            raise ValueError(f"the virtual-frame prior needs 2 or more joints, the data has {n_joints}")
         if kinematic_injection not in KINEMATIC_INJECTIONS:
             raise ValueError(
                 f"field kinematic_injection must be one of {KINEMATIC_INJECTIONS}, got {kinematic_injection!r}"
@@ -80,11 +140,24 @@ class FFKSMField(nn.Module):
         self.kinematic_injection = kinematic_injection
         self.num_frequencies = num_frequencies
         self.joint_frequencies = num_frequencies if joint_frequencies is None else joint_frequencies
-        self.virtual_frame_prior = virtual_frame_prior
+        self.virtual_frame_mode = virtual_frame_prior
+        self.n_joints = n_joints
         self.joint_scale = joint_scale
-        n_joints = 2 if virtual_frame_prior else 4
+        axes = torch.tensor(FFKSM_AXES if virtual_frame_axes is None else virtual_frame_axes, dtype=torch.float32)
+        if axes.shape != (2, 3) or not torch.isfinite(axes).all() or (axes.norm(dim=1) < 1e-6).any():
+            raise ValueError(f"field virtual_frame_axes must be two nonzero 3-vectors, got {virtual_frame_axes!r}")
+        self.register_buffer("vf_axes", axes / axes.norm(dim=1, keepdim=True))
+        self.register_buffer("vf_joints", torch.tensor(joints_vf if len(joints_vf) == 2 else (0, 1)))
+        # auto: whether the choice is made (vf_decided) and what it is (vf_on); fixed modes are decided.
+        self.register_buffer("vf_on", torch.tensor(virtual_frame_prior is True))
+        self.register_buffer("vf_decided", torch.tensor(virtual_frame_prior != "auto"))
+        self.static = StaticParts()
+        if virtual_frame_prior is True:
+            self._kin_joints = [j for j in range(n_joints) if j not in joints_vf]
+        else:
+            self._kin_joints = list(range(n_joints))
         coord_in = encoded_dim(3, num_frequencies)
-        kin_in = encoded_dim(n_joints, self.joint_frequencies)
+        kin_in = encoded_dim(max(1, len(self._kin_joints)), self.joint_frequencies)
         self.coord_encoder = nn.Sequential(nn.Linear(coord_in, width), nn.ReLU(), nn.Linear(width, width))
         self.kin_encoder = nn.Sequential(nn.Linear(kin_in, width), nn.ReLU(), nn.Linear(width, width))
         self.trunk = nn.Linear(2 * width, width)
@@ -102,9 +175,53 @@ class FFKSMField(nn.Module):
         with torch.no_grad():
             self.head[-1].bias[0] = density_bias
 
+    # -- the virtual frame ----------------------------------------------------------------------------------
+    @property
+    def virtual_frame_prior(self) -> bool:
+        """Whether query points are rotated into the virtual frame (tasks read it)."""
+        return bool(self.vf_on)
+
+    def _default_frame(self) -> bool:
+        return bool(torch.equal(self.vf_axes.cpu(), torch.tensor(FFKSM_AXES))) and self.vf_joints.tolist() == [0, 1]
+
+    def set_virtual_frame(self, axes=None, joints: tuple[int, int] = (0, 1)) -> None:
+        """Decide an ``auto`` field: rotate by ``joints`` about ``axes`` (2, 3), or free-form with ``axes``
+        None. A fixed field (True/False) cannot change its layout."""
+        if self.virtual_frame_mode != "auto":
+            raise ValueError(f"this field's virtual frame is fixed ({self.virtual_frame_mode}); use auto to choose")
+        with torch.no_grad():
+            if axes is not None:
+                a = torch.as_tensor(axes, dtype=torch.float32).reshape(2, 3)
+                self.vf_axes.copy_(a / a.norm(dim=1, keepdim=True))
+                self.vf_joints.copy_(torch.as_tensor(joints))
+            self.vf_on.fill_(axes is not None)
+            self.vf_decided.fill_(True)
+
+    def describe_virtual_frame(self) -> str:
+        if not self.virtual_frame_prior:
+            return f"free-form on all {self.n_joints} joints"
+        a, b = self.vf_joints.tolist()
+        ax = [[round(v, 3) for v in row] for row in self.vf_axes.tolist()]
+        return f"virtual frame: joint {a} about {ax[0]}, then joint {b} about {ax[1]}"
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003
+        # Checkpoints from before N joints lack the virtual-frame buffers: they had this field's fixed layout.
+        for name in ("vf_axes", "vf_joints", "vf_on", "vf_decided"):
+            state_dict.setdefault(prefix + name, getattr(self, name).clone())
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+
     # -- pieces -------------------------------------------------------------------------------------------
     def kinematic_input(self, q: torch.Tensor) -> torch.Tensor:
-        joints = q[:, 2:] if self.virtual_frame_prior else q
+        if self.virtual_frame_mode == "auto":
+            joints = q
+            if bool(self.vf_on):
+                keep = torch.ones(q.shape[1], dtype=q.dtype, device=q.device)
+                keep[self.vf_joints] = 0.0
+                joints = q * keep
+        elif self._kin_joints:
+            joints = q[:, self._kin_joints]
+        else:  # every joint rides in the virtual frame: a constant input
+            joints = torch.zeros(len(q), 1, dtype=q.dtype, device=q.device)
         return positional_encoding(joints * self.joint_scale, self.joint_frequencies)
 
     def pose_biases(self, q: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -122,7 +239,26 @@ class FFKSMField(nn.Module):
         return out
 
     def query_points(self, points: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
-        return rotate_into_virtual_frame(points, q) if self.virtual_frame_prior else points
+        if not self.virtual_frame_prior:
+            return points
+        if self._default_axes_cached():
+            return rotate_into_virtual_frame(points, q)
+        a, b = self.vf_joints.tolist()
+        return rotate_into_virtual_frame(points, q, self.vf_axes, (a, b))
+
+    def to_world(self, points: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        """World points of points (N, 3) or (P, N, 3) given in the field's own frame, for poses q (P, J)."""
+        pts = points[None].expand(len(q), -1, -1) if points.ndim == 2 else points
+        if not self.virtual_frame_prior:
+            return pts
+        a, b = self.vf_joints.tolist()
+        return rotate_out_of_virtual_frame(pts, q, self.vf_axes, (a, b))
+
+    def _default_axes_cached(self) -> bool:
+        key = (self.vf_axes.data_ptr(), int(self.vf_axes._version), int(self.vf_joints._version))
+        if getattr(self, "_axes_key", None) != key:
+            self._axes_key, self._axes_default = key, self._default_frame()
+        return self._axes_default
 
     # -- forward ------------------------------------------------------------------------------------------
     def forward(self, points: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -130,7 +266,7 @@ class FFKSMField(nn.Module):
 
         Args:
             points: (P, N, 3) world points for P poses.
-            q: (P, 4) joint angles, radians.
+            q: (P, n_joints) joint angles, radians.
         Returns:
             sigma (P, N) raw density, vis (P, N) visibility logit.
         """

@@ -6,10 +6,12 @@ import lightning as L
 import torch
 from torch import nn
 
+from selfmodel.ffksm.convention import check_convention
 from selfmodel.ffksm.field import FFKSMField
 from selfmodel.ffksm.memo import MaskMemo
 from selfmodel.ffksm.rays import PinholeCamera, dilate_masks, sample_pixels
 from selfmodel.ffksm.render import SilhouetteRenderer
+from selfmodel.ffksm.static import composite_static, constant_pixels
 from selfmodel.metrics.mask import mask_mse
 
 
@@ -50,6 +52,11 @@ class FFKSMModule(L.LightningModule):
         field: ``FFKSMField`` arguments.
         renderer: ``SilhouetteRenderer`` arguments.
         pipeline: the image-to-mask path (denoiser, segmenter); not trained unless ``train_pipeline``.
+        static_threshold: pixels on in at least this share of the first ``prepare_frames`` training masks
+            are static parts (a base), predicted directly (``selfmodel.ffksm.static``); None: none.
+        prepare_frames: training frames read before training for the static parts and, with
+            ``field.virtual_frame_prior=auto`` on data without kinematics, the joint-convention check
+            (``selfmodel.ffksm.convention``, on the first ``convention_frames``).
     """
 
     def __init__(
@@ -73,6 +80,9 @@ class FFKSMModule(L.LightningModule):
         pipeline: MaskPipeline | None = None,
         train_pipeline: bool = False,
         seed: int = 0,
+        static_threshold: float | None = 0.95,
+        prepare_frames: int = 512,
+        convention_frames: int = 128,
     ) -> None:
         super().__init__()
         if not 0.0 <= focus_fraction <= 1.0:
@@ -119,16 +129,17 @@ class FFKSMModule(L.LightningModule):
             return self.pipeline(batch["image"], batch.get("reference"))
 
     def render_rays(self, q: torch.Tensor, idx: torch.Tensor, jitter: bool) -> torch.Tensor:
-        """Silhouette values at pixel indices ``idx`` (P, R) of poses ``q`` (P, 4).
+        """Silhouette values at pixel indices ``idx`` (P, R) of poses ``q`` (P, n_joints), static parts on.
 
         Jittered renders are training renders, saturated as the renderer's ``train_clamp`` says.
         """
         o = self.ray_origins[idx]
         d = self.ray_dirs[idx]
         gen = self.generator if jitter else None
-        return self.renderer(
+        pred = self.renderer(
             self.field, q, o, d, generator=gen, jitter=jitter, training=jitter
         )
+        return composite_static(pred, self.field.static.at(idx)) if self.field.static.known else pred
 
     @torch.no_grad()
     def render_images(self, q: torch.Tensor, coarse_to_fine: bool | None = None) -> torch.Tensor:
@@ -169,14 +180,74 @@ class FFKSMModule(L.LightningModule):
     # -- training ------------------------------------------------------------------------------------------
     def on_fit_start(self) -> None:
         self.train_masks.clear()  # its masks are by index: a new fit may be on other frames
+        if self._trainer is not None and getattr(self.trainer, "datamodule", None) is not None:
+            self.prepare_from_data(self.trainer.datamodule)
+
+    @torch.no_grad()
+    def prepare_from_data(self, datamodule) -> None:
+        """Before the first step: find the static pixels and, for an ``auto`` virtual frame, decide it from
+        the robot's kinematics (``datamodule.virtual_frame()``) or, without kinematics, by checking the joint
+        convention on the training masks. Says what it found. Kept in the field's buffers (checkpoints)."""
+        hp, field = self.hparams, self.field
+        need_static = hp.static_threshold is not None and not field.static.known
+        need_vf = field.virtual_frame_mode == "auto" and not bool(field.vf_decided)
+        try:
+            kinematics = datamodule.virtual_frame() if hasattr(datamodule, "virtual_frame") else None
+        except AttributeError:  # a recording: no simulator behind it
+            kinematics = None
+        check_data = kinematics is None and field.n_joints >= 2 and (need_vf or field.virtual_frame_mode is True)
+        if not (need_static or need_vf or check_data):
+            return
+        masks, q = self._first_training_masks(datamodule, hp.prepare_frames)
+        static = constant_pixels(masks, hp.static_threshold) if hp.static_threshold is not None else None
+        if need_static:
+            field.static.set(static)
+            print(f"static parts: {int(static.sum())} pixels are robot in >= {hp.static_threshold:.0%} of "
+                  f"{len(masks)} training frames (a base?); predicted directly, the field learns what moves")
+        if kinematics is not None and need_vf:
+            field.set_virtual_frame(kinematics.axes if kinematics.ok else None)
+            verdict = "fits" if kinematics.ok else "does not fit"
+            print(f"virtual frame {verdict} the robot's kinematics ({kinematics.reason}): "
+                  f"{field.describe_virtual_frame()}")
+            return
+        if not check_data:
+            return
+        found = check_convention(masks[: hp.convention_frames], q[: hp.convention_frames], self.cam,
+                                 float(self.renderer.workspace_radius), static)
+        print(found.summary())
+        if need_vf:
+            field.set_virtual_frame(found.best.axes if found.decided else None, found.best.joints)
+            print(f"self-model: {field.describe_virtual_frame()}")
+        elif found.decided and not self._configured_frame_is(found.best):
+            print(f"warning: the configured {field.describe_virtual_frame()} is not the one the data fits; "
+                  f"set {found.best.override()} (or virtual_frame_prior=auto)")
+
+    def _configured_frame_is(self, convention) -> bool:
+        axes = torch.tensor(convention.axes, dtype=self.field.vf_axes.dtype, device=self.field.vf_axes.device)
+        return self.field.vf_joints.tolist() == list(convention.joints) and torch.allclose(self.field.vf_axes, axes)
+
+    def _first_training_masks(self, datamodule, n: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """The pipeline's masks (N, 1, H, W) and poses (N, J) of the first ``n`` training frames."""
+        masks, qs, have = [], [], 0
+        for batch in datamodule.loader("train", batch_size=64):
+            batch = {k: v.to(self.device) if torch.is_tensor(v) else v for k, v in batch.items()}
+            masks.append(self.masks_from_images(batch, training_split=True).float())
+            qs.append(batch["q"])
+            have += len(batch["q"])
+            if have >= n:
+                break
+        return torch.cat(masks)[:n], torch.cat(qs)[:n]
 
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         hp = self.hparams
         q = batch["q"]
         masks = self.masks_from_images(batch, training_split=True)
         warm = self.global_step < hp.warmup_steps
+        focus = masks
+        if self.field.static.known:  # static pixels are predicted exactly: focus the rays on what moves
+            focus = masks * (~self.field.static.pixels).to(masks.dtype).reshape(1, 1, *masks.shape[-2:])
         idx, weights = sample_pixels(
-            masks,
+            focus,
             hp.rays_per_image,
             focus_fraction=hp.focus_fraction,
             dilation=hp.focus_dilation,

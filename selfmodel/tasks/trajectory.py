@@ -24,7 +24,16 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-JOINT_LO, JOINT_HI = -math.pi / 2, math.pi / 2
+JOINT_LO, JOINT_HI = -math.pi / 2, math.pi / 2  # the project's arm; a simulator's own joint_limits win
+
+
+def joint_bounds(simulator) -> tuple[torch.Tensor, torch.Tensor]:
+    """(N,) lower and upper joint limits of ``simulator`` (float32); the project's arm's when it has none."""
+    limits = getattr(simulator, "joint_limits", None)
+    if limits is None:
+        return torch.full((4,), JOINT_LO), torch.full((4,), JOINT_HI)
+    lim = torch.as_tensor(np.asarray(limits), dtype=torch.float32)
+    return lim[:, 0], lim[:, 1]
 AXES = {"x": 0, "y": 1, "z": 2}
 
 
@@ -143,7 +152,9 @@ def soft_end_effector(
         raise ValueError(f"density activation must be 'relu' or 'softplus', got {activation!r}")
     if moving_frame is None:
         moving_frame = bool(getattr(field, "virtual_frame_prior", False))
-    if moving_frame:
+    if moving_frame and hasattr(field, "to_world"):  # the field's own virtual frame (any axes and joints)
+        world = field.to_world(points, q)
+    elif moving_frame:
         world = rotate_out_of_virtual_frame(points, q)
     else:
         world = points[None].expand(len(q), -1, -1)
@@ -173,7 +184,9 @@ class SoftEndEffector(nn.Module):
         super().__init__()
         self.field = field
         self.moving_frame = bool(getattr(field, "virtual_frame_prior", False))
-        pts = ee_query_points(radius, spacing, slab if self.moving_frame else None, r_min)
+        axes = getattr(field, "vf_axes", None)
+        planar = axes is None or abs(abs(float(axes[1, 1])) - 1.0) < 1e-6  # the slab lies across a y pitch axis
+        pts = ee_query_points(radius, spacing, slab if self.moving_frame and planar else None, r_min)
         self.register_buffer("points", pts, persistent=False)
         self.beta, self.threshold, self.softness = beta, threshold, softness
         self.activation = activation
@@ -184,7 +197,8 @@ class SoftEndEffector(nn.Module):
 
 
 def _descend(end_effector, q0: torch.Tensor, target: torch.Tensor, steps: int, lr: float,
-             rest: torch.Tensor, rest_weight: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+             rest: torch.Tensor, rest_weight: float, lo: torch.Tensor | float = JOINT_LO,
+             hi: torch.Tensor | float = JOINT_HI) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Adam on q (P, 4) towards ``target`` (3,), projected onto the joint limits after every step, the learning
     rate decaying tenfold over ``steps``. Returns the best q seen per start, its estimate and squared error."""
     q = q0.clone().requires_grad_(True)
@@ -206,7 +220,7 @@ def _descend(end_effector, q0: torch.Tensor, target: torch.Tensor, steps: int, l
         loss.sum().backward()
         opt.step()
         with torch.no_grad():
-            q.clamp_(JOINT_LO, JOINT_HI)
+            q.copy_(torch.maximum(torch.minimum(q, torch.as_tensor(hi)), torch.as_tensor(lo)))
     return best_q.detach(), best_ee.detach(), best_loss.detach()
 
 
@@ -225,7 +239,7 @@ def follow_trajectory(
     lr: float = 0.1,
     restarts: int = 4,
     rest_weight: float = 1e-5,
-    rest_pose: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
+    rest_pose: tuple[float, ...] | None = None,
     generator: torch.Generator | None = None,
 ) -> dict:
     """Follow ``targets`` (T, 3) by gradient descent through ``end_effector``; score with the true arm.
@@ -248,13 +262,15 @@ def follow_trajectory(
     _check_int("first_steps", first_steps, 1)
     _check_int("restarts", restarts, 1)
     _positive("lr", lr)
-    reach = float(np.linalg.norm(simulator.end_effector(np.zeros(4))))
+    lo, hi = joint_bounds(simulator)
+    n = len(lo)
+    reach = float(np.linalg.norm(simulator.end_effector(np.clip(np.zeros(n), lo.numpy(), hi.numpy()))))
     targets = check_reachable(targets, reach)
     if not rest_weight >= 0:
         raise ValueError(f"rest_weight must be >= 0 (m^2 per rad^2), got {rest_weight!r}")
-    rest = torch.as_tensor(rest_pose, dtype=torch.float32)
-    if rest.shape != (4,):
-        raise ValueError(f"rest_pose must be 4 joint angles (radians), got {rest_pose!r}")
+    rest = torch.zeros(n) if rest_pose is None else torch.as_tensor(rest_pose, dtype=torch.float32)
+    if rest.shape != (n,):
+        raise ValueError(f"rest_pose must be {n} joint angles (radians), got {rest_pose!r}")
     g = generator if generator is not None else torch.Generator().manual_seed(0)
     params = list(end_effector.parameters()) if isinstance(end_effector, nn.Module) else []
     requires = [p.requires_grad for p in params]
@@ -262,14 +278,14 @@ def follow_trajectory(
         p.requires_grad_(False)
     try:
         qs, preds = [], []
-        starts = torch.rand(restarts, 4, generator=g) * (JOINT_HI - JOINT_LO) + JOINT_LO
+        starts = torch.rand(restarts, n, generator=g) * (hi - lo) + lo
         for k, target in enumerate(targets):
             if k == 0:
-                q, ee, loss = _descend(end_effector, starts, target, first_steps, lr, rest, rest_weight)
+                q, ee, loss = _descend(end_effector, starts, target, first_steps, lr, rest, rest_weight, lo, hi)
                 best = int(loss.argmin())
                 q, ee = q[best : best + 1], ee[best : best + 1]
             else:
-                q, ee, _ = _descend(end_effector, qs[-1], target, steps, lr, rest, rest_weight)
+                q, ee, _ = _descend(end_effector, qs[-1], target, steps, lr, rest, rest_weight, lo, hi)
             qs.append(q)
             preds.append(ee)
     finally:
@@ -309,12 +325,14 @@ def ik_floor(simulator, targets: torch.Tensor, restarts: int = 8, tol: float = 1
 
     g = generator if generator is not None else torch.Generator().manual_seed(0)
     targets = torch.as_tensor(targets, dtype=torch.float32)
-    bounds = [(JOINT_LO, JOINT_HI)] * 4
+    lo_t, hi_t = joint_bounds(simulator)
+    lo, hi = lo_t.double().numpy(), hi_t.double().numpy()
+    bounds = list(zip(lo, hi, strict=True))
 
     def solve(x0: np.ndarray, t: np.ndarray):
-        f = lambda x: float(np.sum((simulator.end_effector(np.clip(x, JOINT_LO, JOINT_HI)) - t) ** 2))  # noqa: E731
+        f = lambda x: float(np.sum((simulator.end_effector(np.clip(x, lo, hi)) - t) ** 2))  # noqa: E731
         res = minimize(f, x0, method="L-BFGS-B", bounds=bounds, options={"eps": 1e-5, "maxiter": 200})
-        return np.clip(res.x, JOINT_LO, JOINT_HI), math.sqrt(max(res.fun, 0.0))
+        return np.clip(res.x, lo, hi), math.sqrt(max(res.fun, 0.0))
 
     qs: list[np.ndarray] = []
     for k, target in enumerate(targets.double().numpy()):
@@ -324,7 +342,7 @@ def ik_floor(simulator, targets: torch.Tensor, restarts: int = 8, tol: float = 1
             if attempt >= len(tries) and best_err <= tol:
                 break
             x0 = tries[attempt] if attempt < len(tries) else (
-                torch.rand(4, generator=g, dtype=torch.float64).numpy() * (JOINT_HI - JOINT_LO) + JOINT_LO)
+                torch.rand(len(lo), generator=g, dtype=torch.float64).numpy() * (hi - lo) + lo)
             qk, err = solve(x0, target)
             if err < best_err:
                 best_q, best_err = qk, err
