@@ -45,7 +45,7 @@ module:
   # mask), predicted directly so the field learns only what moves; null: none
   static_threshold: 0.95
   prepare_frames: 512
-  convention_frames: 128   # frames of the joint-convention check (virtual_frame_prior=auto, data without kinematics)
+  convention_frames: 256   # frames of the joint-convention check (virtual_frame_prior=auto, data without kinematics)
   seed: ${seed}
 evaluation:
   n_3d_poses: 50           # test poses scored in 3-D (voxel grid + surface points)

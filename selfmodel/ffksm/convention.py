@@ -182,4 +182,20 @@ def check_convention(
     best = scores[0][1]
     runner_up = others[0] if others else scores[1]
     decided = best >= min_voxels and best >= margin * max(runner_up[1], 1)
+    if decided and mirror_score > 0:
+        # The pair differs only through perspective: decide it on a finer grid with stricter agreement,
+        # by the voxels one keeps and the other does not.
+        fine, _ = _voxels(radius, int(round(grid * 1.4)), flat.device)
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            a = standing_voxels(flat, static, q, camera, fine, scores[0][0], 0.97)
+            b = standing_voxels(flat, static, q, camera, fine, mirror, 0.97)
+        finally:
+            torch.set_num_threads(threads)
+        if int((b & ~a).sum()) > int((a & ~b).sum()):
+            mirror_entry = next(cs for cs, m in zip(scores, is_mirror, strict=True) if m)
+            rest = [cs for cs in scores if cs is not mirror_entry]
+            mirror_score = scores[0][1]
+            scores = [mirror_entry, *rest]
     return ConventionCheck(tuple(scores), decided, size, runner_up, mirror_score)

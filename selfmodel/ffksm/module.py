@@ -82,7 +82,7 @@ class FFKSMModule(L.LightningModule):
         seed: int = 0,
         static_threshold: float | None = 0.95,
         prepare_frames: int = 512,
-        convention_frames: int = 128,
+        convention_frames: int = 256,
     ) -> None:
         super().__init__()
         if not 0.0 <= focus_fraction <= 1.0:

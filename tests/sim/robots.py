@@ -126,7 +126,7 @@ def package_urdf(root: Path) -> Path:
 
 
 def pitch_first_mjcf(path: Path) -> Path:
-    """An arm whose first joint is a pitch (about y) and second a yaw."""
+    """An arm whose first joint is a pitch (about y), then a yaw and a pitch."""
     path.write_text("""<mujoco model="pitchfirst">
   <compiler angle="radian"/>
   <worldbody>
@@ -135,6 +135,9 @@ def pitch_first_mjcf(path: Path) -> Path:
         <geom type="box" size="0.015 0.015 0.05" pos="0 0 0.05"/>
         <body name="b" pos="0 0 0.1"><joint name="y" axis="0 0 1" range="-1 1" limited="true"/>
           <geom type="box" size="0.015 0.015 0.04" pos="0 0 0.04"/>
+          <body name="c" pos="0 0 0.08"><joint name="p2" axis="0 1 0" range="-1 1" limited="true"/>
+            <geom type="box" size="0.01 0.01 0.03" pos="0 0 0.03"/>
+          </body>
         </body>
       </body>
     </body>
