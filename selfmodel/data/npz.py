@@ -154,11 +154,13 @@ def camera_from_npz(focal: float, size: int, poses: np.ndarray | None, resolutio
                       resolution=resolution, near=near, far=far)
 
 
-def estimate_workspace_radius(masks: np.ndarray, camera: CameraSpec, margin: float = 1.15) -> float:
-    """Radius (m) of a sphere about the origin that holds what the masks show: every robot pixel's ray passes
-    within that radius of the origin, so the farthest such ray bounds it from below; ``margin`` widens it
-    for depth (a part may lie off the ray's closest point). Capped by what the camera's near/far allow."""
-    seen = masks.any(0).reshape(-1)
+def estimate_workspace_radius(masks: np.ndarray, camera: CameraSpec, margin: float = 1.15,
+                              static_share: float = 0.95) -> float:
+    """Radius (m) of a sphere about the origin that holds what moves in the masks: every robot pixel's ray
+    passes within that radius of the origin, so the farthest such ray bounds it from below; ``margin`` widens
+    it for depth (a part may lie off the ray's closest point). Pixels on in ``static_share`` of the frames
+    (a base: the self-model predicts those directly) are left out. Capped by what near/far allow."""
+    seen = (masks.any(0) & (masks.mean(0) < static_share)).reshape(-1)
     dirs = camera.ray_directions().reshape(-1, 3)[seen]
     origin = np.asarray(camera.position)
     if len(dirs) == 0:
