@@ -122,7 +122,7 @@ def standing_voxels(
         basis = torch.eye(3, device=v.device)[None].expand(len(qs), -1, -1)
         rows = rotate_out_of_virtual_frame(basis, qs, axes, convention.joints)
         world = torch.matmul(v[None], rows)
-        uv = camera.project(world.reshape(-1, 3)).reshape(len(qs), -1, 2)
+        uv = _project(camera, world.reshape(-1, 3)).reshape(len(qs), -1, 2)
         col, row = torch.floor(uv[..., 0]).long(), torch.floor(uv[..., 1]).long()
         inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
         idx = row.clamp(0, h - 1) * w + col.clamp(0, w - 1)
@@ -136,6 +136,12 @@ def standing_voxels(
     keep = (counted[alive] >= 0.5 * n) & (hits[alive] >= agreement * counted[alive].clamp_min(1))
     out[alive[keep]] = True
     return out
+
+
+def _project(camera, points: torch.Tensor) -> torch.Tensor:
+    """(N, 2) pixel coordinates (column, row) of world points (N, 3); ``camera.project`` may also return depth."""
+    out = camera.project(points)
+    return (out[0] if isinstance(out, tuple) else out).to(points.dtype)
 
 
 def depth_mirror(convention: Convention, view: tuple[float, float, float]) -> Convention:
