@@ -26,4 +26,4 @@ rest: null             # value of every moving joint of the file when not in q (
 mask_base: null        # the static base in the mask (drawn black); null: true for a robot file, false for the arm
 variant_link: null     # the link a damage variant alters on a robot file (null: chosen from the chain's end)
 ee_body: null          # the link whose tip is the end-effector (null: ee_tip site, else the deepest link)
-camera: null           # CameraSpec fields, e.g. {position: [1.5, 0, 0.3], look_at: [0, 0, 0.3], near: 0.9, far: 2.1}
+camera: null           # camera YAML to render from (selfmodel-camera/1, see docs/real_arm.md); null: FFKSM's camera

@@ -130,13 +130,13 @@ def write_npz(path: str | Path, data: NpzData) -> Path:
 
 def ffksm_pose(position=(FFKSM_DISTANCE, 0.0, 0.0)) -> np.ndarray:
     """(4, 4) camera-to-world of FFKSM's camera (OpenGL: the camera looks along its -z, y up)."""
-    return camera_pose(CameraSpec(position=tuple(position)))
+    return camera_pose(CameraSpec.look_at(position=tuple(position)))
 
 
 def camera_pose(camera: CameraSpec) -> np.ndarray:
-    """(4, 4) camera-to-world of a ``CameraSpec`` (its rotation's columns are the camera's x, y, z)."""
+    """(4, 4) camera-to-world of a ``CameraSpec`` in NeRF's (OpenGL) axes: columns x right, y up, z backward."""
     pose = np.eye(4)
-    pose[:3, :3] = camera.rotation()
+    pose[:3, :3] = camera.gl_rotation()
     pose[:3, 3] = camera.position
     return pose
 
@@ -147,11 +147,11 @@ def camera_from_npz(focal: float, size: int, poses: np.ndarray | None, resolutio
     ``resolution``; placed by ``poses`` (first frame) or FFKSM's (1, 0, 0) looking at the origin."""
     fovy = math.degrees(2.0 * math.atan(0.5 * size / focal))
     if poses is None:
-        return CameraSpec(fovy_deg=fovy, resolution=resolution, near=near, far=far)
+        return CameraSpec.look_at(fovy_deg=fovy, width=resolution, near=near, far=far)
     pose = poses if poses.ndim == 2 else poses[0]
     rot, pos = pose[:3, :3], pose[:3, 3]
-    return CameraSpec(position=tuple(pos), look_at=tuple(pos - rot[:, 2]), up=tuple(rot[:, 1]), fovy_deg=fovy,
-                      resolution=resolution, near=near, far=far)
+    return CameraSpec.look_at(position=tuple(pos), target=tuple(pos - rot[:, 2]), up=tuple(rot[:, 1]),
+                              fovy_deg=fovy, width=resolution, near=near, far=far)
 
 
 def estimate_workspace_radius(masks: np.ndarray, camera: CameraSpec, margin: float = 1.15,

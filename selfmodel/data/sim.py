@@ -12,6 +12,7 @@ from torch.utils.data import DataLoader
 from selfmodel.data.cache import RenderSet, load_or_build
 from selfmodel.data.dataset import CompositedDataset, EpochSampler
 from selfmodel.data.seeding import sample_seed
+from sim.camera_file import camera_from_config
 from sim.robot import RobotOptions, check_virtual_frame, options_from_config, robot_fingerprint
 
 SPLIT_NAMES = ("train", "val", "test")
@@ -66,6 +67,9 @@ class SimDataModule(L.LightningDataModule):
         fresh_each_epoch: True: every training epoch draws new backgrounds and corruptions; False: a fixed
             set of frames (each pose corrupted once, as in FFKSM's and the paper's datasets), made once and
             kept in memory.
+        camera: the path of a camera YAML (``selfmodel-camera/1``, e.g. from ``hardware``'s calibration) to
+            render from, mapped to the square ``resolution`` image as ``sim.camera.CameraSpec.with_resolution``
+            says (lens distortion is not rendered); None: FFKSM's camera.
     """
 
     def __init__(
@@ -94,12 +98,11 @@ class SimDataModule(L.LightningDataModule):
         mask_base: bool | None = None,
         variant_link: str | None = None,
         ee_body: str | None = None,
-        camera: dict | None = None,
+        camera: str | None = None,
     ) -> None:
         super().__init__()
         self.robot = options_from_config(robot, variant, variant_link, joints, joint_limits, rest, mask_base,
                                          package_dirs or (), ee_body)
-        self._camera_fields = None if camera is None else dict(camera)
         _check_count("resolution", resolution, 8)
         for name, value in (("n_train", n_train), ("n_val", n_val), ("n_test", n_test)):
             _check_count(name, value, 1)
@@ -111,6 +114,7 @@ class SimDataModule(L.LightningDataModule):
         self.batch_size, self.eval_batch_size, self.num_workers = batch_size, eval_batch_size, num_workers
         self.val_subset, self.motion_cue, self.progress = val_subset, motion_cue, progress
         self.fresh_each_epoch = fresh_each_epoch
+        self.camera_spec = camera_from_config(camera, "data.camera")  # None: FFKSM's camera
         self._datasets: dict[str, CompositedDataset] = {}
         self.renders: dict[str, RenderSet] = {}
         self.rendered_splits: list[str] = []  # the splits this instance had to render (empty: all cached)
@@ -121,9 +125,8 @@ class SimDataModule(L.LightningDataModule):
     def simulator(self):
         if self._simulator is None:
             from sim.arm import ArmSimulator
-            from sim.camera import CameraSpec
 
-            cam = None if self._camera_fields is None else CameraSpec(**self._camera_fields)
+            cam = None if self.camera_spec is None else self.camera_spec.undistorted()
             self._simulator = ArmSimulator(self.variant, self.resolution, camera=cam, robot=self.robot)
         return self._simulator
 

@@ -32,7 +32,7 @@ def joint_bounds(simulator) -> tuple[torch.Tensor, torch.Tensor]:
     limits = getattr(simulator, "joint_limits", None)
     if limits is None:
         return torch.full((4,), JOINT_LO), torch.full((4,), JOINT_HI)
-    lim = torch.as_tensor(np.asarray(limits), dtype=torch.float32)
+    lim = torch.tensor(np.array(limits), dtype=torch.float32)
     return lim[:, 0], lim[:, 1]
 AXES = {"x": 0, "y": 1, "z": 2}
 

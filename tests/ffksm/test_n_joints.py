@@ -10,7 +10,6 @@ import torch
 
 import sim  # noqa: F401
 from selfmodel.encoding import encoded_dim
-from selfmodel.ffksm.build import pinhole_from_spec
 from selfmodel.ffksm.convention import candidate_conventions, check_convention, depth_mirror
 from selfmodel.ffksm.field import FFKSMField, rotate_into_virtual_frame, rotate_out_of_virtual_frame
 from selfmodel.ffksm.static import StaticParts, composite_static, constant_pixels
@@ -84,7 +83,7 @@ def arm_frames():
 ])
 def test_data_check_finds_the_joint_convention(arm_frames, transform, expected):
     arm, q, masks = arm_frames
-    cam = pinhole_from_spec(arm.camera)
+    cam = arm.camera
     static = constant_pixels(masks, 0.95)
     assert static.sum() > 20  # the base is in the mask
     found = check_convention(masks, transform(q), cam, float(arm.workspace[1]) + 0.05, static)
@@ -96,7 +95,7 @@ def test_data_check_finds_the_joint_convention(arm_frames, transform, expected):
 def test_data_check_says_none_fits_when_the_angles_are_shuffled(arm_frames):
     arm, q, masks = arm_frames
     shuffled = q[torch.randperm(len(q), generator=torch.Generator().manual_seed(0))]
-    found = check_convention(masks, shuffled, pinhole_from_spec(arm.camera), float(arm.workspace[1]) + 0.05,
+    found = check_convention(masks, shuffled, arm.camera, float(arm.workspace[1]) + 0.05,
                              constant_pixels(masks, 0.95))
     assert not found.decided and "free-form" in found.summary()
 
