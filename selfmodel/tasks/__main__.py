@@ -1,7 +1,7 @@
-"""``python -m selfmodel.tasks {trajectory|damage} ckpt_path=PATH [key=value ...]``; see selfmodel/tasks/run.py."""
+"""``python -m selfmodel.tasks task=trajectory|damage ckpt_path=PATH [key=value ...]``; see tasks/command.py."""
 
 import sys
 
-from selfmodel.tasks.run import main
+from selfmodel.tasks.command import main
 
 sys.exit(main())
