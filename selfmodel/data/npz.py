@@ -35,11 +35,11 @@ import cv2
 import numpy as np
 import torch
 
+from selfmodel.atomic import atomic_write_bytes
 from selfmodel.data.cache import RenderSet
 from selfmodel.data.recorded import split_counts
 from selfmodel.data.seeding import sample_seed
 from selfmodel.data.sim import SPLIT_NAMES, SimDataModule
-from selfmodel.io import atomic_write_bytes
 from sim.camera import CameraSpec
 
 SPLIT_STREAM = 96
