@@ -45,9 +45,6 @@ STRICT_LEAVES = ("selfmodel.atomic", "selfmodel.errors")
 # redesign (issue 12), each to be removed by its owner. An entry that no longer exists fails the test, so the
 # list only shrinks; a new function-level import anywhere fails it too.
 KNOWN_FUNCTION_LEVEL: frozenset[tuple[str, str]] = frozenset({
-    # data (selfmodel/data/sim.py: the simulator only when renders are missing from the cache)
-    ("selfmodel.data.sim", "sim.arm"),
-    ("selfmodel.data.sim", "sim"),
 })
 
 # Import edges that close a cycle today, in files of other parts of the redesign; left out of the cycle check
