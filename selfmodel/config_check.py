@@ -16,15 +16,16 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
 from selfmodel.config_values import ConfigError, check_values, resolved_tree, value_at
 from selfmodel.model_kinds import MODEL_KINDS
 from selfmodel.tasks.settings import configured_task_configs
-from selfmodel.tasks.trajectory import check_reachable, spiral
+from selfmodel.tasks.trajectory import check_reachable, spiral, straight_reach
 from sim.arm import ArmSimulator
+from sim.robot import options_from_config
+from sim.variants import VARIANTS
 
 __all__ = ["ConfigError", "arm_reach", "check_config", "check_tasks", "check_values"]
 
@@ -50,10 +51,16 @@ def _check_trainer(tree: dict) -> None:
                           "trainer=default (CPU)")
 
 
-def arm_reach(variant: str = "intact") -> float:
-    """How far the variant's end effector reaches from the shoulder (metres): its distance in the straight pose."""
-    sim = ArmSimulator(variant=variant, resolution=8)
-    return float(np.linalg.norm(sim.end_effector(np.zeros(4))))
+def arm_reach(data: dict) -> float:
+    """How far the end effector of the arm that ``data`` (the resolved ``data`` node) simulates reaches from the
+    shoulder (metres): the project's arm or a robot file (``data.robot``, docs/robots.md), in its variant, measured
+    as the trajectory task measures it (:func:`selfmodel.tasks.trajectory.straight_reach`)."""
+    options = options_from_config(
+        data.get("robot"), str(data.get("variant") or "intact"), data.get("variant_link"), data.get("joints"),
+        data.get("joint_limits"), data.get("rest"), data.get("mask_base"), data.get("package_dirs") or (),
+        data.get("ee_body"),
+    )
+    return straight_reach(ArmSimulator(options.variant, 8, robot=options))
 
 
 def check_tasks(cfg: DictConfig, tree: dict) -> None:
@@ -71,18 +78,19 @@ def check_tasks(cfg: DictConfig, tree: dict) -> None:
             v = c.get(name)
             if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f"tasks.trajectory.{name} must be a number >= 0, got {v!r}")
+        reach = arm_reach(value_at(tree, "data") or {})  # a bad robot file is the data's own error, not the spiral's
         try:
             sp = c["spiral"]
             targets = spiral(**{**sp, "centre": tuple(sp["centre"]) if isinstance(sp.get("centre"), list)
                                 else sp.get("centre")})
-            check_reachable(targets, arm_reach(str(value_at(tree, "data.variant") or "intact")))
+            check_reachable(targets, reach)
         except (ValueError, TypeError) as err:
             raise ConfigError(f"tasks.trajectory.spiral: {err}") from None
     if "damage" in configs:
         c = OmegaConf.to_container(configs["damage"], resolve=True)
-        if c.get("variant") not in ("short_link", "bent_link", "no_end_effector"):
-            raise ConfigError("tasks.damage.variant must be one of short_link, bent_link, no_end_effector, "
-                              f"got {c.get('variant')!r}")
+        damaged = [v for v in VARIANTS if v != "intact"]
+        if c.get("variant") not in damaged:
+            raise ConfigError(f"tasks.damage.variant must be one of {', '.join(damaged)}, got {c.get('variant')!r}")
         frames = c.get("recover", {}).get("frames")
         if not (isinstance(frames, list) and frames and all(isinstance(n, int) and n >= 1 for n in frames)):
             raise ConfigError(f"tasks.damage.recover.frames must be a list of integers >= 1, got {frames!r}")

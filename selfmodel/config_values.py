@@ -228,10 +228,27 @@ def _check_node(key: str, node: dict, target_paths: str | tuple[str, ...], stric
             raise ConfigError(message)
 
 
-def _check_rules(flat: dict[str, Any]) -> None:
+def _nullable_keys(tree: dict) -> set[str]:
+    """Full keys of ``_target_`` parameters whose constructor takes None (hinted ``... | None`` or defaulting to
+    None): there null means "derive it", whatever a rule shared with other classes says (``data.resolution``
+    is null for data read from a file, an integer >= 8 for rendered data)."""
+    out = set()
+    for key, node in _nodes_with_target(tree):
+        target = _import(str(node["_target_"]))
+        found = _parameters(target) if target is not None else None
+        for name, param in (found[0] if found else {}).items():
+            hint = param.annotation if isinstance(param.annotation, str) else str(param.annotation)
+            if param.default is None or "None" in hint or "Optional" in hint:
+                out.add(f"{key}.{name}" if key else name)
+    return out
+
+
+def _check_rules(flat: dict[str, Any], nullable: set[str] = frozenset()) -> None:
     for key, value in flat.items():
         for pattern, rule in RULES.items():
             if fnmatchcase(key, pattern):
+                if value is None and key in nullable:
+                    break
                 if not rule.ok(value):
                     raise ConfigError(f"{key} must be {rule.allowed}, got {value!r}")
                 break
@@ -294,7 +311,8 @@ def check_values(cfg: DictConfig, tree: dict | None = None, extra_top_level: set
     unknown = sorted(set(tree) - allowed)
     if unknown:
         raise ConfigError(f"unknown top-level key {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}")
-    _check_rules(_flat(tree))  # first: a value given once (seed) is named where it was given, not where it lands
+    # first: a value given once (seed) is named where it was given, not where it lands
+    _check_rules(_flat(tree), _nullable_keys(tree))
     for key, node in _nodes_with_target(tree):
         _check_node(key, node, str(node["_target_"]))
     for key in DRY_RUN:
