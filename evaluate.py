@@ -9,7 +9,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from selfmodel.cli import run_entry
+from selfmodel.cli import preflight, run_entry
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")
@@ -19,4 +19,5 @@ def main(cfg: DictConfig) -> float | None:
 
 
 if __name__ == "__main__":
+    preflight("config")  # a bad override: one line and exit 2, before Hydra's own report
     main()

@@ -20,6 +20,7 @@ from rich.table import Table
 from selfmodel import runner
 from selfmodel.atomic import atomic_write_json
 from selfmodel.errors import USER_ERRORS, user_error
+from selfmodel.preflight import preflight  # noqa: F401 - the entry points' check, re-exported
 from selfmodel.run_folder import METRICS_FILE, same_run_config
 from selfmodel.terminal import configure_run_output
 

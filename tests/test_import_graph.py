@@ -23,7 +23,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     # leaves: no project imports but each other (hardware may use these)
     ("leaf", ("=selfmodel", "selfmodel.atomic", "selfmodel.errors", "selfmodel.builders", "selfmodel.checkpoints",
               "selfmodel.run_folder", "selfmodel.loggers", "selfmodel.progress", "selfmodel.terminal",
-              "selfmodel.commands", "selfmodel.schedule")),
+              "selfmodel.commands", "selfmodel.schedule",
+              "selfmodel.preflight")),
     # pure operations and the file formats: the simulator, corruption, metrics, the colour threshold, the
     # recording format that the data modules read and hardware writes
     ("ops", ("sim", "selfmodel.encoding", "selfmodel.corrupt", "selfmodel.sensor", "selfmodel.checks",
