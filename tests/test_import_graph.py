@@ -24,6 +24,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("leaf", ("=selfmodel", "selfmodel.atomic", "selfmodel.errors", "selfmodel.builders", "selfmodel.checkpoints",
               "selfmodel.run_folder", "selfmodel.loggers", "selfmodel.progress", "selfmodel.terminal",
               "selfmodel.commands", "selfmodel.schedule",
+              "selfmodel.preflight",
               # issue 14's guards: finite checks, a run's history over resumes, a sweep's exit code, the checks
               # of config values (the classes they check are named by the config, imported by name)
               "selfmodel.guards", "selfmodel.training_history", "selfmodel.sweep_status",
