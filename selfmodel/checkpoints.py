@@ -92,7 +92,9 @@ def check_resumable(module: nn.Module, ckpt: dict, path) -> None:
     """Refuse, in one line, a checkpoint whose weights do not fit ``module`` (another width, depth, ...)."""
     ours = module.state_dict()
     theirs = ckpt.get("state_dict", {})
-    fits = set(ours) == set(theirs) and all(ours[k].shape == theirs[k].shape for k in ours)
+    # an empty buffer is a placeholder whose size is known only once filled (the self-model's static pixels,
+    # selfmodel.ffksm.static), so it takes whatever size the checkpoint holds
+    fits = set(ours) == set(theirs) and all(ours[k].shape == theirs[k].shape or ours[k].numel() == 0 for k in ours)
     if fits:
         return
     hp = dict(ckpt.get("hyper_parameters", {}))

@@ -85,8 +85,9 @@ def test_out_of_range_values_fail_with_one_clear_line(tmp_path):
 
 def test_unknown_config_values_fail_naming_the_choices(tmp_path):
     res = _cli("noise=pepper", cwd=tmp_path)
-    assert res.returncode != 0
-    assert "noise/pepper" in res.stderr and "Available options" in res.stderr
+    assert res.returncode == 2  # one line since the entry points' preflight (selfmodel/preflight.py)
+    assert "noise/pepper" in res.stderr and "allowed: blur, gauss, none" in res.stderr
+    assert res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
 
 
 def test_resuming_from_a_checkpoint_of_another_network_names_the_setting(trained_run, tmp_path):

@@ -64,6 +64,12 @@ UNSEEN = [
     (["data.batch_size=true"], r"^data.batch_size must be an integer >= 1, got True$"),
     (["denoise=wiener", "denoise.reg=foo"], r"^denoise.reg must be one of \['none', 'laplacian'\], got 'foo'$"),
     (["model=segmenter", "model.train_denoise=2"], r"^model.train_denoise must be true, false or a fraction"),
+    # the robots' keys (N joints, the virtual frame decided from the data, static parts)
+    (["model.module.field.virtual_frame_prior=maybe"],
+     r"^model.module.field.virtual_frame_prior must be true, false or auto, got 'maybe'$"),
+    (["model.module.field.n_joints=9"], r"^model.module.field.n_joints must be an integer in \[1, 7\] or null"),
+    (["model.module.static_threshold=1.5"], r"^model.module.static_threshold must be in \[0, 1\] or null"),
+    (["data.resolution=null"], r"^data.resolution must be an integer >= 8, got None$"),  # rendered data needs one
 ]
 
 
@@ -79,6 +85,16 @@ def test_a_bad_value_is_refused_in_one_line_naming_the_full_key(tmp_path, overri
         check_config(cfg, "train")
     assert "\n" not in str(info.value)
     assert not (tmp_path / "run").exists()  # nothing written
+
+
+def test_null_passes_a_range_rule_where_the_constructor_takes_none(tmp_path):
+    # data.resolution: an integer >= 8 for rendered frames (above), null (the file's) for an npz data set
+    cfg = compose_config(tmp_path, tmp_path, ["data=npz", "data.path=frames.npz"])
+    assert cfg.data.resolution is None
+    check_config(cfg, "train")
+    cfg = compose_config(tmp_path, tmp_path, ["data=npz", "data.path=frames.npz", "data.resolution=4"])
+    with pytest.raises(ConfigError, match=r"^data.resolution must be an integer >= 8, got 4$"):
+        check_config(cfg, "train")
 
 
 def test_evaluate_of_a_trainable_kind_needs_a_checkpoint(tmp_path):
