@@ -18,7 +18,7 @@ from selfmodel.denoise.estimate import estimate_noise_sigma
 from selfmodel.denoise.iftsvm.blend import blend_weight
 from selfmodel.denoise.iftsvm.features import flatten_features, nlm_features, sure_map
 from selfmodel.denoise.iftsvm.svm import IFTSVM, read_fitted
-from selfmodel.denoise.nlm import nlm
+from selfmodel.denoise.nlm import nlm_strengths
 
 DEFAULT_FILE = "nlm_iftsvm.pt"
 MODEL_NAME = "nlm_iftsvm-v1"
@@ -62,21 +62,20 @@ class NLMPair(nn.Module):
         self.patch_size, self.search_size = patch_size, search_size
         self.sure_window, self.feature_window = sure_window, feature_window
 
-    def _nlm(self, x: torch.Tensor, h: torch.Tensor, sigma: torch.Tensor) -> torch.Tensor:
-        # nlm takes h and sigma in 0–255 units.
-        return nlm(x, h * 255.0, self.patch_size, self.search_size, sigma * 255.0)
+    def _nlm_pair(self, x: torch.Tensor, sigma: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        # One patch-distance computation serves both strengths; nlm takes h and sigma in 0–255 units.
+        h = torch.stack([self.h_low * sigma, self.h_high * sigma], dim=1) * 255.0
+        both = nlm_strengths(x, h, self.patch_size, self.search_size, sigma * 255.0)
+        return both[:, 0], both[:, 1]
 
     def forward(self, x: torch.Tensor, sigma: float | torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         s = _checked_sigma(x, sigma)
-        low = self._nlm(x, self.h_low * s, s)
-        high = self._nlm(x, self.h_high * s, s)
+        low, high = self._nlm_pair(x, s)
         g = torch.Generator(device="cpu").manual_seed(PROBE_SEED)
         probe = torch.randint(0, 2, x.shape, generator=g).to(x) * 2 - 1
         eps = _EPS_FRACTION * s
         with torch.no_grad():
-            xp = x + eps.view(-1, 1, 1, 1) * probe
-            low_p = self._nlm(xp, self.h_low * s, s)
-            high_p = self._nlm(xp, self.h_high * s, s)
+            low_p, high_p = self._nlm_pair(x + eps.view(-1, 1, 1, 1) * probe, s)
         sure_low = sure_map(x, low, low_p, probe, eps, s, self.sure_window)
         sure_high = sure_map(x, high, high_p, probe, eps, s, self.sure_window)
         feats = nlm_features(x, low, high, sure_low, sure_high, s, self.feature_window)

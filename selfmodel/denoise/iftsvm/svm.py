@@ -13,6 +13,7 @@ or a random subset of ``reduced`` of them (the reduced kernel). Distances to the
 from __future__ import annotations
 
 import io
+import math
 from pathlib import Path
 
 import numpy as np
@@ -101,8 +102,10 @@ def clipdcd(Q: np.ndarray, upper: np.ndarray, max_iter: int, tol: float) -> tupl
     return a, it
 
 
-#: Rows of the kernel matrix built at once at inference (:meth:`IFTSVM.plane_values`).
-CHUNK = 4096
+#: Rows of the kernel matrix built at once at inference without autograd (:meth:`IFTSVM.plane_values`): 512
+#: rows against a 300-row basis is a 600 kB buffer, which stays in a core's cache.
+CHUNK = 512
+_LOG2E = 1.0 / math.log(2.0)
 
 
 class IFTSVM(nn.Module):
@@ -235,36 +238,54 @@ class IFTSVM(nn.Module):
         return self
 
     # -------------------------------------------------------------- inference
-    def _features(self, X: torch.Tensor) -> torch.Tensor:
+    def _check_rows(self, X: torch.Tensor) -> None:
         if not self.fitted:
             raise ValueError("IFTSVM is not fitted: call fit(X, y) or load a fitted state first")
         if X.ndim != 2 or X.shape[1] != self.mean.shape[0]:
             raise ValueError(f"X must be (n, {self.mean.shape[0]}), got {tuple(X.shape)}")
+
+    def _kernel_operands(self, X: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """Rows A and matrix M with ``A @ M`` the kernel's log₂ (RBF) or the features themselves (linear, M None).
+
+        exp(-γ max(‖x - z‖², 0)) = 2^min(log₂e (2γ x·z - γ‖z‖² - γ‖x‖²), 0): the argument is one product of
+        [x, 1, ‖x‖²] with log₂e [2γ z; -γ‖z‖²; -γ]; base 2 because torch's exp2 is about twice as fast as exp.
+        """
         Xs = (X.to(self.mean.dtype) - self.mean) / self.scale
         if self.kernel == "linear":
-            return Xs
-        # exp(-γ max(‖x‖² + ‖z‖² - 2 x·z, 0)) = min(exp(2γ x·z - γ‖z‖² - γ‖x‖²), 1): the argument is one
-        # product of [x, 1, ‖x‖²] with [2γ z; -γ‖z‖²; -γ], then two in-place passes.
-        g = self.gamma_
-        Z = self.basis
-        rhs = torch.cat([2.0 * g * Z.T, -g * (Z * Z).sum(1)[None, :], torch.full_like(Z[:, :1].T, -g)])
-        arg = torch.cat([Xs, torch.ones_like(Xs[:, :1]), (Xs * Xs).sum(1, keepdim=True)], dim=1) @ rhs
-        if torch.is_grad_enabled() and arg.requires_grad:
-            return arg.clamp_max(0.0).exp()
-        return arg.clamp_max_(0.0).exp_()
+            return Xs, None
+        g, Z = self.gamma_ * _LOG2E, self.basis
+        M = torch.cat([2.0 * g * Z.T, -g * (Z * Z).sum(1)[None, :], torch.full_like(Z[:, :1].T, -g)])
+        return torch.cat([Xs, torch.ones_like(Xs[:, :1]), (Xs * Xs).sum(1, keepdim=True)], dim=1), M
+
+    def _features(self, X: torch.Tensor) -> torch.Tensor:
+        """Kernel features ``K(x, basis)`` (RBF) or standardised rows (linear) of X (n, d): (n, m)."""
+        self._check_rows(X)
+        A, M = self._kernel_operands(X)
+        return A if M is None else (A @ M).clamp_max(0.0).exp2()
 
     def plane_values(self, X: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Signed values f_k(x) = w_kᵀ k(x) + b_k of both planes for X (n, d): two (n,) tensors.
 
-        The kernel rows are built :data:`CHUNK` rows at a time (an image batch has ~10⁶ pixels: their whole
-        kernel matrix against the basis would not fit in cache, nor comfortably in memory) and both planes
-        are one product."""
+        Both planes are one product with the kernel rows. Without autograd the kernel rows are built
+        :data:`CHUNK` rows at a time into one reused buffer (an image batch has ~10⁶ pixels: their whole kernel
+        matrix against the basis would not fit in cache, nor comfortably in memory, and a fresh block per
+        chunk costs page faults); with autograd, in one piece."""
         X = torch.as_tensor(X)
-        if not self.fitted:
-            raise ValueError("IFTSVM is not fitted: call fit(X, y) or load a fitted state first")
+        self._check_rows(X)
         U = torch.stack([self.u1[:-1], self.u2[:-1]], dim=1)  # (m, 2)
         b = torch.stack([self.u1[-1], self.u2[-1]])
-        out = torch.cat([self._features(X[i : i + CHUNK]) @ U for i in range(0, max(len(X), 1), CHUNK)]) + b
+        A, M = self._kernel_operands(X)
+        if M is None or (torch.is_grad_enabled() and (A.requires_grad or U.requires_grad)):
+            out = torch.addmm(b, A if M is None else (A @ M).clamp_max(0.0).exp2(), U)
+            return out[:, 0], out[:, 1]
+        out = torch.empty((len(A), 2), dtype=A.dtype, device=A.device)
+        buf = torch.empty((min(CHUNK, len(A)), M.shape[1]), dtype=A.dtype, device=A.device)
+        for i in range(0, len(A), CHUNK):
+            a = A[i : i + CHUNK]
+            k = buf[: len(a)]
+            torch.mm(a, M, out=k)
+            k.clamp_max_(0.0).exp2_()
+            torch.addmm(b, k, U, out=out[i : i + CHUNK])
         return out[:, 0], out[:, 1]
 
     def decision_function(self, X: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
