@@ -266,7 +266,7 @@ class IFTSVM(nn.Module):
     def plane_values(self, X: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Signed values f_k(x) = w_kᵀ k(x) + b_k of both planes for X (n, d): two (n,) tensors.
 
-        Both planes are one product with the kernel rows. Without autograd the kernel rows are built
+        Both planes are one product with the kernel rows. Without autograd the kernel is built for
         :data:`CHUNK` rows at a time into one reused buffer (an image batch has ~10⁶ pixels: their whole kernel
         matrix against the basis would not fit in cache, nor comfortably in memory, and a fresh block per
         chunk costs page faults); with autograd, in one piece."""
@@ -278,15 +278,19 @@ class IFTSVM(nn.Module):
         if M is None or (torch.is_grad_enabled() and (A.requires_grad or U.requires_grad)):
             out = torch.addmm(b, A if M is None else (A @ M).clamp_max(0.0).exp2(), U)
             return out[:, 0], out[:, 1]
-        out = torch.empty((len(A), 2), dtype=A.dtype, device=A.device)
-        buf = torch.empty((min(CHUNK, len(A)), M.shape[1]), dtype=A.dtype, device=A.device)
+        # Transposed, so that each product's long side is the pixels: (m, chunk) kernel columns, then (2, chunk)
+        # plane values; about twice as fast as the row layout on a CPU.
+        AT, MT, UT = A.T.contiguous(), M.T.contiguous(), U.T.contiguous()
+        out = torch.empty((2, len(A)), dtype=A.dtype, device=A.device)
+        buf = torch.empty((MT.shape[0], min(CHUNK, len(A))), dtype=A.dtype, device=A.device)
         for i in range(0, len(A), CHUNK):
-            a = A[i : i + CHUNK]
-            k = buf[: len(a)]
-            torch.mm(a, M, out=k)
+            a = AT[:, i : i + CHUNK]
+            k = buf[:, : a.shape[1]]
+            torch.mm(MT, a, out=k)
             k.clamp_max_(0.0).exp2_()
-            torch.addmm(b, k, U, out=out[i : i + CHUNK])
-        return out[:, 0], out[:, 1]
+            torch.mm(UT, k, out=out[:, i : i + CHUNK])
+        out += b[:, None]
+        return out[0], out[1]
 
     def decision_function(self, X: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Distances (d1, d2) of X (n, d) to plane 1 (class +1) and plane 2 (class -1), each (n,) and ≥ 0."""
