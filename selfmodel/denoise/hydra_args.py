@@ -17,7 +17,7 @@ from hydra.core.global_hydra import GlobalHydra
 from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from selfmodel.cli import user_error
+from selfmodel.errors import user_error
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 
