@@ -41,6 +41,7 @@ from selfmodel.denoise import NLM, Median, Wiener
 from selfmodel.denoise.auto import AutoDenoiser
 from selfmodel.denoise.detect import detect_corruption
 from selfmodel.denoise.estimate import BLUR_CALIBRATION, blur_calibration
+from selfmodel.denoise.iftsvm.guided_nlm import IFTSVMGuidedNLM
 from selfmodel.denoise.iftsvm.switching_median import IFTSVMSwitchingMedian
 from selfmodel.metrics.image import boundary_f1, psnr, ssim
 from selfmodel.segment.color import color_threshold_mask
@@ -154,6 +155,36 @@ def scores(out, clean, mask):
     return float(psnr(out, clean).mean()), float(ssim(out, clean).mean()), float(bf1.mean())
 
 
+#: Frames per batch of the speed table: evaluate.py's test batch (``data.eval_batch_size``).
+SPEED_BATCH = 32
+
+
+def speed_table(clean: torch.Tensor, guided, switching, auto, threads: int) -> Table:
+    """Images/s of every filter on one batch as evaluate.py scores it, beside OpenCV's coloured NLM and
+    scikit-image, all in this run (Gaussian σ = 25, salt-and-pepper p = 0.1, the last background's images)."""
+    x = clean[:SPEED_BATCH]
+    gauss, sp = corrupt(x, "gauss", 25.0, 0), corrupt(x, "sp", 0.1, 0)
+    rows = [
+        ("nlm_iftsvm", gauss, lambda y: guided(y)),
+        ("median_iftsvm", sp, lambda y: switching(y)),
+        ("auto (gauss 25)", gauss, lambda y: auto(y)),
+        ("auto (sp 0.1)", sp, lambda y: auto(y)),
+        ("nlm", gauss, lambda y: NLM()(y)),
+        ("median", sp, lambda y: Median(3)(y)),
+        ("cv2 fastNlMeansDenoisingColored 7/21", gauss, lambda y: ref_cv2_nlm(y, 25.0)),
+        ("skimage nl_means 5/13", gauss, lambda y: ref_sk_nlm(y, 25.0)),
+        ("cv2.medianBlur", sp, ref_median),
+    ]
+    speeds = {name: timed(f, y)[1] for name, y, f in rows}
+    cv2_nlm = speeds["cv2 fastNlMeansDenoisingColored 7/21"]
+    t = Table(title=f"speed: one batch of {len(x)} frames (100×100), {threads} thread(s), same run")
+    for col in ("filter", "img/s", "× cv2 NLM"):
+        t.add_column(col, justify="right")
+    for name, v in speeds.items():
+        t.add_row(name, f"{v:.1f}", f"{v / cv2_nlm:.2f}")
+    return t
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="16 images per cell; lowest and highest level per corruption")
@@ -176,6 +207,7 @@ def main() -> None:
     con = Console(width=200)
     auto = AutoDenoiser()
     switching = IFTSVMSwitchingMedian()
+    guided = IFTSVMGuidedNLM()
     filters = {
         "blur": [
             ("wiener (known σ)", lambda y, s: Wiener(sigma=s)(y), "skimage wiener (PSF)", ref_sk_wiener),
@@ -191,6 +223,7 @@ def main() -> None:
             ("nlm (σ estimated)", lambda y, s: NLM()(y), "cv2 fastNlMeans 7/21", ref_cv2_nlm),
             ("nlm (σ estimated)", lambda y, s: NLM()(y), "skimage nl_means 5/13", ref_sk_nlm),
             ("nlm (σ estimated)", lambda y, s: NLM()(y), "skimage nl_means 3/13", ref_sk_nlm_ours),
+            ("guided NLM (IFT-SVM)", lambda y, s: guided(y), "cv2 fastNlMeans 7/21", ref_cv2_nlm),
         ],
     }
     confusion = torch.zeros(4, 4, dtype=torch.long)
@@ -252,6 +285,7 @@ def main() -> None:
                         f"{float(psnr(a_out, clean).mean()):.2f}",
                     )
         con.print(table)
+    con.print(speed_table(clean, guided, switching, auto, args.threads))
     cm = Table(title="denoise=auto detector: rows true, columns predicted (images)")
     cm.add_column("true \\ pred")
     for k in CORRUPTIONS:

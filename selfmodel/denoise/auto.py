@@ -83,7 +83,7 @@ class AutoDenoiser(nn.Module):
         """The restored images and the :class:`Detection` they were routed by."""
         check_image(x)
         det = self.detector(x)
-        out = [None] * x.shape[0]
+        parts, order = [], []
         for code in (NONE, BLUR, SP, GAUSS):
             idx = (det.kind == code).nonzero().flatten()
             if idx.numel() == 0:
@@ -97,9 +97,11 @@ class AutoDenoiser(nn.Module):
                 ys = self.sp_filter(xs)
             else:
                 ys = self.identity(xs)
-            for j, i in enumerate(idx.tolist()):
-                out[i] = ys[j]
-        return torch.stack(out), det
+            parts.append(ys)
+            order.append(idx)
+        # Each group back to its images' places: one gather, no per-image loop (differentiable).
+        inverse = torch.argsort(torch.cat(order))
+        return torch.cat(parts)[inverse], det
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         y, det = self.route(x)
