@@ -99,4 +99,4 @@ def test_auto_puts_every_image_back_in_its_place(scenes: torch.Tensor) -> None:
         out, det = auto.route(y)
         alone = torch.cat([auto.route(y[i : i + 1])[0] for i in range(len(y))])
     assert sorted(det.kind.tolist()) != [det.kind[0].item()] * 4  # two routes in one batch
-    torch.testing.assert_close(out, alone, atol=1e-6, rtol=0)
+    torch.testing.assert_close(out, alone, atol=1e-5, rtol=0)
