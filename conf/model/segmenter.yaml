@@ -40,6 +40,7 @@ model:
   evaluation:              # the grid's denoiser: model.evaluation.denoise (auto, from the defaults list;
                            # `denoise@model.evaluation.denoise=none` scores the raw corrupted inputs)
     max_batches: null      # limit the configured test split (null: all of it)
+    heldout_grid: false    # also score the held-out grid below (about a minute); true: the Table-I-like table
     n_poses: 100           # test poses per grid condition
     grid:                  # held-out conditions (backgrounds never used in training) x corruptions
       backgrounds:

@@ -132,7 +132,8 @@ def evaluate_segmenter(
     """Score ``model`` and the colour threshold; write tables and pictures into ``out_dir``.
 
     The configured test split (``datamodule.test_dataloader()``, after ``cfg.denoise``) gives ``test/iou``,
-    ``test/f1``, ``test/color_iou``, ``test/color_f1``. With ``cfg.model.evaluation.grid``, every listed
+    ``test/f1``, ``test/color_iou``, ``test/color_f1``. With ``cfg.model.evaluation.heldout_grid`` true (default
+    false: scoring one folder should not re-run the whole grid), every ``cfg.model.evaluation.grid``
     background x corruption is also scored on the first ``n_poses`` test poses (after
     ``cfg.model.evaluation.denoise``, default the run's denoiser), under keys ``test/{bg}/{corruption}/...``.
     """
@@ -163,7 +164,10 @@ def evaluate_segmenter(
         "test/color_f1": scores["color"]["f1"],
     }
 
-    grid = ev.get("grid")
+    heldout = ev.get("heldout_grid", False)
+    if not isinstance(heldout, bool):
+        raise ValueError(f"model.evaluation.heldout_grid must be true or false, got {heldout!r}")
+    grid = ev.get("grid") if heldout else None
     if grid:
         grid_denoiser = _instantiate(ev.get("denoise")) if ev.get("denoise") is not None else denoiser
         n_poses = int(ev.get("n_poses", 100))
