@@ -157,6 +157,8 @@ def scores(out, clean, mask):
 
 #: Frames per batch of the speed table: evaluate.py's test batch (``data.eval_batch_size``).
 SPEED_BATCH = 32
+#: Rounds of the speed table (each filter once per round).
+ROUNDS = 3
 
 
 def speed_table(clean: torch.Tensor, guided, switching, auto, threads: int) -> Table:
@@ -175,7 +177,12 @@ def speed_table(clean: torch.Tensor, guided, switching, auto, threads: int) -> T
         ("skimage nl_means 5/13", gauss, lambda y: ref_sk_nlm(y, 25.0)),
         ("cv2.medianBlur", sp, ref_median),
     ]
-    speeds = {name: timed(f, y)[1] for name, y, f in rows}
+    # Round robin, the best of ROUNDS per filter: on a shared machine a burst of load then hits every filter
+    # alike instead of whichever happened to run during it.
+    speeds = {name: 0.0 for name, _, _ in rows}
+    for _ in range(ROUNDS):
+        for name, y, f in rows:
+            speeds[name] = max(speeds[name], timed(f, y, budget_s=0.0, max_runs=1)[1])
     cv2_nlm = speeds["cv2 fastNlMeansDenoisingColored 7/21"]
     t = Table(title=f"speed: one batch of {len(x)} frames (100×100), {threads} thread(s), same run")
     for col in ("filter", "img/s", "× cv2 NLM"):
