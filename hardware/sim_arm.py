@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from hardware.bus import ServoBus
 from hardware.config import ArmConfig
+from hardware.servo import ServoBus
+from sim.arm import ArmSimulator
 
 
 class SimArmBus(ServoBus):
@@ -44,8 +45,6 @@ class SimArmBus(ServoBus):
     @property
     def simulator(self):
         if self._simulator is None:
-            from sim.arm import ArmSimulator
-
             self._simulator = ArmSimulator(variant=self.variant, resolution=self.resolution)
         return self._simulator
 

@@ -26,7 +26,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
               "selfmodel.commands", "selfmodel.schedule")),
     # pure operations and the file formats: the simulator, corruption, metrics, the colour threshold, the
     # recording format that the data modules read and hardware writes
-    ("ops", ("sim", "selfmodel.encoding", "selfmodel.corrupt", "selfmodel.checks", "selfmodel.metrics",
+    ("ops", ("sim", "selfmodel.encoding", "selfmodel.corrupt", "selfmodel.sensor", "selfmodel.checks",
+             "selfmodel.metrics",
              "selfmodel.segment.color", "hardware.recording")),
     ("data", ("selfmodel.data",)),
     # the parts of the pipeline, and the drivers of the real arm
@@ -44,18 +45,6 @@ STRICT_LEAVES = ("selfmodel.atomic", "selfmodel.errors")
 # redesign (issue 12), each to be removed by its owner. An entry that no longer exists fails the test, so the
 # list only shrinks; a new function-level import anywhere fails it too.
 KNOWN_FUNCTION_LEVEL: frozenset[tuple[str, str]] = frozenset({
-    # data (selfmodel/data/sim.py: the simulator only when renders are missing from the cache)
-    ("selfmodel.data.sim", "sim.arm"),
-    ("selfmodel.data.sim", "sim"),
-    # hardware (hardware/**: optional drivers imported only when opened)
-    ("hardware.calibrate", "hardware.bus"),
-    ("hardware.calibrate", "hardware.record"),
-    ("hardware.record", "hardware.config"),
-    ("hardware.record", "hardware.camera"),
-    ("hardware.record", "hardware.sim_arm"),
-    ("hardware.record", "hardware.bus"),
-    ("hardware.record", "sim.arm"),
-    ("hardware.sim_arm", "sim.arm"),
 })
 
 # Import edges that close a cycle today, in files of other parts of the redesign; left out of the cycle check

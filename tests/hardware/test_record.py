@@ -10,7 +10,7 @@ import pytest
 
 from hardware.camera import SimCamera
 from hardware.config import ArmConfig
-from hardware.record import DEFAULT_CONFIG, load_config, pose_for_index, record
+from hardware.record import DEFAULT_CONFIG, load_config, pose_for_index, reachable_from_rest, record
 from hardware.recording import RecordingWriter, read_recording
 from hardware.sim_arm import SimArmBus
 
@@ -27,7 +27,8 @@ def _rows(path: Path) -> int:
 def _check_complete(path: Path, n: int, seed: int, bus: SimArmBus) -> None:
     rec = read_recording(path)
     assert len(rec) == n
-    expected = np.stack([pose_for_index(seed, i, bus.limits, bus.is_valid) for i in range(n)])
+    pose_ok = reachable_from_rest(np.asarray(bus.config.rest), bus.is_valid)
+    expected = np.stack([pose_for_index(seed, i, bus.limits, pose_ok) for i in range(n)])
     np.testing.assert_allclose(rec.goal, expected, atol=1e-7)  # same pose sequence, none lost or repeated
     np.testing.assert_allclose(rec.q, rec.goal, atol=bus.config.settle_tol)
     assert rec.load_frames().shape == (n, 32, 32, 3)
@@ -36,8 +37,8 @@ def _check_complete(path: Path, n: int, seed: int, bus: SimArmBus) -> None:
 
 def test_sim_recording_killed_with_sigkill_resumes_without_lost_or_duplicated_frames(tmp_path):
     out = tmp_path / "rec"
-    cmd = [sys.executable, "-m", "hardware.record", "--sim", "--out", str(out), "--frames", "20",
-           "--no-progress", "record.resolution=32", "record.seed=11", "record.min_frame_interval=0.05"]
+    cmd = [sys.executable, "-m", "hardware.record", "--sim", f"out={out}", "frames=20",
+           "progress=false", "record.resolution=32", "record.seed=11", "record.min_frame_interval=0.05"]
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 60
@@ -57,7 +58,8 @@ def test_sim_recording_killed_with_sigkill_resumes_without_lost_or_duplicated_fr
 
 def test_exception_after_k_frames_then_resume(tmp_path):
     bus = SimArmBus(ArmConfig(), resolution=32)
-    manifest = {"joint_names": list(bus.config.joint_names), "resolution": 32, "seed": 4, "source": "sim"}
+    manifest = {"joint_names": list(bus.config.joint_names), "resolution": 32, "seed": 4, "source": "sim",
+                "arm": bus.config.to_dict()}
 
     def crash(i):
         if i == 4:
@@ -94,3 +96,17 @@ def test_sim_arm_moves_at_finite_speed_and_only_with_torque():
     assert abs(q[0] - 1.0) < 2e-3 and bus._now() == pytest.approx(1.5, abs=0.02)
     with pytest.raises(ValueError, match="joint 1"):
         bus.write_goals(np.array([0.0, 2.0, 0.0, 0.0]))
+
+
+def test_time_estimate_is_the_profile_time_of_the_pose_sequence():
+    from hardware.motion import profile_duration
+    from hardware.record import estimate_seconds
+
+    cfg = ArmConfig(max_velocity=1.0, max_acceleration=4.0)
+    motion, total = estimate_seconds(cfg, seed=2, n_frames=10, is_valid=None, per_frame_s=0.5, sample=10)
+    poses = [np.zeros(4)] + [pose_for_index(2, i, cfg.limits_array) for i in range(10)]
+    expected = np.mean([profile_duration(float(np.abs(b - a).max()), 1.0, 4.0)
+                        for a, b in zip(poses[:-1], poses[1:], strict=True)])
+    assert motion == pytest.approx(expected) and total == pytest.approx(10 * (expected + 0.5))
+    slower, _ = estimate_seconds(ArmConfig(max_velocity=0.5, max_acceleration=4.0), 2, 10, None, 0.0, 10)
+    assert slower > 1.8 * motion
