@@ -187,6 +187,7 @@ RULES: dict[str, Rule] = {
     "model.evaluation.n_picture_poses": Int(0),
     "model.evaluation.n_poses": Int(1),
     "model.evaluation.max_batches": Int(1, null=True),
+    "model.evaluation.heldout_grid": Bool(),
     # corruptions (noise=, and the segmenter's grid)
     "noise.p": FRACTION,
     "noise.sigma": Num(0),

@@ -70,6 +70,7 @@ UNSEEN = [
     (["model.module.field.n_joints=9"], r"^model.module.field.n_joints must be an integer in \[1, 7\] or null"),
     (["model.module.static_threshold=1.5"], r"^model.module.static_threshold must be in \[0, 1\] or null"),
     (["data.resolution=null"], r"^data.resolution must be an integer >= 8, got None$"),  # rendered data needs one
+    (["model=segmenter", "model.evaluation.heldout_grid=3"], r"^model.evaluation.heldout_grid must be true or false"),
 ]
 
 
