@@ -41,8 +41,9 @@ module:
   collapse_patience: 50
   eval_coarse_to_fine: true
   train_pipeline: false
-  # pixels robot in >= this share of the first prepare_frames training masks are static parts (a base in the
-  # mask), predicted directly so the field learns only what moves; null: none
+  # where the data's masks hold a part that never moves (a robot file's base with data.mask_base, FFKSM's npz
+  # images): pixels robot in >= this share of the first prepare_frames training masks are predicted directly, so
+  # the field learns only what moves; null: never
   static_threshold: 0.95
   prepare_frames: 512
   convention_frames: 256   # frames of the joint-convention check (virtual_frame_prior=auto, data without kinematics)

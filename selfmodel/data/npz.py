@@ -240,6 +240,11 @@ class NpzDataModule(SimDataModule):
         q = np.radians(self.npz.angles)
         return np.stack([q.min(0), q.max(0)], axis=1)
 
+    @property
+    def static_in_mask(self) -> bool:
+        """FFKSM's images draw the base with the robot."""
+        return True
+
     def virtual_frame(self):
         """Unknown: a data file carries no kinematics (the self-model checks the joint convention on the data)."""
         return None

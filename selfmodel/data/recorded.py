@@ -136,6 +136,11 @@ class RecordedDataModule(SimDataModule):
     def n_joints(self) -> int:
         return int(self.recording.q.shape[1])
 
+    @property
+    def static_in_mask(self) -> bool:
+        """The colour threshold of a recording leaves out the white base."""
+        return False
+
     def virtual_frame(self):
         """Unknown: a recording carries no kinematics (the self-model checks the convention on the data)."""
         return None

@@ -138,6 +138,11 @@ class SimDataModule(L.LightningDataModule):
         """(n_joints, 2) [lo, hi] radians."""
         return np.asarray(self.simulator.joint_limits)
 
+    @property
+    def static_in_mask(self) -> bool:
+        """Whether the masks include parts that never move (the base of a robot file with ``mask_base``)."""
+        return bool(self.robot.mask_base)
+
     def virtual_frame(self):
         """``sim.robot.VirtualFrameCheck`` from the robot's kinematics: may the self-model rotate query
         points by joints 0 and 1?"""

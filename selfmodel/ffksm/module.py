@@ -57,7 +57,8 @@ class FFKSMModule(L.LightningModule):
             rest :class:`SilhouetteRenderer` arguments (how the samples are composited).
         pipeline: the image-to-mask path (denoiser, segmenter); not trained unless ``train_pipeline``.
         static_threshold: pixels on in at least this share of the first ``prepare_frames`` training masks
-            are static parts (a base), predicted directly (``selfmodel.ffksm.static``); None: none.
+            are static parts (a base), predicted directly (``selfmodel.ffksm.static``), where the data module
+            says its masks hold one (``static_in_mask``); None: never.
         prepare_frames: training frames read before training for the static parts and, with
             ``field.virtual_frame_prior=auto`` on data without kinematics, the joint-convention check
             (``selfmodel.ffksm.convention``, on the first ``convention_frames``).
@@ -201,7 +202,10 @@ class FFKSMModule(L.LightningModule):
         the robot's kinematics (``datamodule.virtual_frame()``) or, without kinematics, by checking the joint
         convention on the training masks. Says what it found. Kept in the field's buffers (checkpoints)."""
         hp, field = self.hparams, self.field
-        need_static = hp.static_threshold is not None and not field.static.known
+        # Only where the masks hold a part that never moves: on the project's arm, the shoulder is robot in
+        # nearly every frame too, and predicting it directly took it out of the 3-D body (voxel IoU 0.45 -> 0.29).
+        static_in_mask = bool(getattr(datamodule, "static_in_mask", False))
+        need_static = hp.static_threshold is not None and static_in_mask and not field.static.known
         need_vf = field.virtual_frame_mode == "auto" and not bool(field.vf_decided)
         try:
             kinematics = datamodule.virtual_frame() if hasattr(datamodule, "virtual_frame") else None
@@ -211,7 +215,10 @@ class FFKSMModule(L.LightningModule):
         if not (need_static or need_vf or check_data):
             return
         masks, q = self._first_training_masks(datamodule, hp.prepare_frames)
-        static = constant_pixels(masks, hp.static_threshold) if hp.static_threshold is not None else None
+        if field.static.known:
+            static = field.static.pixels
+        else:
+            static = constant_pixels(masks, hp.static_threshold) if need_static else None
         if need_static:
             field.static.set(static)
             print(f"static parts: {int(static.sum())} pixels are robot in >= {hp.static_threshold:.0%} of "

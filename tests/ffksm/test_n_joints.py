@@ -149,3 +149,11 @@ def test_urdf_with_package_meshes_and_continuous_joints_trains_end_to_end(tmp_pa
     assert "static parts:" in capsys.readouterr().out  # its pedestal is in the mask
     task = {k: v for k, v in metrics.items() if k.startswith("task")}
     assert math.isfinite(task.get("task/trajectory_error_m", float("nan"))), task
+
+
+def test_the_projects_arm_has_no_static_parts(tmp_path, capsys):
+    """Its white base is not in the mask; the shoulder, robot in nearly every frame, stays the field's to learn
+    (predicting it directly took it out of the 3-D body)."""
+    metrics = _train(tmp_path, [])
+    assert math.isfinite(metrics["test/mask_mse"])
+    assert "static parts:" not in capsys.readouterr().out
