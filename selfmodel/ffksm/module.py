@@ -215,6 +215,12 @@ class FFKSMModule(L.LightningModule):
         except AttributeError:  # a recording: no simulator behind it
             kinematics = None
         check_data = kinematics is None and field.n_joints >= 2 and (need_vf or field.virtual_frame_mode is True)
+        if kinematics is not None and need_vf:  # decided without reading a frame
+            field.set_virtual_frame(kinematics.axes if kinematics.ok else None)
+            verdict = "fits" if kinematics.ok else "does not fit"
+            print(f"virtual frame {verdict} the robot's kinematics ({kinematics.reason}): "
+                  f"{field.describe_virtual_frame()}")
+            need_vf = False
         if not (need_static or need_vf or check_data):
             return
         masks, q = self._first_training_masks(datamodule, hp.prepare_frames)
@@ -226,12 +232,6 @@ class FFKSMModule(L.LightningModule):
             field.static.set(static)
             print(f"static parts: {int(static.sum())} pixels are robot in >= {hp.static_threshold:.0%} of "
                   f"{len(masks)} training frames (a base?); predicted directly, the field learns what moves")
-        if kinematics is not None and need_vf:
-            field.set_virtual_frame(kinematics.axes if kinematics.ok else None)
-            verdict = "fits" if kinematics.ok else "does not fit"
-            print(f"virtual frame {verdict} the robot's kinematics ({kinematics.reason}): "
-                  f"{field.describe_virtual_frame()}")
-            return
         if not check_data:
             return
         found = check_convention(masks[: hp.convention_frames], q[: hp.convention_frames], self.cam,
