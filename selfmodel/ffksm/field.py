@@ -7,7 +7,9 @@ origin) are not learned: the query points are rotated into the frame after those
 joints enter the kinematic encoder. The axes and which joints they are can be any (``virtual_frame_axes``,
 ``virtual_frame_joints``), because robots and data sets differ in sign and order conventions.
 
-``virtual_frame_prior="auto"`` leaves the choice to the data: the kinematic encoder then takes every joint,
+``virtual_frame_prior="auto"`` with a robot's kinematics (simulated data) is decided when the model is built
+(``selfmodel.ffksm.build.resolve_virtual_frame``), so the field gets the fixed layout above. Without them
+(npz files, recordings) it leaves the choice to the data: the kinematic encoder then takes every joint,
 those of the virtual frame multiplied by zero (the same function class as FFKSM's layout), and the choice,
 made once before training (``FFKSMModule``: from the robot's kinematics, or checked on the data by
 ``selfmodel.ffksm.convention``), lives in buffers that travel with the checkpoint. ``static`` holds the pixels
