@@ -11,29 +11,15 @@ written file (``data=npz``) and exporting it again gives the same file.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
-from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
-from omegaconf.errors import OmegaConfBaseException
+from omegaconf import DictConfig
 
+from selfmodel.commands import run_command
 from selfmodel.data.npz import NpzData, camera_pose, ffksm_pose, write_npz
 from selfmodel.data.sim import SPLIT_NAMES
-
-CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
-
-
-def _user_error(err: BaseException) -> BaseException | None:
-    """The ValueError / FileNotFoundError / config error behind ``err`` (Hydra wraps constructors' errors)."""
-    seen = err
-    while seen is not None:
-        if isinstance(seen, (ValueError, FileNotFoundError, OmegaConfBaseException)) and \
-                type(seen).__module__.split(".")[0] != "hydra":
-            return seen
-        seen = seen.__cause__ or seen.__context__
-    return None
 
 
 def export_arrays(datamodule) -> NpzData:
@@ -51,30 +37,26 @@ def export_arrays(datamodule) -> NpzData:
     return NpzData(images, angles, float(fx), poses)
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    out = [a for a in argv if a.startswith("out=")]
-    overrides = [a for a in argv if not a.startswith("out=")]
-    try:
-        if len(out) != 1 or not out[0][4:]:
-            raise ValueError("usage: python -m selfmodel.data.export_npz out=FILE.npz [data=... data.key=value ...]")
-        path = Path(out[0][4:])
-        if path.suffix != ".npz":
-            raise ValueError(f"out={path}: the file must end in .npz")
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-            cfg = compose("config", overrides=["paths.cache_dir=.cache", "paths.output_dir=.", *overrides])
-        dm = instantiate(cfg.data, background=None, noise=None)
-        dm.setup()
-        data = export_arrays(dm)
-        write_npz(path, data)
-    except Exception as err:  # noqa: BLE001 - user errors become one line; anything else is re-raised
-        shown = _user_error(err)
-        if shown is None:
-            raise
-        print(f"error: {shown}", file=sys.stderr)
-        return 2
+USAGE = "usage: python -m selfmodel.data.export_npz out=FILE.npz [data=... data.key=value ...]"
+
+
+def export_from_config(cfg: DictConfig, choices: dict) -> int:
+    """Write the data set that ``cfg.data`` selects to ``cfg.out`` (conf/export_npz.yaml)."""
+    if not cfg.get("out"):
+        raise ValueError(f"out is required; {USAGE}")
+    path = Path(str(cfg.out))
+    if path.suffix != ".npz":
+        raise ValueError(f"out={path}: the file must end in .npz")
+    dm = instantiate(cfg.data, background=None, noise=None)
+    dm.setup()
+    data = export_arrays(dm)
+    write_npz(path, data)
     print(f"written: {path} ({len(data.images)} frames of {data.images.shape[1]} px, {data.angles.shape[1]} joints)")
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_command("export_npz", export_from_config, argv, usage=USAGE)
 
 
 if __name__ == "__main__":
