@@ -24,6 +24,7 @@ from __future__ import annotations
 import importlib
 import inspect
 import re
+import typing
 from fnmatch import fnmatchcase
 from pathlib import Path
 from typing import Any
@@ -121,8 +122,23 @@ def _import(path: str):
         return None
 
 
+def _unpacked(target: Any, name: str) -> dict[str, inspect.Parameter] | None:
+    """The keys of ``**name: Unpack[SomeTypedDict]`` (PEP 692) as keyword parameters with their hints; None for
+    a plain ``**kwargs``, which takes any key."""
+    try:
+        hint = typing.get_type_hints(target.__init__ if isinstance(target, type) else target,
+                                     include_extras=True).get(name)
+        if typing.get_origin(hint) is not typing.Unpack:
+            return None
+        keys = typing.get_type_hints(typing.get_args(hint)[0])
+    except (NameError, TypeError, AttributeError):
+        return None
+    return {k: inspect.Parameter(k, inspect.Parameter.KEYWORD_ONLY, annotation=h) for k, h in keys.items()}
+
+
 def _parameters(target: Any) -> tuple[dict[str, inspect.Parameter], bool] | None:
-    """The constructor's named parameters and whether it takes ``**kwargs``; None when not inspectable."""
+    """The constructor's named parameters (those of a ``**settings: Unpack[TypedDict]`` too) and whether it takes
+    any other ``**kwargs``; None when not inspectable."""
     if isinstance(target, type) and target.__init__ in (object.__init__, torch.nn.Module.__init__):
         return {}, False  # no settings of its own (nn.Module's *args, **kwargs take none)
     try:
@@ -130,7 +146,13 @@ def _parameters(target: Any) -> tuple[dict[str, inspect.Parameter], bool] | None
     except (TypeError, ValueError):
         return None
     params = {n: p for n, p in sig.parameters.items() if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)}
-    return params, any(p.kind == p.VAR_KEYWORD for p in sig.parameters.values())
+    takes_any = False
+    for p in sig.parameters.values():
+        if p.kind == p.VAR_KEYWORD:
+            keys = _unpacked(target, p.name)
+            params.update(keys or {})
+            takes_any = takes_any or keys is None
+    return params, takes_any
 
 
 # -- types from type hints ----------------------------------------------------------------------------------

@@ -34,7 +34,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("ops", ("sim", "selfmodel.encoding", "selfmodel.corrupt", "selfmodel.sensor", "selfmodel.checks",
              "selfmodel.metrics",
              "selfmodel.segment.color", "hardware.recording")),
-    ("data", ("selfmodel.data",)),
+    # the data modules; selfmodel.data.frame_module is the base they share (splits, loaders, shared settings)
+    ("data", ("selfmodel.data", "selfmodel.data.frame_module")),
     # the parts of the pipeline, and the drivers of the real arm
     ("parts", ("selfmodel.ffksm", "selfmodel.segment", "selfmodel.denoise", "hardware")),
     ("tasks", ("selfmodel.tasks",)),

@@ -30,16 +30,13 @@ import math
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Unpack
 
 import cv2
 import numpy as np
-import torch
 
 from selfmodel.atomic import atomic_write_bytes
-from selfmodel.data.cache import RenderSet
-from selfmodel.data.recorded import split_counts
-from selfmodel.data.seeding import sample_seed
-from selfmodel.data.sim import SPLIT_NAMES, SimDataModule
+from selfmodel.data.frame_module import SPLIT_NAMES, FileFrameModule, FrameSettings, check_radius, split_counts
 from sim.camera import CameraSpec
 
 SPLIT_STREAM = 96
@@ -170,7 +167,7 @@ def estimate_workspace_radius(masks: np.ndarray, camera: CameraSpec, margin: flo
     return float(min(cap, max(0.05, margin * closest.max())))
 
 
-class NpzDataModule(SimDataModule):
+class NpzDataModule(FileFrameModule):
     """Frames of a SelfSimRobot ``.npz`` (see the module docstring).
 
     Args:
@@ -180,8 +177,11 @@ class NpzDataModule(SimDataModule):
         workspace_radius: metres about the origin holding the robot; None: estimated from the masks.
         near, far: depth range of the camera's rays, metres (FFKSM: 0.6 and 1.4).
         seed, background, noise, batch_size, eval_batch_size, num_workers, val_subset, motion_cue, progress,
-        fresh_each_epoch: as for :class:`SimDataModule`.
+        fresh_each_epoch: :class:`~selfmodel.data.frame_module.FrameSettings`.
     """
+
+    split_stream = SPLIT_STREAM
+    no_simulator = "an npz data set has no simulator: no ground-truth surface points or end-effector"
 
     def __init__(
         self,
@@ -191,40 +191,18 @@ class NpzDataModule(SimDataModule):
         workspace_radius: float | None = None,
         near: float = 0.6,
         far: float = 1.4,
-        seed: int = 0,
-        background=None,
-        noise=None,
-        batch_size: int = 32,
-        eval_batch_size: int = 64,
-        num_workers: int = 0,
-        val_subset: int | None = 64,
-        motion_cue: bool = False,
-        progress: bool = True,
-        fresh_each_epoch: bool = True,
+        **settings: Unpack[FrameSettings],
     ) -> None:
         self.path = Path(path)
         self.npz = read_npz(self.path)  # validates now: a bad file fails before anything else
         size = self.npz.images.shape[1]
-        res = size if resolution is None else resolution
-        super().__init__(
-            variant="intact", resolution=res, n_train=1, n_val=1, n_test=1, seed=seed, cache_dir=None,
-            background=background, noise=noise, batch_size=batch_size, eval_batch_size=eval_batch_size,
-            num_workers=num_workers, val_subset=val_subset, motion_cue=motion_cue, progress=progress,
-            fresh_each_epoch=fresh_each_epoch,
-        )
+        super().__init__(size if resolution is None else resolution, **settings)
         if not 0 < near < far:
             raise ValueError(f"data.near/data.far must satisfy 0 < near < far, got {near}, {far}")
         self.fractions = tuple(float(f) for f in fractions)
         self.counts = dict(zip(SPLIT_NAMES, split_counts(len(self.npz), (1, 1, 1), self.fractions), strict=True))
         self._cam = camera_from_npz(self.npz.focal, size, self.npz.poses, self.resolution, near, far)
-        if workspace_radius is not None and workspace_radius <= 0:
-            raise ValueError(f"data.workspace_radius must be > 0 metres, got {workspace_radius}")
-        self._workspace_radius = workspace_radius
-        self.split_indices: dict[str, np.ndarray] = {}
-
-    @property
-    def simulator(self):
-        raise AttributeError("an npz data set has no simulator: no ground-truth surface points or end-effector")
+        self.given_radius = check_radius(workspace_radius)
 
     @property
     def camera(self) -> CameraSpec:
@@ -245,28 +223,15 @@ class NpzDataModule(SimDataModule):
         """FFKSM's images draw the base with the robot."""
         return True
 
-    def virtual_frame(self):
-        """Unknown: a data file carries no kinematics (the self-model checks the joint convention on the data)."""
-        return None
-
-    @property
-    def workspace_radius(self) -> float:
-        if self._workspace_radius is None:
-            self._workspace_radius = estimate_workspace_radius(self._masks(), self._cam)
-        return float(self._workspace_radius)
+    def derived_workspace_radius(self) -> float:
+        return estimate_workspace_radius(self._masks(), self._cam)
 
     def render_spec(self, split: str) -> dict:
         return {"npz": str(self.path), "resolution": self.resolution, "seed": self.seed, "split": split,
                 "count": self.counts[split]}
 
-    def _split(self) -> dict[str, np.ndarray]:
-        g = torch.Generator().manual_seed(sample_seed(self.seed, "train", 0, stream=SPLIT_STREAM))
-        order = torch.randperm(len(self.npz), generator=g).numpy()
-        out, start = {}, 0
-        for split in SPLIT_NAMES:
-            out[split] = np.sort(order[start : start + self.counts[split]])
-            start += self.counts[split]
-        return out
+    def frame_count(self) -> int:
+        return len(self.npz)
 
     def _images(self) -> np.ndarray:
         """(N, R, R) float32 images at the module's resolution (area-resized when smaller)."""
@@ -279,20 +244,12 @@ class NpzDataModule(SimDataModule):
     def _masks(self) -> np.ndarray:
         return self._images() >= 0.5
 
-    def setup(self, stage: str | None = None) -> None:
-        if self.renders:
-            return
-        self.split_indices = self._split()
+    def read_frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The file's images as black robots on white (grey RGB), their masks (>= 0.5) and angles in radians."""
         imgs = self._images()
-        masks = imgs >= 0.5
         gray = np.round((1.0 - imgs) * 255.0).astype(np.uint8)
         rgb = np.repeat(gray[..., None], 3, axis=-1)
-        q = np.radians(self.npz.angles).astype(np.float32)
-        for split, idx in self.split_indices.items():
-            self.renders[split] = RenderSet(
-                q=q[idx], rgb=rgb[idx], robot_mask=masks[idx], geometry_mask=masks[idx],
-                ee=np.full((len(idx), 3), np.nan, np.float32),
-            )
+        return np.radians(self.npz.angles).astype(np.float32), rgb, imgs >= 0.5
 
     def export_arrays(self) -> NpzData:
         """The file's frames at this module's resolution, in the file's order (what the exporter writes)."""

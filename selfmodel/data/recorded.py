@@ -24,42 +24,30 @@ the recording is smaller, or given directly as ``fractions``.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Unpack
 
 import numpy as np
 import torch
 
 from hardware.recording import read_recording
-from selfmodel.data.cache import RenderSet
+from selfmodel.data.frame_module import (
+    SPLIT_NAMES,
+    FileFrameModule,
+    FrameSettings,
+    check_radius,
+    split_counts,
+)
 from selfmodel.data.frames import calibrated_frames, resize_square
-from selfmodel.data.seeding import sample_seed
-from selfmodel.data.sim import SPLIT_NAMES, SimDataModule
 from selfmodel.segment.color import color_threshold_mask
 from sim.arm import WORKSPACE_RADIUS
 from sim.camera import CameraSpec
+from sim.camera_file import camera_from_config
 
 SPLIT_STREAM = 97
+__all__ = ["SPLIT_STREAM", "RecordedDataModule", "split_counts"]  # split_counts: where callers found it
 
 
-def split_counts(
-    n: int, counts: tuple[int, int, int], fractions: tuple[float, float, float] | None
-) -> list[int]:
-    """Frames per split (train, val, test) for a recording of ``n`` frames; every split gets at least one."""
-    if n < 3:
-        raise ValueError(f"a recording needs at least 3 frames to split into train/val/test, it has {n}")
-    if fractions is not None:
-        if len(fractions) != 3 or any(f < 0 for f in fractions) or not 0 < sum(fractions) <= 1 + 1e-9:
-            raise ValueError(f"data.fractions = {list(fractions)}; need 3 values >= 0 summing to <= 1")
-        want = [int(np.floor(f * n)) for f in fractions]
-    elif sum(counts) <= n:
-        return list(counts)
-    else:
-        want = [int(np.floor(c * n / sum(counts))) for c in counts]
-    val, test = max(1, want[1]), max(1, want[2])
-    train = max(1, min(want[0], n - val - test)) if fractions is not None else n - val - test
-    return [train, val, test]
-
-
-class RecordedDataModule(SimDataModule):
+class RecordedDataModule(FileFrameModule):
     """Frames of a recording made with ``python -m hardware.record``.
 
     Args:
@@ -76,8 +64,11 @@ class RecordedDataModule(SimDataModule):
         workspace_radius: radius (m) of a sphere around the shoulder holding the arm; None: the simulated
             arm's (``sim.arm.WORKSPACE_RADIUS``), right for an arm printed to the same dimensions.
         seed, background, noise, batch_size, eval_batch_size, num_workers, val_subset, motion_cue, progress,
-        fresh_each_epoch: as for :class:`SimDataModule`.
+        fresh_each_epoch: :class:`~selfmodel.data.frame_module.FrameSettings`.
     """
+
+    split_stream = SPLIT_STREAM
+    no_simulator = "a recording has no simulator: no ground-truth masks, surface points or EE"
 
     def __init__(
         self,
@@ -87,32 +78,19 @@ class RecordedDataModule(SimDataModule):
         n_val: int = 2000,
         n_test: int = 2000,
         fractions: tuple[float, float, float] | None = None,
-        seed: int = 0,
-        background=None,
-        noise=None,
-        batch_size: int = 32,
-        eval_batch_size: int = 64,
-        num_workers: int = 0,
-        val_subset: int | None = 64,
-        motion_cue: bool = False,
-        progress: bool = True,
         mask_threshold: float = 0.35,
         camera: str | None = None,
         workspace_radius: float | None = None,
-        fresh_each_epoch: bool = True,
+        **settings: Unpack[FrameSettings],
     ) -> None:
-        super().__init__(
-            variant="intact", resolution=resolution, n_train=n_train, n_val=n_val, n_test=n_test, seed=seed,
-            cache_dir=None, background=background, noise=noise, batch_size=batch_size,
-            eval_batch_size=eval_batch_size, num_workers=num_workers, val_subset=val_subset,
-            motion_cue=motion_cue, progress=progress, fresh_each_epoch=fresh_each_epoch, camera=camera,
-        )
+        super().__init__(resolution, {"train": n_train, "val": n_val, "test": n_test}, **settings)
+        self.camera_spec = camera_from_config(camera, "data.camera")  # None: FFKSM's camera
         if not 0.0 < mask_threshold < 1.0:
             raise ValueError(f"data.mask_threshold must be in (0, 1), got {mask_threshold}")
         self.path = Path(path)
         self.recording = read_recording(self.path)  # validates now: a bad path fails before training starts
         manifest = self.recording.manifest
-        if background is not None and not manifest.get("white_wall", False):
+        if self.background is not None and not manifest.get("white_wall", False):
             raise ValueError(
                 f"background compositing needs a recording in front of a white wall; "
                 f"{self.path}/manifest.json has white_wall: false (use background=null)"
@@ -123,14 +101,7 @@ class RecordedDataModule(SimDataModule):
                                strict=True))
         self.mask_threshold = mask_threshold
         self._check_camera_crop(manifest)
-        if workspace_radius is not None and workspace_radius <= 0:
-            raise ValueError(f"data.workspace_radius must be > 0 metres, got {workspace_radius}")
-        self._workspace_radius = workspace_radius
-        self.split_indices: dict[str, np.ndarray] = {}
-
-    @property
-    def simulator(self):
-        raise AttributeError("a recording has no simulator: no ground-truth masks, surface points or EE")
+        self.given_radius = check_radius(workspace_radius)
 
     @property
     def n_joints(self) -> int:
@@ -140,10 +111,6 @@ class RecordedDataModule(SimDataModule):
     def static_in_mask(self) -> bool:
         """The colour threshold of a recording leaves out the white base."""
         return False
-
-    def virtual_frame(self):
-        """Unknown: a recording carries no kinematics (the self-model checks the convention on the data)."""
-        return None
 
     @property
     def camera(self) -> CameraSpec:
@@ -171,38 +138,20 @@ class RecordedDataModule(SimDataModule):
         except ValueError as err:
             raise ValueError(f"data.camera: {self.path}: {err}") from None
 
-    @property
-    def workspace_radius(self) -> float:
-        """Metres around the shoulder that hold the whole arm (the self-model samples rays inside it)."""
-        if self._workspace_radius is not None:
-            return float(self._workspace_radius)
+    def derived_workspace_radius(self) -> float:
+        """The simulated arm's (``sim.arm.WORKSPACE_RADIUS``): an arm printed to the same dimensions."""
         return float(WORKSPACE_RADIUS)
 
     def render_spec(self, split: str) -> dict:
         return {"recording": str(self.path), "resolution": self.resolution, "seed": self.seed, "split": split,
                 "count": self.counts[split], "mask_threshold": self.mask_threshold}
 
-    def _split(self) -> dict[str, np.ndarray]:
-        g = torch.Generator().manual_seed(sample_seed(self.seed, "train", 0, stream=SPLIT_STREAM))
-        order = torch.randperm(len(self.recording), generator=g).numpy()
-        out, start = {}, 0
-        for split in SPLIT_NAMES:
-            out[split] = np.sort(order[start : start + self.counts[split]])
-            start += self.counts[split]
-        return out
+    def frame_count(self) -> int:
+        return len(self.recording)
 
-    def setup(self, stage: str | None = None) -> None:
-        if self.renders:
-            return
-        self.split_indices = self._split()
+    def read_frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The recorded angles, frames and their colour-threshold masks (the dark links)."""
         rgb = self._frames()
         x = torch.from_numpy(rgb).permute(0, 3, 1, 2).float() / 255.0
         robot = color_threshold_mask(x, self.mask_threshold)[:, 0].bool().numpy()
-        for split, idx in self.split_indices.items():
-            self.renders[split] = RenderSet(
-                q=self.recording.q[idx].astype(np.float32),
-                rgb=rgb[idx],
-                robot_mask=robot[idx],
-                geometry_mask=robot[idx],  # what a new background must not cover: the dark links
-                ee=np.full((len(idx), 3), np.nan, np.float32),
-            )
+        return self.recording.q.astype(np.float32), rgb, robot
