@@ -176,8 +176,7 @@ class NpzDataModule(FileFrameModule):
         fractions: (train, val, test) shares of the frames, drawn from the seed (default 0.78 / 0.02 / 0.2).
         workspace_radius: metres about the origin holding the robot; None: estimated from the masks.
         near, far: depth range of the camera's rays, metres (FFKSM: 0.6 and 1.4).
-        seed, background, noise, batch_size, eval_batch_size, num_workers, val_subset, motion_cue, progress,
-        fresh_each_epoch: :class:`~selfmodel.data.frame_module.FrameSettings`.
+        settings: seed, batch sizes, background, noise, ...: :class:`~selfmodel.data.frame_module.FrameSettings`.
     """
 
     split_stream = SPLIT_STREAM

@@ -63,8 +63,7 @@ class RecordedDataModule(FileFrameModule):
             which is also the simulated recordings' camera.
         workspace_radius: radius (m) of a sphere around the shoulder holding the arm; None: the simulated
             arm's (``sim.arm.WORKSPACE_RADIUS``), right for an arm printed to the same dimensions.
-        seed, background, noise, batch_size, eval_batch_size, num_workers, val_subset, motion_cue, progress,
-        fresh_each_epoch: :class:`~selfmodel.data.frame_module.FrameSettings`.
+        settings: seed, batch sizes, background, noise, ...: :class:`~selfmodel.data.frame_module.FrameSettings`.
     """
 
     split_stream = SPLIT_STREAM

@@ -56,9 +56,8 @@ class SimDataModule(FrameDataModule):
         camera: the path of a camera YAML (``selfmodel-camera/1``, e.g. from ``hardware``'s calibration) to
             render from, mapped to the square ``resolution`` image as ``sim.camera.CameraSpec.with_resolution``
             says (lens distortion is not rendered); None: FFKSM's camera, 1 m along +x.
-        seed, background, noise, batch_size, eval_batch_size, num_workers, val_subset, motion_cue, progress,
-        fresh_each_epoch: :class:`~selfmodel.data.frame_module.FrameSettings` (the seed also draws the poses;
-        background and noise None: white, clean).
+        settings: seed, batch sizes, background, noise, ...: :class:`~selfmodel.data.frame_module.FrameSettings`
+            (the seed also draws the poses; background and noise None: white, clean).
     """
 
     def __init__(
