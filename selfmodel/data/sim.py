@@ -1,4 +1,11 @@
-"""The simulated arm as a LightningDataModule: valid poses, renders cached on disk, frames made on the fly."""
+"""The simulated arm as a LightningDataModule: valid poses, renders cached on disk, frames made on the fly.
+
+Why: the simulator is the one source with ground truth (masks, surface points, the end-effector), so it is what
+trains and scores the self-model by default. What is its own here: the robot (the project's arm or a robot file),
+the poses drawn from the seed, the renders (white wall, or whole scenes with ``background=scene``) and their cache
+keyed by everything that shapes a frame; the settings, dataset and loaders it shares with recorded and file data
+come from :class:`selfmodel.data.frame_module.FrameDataModule`.
+"""
 
 from __future__ import annotations
 
