@@ -4,7 +4,8 @@ Why its own module: robot files come from CAD exporters and ROS packages, and na
 the file, relative to the MJCF ``meshdir``, or as ``package://NAME/...`` URIs that ROS resolves against the
 folder holding the package ``NAME``. MuJoCo resolves none of the package URIs and resolves relative paths
 against the working directory when it compiles text, so every asset path is made absolute here, once, and a
-missing mesh fails with one line naming it and the folders searched.
+missing mesh fails with one line naming it and the folders searched. MuJoCo reads only binary STL: an ASCII STL
+is handed to it as its binary copy (``sim.stl``), and a corrupt STL fails with one line naming it.
 
 A URDF is compiled by MuJoCo 4.0.1 itself (its URDF importer): the ``<mujoco><compiler .../></mujoco>``
 extension is written into it with ``discardvisual="false"`` (visual meshes render, collision meshes collide),
@@ -24,6 +25,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import mujoco
+
+from sim.stl import loadable_stl
 
 ROBOT_SUFFIXES = (".urdf", ".xml")
 # MJCF elements whose ``file`` attribute names an asset, and the compiler attribute of their folder.
@@ -75,6 +78,15 @@ def resolve_asset_path(
     return path.resolve()
 
 
+def mesh_path(
+    uri: str, file_dir: Path, package_dirs: Sequence[str | os.PathLike] = (), base_dir: Path | None = None
+) -> Path:
+    """:func:`resolve_asset_path` for a mesh, and an STL made loadable: an ASCII STL is replaced by its binary
+    copy (``sim.stl``; MuJoCo reads only binary STL). ValueError naming the file for a corrupt STL."""
+    path = resolve_asset_path(uri, file_dir, package_dirs, base_dir)
+    return loadable_stl(path) if path.suffix.lower() == ".stl" else path
+
+
 def _parse(path: Path) -> ET.Element:
     try:
         return ET.parse(path).getroot()
@@ -88,7 +100,7 @@ def _urdf_text(path: Path, package_dirs: Sequence[str | os.PathLike]) -> str:
         raise ValueError(f"data.robot={path} is not a URDF (its root element is <{root.tag}>, not <robot>)")
     for mesh in root.iter("mesh"):
         if mesh.get("filename"):
-            mesh.set("filename", str(resolve_asset_path(mesh.get("filename"), path.parent, package_dirs)))
+            mesh.set("filename", str(mesh_path(mesh.get("filename"), path.parent, package_dirs)))
     for ext in root.findall("mujoco"):
         root.remove(ext)
     ext = ET.Element("mujoco")
@@ -129,7 +141,10 @@ def _mjcf_text(path: Path, package_dirs: Sequence[str | os.PathLike]) -> str:
         for el in root.iter(tag):
             if el.get("file"):
                 base = dirs.get(key) or base_all
-                el.set("file", str(resolve_asset_path(el.get("file"), path.parent, package_dirs, base_dir=base)))
+                find = mesh_path if tag == "mesh" else resolve_asset_path
+                if tag == "mesh" and not el.get("name"):  # MuJoCo names it after its file: keep that name
+                    el.set("name", Path(el.get("file")).stem)
+                el.set("file", str(find(el.get("file"), path.parent, package_dirs, base_dir=base)))
     if compiler is not None:
         for key in ("meshdir", "texturedir", "assetdir"):
             compiler.attrib.pop(key, None)
