@@ -83,7 +83,8 @@ class DynamixelBus(ServoBus):
     ``config.model_number`` is set), no pending hardware error, position-control mode (a servo in another
     mode is switched to it), a velocity-based profile (Drive Mode bit 2 cleared), and the configured
     ``arm.limits`` inside the servo's EEPROM Min/Max Position Limit (refused otherwise). Then Profile
-    Velocity and Profile Acceleration are written from ``arm.max_velocity`` / ``arm.max_acceleration``.
+    Velocity and Profile Acceleration of each servo are written from its joint's ``arm.max_velocity`` /
+    ``arm.max_acceleration``.
     Torque stays off until :meth:`enable_torque`. ``check=False`` only pings (for ``hardware.calibrate``
     and ``hardware.reboot``, which move nothing and must reach a servo that is in a fault).
 
@@ -214,7 +215,9 @@ class DynamixelBus(ServoBus):
         self._torque_on = False
 
     def _write_profile(self, dxl_id: int) -> None:
-        velocity, acceleration = profile_units(self.config.max_velocity, self.config.max_acceleration)
+        j = self.config.ids.index(dxl_id)
+        velocity, acceleration = profile_units(float(self.config.velocity_limits[j]),
+                                               float(self.config.acceleration_limits[j]))
         self._write(dxl_id, ADDR_PROFILE_ACCELERATION, 4, acceleration, f"write profile acceleration of ID {dxl_id}")
         self._write(dxl_id, ADDR_PROFILE_VELOCITY, 4, velocity, f"write profile velocity of ID {dxl_id}")
 

@@ -44,19 +44,27 @@ class ArmConfig:
     settle_tol: float = 0.02
     settle_timeout: float = 3.0
     poll_interval: float = 0.01
-    max_velocity: float = 1.5  # rad/s per joint: about 86 deg/s, gentle on a printed arm
-    max_acceleration: float = 6.0  # rad/s^2
+    max_velocity: float | tuple[float, ...] = 1.5  # rad/s, one for all joints or one per joint (~86 deg/s)
+    max_acceleration: float | tuple[float, ...] = 6.0  # rad/s^2, one for all joints or one per joint
     command_period: float = 0.02  # s between interpolated goals on the wire
 
     def __post_init__(self) -> None:
         n = len(self.ids)
         if n == 0:
             raise ValueError("arm.ids is empty; give one Dynamixel ID per joint, e.g. [1, 2, 3, 4]")
-        if len(set(self.ids)) != n or not all(0 <= i <= 252 for i in self.ids):
-            raise ValueError(f"arm.ids = {list(self.ids)}; need {n} distinct IDs in 0..252")
+        for key in ("max_velocity", "max_acceleration"):
+            if isinstance(getattr(self, key), list):
+                object.__setattr__(self, key, tuple(getattr(self, key)))
+        twice = sorted({i for i in self.ids if self.ids.count(i) > 1})
+        if twice:
+            raise ValueError(f"arm.ids = {list(self.ids)}: ID {twice[0]} is given more than once; need {n} distinct "
+                             "Dynamixel IDs, one per servo")
+        if not all(0 <= i <= 252 for i in self.ids):
+            raise ValueError(f"arm.ids = {list(self.ids)}; Dynamixel IDs are 0..252")
         for name in ("joint_names", "offsets", "directions", "limits", "rest"):
             if len(getattr(self, name)) != n:
-                raise ValueError(f"arm.{name} has {len(getattr(self, name))} entries; arm.ids has {n}")
+                raise ValueError(f"arm.{name} has {len(getattr(self, name))} entries; arm.ids has {n} servos "
+                                 f"(one entry per servo of arm.ids)")
         if self.baudrate not in BAUDRATES:
             raise ValueError(f"arm.baudrate = {self.baudrate}; allowed: {list(BAUDRATES)}")
         if any(d not in (1, -1) for d in self.directions):
@@ -68,20 +76,13 @@ class ArmConfig:
                 f"arm.settle_tol/settle_timeout/poll_interval = {self.settle_tol}/{self.settle_timeout}/"
                 f"{self.poll_interval}; all must be > 0"
             )
-        if not 0 < self.max_velocity <= MAX_VELOCITY:
-            raise ValueError(
-                f"arm.max_velocity = {self.max_velocity} rad/s; allowed: (0, {MAX_VELOCITY}] "
-                "(the XL330-M288's no-load speed)"
-            )
-        if not 0 < self.max_acceleration <= MAX_ACCELERATION:
-            raise ValueError(
-                f"arm.max_acceleration = {self.max_acceleration} rad/s^2; allowed: (0, {MAX_ACCELERATION}]"
-            )
+        self._check_per_joint("max_velocity", MAX_VELOCITY, "rad/s", " (the XL330-M288's no-load speed)")
+        self._check_per_joint("max_acceleration", MAX_ACCELERATION, "rad/s^2", "")
         if not 0.001 <= self.command_period <= 0.5:
             raise ValueError(f"arm.command_period = {self.command_period} s; allowed: [0.001, 0.5]")
         for j, (lo, hi) in enumerate(self.limits):
             if not lo < hi:
-                raise ValueError(f"arm.limits[{j}] = [{lo}, {hi}]; need low < high")
+                raise ValueError(f"arm.limits[{j}] ({self.joint_names[j]}) = [{lo}, {hi}]; need low < high (radians)")
             for value in (lo, hi):
                 t = self._to_tick(j, value)
                 if not 0 <= t <= MAX_TICK:
@@ -92,9 +93,30 @@ class ArmConfig:
         check_within_limits(np.asarray(self.rest, dtype=np.float64), self.limits_array, self.joint_names,
                             what="arm.rest")
 
+    def _check_per_joint(self, key: str, upper: float, unit: str, why: str) -> None:
+        value = getattr(self, key)
+        values = value if isinstance(value, tuple) else (value,)
+        if isinstance(value, tuple) and len(value) != len(self.ids):
+            raise ValueError(f"arm.{key} has {len(value)} entries; arm.ids has {len(self.ids)} (give one {unit} "
+                             "value for every joint, or one per joint)")
+        for j, v in enumerate(values):
+            if not 0 < v <= upper:  # also catches NaN
+                name = f"arm.{key}[{j}]" if isinstance(value, tuple) else f"arm.{key}"
+                raise ValueError(f"{name} = {v:g} {unit}; allowed: (0, {upper:g}]{why}")
+
     @property
     def n_joints(self) -> int:
         return len(self.ids)
+
+    @property
+    def velocity_limits(self) -> np.ndarray:
+        """(n,) float64 rad/s: ``arm.max_velocity`` of every joint."""
+        return np.broadcast_to(np.asarray(self.max_velocity, dtype=np.float64), (self.n_joints,)).copy()
+
+    @property
+    def acceleration_limits(self) -> np.ndarray:
+        """(n,) float64 rad/s^2: ``arm.max_acceleration`` of every joint."""
+        return np.broadcast_to(np.asarray(self.max_acceleration, dtype=np.float64), (self.n_joints,)).copy()
 
     @property
     def limits_array(self) -> np.ndarray:
@@ -128,6 +150,9 @@ class ArmConfig:
         d["limits"] = [list(lim) for lim in self.limits]
         for key in ("ids", "joint_names", "offsets", "directions", "rest"):
             d[key] = list(d[key])
+        for key in ("max_velocity", "max_acceleration"):
+            if isinstance(d[key], tuple):
+                d[key] = list(d[key])
         return d
 
     @classmethod
@@ -139,15 +164,49 @@ class ArmConfig:
         kw: dict[str, Any] = dict(d)
         for key in ("ids", "offsets", "directions"):
             if key in kw:
-                kw[key] = tuple(int(v) for v in kw[key])
-        for key in ("joint_names",):
-            if key in kw:
-                kw[key] = tuple(str(v) for v in kw[key])
+                kw[key] = _numbers(key, kw[key], int)
+        if "joint_names" in kw:
+            kw["joint_names"] = tuple(str(v) for v in _sequence("joint_names", kw["joint_names"]))
         if "rest" in kw:
-            kw["rest"] = tuple(float(v) for v in kw["rest"])
+            kw["rest"] = _numbers("rest", kw["rest"], float)
         if "limits" in kw:
-            kw["limits"] = tuple((float(lo), float(hi)) for lo, hi in kw["limits"])
+            pairs = _sequence("limits", kw["limits"])
+            kw["limits"] = tuple(_numbers(f"limits[{j}]", pair, float, length=2) for j, pair in enumerate(pairs))
+        for key in ("max_velocity", "max_acceleration"):
+            value = kw.get(key)
+            if isinstance(value, (list, tuple)):
+                kw[key] = _numbers(key, value, float)
+            elif value is not None:
+                kw[key] = _number(key, value, float)
         return cls(**kw)
+
+
+def _number(key: str, value: Any, kind: type) -> Any:
+    """``value`` as an int or a float, or ValueError naming ``arm.<key>``."""
+    try:
+        if isinstance(value, (bool, list, tuple, dict)):
+            raise TypeError
+        out = kind(value)
+        if kind is int and out != float(value):
+            raise ValueError
+    except (TypeError, ValueError):
+        what = "an integer" if kind is int else "a number"
+        raise ValueError(f"arm.{key} must be {what}, got {value!r}") from None
+    return out
+
+
+def _sequence(key: str, value: Any) -> Sequence[Any]:
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+        raise ValueError(f"arm.{key} must be a list (one entry per joint), got {value!r}")
+    return value
+
+
+def _numbers(key: str, value: Any, kind: type, length: int | None = None) -> tuple[Any, ...]:
+    """``value`` as a tuple of ints or floats, or ValueError naming ``arm.<key>[j]``."""
+    items = _sequence(key, value)
+    if length is not None and len(items) != length:
+        raise ValueError(f"arm.{key} must be [low, high] in radians, got {value!r}")
+    return tuple(_number(f"{key}[{j}]", v, kind) for j, v in enumerate(items))
 
 
 def check_within_limits(

@@ -1,19 +1,20 @@
 """Goals on the wire: straight joint-space paths under a velocity and acceleration limit, collision-checked.
 
 A move from ``q0`` to ``q1`` follows the straight line between them with one scalar trapezoidal profile for
-all joints, scaled so the joint that travels furthest moves at most ``max_velocity`` (rad/s) and accelerates
-at most ``max_acceleration`` (rad/s²); the others move proportionally slower, so every joint starts and stops
-together. :func:`interpolate` samples that profile every ``period`` seconds: consecutive goals then differ by
-at most ``max_velocity * period`` and their second differences by at most ``max_acceleration * period²``,
-which is what the tests check on the wire. :func:`path_is_valid` checks the simulator's self-collision test
-along a path (every ``step`` radians), and :func:`plan` routes a move through a via pose (the rest pose) when
-the straight line is not free.
+all joints, scaled so that no joint ``j`` moves faster than its ``max_velocity[j]`` (rad/s) or accelerates
+harder than its ``max_acceleration[j]`` (rad/s²; one value for every joint, or one per joint); the joint
+closest to its limit sets the pace and the others move proportionally slower, so every joint starts and stops
+together. :func:`interpolate` samples that profile every ``period`` seconds: consecutive goals of joint ``j``
+then differ by at most ``max_velocity[j] * period`` and their second differences by at most
+``max_acceleration[j] * period²``, which is what the tests check on the wire. :func:`path_is_valid` checks
+the simulator's self-collision test along a path (every ``step`` radians), and :func:`plan` routes a move
+through a via pose (the rest pose) when the straight line is not free.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -45,14 +46,36 @@ def profile_position(t: np.ndarray, distance: float, max_velocity: float, max_ac
     return np.clip(s, 0.0, distance)
 
 
+Limits = float | Sequence[float] | np.ndarray
+
+
+def _pace(delta: np.ndarray, max_velocity: Limits, max_acceleration: Limits) -> tuple[float, float]:
+    """(velocity, acceleration) of the normalised progress s in [0, 1] of the move ``delta`` (n,): joint j
+    travels ``delta[j] * s``, so its speed is ``|delta[j]| ds/dt``; the tightest joint bounds ds/dt."""
+    v = np.broadcast_to(np.asarray(max_velocity, dtype=np.float64), delta.shape)
+    a = np.broadcast_to(np.asarray(max_acceleration, dtype=np.float64), delta.shape)
+    moving = np.abs(delta) > 0
+    d = np.abs(delta[moving])
+    return float(np.min(v[moving] / d)), float(np.min(a[moving] / d))
+
+
+def move_duration(delta: np.ndarray, max_velocity: Limits, max_acceleration: Limits) -> float:
+    """Seconds the straight move ``delta`` (n,) rad takes under per-joint (or common) limits (rad/s, rad/s²)."""
+    delta = np.asarray(delta, dtype=np.float64)
+    if not np.any(delta):
+        return 0.0
+    v, a = _pace(delta, max_velocity, max_acceleration)
+    return profile_duration(1.0, v, a)
+
+
 def interpolate(
-    q0: np.ndarray, q1: np.ndarray, max_velocity: float, max_acceleration: float, period: float
+    q0: np.ndarray, q1: np.ndarray, max_velocity: Limits, max_acceleration: Limits, period: float
 ) -> np.ndarray:
     """Goals (K, n) every ``period`` s from ``q0`` (excluded) to ``q1`` (the last row, exactly); K >= 1.
 
     Args:
         q0, q1: (n,) radians.
-        max_velocity: rad/s, max_acceleration: rad/s², bounds for every joint.
+        max_velocity: rad/s, max_acceleration: rad/s²: one bound for every joint, or (n,) one per joint.
         period: seconds between goals.
 
     Example:
@@ -61,13 +84,13 @@ def interpolate(
     """
     q0, q1 = np.asarray(q0, dtype=np.float64), np.asarray(q1, dtype=np.float64)
     delta = q1 - q0
-    distance = float(np.abs(delta).max()) if delta.size else 0.0
-    if distance == 0.0:
+    if not np.any(delta):
         return q1[None].copy()
-    total = profile_duration(distance, max_velocity, max_acceleration)
+    v, a = _pace(delta, max_velocity, max_acceleration)
+    total = profile_duration(1.0, v, a)
     k = max(1, math.ceil(total / period - 1e-9))
-    s = profile_position(np.arange(1, k + 1) * period, distance, max_velocity, max_acceleration)
-    out = q0 + (s / distance)[:, None] * delta
+    s = profile_position(np.arange(1, k + 1) * period, 1.0, v, a)
+    out = q0 + s[:, None] * delta
     out[-1] = q1
     return out
 

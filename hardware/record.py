@@ -29,7 +29,7 @@ from hardware.bus import DynamixelBus
 from hardware.camera import open_camera
 from hardware.cli import StoppedError, as_dict, run_command
 from hardware.config import ArmConfig
-from hardware.motion import path_is_valid, plan, profile_duration
+from hardware.motion import move_duration, path_is_valid, plan
 from hardware.recording import RecordingWriter
 from hardware.servo import ServoBus, ServoFaultError, SettleTimeoutError
 from hardware.sim_arm import SimArmBus
@@ -85,7 +85,7 @@ def estimate_seconds(
     for i in range(k):
         goal = pose_for_index(seed, i, limits, pose_ok)
         for w in plan(prev, goal, is_valid, via=rest):
-            total += profile_duration(float(np.abs(w - prev).max()), config.max_velocity, config.max_acceleration)
+            total += move_duration(w - prev, config.velocity_limits, config.acceleration_limits)
             prev = w
     motion = total / k
     return motion, n_frames * (motion + per_frame_s)

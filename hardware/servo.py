@@ -108,18 +108,21 @@ class ServoBus(ABC):
         max_velocity: float | None = None,
     ) -> int:
         """Go to ``q`` (n,) rad along a collision-free path (:func:`hardware.motion.plan`), one interpolated
-        goal every ``config.command_period`` s within ``arm.max_velocity`` / ``arm.max_acceleration``
-        (``max_velocity`` may only lower the speed). Every waypoint is checked against the limits before the
-        first one is sent; faults are polled about every 0.25 s. Returns the number of goals sent.
+        goal every ``config.command_period`` s within every joint's ``arm.max_velocity`` /
+        ``arm.max_acceleration`` (``max_velocity``, one value for all joints, may only lower the speed).
+        Every waypoint is checked against the limits before the first one is sent; faults are polled about
+        every 0.25 s. Returns the number of goals sent.
         """
         cfg = self.config
         q = check_within_limits(q, self.limits, cfg.joint_names)
-        v = cfg.max_velocity if max_velocity is None else min(float(max_velocity), cfg.max_velocity)
+        v = cfg.velocity_limits
+        if max_velocity is not None:
+            v = np.minimum(float(max_velocity), v)
         start = self._goal if self._goal is not None else self.read_positions()
         waypoints = plan(start, q, is_valid, via)
         goals, prev = [], start
         for w in waypoints:
-            goals.append(interpolate(prev, w, v, cfg.max_acceleration, cfg.command_period))
+            goals.append(interpolate(prev, w, v, cfg.acceleration_limits, cfg.command_period))
             prev = w
         steps = np.concatenate(goals)
         for row in steps:
