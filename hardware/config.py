@@ -23,6 +23,7 @@ CENTER_TICK = 2048
 MAX_TICK = 4095
 BAUDRATES = (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000)
 DEFAULT_LIMITS = ((-math.pi / 2, math.pi / 2),) * 4
+PER_SERVO_KEYS = ("joint_names", "offsets", "directions", "limits", "rest")  # one entry per servo of arm.ids
 MAX_VELOCITY = 10.0  # rad/s: XL330-M288 no-load speed at 5 V (103 rev/min) is 10.8 rad/s
 MAX_ACCELERATION = 200.0  # rad/s^2
 
@@ -61,10 +62,10 @@ class ArmConfig:
                              "Dynamixel IDs, one per servo")
         if not all(0 <= i <= 252 for i in self.ids):
             raise ValueError(f"arm.ids = {list(self.ids)}; Dynamixel IDs are 0..252")
-        for name in ("joint_names", "offsets", "directions", "limits", "rest"):
-            if len(getattr(self, name)) != n:
-                raise ValueError(f"arm.{name} has {len(getattr(self, name))} entries; arm.ids has {n} servos "
-                                 f"(one entry per servo of arm.ids)")
+        wrong = [f"arm.{key} has {len(getattr(self, key))}" for key in PER_SERVO_KEYS if len(getattr(self, key)) != n]
+        if wrong:
+            raise ValueError(f"arm.ids has {n} servos {list(self.ids)} but {', '.join(wrong)} entries; give one entry "
+                             f"per servo in each of arm.{', arm.'.join(PER_SERVO_KEYS)}")
         if self.baudrate not in BAUDRATES:
             raise ValueError(f"arm.baudrate = {self.baudrate}; allowed: {list(BAUDRATES)}")
         if any(d not in (1, -1) for d in self.directions):

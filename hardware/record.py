@@ -34,6 +34,7 @@ from hardware.recording import RecordingWriter
 from hardware.servo import ServoBus, ServoFaultError, SettleTimeoutError
 from hardware.sim_arm import SimArmBus
 from sim.arm import ArmSimulator
+from sim.robot import RobotOptions, robot_spec
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[1] / "conf" / "hardware" / "xl330.yaml"
 # How pose i is drawn (stored in the manifest; resuming needs the same rule)
@@ -204,14 +205,68 @@ def load_config(path: str | Path, overrides: list[str]) -> dict[str, Any]:
     return OmegaConf.to_container(cfg, resolve=True)
 
 
+def robot_options(cfg: DictConfig, arm: ArmConfig, sim: bool) -> RobotOptions:
+    """The simulated arm behind ``--sim`` and ``record.validity=sim``: ``robot`` (a URDF/MJCF file whose moving
+    joints, in order, are the servos of ``arm.ids``, limited to ``arm.limits``) or the project's 4-DOF arm; its
+    base drawn dark (in the colour mask) when ``record.base_in_mask``."""
+    robot = cfg.get("robot")
+    variant = str(cfg.sim.get("variant", "intact")) if sim else "intact"
+    base = base_in_mask(cfg)
+    if robot is None or not str(robot).strip():
+        return RobotOptions(variant=variant, mask_base=base)
+    return RobotOptions(path=str(robot), variant=variant, joint_limits=arm.limits, mask_base=base)
+
+
+def base_in_mask(cfg: DictConfig) -> bool:
+    """``record.base_in_mask``, a boolean (ValueError naming the key otherwise)."""
+    value = cfg.record.get("base_in_mask", False)
+    if not isinstance(value, bool):
+        raise ValueError(f"record.base_in_mask = {value!r}; allowed: true, false")
+    return value
+
+
+def check_robot_joints(options: RobotOptions, arm: ArmConfig) -> None:
+    """ValueError (one line) unless the robot has one moving joint per servo of ``arm.ids``."""
+    if options.is_default_arm:
+        names = list(ArmSimulator(resolution=8).joint_names)
+        which = "the project's arm (robot=null)"
+    else:
+        model = robot_spec(RobotOptions(path=options.path)).compile()
+        names = [model.joint(j).name or f"joint{j}" for j in range(model.njnt)]
+        which = f"robot={options.path}"
+    if len(names) != arm.n_joints:
+        raise ValueError(
+            f"{which} has {len(names)} moving joints {names} but arm.ids has {arm.n_joints} servos "
+            f"{list(arm.ids)}; set robot=PATH to your arm's URDF/MJCF (moving joints in arm.ids order), or "
+            "record.validity=none to skip the collision check (not with --sim)"
+        )
+
+
+def arm_simulator(options: RobotOptions, arm: ArmConfig, resolution: int) -> ArmSimulator:
+    """The simulator of ``options`` for an arm of ``arm.ids`` servos; its errors name the hardware keys."""
+    try:
+        check_robot_joints(options, arm)
+        return ArmSimulator(resolution=resolution, robot=options)
+    except (ValueError, FileNotFoundError) as err:
+        text = str(err).replace("data.robot", "robot").replace("data.joint_limits", "arm.limits")
+        raise type(err)(text) from None
+
+
 def open_arm(cfg: DictConfig, resolution: int, sim: bool):
     """(bus, camera, validity test) for ``source=sim`` or the real arm; nothing moves yet."""
     arm_cfg = ArmConfig.from_dict(as_dict(cfg.arm))
     validity = cfg.record.get("validity", "sim")
     if validity not in ("sim", "none"):
         raise ValueError(f"record.validity = {validity!r}; allowed: sim, none")
+    options = robot_options(cfg, arm_cfg, sim)
+    simulator = None
+    if sim or validity == "sim":  # built before the bus opens: a wrong robot file touches no servo
+        simulator = arm_simulator(options, arm_cfg, resolution if sim else 16)
     if sim:
-        bus: ServoBus = SimArmBus(arm_cfg, resolution=resolution, **as_dict(cfg.sim))
+        sim_cfg = {k: v for k, v in as_dict(cfg.sim).items() if k != "variant"}
+        bus: ServoBus = SimArmBus(arm_cfg, resolution=resolution, variant=options.variant, robot=options,
+                                  **sim_cfg)
+        bus._simulator = simulator  # type: ignore[attr-defined]
     else:
         bus = DynamixelBus(arm_cfg)
     try:
@@ -220,11 +275,8 @@ def open_arm(cfg: DictConfig, resolution: int, sim: bool):
         bus.close()
         raise
     is_valid = None
-    if validity == "sim":
-        if sim:
-            is_valid = bus.is_valid  # type: ignore[attr-defined]
-        else:
-            is_valid = ArmSimulator(resolution=16).is_valid
+    if validity == "sim" and simulator is not None:
+        is_valid = bus.is_valid if sim else simulator.is_valid  # type: ignore[attr-defined]
     return bus, camera, is_valid
 
 
@@ -254,13 +306,16 @@ def run(cfg: DictConfig) -> RecordSummary:
         "arm": bus.config.to_dict(),
         "camera": camera.info(),
         "white_wall": bool(rec.get("white_wall", True)),
+        "base_in_mask": base_in_mask(cfg),
+        "robot": None if cfg.get("robot") is None else str(cfg.robot),
     }
     with bus, camera, RecordingWriter(out, manifest) as writer:
         if not sim and len(writer) < frames:
             motion, total = estimate_seconds(bus.config, int(rec.seed), frames - len(writer), is_valid,
                                              FRAME_OVERHEAD_S + float(rec.settle_delay))
+            speed = bus.config.to_dict()["max_velocity"]
             print(f"{out}: {frames - len(writer)} frames to record, about {total / 3600:.1f} h "
-                  f"({motion:.2f} s of motion per frame at arm.max_velocity={bus.config.max_velocity} rad/s)")
+                  f"({motion:.2f} s of motion per frame at arm.max_velocity={speed} rad/s)")
         summary = record(
             bus, camera, writer, frames, int(rec.seed), is_valid=is_valid,
             settle_delay=float(rec.settle_delay), min_frame_interval=float(rec.min_frame_interval),

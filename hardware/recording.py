@@ -2,7 +2,8 @@
 
 A recording is a folder::
 
-    manifest.json     format, version, joint names, resolution, seed, arm and camera configuration, sessions
+    manifest.json     format, version, joint names, resolution, seed, arm and camera configuration, sessions,
+                      base_in_mask (whether the masks of its frames hold the arm's static base; absent: false)
     joints.csv        index, q0..q{n-1} (measured, rad), goal0..goal{n-1} (commanded, rad), timestamp (unix s)
     frames/000000.png one RGB frame per row, resolution × resolution
 
@@ -41,7 +42,9 @@ FORMAT = "selfmodel-recording"
 VERSION = 1
 MANIFEST, JOINTS, FRAMES = "manifest.json", "joints.csv", "frames"
 # manifest keys that must agree when a recording is resumed (arm: only the keys that change what q means)
-RESUME_KEYS = ("format", "version", "joint_names", "resolution", "seed", "poses", "source", "camera")
+RESUME_KEYS = ("format", "version", "joint_names", "resolution", "seed", "poses", "source", "camera", "base_in_mask")
+# manifest keys that older recordings lack, and the value they mean
+MANIFEST_DEFAULTS = {"base_in_mask": False}
 ARM_RESUME_KEYS = ("ids", "joint_names", "offsets", "directions", "limits", "rest")
 # how far (rad) a stored angle may lie outside the manifest's arm.limits: overshoot and settling, no more
 ANGLE_TOLERANCE = 0.05
@@ -70,7 +73,8 @@ def resume_difference(stored: dict[str, Any], new: dict[str, Any]) -> tuple[str,
     """The first setting that differs between a stored manifest and the one a resumed session would write."""
     new = _plain(new)
     for key in RESUME_KEYS:
-        if (d := first_difference(stored.get(key), new.get(key), key)) is not None:
+        default = MANIFEST_DEFAULTS.get(key)
+        if (d := first_difference(stored.get(key, default), new.get(key, default), key)) is not None:
             return d
     old_arm, new_arm = stored.get("arm") or {}, new.get("arm") or {}
     for key in ARM_RESUME_KEYS:
@@ -185,6 +189,8 @@ def read_manifest(path: Path) -> dict[str, Any]:
     for key in ("joint_names", "resolution"):
         if key not in manifest:
             raise ValueError(f"{file} lacks the key {key!r}")
+    if not isinstance(manifest.get("base_in_mask", False), bool):
+        raise ValueError(f"{file} has base_in_mask: {manifest['base_in_mask']!r}; allowed: true, false")
     return manifest
 
 

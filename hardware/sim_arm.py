@@ -14,6 +14,7 @@ import numpy as np
 from hardware.config import ArmConfig
 from hardware.servo import ServoBus
 from sim.arm import ArmSimulator
+from sim.robot import RobotOptions
 
 
 class SimArmBus(ServoBus):
@@ -24,10 +25,13 @@ class SimArmBus(ServoBus):
         resolution: square side of rendered frames, pixels.
         speed: joint speed while moving, rad/s (XL330-M288 unloaded: about 10 rad/s).
         variant: ``sim.arm`` robot variant.
+        robot: which robot the simulator builds (``sim.robot.RobotOptions``; its variant is ``variant``);
+            None: the project's 4-DOF arm. Its moving joints are the servos of ``config``, in order.
     """
 
     def __init__(
-        self, config: ArmConfig, resolution: int = 100, speed: float = 6.0, variant: str = "intact"
+        self, config: ArmConfig, resolution: int = 100, speed: float = 6.0, variant: str = "intact",
+        robot: RobotOptions | None = None,
     ) -> None:
         super().__init__(config)
         if speed <= 0:
@@ -35,6 +39,7 @@ class SimArmBus(ServoBus):
         if resolution < 8:
             raise ValueError(f"sim arm resolution must be >= 8 px, got {resolution}")
         self.speed, self.resolution, self.variant = speed, resolution, variant
+        self.robot = robot
         self._q = np.asarray(config.rest, dtype=np.float64).copy()
         self._target = self._q.copy()
         self._time = 0.0
@@ -45,7 +50,7 @@ class SimArmBus(ServoBus):
     @property
     def simulator(self):
         if self._simulator is None:
-            self._simulator = ArmSimulator(variant=self.variant, resolution=self.resolution)
+            self._simulator = ArmSimulator(variant=self.variant, resolution=self.resolution, robot=self.robot)
         return self._simulator
 
     def _now(self) -> float:

@@ -1,4 +1,6 @@
-# The real arm: four Dynamixel XL330-M288-T on a U2D2 (see docs/real_arm.md).
+# The real arm: four Dynamixel XL330-M288-T on a U2D2 (see docs/real_arm.md). Another arm: any number of servos,
+# one entry per servo in arm.ids, joint_names, offsets, directions, limits and rest (max_velocity and
+# max_acceleration: one value for all, or one per servo), and robot=PATH (its URDF/MJCF) for the collision check.
 # Shared by the hardware commands (conf/hardware/{record,calibrate,reboot,calibrate_camera,preview}.yaml);
 # override any key on their command line, e.g. python -m hardware.record out=DIR frames=100 arm.port=/dev/ttyUSB1.
 arm:
@@ -22,6 +24,8 @@ arm:
   max_velocity: 1.5           # rad/s per joint (~86 deg/s): written as Profile Velocity at connect
   max_acceleration: 6.0       # rad/s^2: written as Profile Acceleration; goals are interpolated within both
   command_period: 0.02        # s between interpolated goals on the wire (50 Hz)
+robot: null                   # the arm's URDF/MJCF file (its moving joints in arm.ids order, limited to arm.limits):
+                              # what --sim renders and record.validity=sim checks; null: the project's 4-DOF arm
 camera:
   source: 0                   # device index, /dev/videoN, or a video file to replay
   capture_size: [640, 480]
@@ -38,6 +42,8 @@ record:
   min_frame_interval: 0.0     # s, wall clock, between frames (pacing)
   white_wall: true            # recorded in front of a plain white wall (enables background compositing)
   allow_unsettled: false      # true: record a frame even when the joints did not settle (else: stop)
+  base_in_mask: false         # true: the arm's static base is dark like its links, so the colour-threshold masks
+                              # hold it (written into the manifest: the self-model then predicts its pixels directly)
 sim:                          # only with --sim
   speed: 6.0                  # rad/s
   variant: intact

@@ -138,8 +138,9 @@ class RecordedDataModule(SimDataModule):
 
     @property
     def static_in_mask(self) -> bool:
-        """The colour threshold of a recording leaves out the white base."""
-        return False
+        """Whether the masks hold the arm's static base: the manifest's ``base_in_mask`` (``record.base_in_mask``
+        of ``hardware.record``); absent (older recordings): False, the colour threshold leaves out a white base."""
+        return bool(self.recording.manifest.get("base_in_mask", False))
 
     def virtual_frame(self):
         """Unknown: a recording carries no kinematics (the self-model checks the convention on the data)."""
