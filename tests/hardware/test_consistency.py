@@ -37,6 +37,7 @@ def _write(path, n=3, manifest=None, frames=None):
         (lambda m: {**m, "resolution": 16}, "resolution"),
         (lambda m: {**m, "camera": {**m["camera"], "exposure": 50.0}}, "camera.exposure"),
         (lambda m: {**m, "camera": {**m["camera"], "calibration": {"fx": 600.0}}}, "camera.calibration"),
+        (lambda m: {**m, "base_in_mask": True}, "base_in_mask"),  # absent in the stored manifest means false
     ],
 )
 def test_resume_refuses_any_change_of_calibration_limits_joints_camera_or_resolution(tmp_path, change, key):
@@ -133,3 +134,14 @@ def test_selfmodel_does_not_import_the_servo_sdk():
     code = "import sys, selfmodel.data.recorded, hardware.recording; print('dynamixel_sdk' in sys.modules)"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.stdout.strip() == "False", done.stderr
+
+
+def test_base_in_mask_false_resumes_a_recording_without_the_key_and_a_non_boolean_is_refused(tmp_path):
+    base = _manifest()
+    _write(tmp_path / "r", manifest=base)
+    with RecordingWriter(tmp_path / "r", {**base, "base_in_mask": False}) as w:
+        assert len(w) == 3
+    stored = json.loads((tmp_path / "r" / MANIFEST).read_text())
+    (tmp_path / "r" / MANIFEST).write_text(json.dumps({**stored, "base_in_mask": "yes"}))
+    with pytest.raises(ValueError, match=r"manifest\.json has base_in_mask: 'yes'; allowed: true, false"):
+        read_recording(tmp_path / "r")
