@@ -7,6 +7,10 @@ pose on a straight collision-free path), moves there within ``arm.max_velocity``
 frame and appends frame + measured angles to the recording. Because pose i depends only on (seed, i), a
 recording that was killed resumes with exactly the poses it would have had: run the same command again.
 
+Any number of servos: one entry per servo in ``arm.ids`` and the other per-servo keys of the arm, with the arm's
+URDF/MJCF as ``robot=PATH`` for the collision check and ``--sim`` (its moving joints are the servos, in order);
+``record.base_in_mask`` goes into the manifest, so that ``data=recorded`` knows whether the masks hold the base.
+
 A servo fault stops the recording at once with one line naming the servo, the fault and what to do; a frame
 whose joints did not settle is never recorded unless ``record.allow_unsettled=true``. Every frame recorded
 before stays as it is. Settings: ``conf/hardware/record.yaml`` (+ ``xl330.yaml``), Hydra overrides such as
