@@ -28,8 +28,16 @@ import torch
 from omegaconf import DictConfig
 
 from hardware.camera import to_training_frame
-from hardware.cli import run_command
-from hardware.record import check_source, open_arm, pose_for_index, reachable_from_rest
+from hardware.cli import as_dict, run_command
+from hardware.config import ArmConfig
+from hardware.record import (
+    arm_simulator,
+    check_source,
+    open_arm,
+    pose_for_index,
+    reachable_from_rest,
+    robot_options,
+)
 from selfmodel.atomic import atomic_write_bytes
 from selfmodel.segment.color import color_threshold_mask
 from selfmodel.segment.learned import LearnedSegmenter
@@ -129,8 +137,11 @@ def run(cfg: DictConfig) -> list[PreviewRow]:
         raise ValueError(f"preview.poses = {pv.poses}; must be >= 1")
     segmenter = None if pv.segmenter is None else LearnedSegmenter(str(pv.segmenter))
     resolution = int(cfg.record.resolution)
+    arm = ArmConfig.from_dict(as_dict(cfg.arm))
+    # the silhouette is the arm's own (robot=PATH) with as many joints as servos, checked before the bus opens
+    simulator = None if sim else arm_simulator(robot_options(cfg, arm, sim=False), arm, 16)
     bus, camera, is_valid = open_arm(cfg, int(pv.sim_resolution) if sim else resolution, sim)
-    simulator = bus.simulator if sim else ArmSimulator(resolution=16)  # type: ignore[attr-defined]
+    simulator = bus.simulator if sim else simulator  # type: ignore[attr-defined]
     calib = camera.calibration
     if calib is None and not sim:
         bus.close()

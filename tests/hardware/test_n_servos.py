@@ -158,3 +158,15 @@ def test_simulated_six_servo_recording_reads_as_six_joints(tmp_path, capsys):
         record_main([f"out={tmp_path / 'two'}", "frames=2", "--sim", f"robot={two_dof_mjcf(tmp_path / 'two.xml')}",
                      *_six()])
     assert "robot=" in capsys.readouterr().err and not (tmp_path / "two").exists()
+
+
+def test_preview_of_a_two_servo_arm_draws_its_own_silhouette(tmp_path, capsys):
+    from hardware.preview import main as preview_main
+
+    robot = two_dof_mjcf(tmp_path / "two.xml")
+    arm = ["arm.ids=[4,9]", "arm.joint_names=[yaw,pitch]", "arm.offsets=[0,0]", "arm.directions=[1,1]",
+           "arm.limits=[[-1.2,1.2],[-1.2,1.2]]", "arm.rest=[0,0]"]
+    rows = preview_main(["--sim", f"out={tmp_path / 'sheet.png'}", "preview.poses=2", "preview.sim_resolution=96",
+                         "record.resolution=48", "preview.points=600", f"robot={robot}", *arm])
+    assert len(rows) == 2 and all(len(r.q) == 2 and r.on_mask > 0.9 for r in rows)
+    assert "contact sheet of 2 poses" in capsys.readouterr().out
