@@ -170,3 +170,16 @@ def test_preview_of_a_two_servo_arm_draws_its_own_silhouette(tmp_path, capsys):
                          "record.resolution=48", "preview.points=600", f"robot={robot}", *arm])
     assert len(rows) == 2 and all(len(r.q) == 2 and r.on_mask > 0.9 for r in rows)
     assert "contact sheet of 2 poses" in capsys.readouterr().out
+
+
+def test_calibrate_and_reboot_reach_every_one_of_six_servos():
+    from hardware.calibrate import measure_offsets
+
+    positions = [2048 + 10 * k - 25 for k in range(6)]
+    with FakeDynamixelBus(ids=ARMS[6]["ids"], positions=positions) as fake:
+        cfg = arm_config(6, fake.port)
+        assert measure_offsets(cfg, samples=2) == [pos - 2048 for pos in positions]
+        fake.inject_fault(6, p.HW_OVERHEATING)
+        with DynamixelBus(cfg, check=False) as bus:
+            bus.reboot([6])
+            assert bus.hardware_error(6) == 0
