@@ -19,7 +19,7 @@ def test_help_prints_the_command_and_its_settings(capsys):
         (["--frames", "3"], "unknown option --frames"),
         (["out=x", "frames=3", "source=usb"], "source = 'usb'; allowed: dynamixel, sim"),
         (["out=x", "frames=0", "--sim"], "frames = 0"),
-        (["out=x", "frames=3", "arm.limits=[[0,1]]"], "arm.limits has 1 entries; arm.ids has 4"),
+        (["out=x", "frames=3", "arm.limits=[[0,1]]"], "arm.ids has 4 servos [1, 2, 3, 4] but arm.limits has 1 entries"),
         (["out=x", "frames=3", "==bad"], "=="),
     ],
 )
