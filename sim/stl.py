@@ -30,6 +30,8 @@ HEADER_BYTES = 80
 RECORD_DTYPE = np.dtype([("normal", "<f4", (3,)), ("vertices", "<f4", (3, 3)), ("attribute", "<u2")])
 MAX_TRIANGLES = 200_000  # MuJoCo's limit for one STL mesh
 _FLOAT = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+# ASCII STLs already converted in this process: (path, size, mtime_ns, cache folder) -> binary copy
+_CONVERTED: dict[tuple[str, int, int, str], Path] = {}
 _VERTEX = re.compile(rf"^\s*vertex\s+({_FLOAT})\s+({_FLOAT})\s+({_FLOAT})\s*$")
 
 
@@ -133,6 +135,10 @@ def loadable_stl(path: Path) -> Path:
     Raises:
         ValueError: not a valid STL, or more triangles than MuJoCo takes (one line naming the file).
     """
+    stat = path.stat()
+    key = (str(path.resolve()), stat.st_size, stat.st_mtime_ns, str(mesh_cache_dir()))
+    if key in _CONVERTED and _CONVERTED[key].is_file():
+        return _CONVERTED[key]
     data = path.read_bytes()
     count = _binary_count(data)
     if count is not None:
@@ -151,4 +157,5 @@ def loadable_stl(path: Path) -> Path:
     binary = binary_stl_bytes(tris)
     if not out.is_file() or out.read_bytes() != binary:
         atomic_write_bytes(out, binary)
+    _CONVERTED[key] = out
     return out
