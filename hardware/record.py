@@ -250,7 +250,7 @@ def arm_simulator(options: RobotOptions, arm: ArmConfig, resolution: int) -> Arm
     """The simulator of ``options`` for an arm of ``arm.ids`` servos; its errors name the hardware keys."""
     try:
         check_robot_joints(options, arm)
-        return ArmSimulator(resolution=resolution, robot=options)
+        return ArmSimulator(variant=options.variant, resolution=resolution, robot=options)
     except (ValueError, FileNotFoundError) as err:
         text = str(err).replace("data.robot", "robot").replace("data.joint_limits", "arm.limits")
         raise type(err)(text) from None
@@ -269,8 +269,7 @@ def open_arm(cfg: DictConfig, resolution: int, sim: bool):
     if sim:
         sim_cfg = {k: v for k, v in as_dict(cfg.sim).items() if k != "variant"}
         bus: ServoBus = SimArmBus(arm_cfg, resolution=resolution, variant=options.variant, robot=options,
-                                  **sim_cfg)
-        bus._simulator = simulator  # type: ignore[attr-defined]
+                                  simulator=simulator, **sim_cfg)
     else:
         bus = DynamixelBus(arm_cfg)
     try:

@@ -27,11 +27,12 @@ class SimArmBus(ServoBus):
         variant: ``sim.arm`` robot variant.
         robot: which robot the simulator builds (``sim.robot.RobotOptions``; its variant is ``variant``);
             None: the project's 4-DOF arm. Its moving joints are the servos of ``config``, in order.
+        simulator: that robot's simulator if the caller built it already (else built on first use).
     """
 
     def __init__(
         self, config: ArmConfig, resolution: int = 100, speed: float = 6.0, variant: str = "intact",
-        robot: RobotOptions | None = None,
+        robot: RobotOptions | None = None, simulator: ArmSimulator | None = None,
     ) -> None:
         super().__init__(config)
         if speed <= 0:
@@ -45,7 +46,7 @@ class SimArmBus(ServoBus):
         self._time = 0.0
         self._last = 0.0
         self.torque_on = False
-        self._simulator = None
+        self._simulator = simulator
 
     @property
     def simulator(self):

@@ -183,3 +183,12 @@ def test_calibrate_and_reboot_reach_every_one_of_six_servos():
         with DynamixelBus(cfg, check=False) as bus:
             bus.reboot([6])
             assert bus.hardware_error(6) == 0
+
+
+def test_sim_variant_is_the_damaged_arm_it_names(tmp_path):
+    frames = {}
+    for variant in ("intact", "no_end_effector"):
+        record_main([f"out={tmp_path / variant}", "frames=1", "--sim", "progress=false", "record.resolution=48",
+                     f"sim.variant={variant}"])
+        frames[variant] = read_recording(tmp_path / variant).load_frame(0).mean(axis=-1) < 0.35 * 255
+    assert frames["intact"].sum() > frames["no_end_effector"].sum() + 5  # the same pose, without its last link
