@@ -16,7 +16,7 @@ hydra:
       # the first key varies slowest: every cell is done for all pipelines and backgrounds before the next,
       # reference levels first, so a sweep cut short still compares the pipelines
       corruption: clean,sp_10,gauss_25,blur_2,sp_05,gauss_15,blur_1
-      background: white,clutter
+      background: white,clutter,scene
       pipeline: ffksm,ffksm_denoised,ours
 
 data:

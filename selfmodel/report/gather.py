@@ -36,10 +36,11 @@ OPTION_OF_CLASS: dict[str, dict[str, str]] = {
     "noise": {"NoCorruption": "none", "GaussianBlur": "blur", "SaltAndPepper": "sp", "GaussianNoise": "gauss",
               "RandomCorruption": "random"},
     "background": {"WhiteBackground": "white", "ProceduralBackground": "clutter",
-                   "ImageFolderBackground": "images", "SamplePhotoBackground": "photos"},
+                   "ImageFolderBackground": "images", "SamplePhotoBackground": "photos", "SceneBackground": "scene"},
     "denoise": option_of_class(),  # the one registry of denoiser names (selfmodel.denoise.registry)
     "segment": {"ColorThresholdSegmenter": "color", "LearnedSegmenter": "learned"},
-    "data": {"SimDataModule": "sim", "RecordedDataModule": "recorded"},
+    "data": {"SimDataModule": "sim", "RecordedDataModule": "recorded", "NpzDataModule": "npz",
+             "LabelledDataModule": "labelled"},
 }
 # The config key of each corruption's level (paper units: blur sigma in px, sp p, gauss sigma in 0-255).
 LEVEL_KEY: dict[str, str] = {"blur": "sigma", "sp": "p", "gauss": "sigma"}
