@@ -188,6 +188,11 @@ RULES: dict[str, Rule] = {
     "model.evaluation.n_poses": Int(1),
     "model.evaluation.max_batches": Int(1, null=True),
     "model.evaluation.heldout_grid": Bool(),
+    "model.evaluation.occupancy": Bool(),
+    "model.evaluation.occupancy_resolution": Int(1),
+    "model.evaluation.occupancy_poses": Int(1),
+    "model.evaluation.occupancy_threshold": Num(0),
+    "model.evaluation.occupancy_dilation": Int(0),
     # corruptions (noise=, and the segmenter's grid)
     "noise.p": FRACTION,
     "noise.sigma": Num(0),

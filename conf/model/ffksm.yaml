@@ -54,3 +54,12 @@ evaluation:
   density_threshold: 0.5   # alpha = 1 - exp(-relu(sigma)) above this is occupied
   n_surface_points: 2000
   n_picture_poses: 8
+  # Empty-space skipping when scoring (selfmodel/ffksm/occupancy.py, docs/architecture.md "Scoring speed"): an
+  # occupancy grid of the trained field in its own frame, made once at occupancy_poses test poses; the field is
+  # evaluated only at samples in occupied cells. act(sigma) >= occupancy_threshold at a cell centre for any
+  # reference pose marks the cell, then occupancy_dilation cells around it. false: every sample (as before).
+  occupancy: true
+  occupancy_resolution: 32
+  occupancy_poses: 128
+  occupancy_threshold: 1.0e-4
+  occupancy_dilation: 1

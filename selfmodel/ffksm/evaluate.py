@@ -36,6 +36,21 @@ def pipeline_masks(
     return torch.cat(qs), torch.cat(masks), torch.cat(gts)
 
 
+def reference_poses(q: torch.Tensor, n: int) -> torch.Tensor:
+    """``n`` poses spread evenly through ``q`` (N, J) (all of them when N <= n): the poses an occupancy grid
+    of the field is made at (:func:`selfmodel.ffksm.occupancy.occupancy_grid`).
+
+    Example:
+        >>> reference_poses(torch.arange(10.0)[:, None], 3)[:, 0].tolist()
+        [0.0, 4.0, 9.0]
+    """
+    if n < 1:
+        raise ValueError(f"model.evaluation.occupancy_poses must be >= 1, got {n}")
+    if len(q) <= n:
+        return q
+    return q[torch.linspace(0, len(q) - 1, n).round().long()]
+
+
 def nearest_pose_indices(train_q: torch.Tensor, test_q: torch.Tensor) -> torch.Tensor:
     """For each test pose, the index of the closest training pose in joint space (Euclidean)."""
     return torch.cdist(test_q, train_q).argmin(dim=1)
@@ -92,13 +107,26 @@ def evaluate_ffksm(module: FFKSMModule, datamodule, out_dir: Path, cfg) -> dict:
     train_q, train_masks, train_gt = pipeline_masks(
         module, datamodule.loader("train", batch_size=256), training_split=True
     )
-    test_q, test_gt, test_ee, preds = [], [], [], []
-    for batch in track(datamodule.test_dataloader(), description="rendering test poses", transient=True):
+    test_q, test_gt, test_ee = [], [], []
+    for batch in datamodule.test_dataloader():
         test_q.append(batch["q"])
         test_gt.append(batch["mask"])
         test_ee.append(batch["ee"])
-        preds.append(module.render_images(batch["q"]))
-    q, gt, ee, pred = torch.cat(test_q), torch.cat(test_gt), torch.cat(test_ee), torch.cat(preds)
+    q, gt, ee = torch.cat(test_q), torch.cat(test_gt), torch.cat(test_ee)
+    occupancy = None
+    if ecfg.get("occupancy", False):  # empty-space skipping (selfmodel.ffksm.occupancy)
+        occupancy = module.occupancy_grid(
+            reference_poses(q, int(ecfg.get("occupancy_poses", 128))),
+            int(ecfg.get("occupancy_resolution", 32)),
+            float(ecfg.get("occupancy_threshold", 1e-4)),
+            int(ecfg.get("occupancy_dilation", 1)),
+        )
+    step = int(getattr(datamodule, "eval_batch_size", 32))
+    preds = [
+        module.render_images(q[s : s + step], occupancy=occupancy)
+        for s in track(range(0, len(q), step), description="rendering test poses", transient=True)
+    ]
+    pred = torch.cat(preds)
     nn_idx = nearest_pose_indices(train_q, q)
     g = torch.Generator().manual_seed(int(cfg.seed))
     rand_idx = torch.randint(0, len(train_q), (len(q),), generator=g)

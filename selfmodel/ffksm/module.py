@@ -9,6 +9,7 @@ from torch import nn
 from selfmodel.ffksm.convention import check_convention
 from selfmodel.ffksm.field import FFKSMField
 from selfmodel.ffksm.memo import MaskMemo
+from selfmodel.ffksm.occupancy import OccupancyGrid, occupancy_grid
 from selfmodel.ffksm.render import SilhouetteRenderer
 from selfmodel.ffksm.samplers import SphereSampler, dilate_masks, sample_pixels
 from selfmodel.ffksm.static import composite_static, constant_pixels
@@ -18,6 +19,8 @@ from selfmodel.schedule import adam_with_budget_decay, budget_progress
 from selfmodel.segment.color import ColorThresholdSegmenter
 from sim.camera import CameraSpec
 from sim.camera_file import camera_from_mapping
+
+EMPTY_SIGMA = -1e4  # the raw density of a skipped sample: relu and softplus give exactly 0 (float32)
 
 
 class MaskPipeline(nn.Module):
@@ -140,10 +143,14 @@ class FFKSMModule(L.LightningModule):
                 return self.train_masks.masks(batch, self.pipeline)
             return self.pipeline(batch["image"], batch.get("reference"))
 
-    def render_rays(self, q: torch.Tensor, idx: torch.Tensor, jitter: bool) -> torch.Tensor:
+    def render_rays(
+        self, q: torch.Tensor, idx: torch.Tensor, jitter: bool, occupancy: OccupancyGrid | None = None
+    ) -> torch.Tensor:
         """Silhouette values at pixel indices ``idx`` (P, R) of poses ``q`` (P, n_joints), static parts on.
 
-        Jittered renders are training renders, saturated as the renderer's ``train_clamp`` says.
+        Jittered renders are training renders, saturated as the renderer's ``train_clamp`` says. With
+        ``occupancy`` (a grid of this field, :mod:`selfmodel.ffksm.occupancy`) the field is evaluated only at
+        samples the grid calls occupied; the others get zero density (they add nothing to the pixel).
         """
         samples = self.sampler(
             self.ray_origins[idx], self.ray_dirs[idx], generator=self.generator if jitter else None, jitter=jitter
@@ -152,19 +159,45 @@ class FFKSMModule(L.LightningModule):
             pred = samples.scatter(None)
             return composite_static(pred, self.field.static.at(idx)) if self.field.static.known else pred
         p, r_max, s, _ = samples.points.shape
-        sigma, vis = self.field(samples.points.reshape(p, r_max * s, 3), q)
+        points = samples.points.reshape(p, r_max * s, 3)
+        if occupancy is None:
+            sigma, vis = self.field(points, q)
+        else:
+            sigma, vis = self._field_where_occupied(points, q, samples.valid, occupancy)
         pix = self.renderer(sigma.reshape(p, r_max, s), vis.reshape(p, r_max, s), samples.depths, training=jitter)
         pred = samples.scatter(pix)
         return composite_static(pred, self.field.static.at(idx)) if self.field.static.known else pred
 
+    def _field_where_occupied(
+        self, points: torch.Tensor, q: torch.Tensor, valid: torch.Tensor, occupancy: OccupancyGrid
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The field's (sigma, vis) (P, N) at world ``points`` (P, N, 3), evaluated only where ``occupancy``
+        (in the field's own frame) may be dense and the ray is real (``valid`` (P, r_max), N = r_max * S);
+        elsewhere sigma = EMPTY_SIGMA (zero density under relu and softplus) and vis = 0."""
+        p, n, _ = points.shape
+        keep = occupancy(self.field.query_points(points, q))
+        keep &= valid.repeat_interleave(n // valid.shape[1], dim=1)
+        sigma = points.new_full((p, n), EMPTY_SIGMA)
+        vis = points.new_zeros((p, n))
+        for k in range(p):  # poses keep different counts: one field call each
+            where = keep[k].nonzero().squeeze(1)
+            if where.numel():
+                s_k, v_k = self.field(points[k : k + 1, where], q[k : k + 1])
+                sigma[k, where], vis[k, where] = s_k[0], v_k[0]
+        return sigma, vis
+
     @torch.no_grad()
-    def render_images(self, q: torch.Tensor, coarse_to_fine: bool | None = None) -> torch.Tensor:
+    def render_images(
+        self, q: torch.Tensor, coarse_to_fine: bool | None = None, occupancy: OccupancyGrid | None = None
+    ) -> torch.Tensor:
         """Full silhouettes (P, 1, H, W) for poses ``q``, chunked to bound memory.
 
         With ``coarse_to_fine`` (default: the ``eval_coarse_to_fine`` hyper-parameter) every second pixel of
         every second row is rendered first; full resolution is then rendered only within
         ``coarse_dilation`` px of where the coarse pass saw any silhouette (>= ``coarse_threshold``), and the
-        rest is 0. Links are >= 2 px wide, so a 2-px lattice cannot step over them.
+        rest is 0. Links are >= 2 px wide, so a 2-px lattice cannot step over them. With ``occupancy`` (a grid
+        of this trained field: :func:`selfmodel.ffksm.occupancy.occupancy_grid`) only samples in occupied
+        cells are evaluated, and a ray with none is 0 without touching the network.
         """
         hp = self.hparams
         h, w = self.cam.height, self.cam.width
@@ -172,26 +205,38 @@ class FFKSMModule(L.LightningModule):
         use_c2f = hp.eval_coarse_to_fine if coarse_to_fine is None else coarse_to_fine
         out = torch.zeros(len(q), n, device=q.device)
         if not use_c2f:
-            self._render_pixels(q, torch.ones(len(q), n, dtype=torch.bool, device=q.device), out)
+            self._render_pixels(q, torch.ones(len(q), n, dtype=torch.bool, device=q.device), out, occupancy)
             return out.reshape(len(q), 1, h, w)
         lattice = torch.zeros(h, w, dtype=torch.bool, device=q.device)
         lattice[::2, ::2] = True
         coarse = torch.zeros_like(out)
-        self._render_pixels(q, lattice.flatten().expand(len(q), -1), coarse)
+        self._render_pixels(q, lattice.flatten().expand(len(q), -1), coarse, occupancy)
         seen = (coarse.reshape(len(q), 1, h, w) >= hp.coarse_threshold).float()
         region = dilate_masks(seen, hp.coarse_dilation).reshape(len(q), n) & ~lattice.flatten()[None]
         out = coarse
-        self._render_pixels(q, region, out)
+        self._render_pixels(q, region, out, occupancy)
         return out.reshape(len(q), 1, h, w)
 
-    def _render_pixels(self, q: torch.Tensor, which: torch.Tensor, out: torch.Tensor) -> None:
+    def _render_pixels(
+        self, q: torch.Tensor, which: torch.Tensor, out: torch.Tensor, occupancy: OccupancyGrid | None = None
+    ) -> None:
         """Render the pixels where ``which`` (P, H*W) is True into ``out`` (P, H*W), in bounded chunks."""
         budget = max(1, self.hparams.render_chunk_points // self.sampler.num_samples)  # rays per chunk
         for p in range(len(q)):
             idx = which[p].nonzero().squeeze(1)
             for r0 in range(0, idx.numel(), budget):
                 part = idx[None, r0 : r0 + budget]
-                out[p, part[0]] = self.render_rays(q[p : p + 1], part, jitter=False)[0]
+                out[p, part[0]] = self.render_rays(q[p : p + 1], part, jitter=False, occupancy=occupancy)[0]
+
+    @torch.no_grad()
+    def occupancy_grid(
+        self, q_ref: torch.Tensor, resolution: int = 32, threshold: float = 1e-3, dilation: int = 1
+    ) -> OccupancyGrid:
+        """This field's occupancy grid over the workspace sphere at reference poses ``q_ref`` (K, n_joints)
+        (:func:`selfmodel.ffksm.occupancy.occupancy_grid`, with the renderer's density activation)."""
+        return occupancy_grid(self.field, q_ref, float(self.sampler.radius), resolution, threshold, dilation,
+                              self.renderer.activation, self.hparams.render_chunk_points,
+                              visibility=self.renderer.mode == "ffksm")
 
     # -- training ------------------------------------------------------------------------------------------
     def on_fit_start(self) -> None:

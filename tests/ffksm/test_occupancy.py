@@ -1,0 +1,135 @@
+"""Empty-space skipping: the occupancy grid of a field, and renders that skip its empty cells."""
+
+import pytest
+import torch
+from torch import nn
+
+from selfmodel.ffksm.evaluate import reference_poses
+from selfmodel.ffksm.field import rotate_into_virtual_frame, rotate_out_of_virtual_frame
+from selfmodel.ffksm.module import FFKSMModule
+from selfmodel.ffksm.occupancy import OccupancyGrid, cell_centres, dilate_grid, occupancy_grid
+from selfmodel.ffksm.samplers import sample_pixels
+from selfmodel.ffksm.static import StaticParts
+from sim.camera_file import camera_to_mapping
+
+
+class BallField(nn.Module):
+    """A field with a known answer: dense (raw sigma 5) inside a ball of its virtual frame, empty (-20) outside;
+    visibility logit 2 everywhere. Counts the points it is asked about."""
+
+    def __init__(self, centre=(0.1, 0.0, 0.05), radius: float = 0.06) -> None:
+        super().__init__()
+        self.centre, self.radius = torch.tensor(centre), radius
+        self.static = StaticParts()
+        self.points = 0
+
+    def query_points(self, points, q):
+        return rotate_into_virtual_frame(points, q)
+
+    def to_world(self, points, q):
+        pts = points[None].expand(len(q), -1, -1) if points.ndim == 2 else points
+        return rotate_out_of_virtual_frame(pts, q)
+
+    def forward(self, points, q):
+        self.points += points.shape[0] * points.shape[1]
+        inside = (self.query_points(points, q) - self.centre).norm(dim=-1) < self.radius
+        sigma = torch.where(inside, torch.full_like(inside, 5.0, dtype=points.dtype), torch.tensor(-20.0))
+        return sigma, torch.full_like(sigma, 2.0)
+
+
+def _module(dm, **kw):
+    return FFKSMModule(
+        camera=camera_to_mapping(dm.camera),
+        field=dict(width=32, num_frequencies=6, density_bias=-3.0),
+        renderer=dict(num_samples=12, workspace_radius=dm.workspace_radius, activation="softplus"),
+        **kw,
+    )
+
+
+def test_grid_lookup_cells_and_dilation_have_known_answers():
+    centres = cell_centres(0.4, 4)
+    assert centres.shape == (4, 4, 4, 3)
+    assert torch.allclose(centres[3, 0, 2], torch.tensor([0.3, -0.3, 0.1]))
+    occ = torch.zeros(4, 4, 4, dtype=torch.bool)
+    occ[3, 0, 2] = True
+    grid = OccupancyGrid(occ, 0.4)
+    pts = torch.tensor([[0.31, -0.29, 0.12], [0.19, -0.29, 0.12], [0.0, 0.0, 0.0], [0.5, 0.0, 0.0]])
+    assert grid(pts).tolist() == [True, False, False, True]  # the last is outside the cube: never skipped
+    assert grid(pts[None]).shape == (1, 4)
+    assert int(dilate_grid(occ, 1).sum()) == 2 * 2 * 3  # clipped at the faces x = 3 and y = 0
+    assert torch.equal(dilate_grid(occ, 0), occ)
+    with pytest.raises(ValueError, match="resolution"):
+        cell_centres(0.4, 0)
+    with pytest.raises(ValueError, match="R, R, R"):
+        OccupancyGrid(torch.zeros(2, 3, 3), 0.4)
+
+
+def test_grid_of_a_ball_field_is_the_ball_in_the_virtual_frame():
+    field = BallField()
+    q = torch.tensor([[0.7, -0.4, 0.2, 0.1], [-1.2, 0.9, -0.3, 0.5]])
+    grid = occupancy_grid(field, q, 0.35, resolution=35, threshold=1e-3, dilation=0)
+    centres = cell_centres(0.35, 35)
+    inside = (centres - field.centre).norm(dim=-1) < field.radius
+    # Cell centres are rotated out of the frame and back: equal up to float rounding at the ball's edge.
+    assert (grid.occupied ^ inside).sum() <= 0.02 * inside.sum()
+    assert 0 < grid.fraction < 0.01
+    with pytest.raises(ValueError, match="reference pose"):
+        occupancy_grid(field, q[:0], 0.35)
+
+
+def test_reference_poses_spread_through_the_scored_poses():
+    q = torch.arange(20.0)[:, None]
+    assert reference_poses(q, 5)[:, 0].tolist() == [0.0, 5.0, 10.0, 14.0, 19.0]
+    assert torch.equal(reference_poses(q, 50), q)
+    with pytest.raises(ValueError, match="occupancy_poses"):
+        reference_poses(q, 0)
+
+
+def test_skipping_empty_space_renders_the_ball_field_exactly_with_far_fewer_points(tiny_datamodule):
+    dm = tiny_datamodule
+    m = _module(dm)
+    m.field = BallField()
+    q = torch.from_numpy(dm.renders["test"].q[:3])
+    full = m.render_images(q, coarse_to_fine=False)
+    full_points = m.field.points
+    assert full.max() > 0.9 and (full > 0.5).sum() > 3  # the ball is seen
+    grid = m.occupancy_grid(q, resolution=32, threshold=1e-3, dilation=1)
+    m.field.points = 0
+    fast = m.render_images(q, coarse_to_fine=False, occupancy=grid)
+    assert (full - fast).abs().max() < 1e-6
+    assert m.field.points < 0.05 * full_points
+    # Coarse to fine with the grid is the coarse-to-fine render.
+    assert (m.render_images(q, occupancy=grid) - m.render_images(q)).abs().max() < 1e-6
+
+
+def test_skipped_render_of_a_trained_field_equals_the_full_render(tiny_datamodule):
+    torch.manual_seed(0)
+    dm = tiny_datamodule
+    m = _module(dm, warmup_steps=0)
+    q_train = torch.from_numpy(dm.renders["train"].q[:8])
+    gt = torch.from_numpy(dm.renders["train"].robot_mask[:8])[:, None].float()
+    opt = torch.optim.Adam(m.field.parameters(), lr=3e-3)
+    for _ in range(150):
+        idx, _w = sample_pixels(gt, 128, 0.5, 2, generator=m.generator, weighted=False)
+        loss = ((m.render_rays(q_train, idx, jitter=True) - torch.gather(gt.flatten(1), 1, idx)) ** 2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    m.eval()
+    q = torch.from_numpy(dm.renders["test"].q)
+    counted = {"n": 0}
+
+    def count(_module, args) -> None:
+        counted["n"] += args[0].shape[0] * args[0].shape[1]
+
+    m.field.register_forward_pre_hook(count)
+    full = m.render_images(q, coarse_to_fine=False)
+    full_points = counted["n"]
+    for threshold, tol in ((1e-6, 1e-4), (1e-3, 1e-2)):
+        grid = m.occupancy_grid(q, resolution=32, threshold=threshold, dilation=1)
+        counted["n"] = 0
+        fast = m.render_images(q, coarse_to_fine=False, occupancy=grid)
+        assert (full - fast).abs().max() < tol, threshold
+        # The grid is never wrong where the full render calls robot.
+        assert torch.equal(fast >= 0.5, full >= 0.5)
+        assert counted["n"] < full_points
