@@ -57,7 +57,9 @@ def score_segmenters(
     guard_stage(denoiser, "denoiser")  # issue 14: a NaN out of a stage raises, naming the stage
     for s in segmenters.values():
         guard_stage(s, "segmenter")
-    metrics = {n: (BinaryJaccardIndex(), BinaryF1Score()) for n in segmenters}
+    # validate_args=False: the argument check runs torch.unique over every pixel of every batch (a tenth of
+    # scoring a folder of 2,000 frames); the masks are {0, 1} by the segmenters' contract.
+    metrics = {n: (BinaryJaccardIndex(validate_args=False), BinaryF1Score(validate_args=False)) for n in segmenters}
     for s in segmenters.values():
         s.eval()
     pictures: dict[str, Any] = {}
