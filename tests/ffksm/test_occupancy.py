@@ -4,6 +4,7 @@ import pytest
 import torch
 from torch import nn
 
+from selfmodel.config_check import ConfigError, check_config
 from selfmodel.ffksm.evaluate import reference_poses
 from selfmodel.ffksm.field import rotate_into_virtual_frame, rotate_out_of_virtual_frame
 from selfmodel.ffksm.module import FFKSMModule
@@ -11,6 +12,7 @@ from selfmodel.ffksm.occupancy import OccupancyGrid, cell_centres, dilate_grid, 
 from selfmodel.ffksm.samplers import sample_pixels
 from selfmodel.ffksm.static import StaticParts
 from sim.camera_file import camera_to_mapping
+from tests.helpers import TINY, compose_config
 
 
 class BallField(nn.Module):
@@ -133,3 +135,17 @@ def test_skipped_render_of_a_trained_field_equals_the_full_render(tiny_datamodul
         # The grid is never wrong where the full render calls robot.
         assert torch.equal(fast >= 0.5, full >= 0.5)
         assert counted["n"] < full_points
+
+
+@pytest.mark.parametrize("override,message", [
+    ("model.evaluation.occupancy=2", r"^model.evaluation.occupancy must be true or false"),
+    ("model.evaluation.occupancy_resolution=0", r"^model.evaluation.occupancy_resolution must be an integer >= 1"),
+    ("model.evaluation.occupancy_poses=0", r"^model.evaluation.occupancy_poses must be an integer >= 1"),
+    ("model.evaluation.occupancy_threshold=-1", r"^model.evaluation.occupancy_threshold must be a number >= 0"),
+    ("model.evaluation.occupancy_dilation=-1", r"^model.evaluation.occupancy_dilation must be an integer >= 0"),
+])
+def test_bad_occupancy_settings_are_refused_in_one_line(tmp_path, override, message):
+    cfg = compose_config(tmp_path / "run", tmp_path / "cache", [*TINY, override])
+    with pytest.raises(ConfigError, match=message) as info:
+        check_config(cfg, "train")  # train.py scores after training
+    assert "\n" not in str(info.value)
