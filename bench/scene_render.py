@@ -15,7 +15,6 @@ import argparse
 import os
 import time
 
-import numpy as np
 from rich.console import Console
 from rich.table import Table
 
@@ -40,34 +39,23 @@ def run(frames: int, workers: int, resolution: int) -> tuple[float, str, str]:
     return time.perf_counter() - t, before, _load()
 
 
-def stages(resolution: int, n: int = 20) -> dict[str, float]:
-    """Milliseconds per frame of each stage, in this process (after a warm-up frame)."""
+def stages(resolution: int, n: int = 40) -> tuple[dict[str, float], float]:
+    """CPU milliseconds per frame of each stage in this process (after a warm-up frame), and the wall ms of
+    a whole frame."""
     bg = SceneBackground(families="mixed", workers=1)
     arm = ArmSimulator(resolution=resolution)
     worker = _SceneWorker(bg, arm)
     q = arm.sample_valid_poses(n + 1, 0)
     worker.frame(0, q, "train", 0)
-    t = time.perf_counter()
+    worker.timings = {}
+    cpu, t = time.process_time(), time.perf_counter()
     for i in range(1, n + 1):
         worker.frame(i, q, "train", 0)
-    total = (time.perf_counter() - t) / n * 1000
-    r = worker.renderer
-    spec_t = render_t = 0.0
-    from sim.scene import sample_scene
-
-    fam = worker.presets["random"]
-    for i in range(1, n + 1):
-        rng = np.random.default_rng(i)
-        t0 = time.perf_counter()
-        frame = r.scene_frame(arm.surface_points(q[i], 128, rng), worker.reach)
-        spec = sample_scene(rng, fam.scene, frame, len(fam.textures), len(r.moving_parts))
-        t1 = time.perf_counter()
-        r.render(q[i].astype(np.float64), spec)
-        t2 = time.perf_counter()
-        spec_t += t1 - t0
-        render_t += t2 - t1
+    wall = (time.perf_counter() - t) / n * 1000
+    out = {k: v / n * 1000 for k, v in sorted(worker.timings.items(), key=lambda kv: -kv[1])}
+    out["whole frame"] = (time.process_time() - cpu) / n * 1000
     worker.close()
-    return {"whole frame": total, "scene draw": spec_t / n * 1000, "render (lit + ids)": render_t / n * 1000}
+    return out, wall
 
 
 def main() -> None:
@@ -87,10 +75,13 @@ def main() -> None:
         table.add_row(str(w), str(args.frames), f"{seconds:.1f}", f"{fps:.1f}", f"{8000 / fps / 60:.1f}", before,
                       after)
     console.print(table)
-    st = Table(title="one process, ms per frame by stage")
+    before = _load()
+    per_stage, wall = stages(args.resolution)
+    st = Table(title=f"one process, CPU ms per frame by stage (mixed families; load {before} -> {_load()}; "
+                     f"wall {wall:.1f} ms per frame)")
     st.add_column("stage")
-    st.add_column("ms", justify="right")
-    for k, v in stages(args.resolution).items():
+    st.add_column("CPU ms", justify="right")
+    for k, v in per_stage.items():
         st.add_row(k, f"{v:.1f}")
     console.print(st)
 

@@ -11,7 +11,7 @@ textures: procedural     # procedural (clutter generators) | photos (scikit-imag
 dir: null                # a folder of PNG/JPEG photos for textures: dir
 texture_size: 256        # side of each wall's texture, pixels
 textures_per_family: 8   # procedural textures per clutter family
-shadow_size: 1024        # shadow-map side, pixels (shadows cost a pass per shadow-casting light)
+shadow_size: 512         # shadow-map side, pixels (a pass per shadow-casting light; 1024 looks the same at 100 px, docs/scenes.md)
 seed_offset: 0           # another value: other scenes for the same poses (held-out sets)
 coverage_tries: 8        # redraws of an occluded scene until its front objects cover 10-40 % of the arm
 workers: 2               # rendering processes (1: in the main process)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import os
+import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from multiprocessing import get_context
@@ -102,7 +103,7 @@ class SceneBackground:
         dir: str | None = None,
         texture_size: int = 256,
         textures_per_family: int = 8,
-        shadow_size: int = 1024,
+        shadow_size: int = 512,
         scene: dict | None = None,
         sensor: dict | None = None,
         seed_offset: int = 0,
@@ -280,31 +281,47 @@ class _SceneWorker:
         self.presets = {f: background._preset(f, groups) for f in background.families}
         self.resolution = simulator.resolution
         self.reach = float(simulator.workspace[1])
+        self.timings: dict[str, float] | None = None  # CPU seconds per stage, when set to a dict
         self.renderer = SceneRenderer(
             variant_xml(simulator.variant), simulator.camera, background.width, background.height, bank,
             background.texture_size, background.shadow_size, mask_size=simulator.resolution,
         )
 
+    def _tick(self, stage: str, since: float) -> float:
+        """Add the CPU time since ``since`` to ``stage`` (when :attr:`timings` is on) and restart the clock."""
+        now = time.process_time()
+        if self.timings is not None:
+            self.timings[stage] = self.timings.get(stage, 0.0) + now - since
+        return now
+
     def frame(self, i: int, q_all: np.ndarray, split: str, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         bg, r = self.bg, self.renderer
+        t = time.process_time()
         rng = bg.frame_rng(seed, split, i)
         fam = self.presets[bg.families[int(rng.integers(len(bg.families)))]]
         if bg.composite is not None and rng.uniform() < bg.composite_share:
-            return self._composited(q_all[i], rng)
+            out = self._composited(q_all[i], rng)
+            self._tick("composited frame", t)
+            return out
         q = q_all[i].astype(np.float64)
         points = self.sim.surface_points(q_all[i], 128, rng)
         frame = r.scene_frame(points, self.reach)
+        t = self._tick("scene draw", t)
         for _ in range(bg.coverage_tries if fam.coverage else 1):
             spec = sample_scene(rng, fam.scene, frame, len(fam.textures), len(r.moving_parts))
             for b in [*spec.backdrops, *([spec.table] if spec.table is not None else [])]:
                 b.texture = fam.textures[b.texture]
-            out = r.render(q, spec)
+            t = self._tick("scene draw", t)
             if fam.coverage is None:
                 break
-            full = int(r.robot_only_mask().sum())
-            covered = 1.0 - int(out.robot.sum()) / max(full, 1)
+            # Redraws need the segmentation pass only; the accepted scene is lit once, below.
+            visible = int(r.visible_robot(q, spec).sum())
+            covered = 1.0 - visible / max(int(r.robot_only_mask().sum()), 1)
+            t = self._tick("occlusion check", t)
             if fam.coverage[0] <= covered <= fam.coverage[1]:
                 break
+        out = r.render(q, spec)
+        t = self._tick("render (dress, lit + ids)", t)
         params = sample_sensor(rng, fam.sensor)
         flow = None
         if params.motion > 0:
@@ -317,10 +334,13 @@ class _SceneWorker:
             flow = cv2.resize(2.0 * half, (s, s), interpolation=cv2.INTER_NEAREST) * scale
             robot_big = cv2.resize(out.robot.astype(np.uint8), (s, s), interpolation=cv2.INTER_NEAREST) > 0
             flow = spread_flow(flow, robot_big)
+            t = self._tick("motion flow", t)
         noise_gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
         rgb = apply_sensor(out.rgb, params, flow, (bg.width, bg.height), noise_gen)
+        t = self._tick("sensor effects", t)
         rgb = area_downsample(rgb[None], self.resolution)[0]
         geometry = (out.geom_id >= 0) & ~r.scene_geoms[np.maximum(out.geom_id, 0)]
+        self._tick("downsample", t)
         return rgb, out.robot, geometry
 
     def _composited(self, q: np.ndarray, rng: np.random.Generator):

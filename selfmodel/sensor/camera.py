@@ -10,24 +10,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
 
+import cv2
 import numpy as np
 import torch
 
 from selfmodel.sensor.effects import (
     DISPLAY_GAMMA,
-    defocus,
-    exposure,
-    jpeg,
+    disc_kernel,
     motion_blur,
-    poisson_gaussian_noise,
-    to_uint8,
-    tone_curve,
-    vignetting,
-    white_balance,
+    vignetting_field,
 )
 
 # uint8 display value -> linear light, exactly (the renderer's output is display-encoded with gamma 2.2)
-_DECODE = (torch.arange(256, dtype=torch.float32) / 255.0) ** DISPLAY_GAMMA
+_DECODE_LUT = ((np.arange(256, dtype=np.float32) / np.float32(255.0)) ** np.float32(DISPLAY_GAMMA)).astype(np.float32)
 
 
 # -- the whole camera ---------------------------------------------------------------------------------------
@@ -137,6 +132,11 @@ def apply_sensor(
 ) -> np.ndarray:
     """One rendered frame through the camera of ``params`` (see the module docstring for the order).
 
+    The same chain as composing :func:`defocus`, :func:`motion_blur`, :func:`exposure`, :func:`white_balance`,
+    :func:`vignetting`, :func:`poisson_gaussian_noise`, :func:`tone_curve` and :func:`jpeg` (tested against
+    that composition), run on one (H, W, 3) float32 buffer with OpenCV's vectorised kernels and in-place
+    updates: the frame-rendering loop's hot path, several times faster than the tensor functions at 480 x 480.
+
     Args:
         rgb: (H, W, 3) uint8, the render (the centred crop of a ``sensor = (width, height)`` sensor).
         params: the frame's camera; neutral parameters return ``rgb`` unchanged.
@@ -145,25 +145,51 @@ def apply_sensor(
 
     Returns:
         (H, W, 3) uint8.
+
+    Example:
+        >>> rgb = np.full((8, 8, 3), 128, np.uint8)
+        >>> int(apply_sensor(rgb, SensorParams(exposure_ev=1.0))[0, 0, 0])
+        175
     """
     if params.is_neutral():
         return rgb
-    x = _DECODE[torch.from_numpy(np.ascontiguousarray(rgb)).long()].permute(2, 0, 1)[None]
-    x = defocus(x, params.defocus_px)
+    x = cv2.LUT(np.ascontiguousarray(rgb, dtype=np.uint8), _DECODE_LUT)  # linear light, float32
+    if params.defocus_px > 0:
+        x = cv2.filter2D(x, -1, disc_kernel(params.defocus_px).numpy(), borderType=cv2.BORDER_REFLECT_101)
     if params.motion > 0 and flow is not None:
-        f = torch.from_numpy(np.ascontiguousarray(flow)).permute(2, 0, 1)[None].float()
+        f = torch.from_numpy(np.ascontiguousarray(flow, dtype=np.float32)).permute(2, 0, 1)[None]
         # A sample per pixel of the longest motion (9 to 64): long streaks stay smooth, not ghosted copies.
         samples = int(min(64, max(9, np.ceil(float(np.abs(flow).max())))))
-        x = motion_blur(x, f, samples)
+        x = motion_blur(torch.from_numpy(x).permute(2, 0, 1)[None], f, samples)[0].permute(1, 2, 0).numpy()
+        x = np.ascontiguousarray(x)
     if params.exposure_ev:
-        x = exposure(x, params.exposure_ev)
+        x *= np.float32(2.0 ** params.exposure_ev)
+        np.clip(x, 0.0, 1.0, out=x)
     if params.gains != (1.0, 1.0, 1.0):
-        x = white_balance(x, torch.tensor(params.gains))
-    x = vignetting(x, params.vignetting, sensor)
-    x = poisson_gaussian_noise(x, params.shot_noise, params.read_noise, generator)
-    x = tone_curve(x, params.gamma)
+        x *= np.asarray(params.gains, np.float32)
+        np.clip(x, 0.0, 1.0, out=x)
+    if params.vignetting:
+        h, w = x.shape[:2]
+        x *= vignetting_field(h, w, params.vignetting, sensor)[0, 0].numpy()[..., None]
+    if params.shot_noise > 0 or params.read_noise > 0:
+        if params.shot_noise < 0 or params.read_noise < 0:
+            raise ValueError(f"noise variances must be >= 0, got shot={params.shot_noise}, read={params.read_noise}")
+        sigma = np.maximum(x, 0.0) * np.float32(params.shot_noise)
+        sigma += np.float32(params.read_noise)
+        cv2.sqrt(sigma, sigma)
+        sigma *= torch.randn(x.shape, generator=generator).numpy()
+        x += sigma
+    np.clip(x, 0.0, 1.0, out=x)
+    if params.gamma <= 0:
+        raise ValueError(f"gamma must be > 0, got {params.gamma}")
+    x = cv2.pow(x, 1.0 / params.gamma)
+    out = cv2.convertScaleAbs(x, alpha=255.0)  # round half to even and saturate, as to_uint8
     if params.jpeg_quality:
-        x = jpeg(x, params.jpeg_quality)
-    return to_uint8(x)[0]
-
-
+        if not 1 <= int(params.jpeg_quality) <= 100:
+            raise ValueError(f"JPEG quality must be in [1, 100], got {params.jpeg_quality}")
+        ok, buf = cv2.imencode(".jpg", cv2.cvtColor(out, cv2.COLOR_RGB2BGR),
+                               [cv2.IMWRITE_JPEG_QUALITY, int(params.jpeg_quality)])
+        if not ok:
+            raise RuntimeError("OpenCV could not JPEG-encode the image")
+        out = cv2.cvtColor(cv2.imdecode(buf, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+    return out

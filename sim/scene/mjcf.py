@@ -119,7 +119,7 @@ def _sub(parent: ET.Element, tag: str, **attrs) -> ET.Element:
     return ET.SubElement(parent, tag, {k: str(v) for k, v in attrs.items()})
 
 
-def scene_xml(robot_xml: str, texture_size: int = 256, shadow_size: int = 1024, width: int = 640,
+def scene_xml(robot_xml: str, texture_size: int = 256, shadow_size: int = 512, width: int = 640,
               height: int = 480) -> str:
     """The robot's MJCF with every scene slot added (see the module docstring).
 

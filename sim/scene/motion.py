@@ -74,20 +74,27 @@ def spread_flow(flow: np.ndarray, robot: np.ndarray) -> np.ndarray:
     """(H, W, 2): ``flow`` with every non-robot pixel within reach given its nearest robot pixel's flow.
 
     "Within reach": closer to that robot pixel than its flow is long, so the smear stays where the robot
-    passed during the exposure.
+    passed during the exposure. Only the robot's bounding box grown by the longest flow can be reached, so
+    the distance transform runs on that window (the robot is a small part of a frame).
     """
     if not robot.any():
         return flow
-    src = (~robot).astype(np.uint8)
+    h, w = robot.shape
+    rows, cols = np.flatnonzero(robot.any(axis=1)), np.flatnonzero(robot.any(axis=0))
+    longest = float(np.sqrt((flow[robot] ** 2).sum(axis=-1).max()))
+    pad = int(np.ceil(longest)) + 2
+    r0, r1 = max(0, rows[0] - pad), min(h, rows[-1] + 1 + pad)
+    c0, c1 = max(0, cols[0] - pad), min(w, cols[-1] + 1 + pad)
+    win_robot, win_flow = robot[r0:r1, c0:c1], flow[r0:r1, c0:c1]
+    src = (~win_robot).astype(np.uint8)
     dist, labels = cv2.distanceTransformWithLabels(src, cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL)
-    ys, xs = np.nonzero(robot)
     # Labels number the zero pixels of ``src`` (robot pixels) in scan order, starting at 1.
     order = np.zeros(labels.max() + 1, np.int64)
     zero_y, zero_x = np.nonzero(src == 0)
-    order[labels[zero_y, zero_x]] = zero_y * robot.shape[1] + zero_x
+    order[labels[zero_y, zero_x]] = zero_y * win_robot.shape[1] + zero_x
     nearest = order[labels].reshape(-1)
-    out = flow.reshape(-1, 2)[nearest].reshape(flow.shape)
-    reach = np.linalg.norm(out, axis=-1) >= dist
-    out = np.where((robot | reach)[..., None], out, 0.0).astype(np.float32)
-    del ys, xs
+    near = win_flow.reshape(-1, 2)[nearest].reshape(win_flow.shape)
+    reach = np.linalg.norm(near, axis=-1) >= dist
+    out = np.zeros_like(flow, dtype=np.float32)
+    out[r0:r1, c0:c1] = np.where((win_robot | reach)[..., None], near, 0.0)
     return out

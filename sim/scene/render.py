@@ -103,7 +103,7 @@ class SceneRenderer:
         height: int = 480,
         textures: list[np.ndarray] | None = None,
         texture_size: int = 256,
-        shadow_size: int = 1024,
+        shadow_size: int = 512,
         mask_size: int = 100,
     ) -> None:
         if width < 1 or height < 1 or width < height:
@@ -193,13 +193,14 @@ class SceneRenderer:
         t = self.texture_size
         crop = cv2.resize(img[top : top + side, left : left + side], (t, t),
                           interpolation=cv2.INTER_AREA if side > t else cv2.INTER_LINEAR)
-        if b.flip:
-            crop = crop[:, ::-1]
-        crop = np.clip(crop.astype(np.float32) * np.asarray(b.tint, np.float32), 0, 255).astype(np.uint8)
+        # The tint as a per-channel table: clip(v * tint, 0, 255) truncated, for every byte value v.
+        lut = np.clip(np.arange(256, dtype=np.float32)[:, None] * np.asarray(b.tint, np.float32), 0, 255)
+        crop = cv2.LUT(crop, lut.astype(np.uint8)[:, None, :])
+        # MuJoCo stores 2-D textures bottom row first (and a flipped crop is mirrored left to right).
+        crop = cv2.flip(crop, -1 if b.flip else 0)
         tex = self._plane_tex[plane]
         adr = int(self.model.tex_adr[tex])
-        # MuJoCo stores 2-D textures bottom row first.
-        self.model.tex_data[adr : adr + t * t * 3] = np.ascontiguousarray(crop[::-1]).reshape(-1)
+        self.model.tex_data[adr : adr + t * t * 3] = crop.reshape(-1)
         self._uploaded[plane] = key
         if self._ctx is not None:
             self._make_current()
@@ -387,6 +388,19 @@ class SceneRenderer:
         depth[empty] = np.inf
         robot = self.is_movable[np.maximum(geom_id, 0)] & ~empty
         return SceneRender(rgb=rgb, geom_id=geom_id, depth=depth, robot=robot)
+
+    def visible_robot(self, q: np.ndarray, spec: SceneSpec) -> np.ndarray:
+        """(M, M) bool: the robot's visible moving parts at ``q`` in ``spec``, from the segmentation pass alone
+        (no lit pass: what a redraw until the scene covers the wanted share of the robot needs); the same mask
+        as :meth:`render`'s."""
+        self._open()
+        self._make_current()
+        self.apply(spec)
+        self.pose(q)
+        mujoco.mjv_updateScene(self.model, self.data, self.option, None, self._vcam,
+                               mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        ids, _ = self._ids(self.mask_size)
+        return self.is_movable[np.maximum(ids, 0)] & (ids >= 0)
 
     def robot_only_mask(self, size: int | None = None) -> np.ndarray:
         """(size, size) bool (default the mask size): the moving parts with every scene part hidden, same

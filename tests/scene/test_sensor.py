@@ -123,3 +123,41 @@ def test_crop_and_area_downsample():
     small = area_downsample(frames, 100)
     assert small.shape == (1, 100, 100, 3)
     assert small[0, 0, :50].min() == 200 and small[0, 0, 50:].max() == 0
+
+
+def _composed(rgb: np.ndarray, p: SensorParams, sensor=None) -> np.ndarray:
+    """The camera chain written with the tensor functions, one after the other (the reference)."""
+    x = (torch.from_numpy(rgb).permute(2, 0, 1)[None].float() / 255.0) ** 2.2
+    x = defocus(x, p.defocus_px)
+    x = exposure(x, p.exposure_ev)
+    x = white_balance(x, torch.tensor(p.gains))
+    x = vignetting(x, p.vignetting, sensor)
+    x = tone_curve(x, p.gamma)
+    if p.jpeg_quality:
+        x = jpeg(x, p.jpeg_quality)
+    return (x.clamp(0, 1) * 255).round().to(torch.uint8)[0].permute(1, 2, 0).numpy()
+
+
+def test_the_fast_camera_chain_equals_the_composed_tensor_functions():
+    rgb = (_photo(3, 96)[0].permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
+    # Every value round-trips through linear light exactly.
+    ramp = np.repeat(np.arange(256, dtype=np.uint8)[None, :, None], 3, axis=2)
+    assert np.array_equal(apply_sensor(ramp, SensorParams(exposure_ev=1e-12)), ramp)
+    for p in (SensorParams(exposure_ev=0.6, gains=(1.2, 1.0, 0.85), vignetting=0.4, defocus_px=1.7, gamma=2.5),
+              SensorParams(exposure_ev=-0.8, gains=(0.9, 1.0, 1.2), gamma=1.9),
+              SensorParams(defocus_px=2.5, vignetting=0.2, jpeg_quality=70)):
+        fast = apply_sensor(rgb, p, sensor=(128, 96)).astype(int)
+        ref = _composed(rgb, p, sensor=(128, 96)).astype(int)
+        assert np.abs(fast - ref).max() <= 1 if not p.jpeg_quality else np.abs(fast - ref).mean() < 0.05, p
+    # Motion blur and noise: the same along the flow, and the noise has the stated variance.
+    flow = np.zeros((96, 96, 2), np.float32)
+    flow[40:60, 30:70, 0] = 6.0
+    p = SensorParams(motion=0.2)
+    x = torch.from_numpy(rgb).permute(2, 0, 1)[None].float() / 255.0
+    ref = tone_curve(motion_blur(x ** 2.2, torch.from_numpy(flow).permute(2, 0, 1)[None], 9), 2.2)
+    ref = (ref * 255).round()[0].permute(1, 2, 0).numpy().astype(int)
+    assert np.abs(apply_sensor(rgb, p, flow).astype(int) - ref).max() <= 1
+    grey = np.full((200, 200, 3), 186, np.uint8)  # linear 0.5
+    noisy = apply_sensor(grey, SensorParams(shot_noise=0.004, read_noise=0.0001, gamma=1.0),
+                         generator=torch.Generator().manual_seed(0)).astype(float) / 255
+    assert noisy.var() == pytest.approx(0.004 * 0.5 + 0.0001 + 1 / 255**2 / 12, rel=0.08)
