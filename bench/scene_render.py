@@ -4,9 +4,11 @@
     .venv/bin/python bench/scene_render.py --frames 400 --workers 2
 
 It renders the training split of ``data=sim background=scene`` without the cache, as the datamodule does
-(spawned workers, each with its own OpenGL context), and prints frames/s, the projected time of an 8,000-frame
-training set, and the machine's load average before and after each run: on a shared machine the numbers are
-only as good as the load beside them. It also prints the time of each stage of one in-process frame.
+(spawned workers, each with its own OpenGL context), and prints the time to make the texture bank (once per
+run), frames/s (worker start-up included), the projected time of an 8,000-frame training set (bank included),
+and the machine's load average before and after each run: on a shared machine the numbers are only as good
+as the load beside them. It also prints the CPU time of each stage of one in-process frame (CPU time is less
+sensitive to the load beside it than wall time).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from rich.console import Console
 from rich.table import Table
 
 import sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
-from selfmodel.data.scenes import SceneBackground, _SceneWorker
+from selfmodel.data.scenes import SceneBackground, _SceneWorker, procedural_textures
 from selfmodel.data.sim import SimDataModule
 from sim.arm import ArmSimulator
 
@@ -28,15 +30,21 @@ def _load() -> str:
     return "{:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
 
 
-def run(frames: int, workers: int, resolution: int) -> tuple[float, str, str]:
+def run(frames: int, workers: int, resolution: int) -> tuple[float, float, str, str]:
+    """Seconds to make the texture bank, seconds to render ``frames`` (worker start-up included), load
+    average before and after."""
     bg = SceneBackground(families="mixed", workers=workers)
     dm = SimDataModule(resolution=resolution, n_train=frames, n_val=1, n_test=1, cache_dir=None, background=bg,
                        progress=False)
     q = dm.poses("train")
     before = _load()
+    procedural_textures.cache_clear()
+    t = time.perf_counter()
+    bg.bank()
+    bank = time.perf_counter() - t
     t = time.perf_counter()
     bg.render_split(dm.simulator, q, "train", 0, progress=False)
-    return time.perf_counter() - t, before, _load()
+    return bank, time.perf_counter() - t, before, _load()
 
 
 def stages(resolution: int, n: int = 40) -> tuple[dict[str, float], float]:
@@ -67,13 +75,14 @@ def main() -> None:
     console = Console()
     table = Table(title=f"scene frames, 640x480 -> {args.resolution}x{args.resolution}, every effect on "
                         f"({os.cpu_count()} CPUs)")
-    for col in ("workers", "frames", "seconds", "frames/s", "8,000 frames (min)", "load before", "load after"):
+    for col in ("workers", "frames", "texture bank (s)", "rendering (s)", "frames/s", "8,000 frames (min)",
+                "load before", "load after"):
         table.add_column(col, justify="right")
     for w in args.workers:
-        seconds, before, after = run(args.frames, w, args.resolution)
+        bank, seconds, before, after = run(args.frames, w, args.resolution)
         fps = args.frames / seconds
-        table.add_row(str(w), str(args.frames), f"{seconds:.1f}", f"{fps:.1f}", f"{8000 / fps / 60:.1f}", before,
-                      after)
+        table.add_row(str(w), str(args.frames), f"{bank:.1f}", f"{seconds:.1f}", f"{fps:.1f}",
+                      f"{(8000 / fps + bank) / 60:.1f}", before, after)
     console.print(table)
     before = _load()
     per_stage, wall = stages(args.resolution)

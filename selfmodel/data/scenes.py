@@ -46,15 +46,22 @@ _MIX = 0x9E3779B97F4A7C15
 @functools.lru_cache(maxsize=4)
 def procedural_textures(per_family: int, size: int, seed: int) -> dict[str, list[np.ndarray]]:
     """``per_family`` (size, size, 3) uint8 textures of every procedural clutter family, from ``seed``
-    (kept for the process: making 48 textures of 256 px takes seconds)."""
+    (kept for the process). Made on one torch thread: the tensors are small, and with a thread per core on a
+    busy machine 48 textures of 256 px took 23 s of wall time instead of 3 (and one thread gives the same
+    bytes on every machine)."""
     out: dict[str, list[np.ndarray]] = {}
-    for k, (name, fn) in enumerate(sorted(TEXTURE_FAMILIES.items())):
-        imgs = []
-        for j in range(per_family):
-            g = torch.Generator().manual_seed((seed * 1000 + k * 100 + j) % 2**62)
-            img = fn(g, size, size).clamp(0, 1)
-            imgs.append((img.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8))
-        out[name] = imgs
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        for k, (name, fn) in enumerate(sorted(TEXTURE_FAMILIES.items())):
+            imgs = []
+            for j in range(per_family):
+                g = torch.Generator().manual_seed((seed * 1000 + k * 100 + j) % 2**62)
+                img = fn(g, size, size).clamp(0, 1)
+                imgs.append((img.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8))
+            out[name] = imgs
+    finally:
+        torch.set_num_threads(threads)
     return out
 
 
@@ -252,11 +259,15 @@ class SceneBackground:
         with bar:
             task = bar.add_task(f"rendering {split} scenes", total=n)
             if self.workers == 1 or n < 2 * self.workers:
+                threads = torch.get_num_threads()  # the worker renders on one thread; the caller's count stays
                 worker = _SceneWorker(self, simulator)
-                for c in chunks:
-                    results[int(c[0])] = worker.render(c, q, split, seed)
-                    bar.advance(task, len(c))
-                worker.close()
+                try:
+                    for c in chunks:
+                        results[int(c[0])] = worker.render(c, q, split, seed)
+                        bar.advance(task, len(c))
+                finally:
+                    worker.close()
+                    torch.set_num_threads(threads)
             else:
                 with ProcessPoolExecutor(self.workers, mp_context=get_context("spawn"),
                                          initializer=_init_worker, initargs=(self, simulator)) as pool:
