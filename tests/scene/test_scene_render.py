@@ -44,6 +44,14 @@ def test_an_occluder_in_front_removes_exactly_the_pixels_it_covers(renderer):
     assert not (out.robot & covered).any()
 
 
+def test_the_segmentation_pass_alone_gives_the_render_s_visible_mask(renderer):
+    occluder = _box([0.5, 0.0, 0.1], [0.005, 0.03, 0.012])
+    for spec in (SceneSpec(), SceneSpec(clutter=[occluder])):
+        visible = renderer.visible_robot(Q0, spec)
+        assert np.array_equal(visible, renderer.render(Q0, spec).robot)
+    assert visible.sum() < renderer.robot_only_mask().sum()  # the occluder covers part of it
+
+
 def test_an_occluder_behind_the_arm_changes_nothing(renderer):
     alone = renderer.render(Q0, SceneSpec())
     behind = renderer.render(Q0, SceneSpec(clutter=[_box([-0.3, 0.0, 0.1], [0.02, 0.2, 0.2])]))
