@@ -22,6 +22,7 @@ from selfmodel.sensor.effects import (
 )
 
 # uint8 display value -> linear light, exactly (the renderer's output is display-encoded with gamma 2.2)
+_BLACK = np.float32(1e-30)
 _DECODE_LUT = ((np.arange(256, dtype=np.float32) / np.float32(255.0)) ** np.float32(DISPLAY_GAMMA)).astype(np.float32)
 
 
@@ -179,9 +180,11 @@ def apply_sensor(
         cv2.sqrt(sigma, sigma)
         sigma *= torch.randn(x.shape, generator=generator).numpy()
         x += sigma
-    np.clip(x, 0.0, 1.0, out=x)
     if params.gamma <= 0:
         raise ValueError(f"gamma must be > 0, got {params.gamma}")
+    # Black is lifted to 1e-30 first: OpenCV's pow takes a slow path for zeros (5x the time of the whole
+    # image), and 1e-30 ** (1 / gamma) still rounds to 0 for every gamma >= 0.5.
+    np.clip(x, _BLACK, 1.0, out=x)
     x = cv2.pow(x, 1.0 / params.gamma)
     out = cv2.convertScaleAbs(x, alpha=255.0)  # round half to even and saturate, as to_uint8
     if params.jpeg_quality:
