@@ -72,7 +72,7 @@ def main() -> None:
     parser.add_argument("--workers", type=int, nargs="*", default=[1, 2])
     parser.add_argument("--resolution", type=int, default=100)
     args = parser.parse_args()
-    console = Console()
+    console = Console(width=160)
     table = Table(title=f"scene frames, 640x480 -> {args.resolution}x{args.resolution}, every effect on "
                         f"({os.cpu_count()} CPUs)")
     for col in ("workers", "frames", "texture bank (s)", "rendering (s)", "frames/s", "8,000 frames (min)",
