@@ -4,9 +4,11 @@
     .venv/bin/python bench/scene_render.py --frames 400 --workers 2
 
 It renders the training split of ``data=sim background=scene`` without the cache, as the datamodule does
-(spawned workers, each with its own OpenGL context), and prints frames/s, the projected time of an 8,000-frame
-training set, and the machine's load average before and after each run: on a shared machine the numbers are
-only as good as the load beside them. It also prints the time of each stage of one in-process frame.
+(spawned workers, each with its own OpenGL context), and prints the time to make the texture bank (once per
+run), frames/s (worker start-up included), the projected time of an 8,000-frame training set (bank included),
+and the machine's load average before and after each run: on a shared machine the numbers are only as good
+as the load beside them. It also prints the CPU time of each stage of one in-process frame (CPU time is less
+sensitive to the load beside it than wall time).
 """
 
 from __future__ import annotations
@@ -15,12 +17,11 @@ import argparse
 import os
 import time
 
-import numpy as np
 from rich.console import Console
 from rich.table import Table
 
 import sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
-from selfmodel.data.scenes import SceneBackground, _SceneWorker
+from selfmodel.data.scenes import SceneBackground, _SceneWorker, procedural_textures
 from selfmodel.data.sim import SimDataModule
 from sim.arm import ArmSimulator
 
@@ -29,45 +30,40 @@ def _load() -> str:
     return "{:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
 
 
-def run(frames: int, workers: int, resolution: int) -> tuple[float, str, str]:
+def run(frames: int, workers: int, resolution: int) -> tuple[float, float, str, str]:
+    """Seconds to make the texture bank, seconds to render ``frames`` (worker start-up included), load
+    average before and after."""
     bg = SceneBackground(families="mixed", workers=workers)
     dm = SimDataModule(resolution=resolution, n_train=frames, n_val=1, n_test=1, cache_dir=None, background=bg,
                        progress=False)
     q = dm.poses("train")
     before = _load()
+    procedural_textures.cache_clear()
+    t = time.perf_counter()
+    bg.bank()
+    bank = time.perf_counter() - t
     t = time.perf_counter()
     bg.render_split(dm.simulator, q, "train", 0, progress=False)
-    return time.perf_counter() - t, before, _load()
+    return bank, time.perf_counter() - t, before, _load()
 
 
-def stages(resolution: int, n: int = 20) -> dict[str, float]:
-    """Milliseconds per frame of each stage, in this process (after a warm-up frame)."""
+def stages(resolution: int, n: int = 40) -> tuple[dict[str, float], float]:
+    """CPU milliseconds per frame of each stage in this process (after a warm-up frame), and the wall ms of
+    a whole frame."""
     bg = SceneBackground(families="mixed", workers=1)
     arm = ArmSimulator(resolution=resolution)
     worker = _SceneWorker(bg, arm)
     q = arm.sample_valid_poses(n + 1, 0)
     worker.frame(0, q, "train", 0)
-    t = time.perf_counter()
+    worker.timings = {}
+    cpu, t = time.process_time(), time.perf_counter()
     for i in range(1, n + 1):
         worker.frame(i, q, "train", 0)
-    total = (time.perf_counter() - t) / n * 1000
-    r = worker.renderer
-    spec_t = render_t = 0.0
-    from sim.scene import sample_scene
-
-    fam = worker.presets["random"]
-    for i in range(1, n + 1):
-        rng = np.random.default_rng(i)
-        t0 = time.perf_counter()
-        frame = r.scene_frame(arm.surface_points(q[i], 128, rng), worker.reach)
-        spec = sample_scene(rng, fam.scene, frame, len(fam.textures), len(r.moving_parts))
-        t1 = time.perf_counter()
-        r.render(q[i].astype(np.float64), spec)
-        t2 = time.perf_counter()
-        spec_t += t1 - t0
-        render_t += t2 - t1
+    wall = (time.perf_counter() - t) / n * 1000
+    out = {k: v / n * 1000 for k, v in sorted(worker.timings.items(), key=lambda kv: -kv[1])}
+    out["whole frame"] = (time.process_time() - cpu) / n * 1000
     worker.close()
-    return {"whole frame": total, "scene draw": spec_t / n * 1000, "render (lit + ids)": render_t / n * 1000}
+    return out, wall
 
 
 def main() -> None:
@@ -76,21 +72,25 @@ def main() -> None:
     parser.add_argument("--workers", type=int, nargs="*", default=[1, 2])
     parser.add_argument("--resolution", type=int, default=100)
     args = parser.parse_args()
-    console = Console()
+    console = Console(width=160)
     table = Table(title=f"scene frames, 640x480 -> {args.resolution}x{args.resolution}, every effect on "
                         f"({os.cpu_count()} CPUs)")
-    for col in ("workers", "frames", "seconds", "frames/s", "8,000 frames (min)", "load before", "load after"):
+    for col in ("workers", "frames", "texture bank (s)", "rendering (s)", "frames/s", "8,000 frames (min)",
+                "load before", "load after"):
         table.add_column(col, justify="right")
     for w in args.workers:
-        seconds, before, after = run(args.frames, w, args.resolution)
+        bank, seconds, before, after = run(args.frames, w, args.resolution)
         fps = args.frames / seconds
-        table.add_row(str(w), str(args.frames), f"{seconds:.1f}", f"{fps:.1f}", f"{8000 / fps / 60:.1f}", before,
-                      after)
+        table.add_row(str(w), str(args.frames), f"{bank:.1f}", f"{seconds:.1f}", f"{fps:.1f}",
+                      f"{(8000 / fps + bank) / 60:.1f}", before, after)
     console.print(table)
-    st = Table(title="one process, ms per frame by stage")
+    before = _load()
+    per_stage, wall = stages(args.resolution)
+    st = Table(title=f"one process, CPU ms per frame by stage (mixed families; load {before} -> {_load()}; "
+                     f"wall {wall:.1f} ms per frame)")
     st.add_column("stage")
-    st.add_column("ms", justify="right")
-    for k, v in stages(args.resolution).items():
+    st.add_column("CPU ms", justify="right")
+    for k, v in per_stage.items():
         st.add_row(k, f"{v:.1f}")
     console.print(st)
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import os
+import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from multiprocessing import get_context
@@ -45,15 +46,22 @@ _MIX = 0x9E3779B97F4A7C15
 @functools.lru_cache(maxsize=4)
 def procedural_textures(per_family: int, size: int, seed: int) -> dict[str, list[np.ndarray]]:
     """``per_family`` (size, size, 3) uint8 textures of every procedural clutter family, from ``seed``
-    (kept for the process: making 48 textures of 256 px takes seconds)."""
+    (kept for the process). Made on one torch thread: the tensors are small, and with a thread per core on a
+    busy machine 48 textures of 256 px took 23 s of wall time instead of 3 (and one thread gives the same
+    bytes on every machine)."""
     out: dict[str, list[np.ndarray]] = {}
-    for k, (name, fn) in enumerate(sorted(TEXTURE_FAMILIES.items())):
-        imgs = []
-        for j in range(per_family):
-            g = torch.Generator().manual_seed((seed * 1000 + k * 100 + j) % 2**62)
-            img = fn(g, size, size).clamp(0, 1)
-            imgs.append((img.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8))
-        out[name] = imgs
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        for k, (name, fn) in enumerate(sorted(TEXTURE_FAMILIES.items())):
+            imgs = []
+            for j in range(per_family):
+                g = torch.Generator().manual_seed((seed * 1000 + k * 100 + j) % 2**62)
+                img = fn(g, size, size).clamp(0, 1)
+                imgs.append((img.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8))
+            out[name] = imgs
+    finally:
+        torch.set_num_threads(threads)
     return out
 
 
@@ -102,7 +110,7 @@ class SceneBackground:
         dir: str | None = None,
         texture_size: int = 256,
         textures_per_family: int = 8,
-        shadow_size: int = 1024,
+        shadow_size: int = 512,
         scene: dict | None = None,
         sensor: dict | None = None,
         seed_offset: int = 0,
@@ -251,11 +259,15 @@ class SceneBackground:
         with bar:
             task = bar.add_task(f"rendering {split} scenes", total=n)
             if self.workers == 1 or n < 2 * self.workers:
+                threads = torch.get_num_threads()  # the worker renders on one thread; the caller's count stays
                 worker = _SceneWorker(self, simulator)
-                for c in chunks:
-                    results[int(c[0])] = worker.render(c, q, split, seed)
-                    bar.advance(task, len(c))
-                worker.close()
+                try:
+                    for c in chunks:
+                        results[int(c[0])] = worker.render(c, q, split, seed)
+                        bar.advance(task, len(c))
+                finally:
+                    worker.close()
+                    torch.set_num_threads(threads)
             else:
                 with ProcessPoolExecutor(self.workers, mp_context=get_context("spawn"),
                                          initializer=_init_worker, initargs=(self, simulator)) as pool:
@@ -280,31 +292,47 @@ class _SceneWorker:
         self.presets = {f: background._preset(f, groups) for f in background.families}
         self.resolution = simulator.resolution
         self.reach = float(simulator.workspace[1])
+        self.timings: dict[str, float] | None = None  # CPU seconds per stage, when set to a dict
         self.renderer = SceneRenderer(
             variant_xml(simulator.variant), simulator.camera, background.width, background.height, bank,
             background.texture_size, background.shadow_size, mask_size=simulator.resolution,
         )
 
+    def _tick(self, stage: str, since: float) -> float:
+        """Add the CPU time since ``since`` to ``stage`` (when :attr:`timings` is on) and restart the clock."""
+        now = time.process_time()
+        if self.timings is not None:
+            self.timings[stage] = self.timings.get(stage, 0.0) + now - since
+        return now
+
     def frame(self, i: int, q_all: np.ndarray, split: str, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         bg, r = self.bg, self.renderer
+        t = time.process_time()
         rng = bg.frame_rng(seed, split, i)
         fam = self.presets[bg.families[int(rng.integers(len(bg.families)))]]
         if bg.composite is not None and rng.uniform() < bg.composite_share:
-            return self._composited(q_all[i], rng)
+            out = self._composited(q_all[i], rng)
+            self._tick("composited frame", t)
+            return out
         q = q_all[i].astype(np.float64)
         points = self.sim.surface_points(q_all[i], 128, rng)
         frame = r.scene_frame(points, self.reach)
+        t = self._tick("scene draw", t)
         for _ in range(bg.coverage_tries if fam.coverage else 1):
             spec = sample_scene(rng, fam.scene, frame, len(fam.textures), len(r.moving_parts))
             for b in [*spec.backdrops, *([spec.table] if spec.table is not None else [])]:
                 b.texture = fam.textures[b.texture]
-            out = r.render(q, spec)
+            t = self._tick("scene draw", t)
             if fam.coverage is None:
                 break
-            full = int(r.robot_only_mask().sum())
-            covered = 1.0 - int(out.robot.sum()) / max(full, 1)
+            # Redraws need the segmentation pass only; the accepted scene is lit once, below.
+            visible = int(r.visible_robot(q, spec).sum())
+            covered = 1.0 - visible / max(int(r.robot_only_mask().sum()), 1)
+            t = self._tick("occlusion check", t)
             if fam.coverage[0] <= covered <= fam.coverage[1]:
                 break
+        out = r.render(q, spec)
+        t = self._tick("render (dress, lit + ids)", t)
         params = sample_sensor(rng, fam.sensor)
         flow = None
         if params.motion > 0:
@@ -317,10 +345,13 @@ class _SceneWorker:
             flow = cv2.resize(2.0 * half, (s, s), interpolation=cv2.INTER_NEAREST) * scale
             robot_big = cv2.resize(out.robot.astype(np.uint8), (s, s), interpolation=cv2.INTER_NEAREST) > 0
             flow = spread_flow(flow, robot_big)
+            t = self._tick("motion flow", t)
         noise_gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
         rgb = apply_sensor(out.rgb, params, flow, (bg.width, bg.height), noise_gen)
+        t = self._tick("sensor effects", t)
         rgb = area_downsample(rgb[None], self.resolution)[0]
         geometry = (out.geom_id >= 0) & ~r.scene_geoms[np.maximum(out.geom_id, 0)]
+        self._tick("downsample", t)
         return rgb, out.robot, geometry
 
     def _composited(self, q: np.ndarray, rng: np.random.Generator):
