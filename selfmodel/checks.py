@@ -16,6 +16,8 @@ Example:
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from dataclasses import fields
 
 import torch
 
@@ -69,3 +71,23 @@ def check_in_range(name: str, value: object, lo: float, hi: float) -> float:
     if not lo <= v <= hi:
         raise ValueError(f"{name} must be in [{lo:g}, {hi:g}], got {value}")
     return v
+
+
+def dataclass_settings(cls: type, values: Mapping | None, key: str, what: str) -> dict:
+    """``values`` (a config mapping, every key optional) as keyword arguments of the dataclass ``cls``; a key
+    that is not one of its fields raises one ValueError naming ``key.<name>`` and the allowed ones.
+
+    Example:
+        >>> from dataclasses import dataclass
+        >>> @dataclass
+        ... class Light:
+        ...     intensity: float = 1.0
+        >>> dataclass_settings(Light, {"intensity": 0.5}, "background.light", "a light setting")
+        {'intensity': 0.5}
+    """
+    values = dict(values or {})
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(values) - known)
+    if unknown:
+        raise ValueError(f"{key}.{unknown[0]} is not {what}; allowed: {', '.join(sorted(known))}")
+    return values

@@ -1,25 +1,25 @@
-"""Write a scene test set as a labelled folder: ``python -m selfmodel.data.export_labelled --out DIR``.
+"""Write a scene test set as a labelled folder: ``python -m selfmodel.data.export_labelled out=DIR``.
 
-    python -m selfmodel.data.export_labelled --out DIR                       # the 8 hard families x 50 frames
-    python -m selfmodel.data.export_labelled --out DIR --families dark motion --per-family 20 --textures photos
+    python -m selfmodel.data.export_labelled out=DIR                        # the 8 hard families x 50 frames
+    python -m selfmodel.data.export_labelled out=DIR families=[dark,motion] per_family=20 textures=photos
 
-Every family gets its own poses (valid poses of the simulated arm, drawn from ``--seed`` and the family) and
-its own scenes (the ``test`` split's seeds with ``--seed-offset``, by default far from training's 0, so the
-scenes are ones training never drew); ``--textures photos`` puts scikit-image's photographs on the walls
-instead of the procedural textures training uses. The folder holds ``frames/``, ``masks/`` (the visible arm),
-``joints.csv`` and ``families.csv`` (see :mod:`selfmodel.data.labelled`), written atomically.
+The options are Hydra overrides of ``conf/export_labelled.yaml``, as for every command of the project. Every
+family gets its own poses (valid poses of the simulated arm, drawn from ``seed`` and the family) and its own
+scenes (the ``test`` split's seeds with ``seed_offset``, by default far from training's 0, so the scenes are ones
+training never drew); ``textures=photos`` puts scikit-image's photographs on the walls instead of the procedural
+textures training uses. The folder holds ``frames/``, ``masks/`` (the visible arm), ``joints.csv`` and
+``families.csv`` (see :mod:`selfmodel.data.labelled`), written atomically.
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
-
 import numpy as np
+from omegaconf import DictConfig
 
+from selfmodel.commands import positive_option, run_command
 from selfmodel.data.labelled import write_labelled
 from selfmodel.data.scene_families import HARD_FAMILIES, SCENE_FAMILIES
-from selfmodel.data.scenes import SceneBackground
+from selfmodel.data.scenes import TEXTURE_SOURCES, SceneBackground
 from selfmodel.data.seeding import sample_seed
 from sim.arm import ArmSimulator
 
@@ -31,7 +31,7 @@ def export(
 ) -> None:
     """Render ``per_family`` frames of each family and write them as a labelled folder at ``out``."""
     if per_family < 1:
-        raise ValueError(f"--per-family must be >= 1, got {per_family}")
+        raise ValueError(f"per_family must be >= 1, got {per_family}")
     sim = ArmSimulator(resolution=resolution)
     frames, masks, qs, names = [], [], [], []
     for k, fam in enumerate(families):
@@ -48,38 +48,30 @@ def export(
     sim.close()
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", required=True, help="the folder to write (must not exist or be empty)")
-    parser.add_argument("--families", nargs="+", default=list(HARD_FAMILIES), help="scene families")
-    parser.add_argument("--per-family", type=int, default=50)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--seed-offset", type=int, default=1000, help="scene stream (training uses 0)")
-    parser.add_argument("--resolution", type=int, default=100)
-    parser.add_argument("--textures", default="photos", choices=["procedural", "photos", "dir"])
-    parser.add_argument("--texture-dir", default=None, help="photo folder for --textures dir")
-    parser.add_argument("--width", type=int, default=640)
-    parser.add_argument("--height", type=int, default=480)
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--texture-size", type=int, default=256)
-    parser.add_argument("--textures-per-family", type=int, default=8)
-    args = parser.parse_args(argv)
-    unknown = [f for f in args.families if f not in SCENE_FAMILIES]
+USAGE = "usage: python -m selfmodel.data.export_labelled out=DIR [families=[dark,motion]] [per_family=N] [key=value]"
+
+
+def export_from_config(cfg: DictConfig, choices: dict) -> int:
+    """Write the scene set ``cfg`` describes (conf/export_labelled.yaml) to ``cfg.out``."""
+    if not cfg.get("out"):
+        raise ValueError(f"out is required; {USAGE}")
+    families = list(HARD_FAMILIES) if cfg.families is None else [str(f) for f in cfg.families]
+    unknown = [f for f in families if f not in SCENE_FAMILIES]
     if unknown:
-        print(f"error: --families: unknown family {unknown[0]!r}; allowed: {', '.join(SCENE_FAMILIES)}",
-              file=sys.stderr)
-        return 2
-    try:
-        export(args.out, args.families, args.per_family, seed=args.seed, resolution=args.resolution,
-               textures=args.textures, texture_dir=args.texture_dir, seed_offset=args.seed_offset,
-               width=args.width, height=args.height, workers=args.workers, texture_size=args.texture_size,
-               textures_per_family=args.textures_per_family)
-    except (ValueError, FileNotFoundError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    print(f"wrote {len(args.families) * args.per_family} frames of {', '.join(args.families)} to {args.out}")
+        raise ValueError(f"families: unknown family {unknown[0]!r}; allowed: {', '.join(SCENE_FAMILIES)}")
+    if cfg.textures not in TEXTURE_SOURCES:
+        raise ValueError(f"textures must be one of {', '.join(TEXTURE_SOURCES)}, got {cfg.textures!r}")
+    counts = {key: positive_option(cfg, key, int) for key in ("per_family", "resolution", "width", "height",
+                                                               "workers", "texture_size", "textures_per_family")}
+    export(str(cfg.out), families, seed=int(cfg.seed), textures=str(cfg.textures), texture_dir=cfg.texture_dir,
+           seed_offset=int(cfg.seed_offset), **counts)
+    print(f"wrote {len(families) * counts['per_family']} frames of {', '.join(families)} to {cfg.out}")
     return 0
 
 
+def main(argv: list[str] | None = None) -> int:
+    return run_command("export_labelled", export_from_config, argv, usage=USAGE)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

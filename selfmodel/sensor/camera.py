@@ -8,12 +8,13 @@ frame unchanged, and :meth:`SensorRanges.off` switches every effect off.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
 import torch
 
+from selfmodel.checks import dataclass_settings
 from selfmodel.sensor.effects import (
     DISPLAY_GAMMA,
     disc_kernel,
@@ -52,14 +53,7 @@ class SensorRanges:
 
     @classmethod
     def from_config(cls, values: dict | None) -> SensorRanges:
-        values = dict(values or {})
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ValueError(
-                f"background.sensor.{unknown[0]} is not a sensor setting; allowed: {', '.join(sorted(known))}"
-            )
-        out = cls(**values)
+        out = cls(**dataclass_settings(cls, values, "background.sensor", "a sensor setting"))
         bad = [e for e in out.enabled if e not in cls.EFFECTS]
         if bad:
             raise ValueError(f"background.sensor.enabled: unknown effect {bad[0]!r}; allowed: {', '.join(cls.EFFECTS)}")

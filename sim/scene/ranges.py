@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields, replace
 
+from selfmodel.checks import dataclass_settings
+
 ARM_COLOURS = ("black", "grey", "white", "printed", "band")
 PRIMITIVES = ("box", "sphere", "cylinder", "capsule", "ellipsoid")
 # Procedural meshes (sim.scene.mjcf builds them) and their fixed scale in metres (a mesh cannot be resized
@@ -79,12 +81,7 @@ class SceneRanges:
     @classmethod
     def from_config(cls, values: dict | None) -> SceneRanges:
         """Build from a config mapping with every key optional; unknown keys fail naming the allowed ones."""
-        values = dict(values or {})
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ValueError(f"background.{unknown[0]} is not a scene setting; allowed: {', '.join(sorted(known))}")
-        return cls(**values).checked()
+        return cls(**dataclass_settings(cls, values, "background", "a scene setting")).checked()
 
     def checked(self) -> SceneRanges:
         """Validated copy with tuples (ValueError naming the key on a bad value)."""

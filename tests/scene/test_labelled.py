@@ -86,15 +86,14 @@ def test_datamodule_serves_a_test_split_per_family(folder):
 
 def test_export_then_evaluate_the_shipped_segmenter_per_family(tmp_path):
     out = tmp_path / "scenes"
-    cmd = [sys.executable, "-m", "selfmodel.data.export_labelled", "--out", str(out), "--families", "dark",
-           "occluded", "--per-family", "3", "--resolution", "32", "--width", "64", "--height", "48",
-           "--workers", "1", "--textures", "procedural", "--texture-size", "16",
-           "--textures-per-family", "1"]
+    cmd = [sys.executable, "-m", "selfmodel.data.export_labelled", f"out={out}", "families=[dark,occluded]",
+           "per_family=3", "resolution=32", "width=64", "height=48", "workers=1", "textures=procedural",
+           "texture_size=16", "textures_per_family=1"]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     s = read_labelled(out)
     assert len(s) == 6 and s.families == ["dark"] * 3 + ["occluded"] * 3 and s.masks.any()
-    bad = subprocess.run([*cmd[:3], "--out", str(tmp_path / "x"), "--families", "nope"], capture_output=True,
+    bad = subprocess.run([*cmd[:3], f"out={tmp_path / 'x'}", "families=[nope]"], capture_output=True,
                          text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "nope" in bad.stderr
 
