@@ -71,6 +71,7 @@ NESTED: dict[tuple[str, str], tuple[tuple[str, ...], bool]] = {
     ("selfmodel.ffksm.module.FFKSMModule", "field"): (("selfmodel.ffksm.field.FFKSMField",), True),
     ("selfmodel.ffksm.module.FFKSMModule", "renderer"): (("selfmodel.ffksm.render.SilhouetteRenderer",
                                                           "selfmodel.ffksm.samplers.SphereSampler"), False),
+    ("selfmodel.ffksm.module.FFKSMModule", "occupancy"): (("selfmodel.ffksm.occupancy.TrainingOccupancy",), True),
 }
 #: parameters the code passes itself (not config keys)
 INJECTED = {"self", "background", "noise", "camera", "pipeline", "logger", "callbacks", "default_root_dir"}

@@ -33,6 +33,7 @@ module:
   rays_per_image: 256
   focus_fraction: 0.5
   focus_dilation: 4
+  focus_region: mask       # mask: focus rays on the dilated mask | edge: on the band within focus_dilation px of its edge
   warmup_steps: 200
   warmup_crop: 0.5
   lr: 3.0e-3
@@ -48,6 +49,20 @@ module:
   prepare_frames: 512
   convention_frames: 256   # frames of the joint-convention check (virtual_frame_prior=auto, data without kinematics)
   seed: ${seed}
+  # Empty-space skipping in training (selfmodel/ffksm/occupancy.py, docs/architecture.md "Time to accuracy"):
+  # from step `start` (null: the end of the warm-up) an occupancy grid of the field, remade every `every` steps
+  # at the `poses` most recent training poses, lets each step evaluate the field only at samples in cells
+  # where it may be dense (a sample's share alpha * sigmoid(vis) >= threshold at a cell centre, dilated by
+  # `dilation` cells), and at every sample of the rays whose target is robot (keep_robot_rays).
+  occupancy:
+    enabled: false
+    start: 50
+    every: 50
+    poses: 64
+    resolution: 24
+    threshold: 1.0e-3
+    dilation: 1
+    keep_robot_rays: true
 evaluation:
   n_3d_poses: 50           # test poses scored in 3-D (voxel grid + surface points)
   voxel_resolution: 48

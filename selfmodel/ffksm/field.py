@@ -299,6 +299,46 @@ class FFKSMField(nn.Module):
         out = torch.addmm(last.bias, h.reshape(p * n, -1), last.weight.T).reshape(p, n, 2)
         return out[..., 0], out[..., 1]
 
+    def forward_points(
+        self, frame_points: torch.Tensor, pose: torch.Tensor, q: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Density and visibility logits at a flat list of points, each with its own pose: the same function as
+        :meth:`forward`, for sparse sets of samples (empty-space skipping keeps a different number per pose).
+
+        Args:
+            frame_points: (N, 3) points already in the field's own frame (:meth:`query_points`).
+            pose: (N,) long, which row of ``q`` each point belongs to.
+            q: (P, n_joints) joint angles, radians.
+        Returns:
+            sigma (N,) raw density, vis (N,) visibility logit.
+
+        Example:
+            >>> f = FFKSMField(width=8, num_frequencies=2, n_joints=4)
+            >>> s, v = f.forward_points(torch.zeros(5, 3), torch.zeros(5, dtype=torch.long), torch.zeros(1, 4))
+            >>> s.shape
+            torch.Size([5])
+        """
+        width = self.trunk.out_features
+        biases = self.pose_biases(q)
+        lin1, lin2 = self.coord_encoder[0], self.coord_encoder[2]
+        mid, last = self.head[1], self.head[3]
+        x = positional_encoding(frame_points, self.num_frequencies)  # (N, C)
+        h = x @ lin1.weight.T
+        if "gate" in biases:
+            gate = biases["gate"]
+            h = (h + lin1.bias) * gate.index_select(0, pose) + biases["coord"].index_select(0, pose)
+        else:
+            b1 = lin1.bias + biases["coord"] if "coord" in biases else lin1.bias.expand(len(q), -1)
+            h = h + b1.index_select(0, pose)
+        h = torch.relu(h)
+        w_coord = self.trunk.weight[:, :width]
+        b2 = lin2.bias @ w_coord.T + biases["trunk"]
+        h = torch.relu(h @ (w_coord @ lin2.weight).T + b2.index_select(0, pose))
+        b3 = mid.bias + biases["head"] if "head" in biases else mid.bias.expand(len(q), -1)
+        h = torch.relu(h @ mid.weight.T + b3.index_select(0, pose))
+        out = torch.addmm(last.bias, h, last.weight.T)
+        return out[:, 0], out[:, 1]
+
     def forward_reference(self, points: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The same function written plainly (concatenate, then layer by layer); for tests."""
         x = positional_encoding(self.query_points(points, q), self.num_frequencies)

@@ -6,14 +6,15 @@ import lightning as L
 import torch
 from torch import nn
 
+from selfmodel.checks import dataclass_settings
 from selfmodel.ffksm.convention import check_convention
 from selfmodel.ffksm.field import FFKSMField
 from selfmodel.ffksm.memo import MaskMemo
-from selfmodel.ffksm.occupancy import OccupancyGrid, occupancy_grid
+from selfmodel.ffksm.occupancy import OccupancyGrid, TrainingOccupancy, occupancy_grid
 from selfmodel.ffksm.render import SilhouetteRenderer
 from selfmodel.ffksm.samplers import SphereSampler, dilate_masks, sample_pixels
 from selfmodel.ffksm.static import composite_static, constant_pixels
-from selfmodel.guards import guard_stage
+from selfmodel.guards import all_finite, guard_stage
 from selfmodel.metrics.mask import mask_mse
 from selfmodel.schedule import adam_with_budget_decay, budget_progress
 from selfmodel.segment.color import ColorThresholdSegmenter
@@ -39,7 +40,7 @@ class MaskPipeline(nn.Module):
         guard_stage(self.segmenter, "segmenter")
 
     def forward(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
-        if not torch.isfinite(image).all():
+        if not all_finite(image):
             raise ValueError("input images contain NaN or infinite values; expected finite values in [0, 1]")
         den = self.denoiser(image)
         ref = self.denoiser(reference) if reference is not None else None
@@ -50,7 +51,8 @@ class FFKSMModule(L.LightningModule):
     """Trains the FFKSM field on batches of (q, image) across many poses.
 
     Each step draws ``rays_per_image`` rays from each of the batch's poses: a ``focus_fraction`` of them from
-    the mask dilated by ``focus_dilation`` px and the rest uniform, importance-weighted so that the loss is an
+    the mask dilated by ``focus_dilation`` px (``focus_region=edge``: from the band within ``focus_dilation`` px
+    of its edge) and the rest uniform, importance-weighted so that the loss is an
     unbiased estimate of the full-image pixel MSE. The first ``warmup_steps`` use unweighted, robot-biased rays
     from the central crop (the FFKSM centre-crop warm-up), which with the positive density bias keeps the model
     from collapsing to all black; a monitor re-arms the density bias if it collapses anyway.
@@ -68,6 +70,8 @@ class FFKSMModule(L.LightningModule):
         prepare_frames: training frames read before training for the static parts and, with
             ``field.virtual_frame_prior=auto`` on data without kinematics, the joint-convention check
             (``selfmodel.ffksm.convention``, on the first ``convention_frames``).
+        occupancy: empty-space skipping in training, :class:`~selfmodel.ffksm.occupancy.TrainingOccupancy`
+            fields (``start`` null or absent: ``warmup_steps``); None: off.
     """
 
     def __init__(
@@ -78,6 +82,7 @@ class FFKSMModule(L.LightningModule):
         rays_per_image: int = 256,
         focus_fraction: float = 0.5,
         focus_dilation: int = 4,
+        focus_region: str = "mask",
         warmup_steps: int = 200,
         warmup_crop: float = 0.5,
         lr: float = 3e-3,
@@ -94,13 +99,20 @@ class FFKSMModule(L.LightningModule):
         static_threshold: float | None = 0.95,
         prepare_frames: int = 512,
         convention_frames: int = 256,
+        occupancy: dict | None = None,
     ) -> None:
         super().__init__()
         if not 0.0 <= focus_fraction <= 1.0:
             raise ValueError(f"model.focus_fraction must be in [0, 1], got {focus_fraction}")
+        if focus_region not in ("mask", "edge"):
+            raise ValueError(f"model.module.focus_region must be mask or edge, got {focus_region!r}")
         if rays_per_image < 1:
             raise ValueError(f"model.rays_per_image must be >= 1, got {rays_per_image}")
         self.save_hyperparameters(ignore=["pipeline"])
+        occ = dataclass_settings(TrainingOccupancy, occupancy, "model.module.occupancy", "an occupancy setting")
+        if occ.get("start") is None:
+            occ["start"] = warmup_steps
+        self.train_occupancy = TrainingOccupancy(**occ)
         self.cam = CameraSpec() if camera is None else camera_from_mapping(camera, "model.module.camera")
         self.field = FFKSMField(**(field or {}))
         composite = dict(renderer or {})
@@ -117,6 +129,8 @@ class FFKSMModule(L.LightningModule):
         self._generator: torch.Generator | None = None
         self._low_steps = 0
         self.train_masks = MaskMemo()  # the pipeline's masks of training frames (not in checkpoints)
+        self._train_grid: OccupancyGrid | None = None  # remade from the field while training (not in checkpoints)
+        self._recent_q: torch.Tensor | None = None
 
     # -- helpers -------------------------------------------------------------------------------------------
     def _centre_region(self, crop: float) -> torch.Tensor:
@@ -144,13 +158,19 @@ class FFKSMModule(L.LightningModule):
             return self.pipeline(batch["image"], batch.get("reference"))
 
     def render_rays(
-        self, q: torch.Tensor, idx: torch.Tensor, jitter: bool, occupancy: OccupancyGrid | None = None
+        self,
+        q: torch.Tensor,
+        idx: torch.Tensor,
+        jitter: bool,
+        occupancy: OccupancyGrid | None = None,
+        keep_rays: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Silhouette values at pixel indices ``idx`` (P, R) of poses ``q`` (P, n_joints), static parts on.
 
         Jittered renders are training renders, saturated as the renderer's ``train_clamp`` says. With
         ``occupancy`` (a grid of this field, :mod:`selfmodel.ffksm.occupancy`) the field is evaluated only at
-        samples the grid calls occupied; the others get zero density (they add nothing to the pixel).
+        samples the grid calls occupied, and at every sample of the rays where ``keep_rays`` (P, R) bool is
+        True; the others get zero density (they add nothing to the pixel).
         """
         samples = self.sampler(
             self.ray_origins[idx], self.ray_dirs[idx], generator=self.generator if jitter else None, jitter=jitter
@@ -163,27 +183,39 @@ class FFKSMModule(L.LightningModule):
         if occupancy is None:
             sigma, vis = self.field(points, q)
         else:
-            sigma, vis = self._field_where_occupied(points, q, samples.valid, occupancy)
+            whole = None if keep_rays is None else samples.valid & torch.gather(keep_rays, 1, samples.order)
+            sigma, vis = self._field_where_occupied(points, q, samples.valid, occupancy, whole)
         pix = self.renderer(sigma.reshape(p, r_max, s), vis.reshape(p, r_max, s), samples.depths, training=jitter)
         pred = samples.scatter(pix)
         return composite_static(pred, self.field.static.at(idx)) if self.field.static.known else pred
 
     def _field_where_occupied(
-        self, points: torch.Tensor, q: torch.Tensor, valid: torch.Tensor, occupancy: OccupancyGrid
+        self,
+        points: torch.Tensor,
+        q: torch.Tensor,
+        valid: torch.Tensor,
+        occupancy: OccupancyGrid,
+        whole: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """The field's (sigma, vis) (P, N) at world ``points`` (P, N, 3), evaluated only where ``occupancy``
-        (in the field's own frame) may be dense and the ray is real (``valid`` (P, r_max), N = r_max * S);
-        elsewhere sigma = EMPTY_SIGMA (zero density under relu and softplus) and vis = 0."""
+        (in the field's own frame) may be dense and the ray is real (``valid`` (P, r_max), N = r_max * S), and
+        at every sample of the rays where ``whole`` (P, r_max) is True; elsewhere sigma = EMPTY_SIGMA (zero
+        density under relu and softplus) and vis = 0. The kept samples of all poses go through the field in
+        one call (:meth:`FFKSMField.forward_points`)."""
         p, n, _ = points.shape
-        keep = occupancy(self.field.query_points(points, q))
-        keep &= valid.repeat_interleave(n // valid.shape[1], dim=1)
+        per_ray = n // valid.shape[1]
+        frame = self.field.query_points(points, q)
+        keep = occupancy(frame)
+        if whole is not None:
+            keep |= whole.repeat_interleave(per_ray, dim=1)
+        keep &= valid.repeat_interleave(per_ray, dim=1)
         sigma = points.new_full((p, n), EMPTY_SIGMA)
         vis = points.new_zeros((p, n))
-        for k in range(p):  # poses keep different counts: one field call each
-            where = keep[k].nonzero().squeeze(1)
-            if where.numel():
-                s_k, v_k = self.field(points[k : k + 1, where], q[k : k + 1])
-                sigma[k, where], vis[k, where] = s_k[0], v_k[0]
+        pose, col = keep.nonzero(as_tuple=True)
+        if pose.numel():
+            s_k, v_k = self.field.forward_points(frame[pose, col], pose, q)
+            sigma = sigma.index_put((pose, col), s_k)
+            vis = vis.index_put((pose, col), v_k)
         return sigma, vis
 
     @torch.no_grad()
@@ -220,13 +252,32 @@ class FFKSMModule(L.LightningModule):
     def _render_pixels(
         self, q: torch.Tensor, which: torch.Tensor, out: torch.Tensor, occupancy: OccupancyGrid | None = None
     ) -> None:
-        """Render the pixels where ``which`` (P, H*W) is True into ``out`` (P, H*W), in bounded chunks."""
-        budget = max(1, self.hparams.render_chunk_points // self.sampler.num_samples)  # rays per chunk
-        for p in range(len(q)):
-            idx = which[p].nonzero().squeeze(1)
-            for r0 in range(0, idx.numel(), budget):
-                part = idx[None, r0 : r0 + budget]
-                out[p, part[0]] = self.render_rays(q[p : p + 1], part, jitter=False, occupancy=occupancy)[0]
+        """Render the pixels where ``which`` (P, H*W) is True into ``out`` (P, H*W), in bounded chunks: as many
+        poses per call as fit ``render_chunk_points`` (each padded to the group's largest pixel count), and a
+        pose with more pixels than that alone, in pieces."""
+        budget = max(1, self.hparams.render_chunk_points // self.sampler.num_samples)  # rays per call
+        counts = which.sum(1).tolist()
+        order = torch.argsort((~which).to(torch.int8), dim=1, stable=True)  # each pose's pixels first
+        p0 = 0
+        while p0 < len(q):
+            if counts[p0] > budget:  # one pose in pieces
+                idx = order[p0, : counts[p0]]
+                for r0 in range(0, idx.numel(), budget):
+                    part = idx[None, r0 : r0 + budget]
+                    out[p0, part[0]] = self.render_rays(q[p0 : p0 + 1], part, jitter=False, occupancy=occupancy)[0]
+                p0 += 1
+                continue
+            p1, widest = p0 + 1, counts[p0]
+            while p1 < len(q) and counts[p1] <= budget and (p1 + 1 - p0) * max(widest, counts[p1]) <= budget:
+                widest = max(widest, counts[p1])
+                p1 += 1
+            if widest:
+                idx = order[p0:p1, :widest]
+                values = self.render_rays(q[p0:p1], idx, jitter=False, occupancy=occupancy)
+                real = torch.arange(widest, device=q.device)[None, :] < which[p0:p1].sum(1, keepdim=True)
+                rows = torch.arange(p0, p1, device=q.device)[:, None].expand_as(idx)
+                out[rows[real], idx[real]] = values[real]
+            p0 = p1
 
     @torch.no_grad()
     def occupancy_grid(
@@ -321,14 +372,33 @@ class FFKSMModule(L.LightningModule):
             generator=self.generator,
             weighted=not warm,
             region=self.centre_region if warm else None,
+            edge=hp.focus_region == "edge" and not warm,
         )
         target = torch.gather(masks.flatten(1), 1, idx)
-        pred = self.render_rays(q, idx, jitter=True)
+        grid = self._training_grid(q, self.global_step)
+        keep_rays = target > 0.5 if grid is not None and self.train_occupancy.keep_robot_rays else None
+        pred = self.render_rays(q, idx, jitter=True, occupancy=grid, keep_rays=keep_rays)
         loss = (weights * (pred - target) ** 2).mean()
         self._guard_collapse(pred.detach(), target, q, idx)
         self.log("train/loss", loss, prog_bar=True, batch_size=len(q))
         self.log("train/rays_per_step", float(idx.numel()), batch_size=len(q))
         return loss
+
+    def _training_grid(self, q: torch.Tensor, step: int) -> OccupancyGrid | None:
+        """The occupancy grid training step ``step`` (poses ``q``) skips empty space with
+        (``model.module.occupancy``), or None: remade every ``every`` steps from ``start`` on, at the ``poses``
+        most recent training poses."""
+        cfg = self.train_occupancy
+        if not cfg.enabled:
+            return None
+        recent = q.detach() if self._recent_q is None else torch.cat([q.detach(), self._recent_q])
+        self._recent_q = recent[: cfg.poses]
+        if step < cfg.start:
+            return None
+        if self._train_grid is None or (step - cfg.start) % cfg.every == 0:
+            self._train_grid = self.occupancy_grid(self._recent_q, cfg.resolution, cfg.threshold, cfg.dilation)
+            self.log("train/occupied_cells", self._train_grid.fraction, batch_size=len(q))
+        return self._train_grid
 
     def _guard_collapse(
         self, pred: torch.Tensor, target: torch.Tensor, q: torch.Tensor, idx: torch.Tensor

@@ -17,9 +17,19 @@ the error of a pixel is at most ``num_samples * threshold``; in practice it is f
 the grid is in the world frame (the union of every pose's body there), which still skips the empty part of the
 sphere, less of it. The grid is made from the field, not from the data, so it follows what the field renders
 (floaters included) and scores are unchanged up to that bound.
+
+**In training** (:class:`TrainingOccupancy`, ``model.module.occupancy``) the grid is remade every ``every`` steps
+from the field as it is then, at the most recent training poses, as instant-NGP keeps its grid up to date. A
+skipped sample has zero density and no gradient, which is safe where the target is 0 (it adds less than the
+threshold, and if the field grows there the next grid keeps the cell and the loss pushes it down); on rays
+whose target is robot every sample is kept (``keep_robot_rays``), so a part the grid has not yet found can
+still grow.
 """
 
 from __future__ import annotations
+
+import math
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
@@ -53,6 +63,43 @@ def dilate_grid(occupied: torch.Tensor, cells: int) -> torch.Tensor:
         return occupied.clone()
     k = 2 * cells + 1
     return F.max_pool3d(occupied[None, None].float(), k, stride=1, padding=cells)[0, 0] > 0.5
+
+
+@dataclass(frozen=True)
+class TrainingOccupancy:
+    """How training skips empty space (``model.module.occupancy``; see the module docstring).
+
+    Attributes:
+        enabled: skip samples in empty cells after ``start`` steps (false: every sample, as FFKSM).
+        start: first step that skips (null in the config: the end of the warm-up).
+        every: steps between two grids of the field.
+        poses: the grid is the union over this many most recent training poses.
+        resolution, threshold, dilation: as :func:`occupancy_grid`.
+        keep_robot_rays: keep every sample of rays whose target is robot.
+    """
+
+    enabled: bool = False
+    start: int = 200
+    every: int = 50
+    poses: int = 64
+    resolution: int = 24
+    threshold: float = 1e-3
+    dilation: int = 1
+    keep_robot_rays: bool = True
+
+    def __post_init__(self) -> None:
+        key = "model.module.occupancy"
+        if not isinstance(self.enabled, bool):
+            raise ValueError(f"{key}.enabled must be true or false, got {self.enabled!r}")
+        if not isinstance(self.keep_robot_rays, bool):
+            raise ValueError(f"{key}.keep_robot_rays must be true or false, got {self.keep_robot_rays!r}")
+        for name, lo in (("start", 0), ("every", 1), ("poses", 1), ("resolution", 2), ("dilation", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+                raise ValueError(f"{key}.{name} must be an integer >= {lo}, got {value!r}")
+        t = self.threshold
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or not 0 <= t < 1:
+            raise ValueError(f"{key}.threshold must be a number in [0, 1), got {t!r}")
 
 
 class OccupancyGrid(nn.Module):

@@ -190,11 +190,14 @@ def sample_pixels(
     generator: torch.Generator | None = None,
     weighted: bool = True,
     region: torch.Tensor | None = None,
+    edge: bool = False,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Draw pixels per image from a mixture of uniform and robot-focused sampling.
 
     A ``focus_fraction`` of the draws is uniform over the mask dilated by ``dilation`` pixels (the robot and its
-    boundary); the rest is uniform over the image (or over ``region``). With ``weighted`` the returned weights are
+    boundary), or with ``edge`` over the band within ``dilation`` pixels of the mask's edge (inside or out:
+    where a silhouette's error is once its inside is learned); the rest is uniform over the image (or over
+    ``region``). With ``weighted`` the returned weights are
     1 / (N p(i)), so that the weighted mean of per-pixel losses is an unbiased estimate of the full-image mean.
 
     Args:
@@ -211,7 +214,10 @@ def sample_pixels(
     """
     b, _, h, w = masks.shape
     n = h * w
-    focus = dilate_masks(masks, dilation).reshape(b, n)
+    focus = dilate_masks(masks, dilation)
+    if edge:
+        focus = focus & dilate_masks(1.0 - masks.float(), dilation)  # outside the mask's erosion
+    focus = focus.reshape(b, n)
     if region is not None:
         focus = focus & region[None]
     n_focus = int(round(rays_per_image * focus_fraction))

@@ -38,6 +38,12 @@ class BallField(nn.Module):
         sigma = torch.where(inside, torch.full_like(inside, 5.0, dtype=points.dtype), torch.tensor(-20.0))
         return sigma, torch.full_like(sigma, 2.0)
 
+    def forward_points(self, frame_points, pose, q):
+        self.points += frame_points.shape[0]
+        inside = (frame_points - self.centre).norm(dim=-1) < self.radius
+        sigma = torch.where(inside, torch.full_like(inside, 5.0, dtype=frame_points.dtype), torch.tensor(-20.0))
+        return sigma, torch.full_like(sigma, 2.0)
+
 
 def _module(dm, **kw):
     return FFKSMModule(
@@ -125,6 +131,13 @@ def test_skipped_render_of_a_trained_field_equals_the_full_render(tiny_datamodul
         counted["n"] += args[0].shape[0] * args[0].shape[1]
 
     m.field.register_forward_pre_hook(count)
+    forward_points = m.field.forward_points
+
+    def counted_points(frame_points, pose, q):
+        counted["n"] += frame_points.shape[0]
+        return forward_points(frame_points, pose, q)
+
+    m.field.forward_points = counted_points
     full = m.render_images(q, coarse_to_fine=False)
     full_points = counted["n"]
     for threshold, tol in ((1e-6, 1e-4), (1e-3, 1e-2)):
@@ -134,7 +147,7 @@ def test_skipped_render_of_a_trained_field_equals_the_full_render(tiny_datamodul
         assert (full - fast).abs().max() < tol, threshold
         # The grid is never wrong where the full render calls robot.
         assert torch.equal(fast >= 0.5, full >= 0.5)
-        assert counted["n"] < full_points
+        assert 0 < counted["n"] < full_points
 
 
 @pytest.mark.parametrize("override,message", [
