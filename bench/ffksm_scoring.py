@@ -43,11 +43,19 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 class PointCounter:
-    """Counts the points the field is evaluated at (a forward pre-hook)."""
+    """Counts the points the field is evaluated at: batched calls (a forward pre-hook) and the flat per-point
+    calls of empty-space skipping (``forward_points``, wrapped)."""
 
     def __init__(self, field: torch.nn.Module) -> None:
         self.points = 0
         field.register_forward_pre_hook(self._count)
+        flat = field.forward_points
+
+        def counted(frame_points, pose, q):
+            self.points += int(frame_points.shape[0])
+            return flat(frame_points, pose, q)
+
+        field.forward_points = counted
 
     def _count(self, _module, args) -> None:
         self.points += int(args[0].shape[0] * args[0].shape[1])

@@ -92,15 +92,23 @@ class InsideTest:
         out = np.zeros(len(points), dtype=bool)
         for g in geoms:
             g = int(g)
-            local = (points - data.geom_xpos[g]) @ data.geom_xmat[g].reshape(3, 3)
             gtype = int(self.model.geom_type[g])
+            if gtype != MESH and gtype not in SUPPORTED:
+                raise ValueError(f"geom type {gtype} of geom {self.model.geom(g).name!r} has no inside test")
+            # Only points in the geom's bounding sphere (MuJoCo's geom_rbound, about the geom's frame) can be
+            # inside it: a voxel grid of the workspace then tests a few percent of its points per geom.
+            centre, bound = data.geom_xpos[g], float(self.model.geom_rbound[g])
+            near = np.flatnonzero(((points - centre) ** 2).sum(1) <= (bound * (1 + 1e-6) + 1e-9) ** 2)
+            if bound <= 0:
+                near = np.arange(len(points))
+            if not len(near):
+                continue
+            local = (points[near] - centre) @ data.geom_xmat[g].reshape(3, 3)
             if gtype == MESH:
                 normals, offsets = self._hull(g)
-                out |= np.all(local @ normals.T + offsets <= 1e-9, axis=1)
-            elif gtype in SUPPORTED:
-                out |= signed_distance(gtype, self.model.geom_size[g], local) <= 0
+                out[near] |= np.all(local @ normals.T + offsets <= 1e-9, axis=1)
             else:
-                raise ValueError(f"geom type {gtype} of geom {self.model.geom(g).name!r} has no inside test")
+                out[near] |= signed_distance(gtype, self.model.geom_size[g], local) <= 0
         return out
 
 
