@@ -1,6 +1,9 @@
 """Scoring segmenters: IoU and F1 of robot masks against the simulator's ground truth, per condition.
 
-:func:`score_segmenters` runs several segmenters over one dataloader (after an optional denoiser).
+:func:`score_segmenters` runs several segmenters over one dataloader (after an optional denoiser);
+:func:`score_segmenter_groups` also scores groups of its frames (a labelled folder's families) in the same pass,
+from per-frame confusion counts (:mod:`selfmodel.segment.scores`). The learned segmenter is scored in its
+inference form (:func:`scoring_segmenter`, :mod:`selfmodel.segment.inference`).
 :func:`evaluate_segmenter` is what ``train.py`` / ``evaluate.py model=segmenter`` call: it scores the learned
 segmenter and FFKSM's colour threshold on the configured test data and on a grid of held-out
 (background x corruption) conditions, and writes a Table-I-like table (CSV + markdown) and picture grids.
@@ -11,7 +14,7 @@ from __future__ import annotations
 import csv
 import io
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -19,12 +22,14 @@ import torch
 from hydra.utils import instantiate
 from torch import nn
 from torch.utils.data import DataLoader, Subset
-from torchmetrics.classification import BinaryF1Score, BinaryJaccardIndex
 
 from selfmodel.atomic import atomic_write_text
 from selfmodel.data.dataset import CompositedDataset
 from selfmodel.guards import guard_stage
 from selfmodel.segment.color import ColorThresholdSegmenter
+from selfmodel.segment.inference import InferenceSegmenter
+from selfmodel.segment.net import SegmenterNet
+from selfmodel.segment.scores import confusion_counts, iou_f1
 from selfmodel.segment.visualize import save_segmentation_grid
 
 
@@ -52,46 +57,97 @@ def score_segmenters(
     Returns:
         ({name: {"iou", "f1", "n"}}, pictures) with pictures = {"image", "target", "masks": {name: mask}}.
     """
+    scores, pictures, _ = score_segmenter_groups(segmenters, dataloader, {}, denoiser, max_batches, keep)
+    return scores, pictures
+
+
+@torch.no_grad()
+def score_segmenter_groups(
+    segmenters: Mapping[str, nn.Module],
+    dataloader,
+    groups: Mapping[str, Sequence[int]],
+    denoiser: nn.Module | None = None,
+    max_batches: int | None = None,
+    keep: int = 8,
+) -> tuple[dict[str, dict[str, float]], dict, dict[str, tuple[dict[str, dict[str, float]], dict]]]:
+    """Like :func:`score_segmenters`, and in the same pass every group of frames on its own (the families of a
+    labelled folder): each frame goes through the denoiser and the segmenters once.
+
+    Args:
+        groups: name -> frame indices (the batches' ``index`` values; their positions in the loader when the
+            batches carry no ``index``). A group none of whose frames was scanned (``max_batches``) is left out.
+        keep: frames kept for pictures: the loader's first ``keep``, and each group's first ``keep`` indices.
+
+    Returns:
+        (scores, pictures) of the whole loader, and {group: (scores, pictures)}, each as
+        :func:`score_segmenters` returns them.
+    """
     if not segmenters:
         raise ValueError("score_segmenters needs at least one segmenter")
     guard_stage(denoiser, "denoiser")  # issue 14: a NaN out of a stage raises, naming the stage
     for s in segmenters.values():
         guard_stage(s, "segmenter")
-    # validate_args=False: the argument check runs torch.unique over every pixel of every batch (a tenth of
-    # scoring a folder of 2,000 frames); the masks are {0, 1} by the segmenters' contract.
-    metrics = {n: (BinaryJaccardIndex(validate_args=False), BinaryF1Score(validate_args=False)) for n in segmenters}
-    for s in segmenters.values():
         s.eval()
+    wanted = {int(i) for idx in groups.values() for i in list(idx)[:keep]}
+    kept: dict[int, dict[str, Any]] = {}  # frame index -> its picture parts (image, target, masks)
+    counts: dict[str, list[torch.Tensor]] = {n: [] for n in segmenters}
+    indices: list[torch.Tensor] = []
     pictures: dict[str, Any] = {}
     count = 0
     for b, batch in enumerate(dataloader):
         if max_batches is not None and b >= max_batches:
             break
         image, target = batch["image"], batch["mask"]
+        n = image.shape[0]
+        index = batch.get("index")
+        index = torch.arange(count, count + n) if index is None else torch.as_tensor(index).long()
         reference = batch.get("reference")
         if denoiser is not None:
             image = denoiser(image).clamp(0, 1)
             reference = denoiser(reference).clamp(0, 1) if reference is not None else None
-        count += image.shape[0]
+        count += n
         masks = {}
         for name, seg in segmenters.items():
             if _uses_reference(seg) and reference is None:
                 raise ValueError(
                     f"segmenter {name!r} uses the motion cue: the data needs data.motion_cue=true"
                 )
-            pred = seg(image, reference if _uses_reference(seg) else None)
-            iou, f1 = metrics[name]
-            iou.update(pred.flatten(), target.flatten().long())
-            f1.update(pred.flatten(), target.flatten().long())
-            masks[name] = pred[:keep]
+            masks[name] = seg(image, reference if _uses_reference(seg) else None)
+            counts[name].append(confusion_counts(masks[name], target))
+        indices.append(index)
         if not pictures:
-            pictures = {"image": image[:keep], "target": target[:keep], "masks": masks}
+            pictures = {
+                "image": image[:keep], "target": target[:keep], "masks": {k: m[:keep] for k, m in masks.items()}
+            }
+        for pos in (k for k, i in enumerate(index.tolist()) if i in wanted):
+            kept[int(index[pos])] = {"image": image[pos], "target": target[pos],
+                                     "masks": {k: m[pos] for k, m in masks.items()}}
     if count == 0:
         raise ValueError("score_segmenters got an empty dataloader")
-    scores = {
-        n: {"iou": float(m[0].compute()), "f1": float(m[1].compute()), "n": count} for n, m in metrics.items()
-    }
-    return scores, pictures
+    per_frame = {n: torch.cat(c) for n, c in counts.items()}
+    scanned = torch.cat(indices)
+    whole = _scores(per_frame, slice(None), count)
+    by_group = {}
+    for group, idx in groups.items():
+        members = torch.isin(scanned, torch.as_tensor(list(idx), dtype=torch.long))
+        if not bool(members.any()):
+            continue
+        first = [kept[int(i)] for i in list(idx)[:keep] if int(i) in kept]
+        pics = {
+            "image": torch.stack([f["image"] for f in first]),
+            "target": torch.stack([f["target"] for f in first]),
+            "masks": {n: torch.stack([f["masks"][n] for f in first]) for n in segmenters},
+        }
+        by_group[group] = (_scores(per_frame, members, int(members.sum())), pics)
+    return whole, pictures, by_group
+
+
+def _scores(per_frame: Mapping[str, torch.Tensor], rows, n: int) -> dict[str, dict[str, float]]:
+    out = {}
+    for name, c in per_frame.items():
+        iou, f1 = iou_f1(c[rows])
+        out[name] = {"iou": iou, "f1": f1, "n": n}
+    return out
 
 
 def table_rows(results: Mapping[tuple[str, str], Mapping[str, Mapping[str, float]]]) -> list[dict[str, Any]]:
@@ -132,6 +188,23 @@ def _instantiate(node):
     return instantiate(node) if node is not None else None
 
 
+def scoring_segmenter(model: nn.Module, evaluation: Mapping[str, Any] | None = None) -> nn.Module:
+    """The segmenter that scores ``model``: its network in inference form (:class:`InferenceSegmenter`: BatchNorm
+    folded, ``evaluation.net_batch`` frames per call) when ``evaluation.fold_batchnorm`` (default true) and
+    ``model`` holds a :class:`SegmenterNet` as ``net``; else ``model`` itself."""
+    ev = evaluation or {}
+    fold = ev.get("fold_batchnorm", True)
+    if not isinstance(fold, bool):
+        raise ValueError(f"model.evaluation.fold_batchnorm must be true or false, got {fold!r}")
+    chunk = ev.get("net_batch", 8)
+    if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
+        raise ValueError(f"model.evaluation.net_batch must be an integer >= 1 or null, got {chunk!r}")
+    net = getattr(model, "net", None)
+    if not fold or not isinstance(net, SegmenterNet):
+        return model
+    return InferenceSegmenter(net.eval(), chunk)
+
+
 def evaluate_segmenter(
     model: nn.Module, datamodule, out_dir: str | os.PathLike, cfg=None
 ) -> dict[str, float]:
@@ -150,7 +223,7 @@ def evaluate_segmenter(
     threshold = 0.35
     if cfg is not None and cfg.get("segment") is not None and "threshold" in cfg.segment:
         threshold = float(cfg.segment.threshold)
-    segmenters = {"learned": model, "color": ColorThresholdSegmenter(threshold)}
+    segmenters = {"learned": scoring_segmenter(model, ev), "color": ColorThresholdSegmenter(threshold)}
     max_batches = ev.get("max_batches")
 
     results: dict[tuple[str, str], dict] = {}
@@ -158,7 +231,12 @@ def evaluate_segmenter(
         getattr(datamodule, "set_name", None) or _name(getattr(datamodule, "background", None), "white"),
         _name(getattr(datamodule, "noise", None), "none"),
     )
-    scores, pictures = score_segmenters(segmenters, datamodule.test_dataloader(), denoiser, max_batches)
+    # A labelled folder's families (data=labelled with families.csv): each scored on its own, in the same pass.
+    families = getattr(datamodule, "families", None) or []
+    groups = {fam: [k for k, f in enumerate(families) if f == fam] for fam in dict.fromkeys(families)}
+    scores, pictures, by_family = score_segmenter_groups(
+        segmenters, datamodule.test_dataloader(), groups, denoiser, max_batches
+    )
     results[key] = scores
     save_segmentation_grid(
         out / "segmentation_test.png", pictures["image"], pictures["masks"], pictures["target"]
@@ -169,11 +247,7 @@ def evaluate_segmenter(
         "test/color_iou": scores["color"]["iou"],
         "test/color_f1": scores["color"]["f1"],
     }
-
-    # A labelled folder's families (data=labelled with families.csv), each scored on its own.
-    family_loaders = getattr(datamodule, "family_loaders", None)
-    for fam, loader in (family_loaders() if family_loaders is not None else {}).items():
-        s, pics = score_segmenters(segmenters, loader, denoiser)
+    for fam, (s, pics) in by_family.items():
         results[(f"family:{fam}", key[1])] = s
         for seg_name, prefix in (("learned", ""), ("color", "color_")):
             metrics[f"test/{fam}/{prefix}iou"] = s[seg_name]["iou"]

@@ -1,0 +1,61 @@
+"""IoU and F1 of binary robot masks from per-frame confusion counts, with torchmetrics' arithmetic.
+
+Scoring keeps three integers per frame (true positives, false positives, false negatives of the robot class)
+instead of a metric object per segmenter and per condition: a set's IoU and F1 are its frames' counts summed,
+so one pass over a labelled folder scores the whole folder and every family in it (before, each family's frames
+went through the network a second time). :func:`iou_f1` does torchmetrics' ``BinaryJaccardIndex`` /
+``BinaryF1Score`` reduction (float32, the same order of operations, 0 where a denominator is 0), so the numbers
+are the same to the last bit.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def confusion_counts(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Per-frame true positives, false positives and false negatives of the robot class.
+
+    Args:
+        pred, target: (B, ...) masks of the same shape, robot > 0.5 (e.g. (B, 1, H, W) in {0, 1}, float or bool).
+
+    Returns:
+        (B, 3) int64: tp, fp, fn of each frame.
+
+    Example:
+        >>> pred = torch.tensor([[[[1.0, 1.0], [0.0, 0.0]]]])
+        >>> target = torch.tensor([[[[1.0, 0.0], [1.0, 0.0]]]])
+        >>> confusion_counts(pred, target).tolist()
+        [[1, 1, 1]]
+    """
+    if pred.shape != target.shape or pred.ndim < 1:
+        raise ValueError(f"pred {tuple(pred.shape)} and target {tuple(target.shape)} must be (B, ...) of one shape")
+    p = (pred > 0.5).flatten(1)
+    t = (target > 0.5).flatten(1)
+    tp = (p & t).sum(1)
+    return torch.stack([tp, p.sum(1) - tp, t.sum(1) - tp], dim=1)
+
+
+def iou_f1(counts: torch.Tensor) -> tuple[float, float]:
+    """IoU and F1 of the frames whose counts are given (summed first), as torchmetrics computes them.
+
+    Args:
+        counts: (N, 3) or (3,) integer tp, fp, fn (from :func:`confusion_counts`).
+
+    Returns:
+        (IoU, F1) = (tp / (fp + fn + tp), 2 tp / (2 tp + fn + fp)), in float32; 0 where the denominator is 0.
+
+    Example:
+        >>> iou_f1(torch.tensor([[1, 1, 1], [2, 0, 0]]))
+        (0.6000000238418579, 0.75)
+    """
+    total = counts.reshape(-1, 3).sum(0) if counts.numel() else torch.zeros(3, dtype=torch.int64)
+    tp, fp, fn = (total[k].float() for k in range(3))
+    denom = fp + fn + tp
+    iou = tp / denom if float(denom) != 0 else torch.zeros(())
+    f1_denom = 2.0 * tp + 1.0 * fn + fp
+    f1 = 2.0 * tp / f1_denom if float(f1_denom) != 0 else torch.zeros(())
+    return float(iou), float(f1)
+
+
+__all__ = ["confusion_counts", "iou_f1"]
