@@ -188,6 +188,8 @@ RULES: dict[str, Rule] = {
     "model.evaluation.n_poses": Int(1),
     "model.evaluation.max_batches": Int(1, null=True),
     "model.evaluation.heldout_grid": Bool(),
+    "model.evaluation.fold_batchnorm": Bool(),
+    "model.evaluation.net_batch": Int(1, null=True),
     "model.evaluation.occupancy": Bool(),
     "model.evaluation.occupancy_resolution": Int(1),
     "model.evaluation.occupancy_poses": Int(1),

@@ -39,8 +39,13 @@ model:
     weight_decay: 0.0
   evaluation:              # the grid's denoiser: model.evaluation.denoise (auto, from the defaults list;
                            # `denoise@model.evaluation.denoise=none` scores the raw corrupted inputs)
-    max_batches: null      # limit the configured test split (null: all of it)
+    max_batches: null      # limit the configured test split (null: all of it; a folder's families: their frames
+                           # among those scored)
     heldout_grid: false    # also score the held-out grid below (about a minute); true: the Table-I-like table
+    fold_batchnorm: true   # score the network in inference form (BatchNorm folded into the convolutions, the
+                           # positional encoding's term once): the same masks up to float rounding, ~1.5x
+                           # faster (docs/segmenter.md, "Scoring speed"); false: the trained module as it is
+    net_batch: 8           # frames per network call when scoring (null: the loader's batch); fastest at 1 thread
     n_poses: 100           # test poses per grid condition
     grid:                  # held-out conditions (backgrounds never used in training) x corruptions
       backgrounds:

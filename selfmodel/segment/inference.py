@@ -64,7 +64,8 @@ def fold_batchnorm(
 
 
 def _channels_last(t: torch.Tensor) -> torch.Tensor:
-    return t.detach().contiguous(memory_format=torch.channels_last)
+    """A channels-last copy (never a view of the trained network's weights: the module is a snapshot)."""
+    return t.detach().clone(memory_format=torch.channels_last)
 
 
 class _FoldedConv(nn.Module):
@@ -142,7 +143,7 @@ class InferenceSegmenterNet(nn.Module):
         # input channels of the first convolution: [image (3), gamma (pe_channels), motion cue (3 or 0)]
         pe = slice(3, 3 + self.pe_channels)
         self.register_buffer("first_frame_weight", _channels_last(torch.cat([w[:, :3], w[:, pe.stop :]], dim=1)))
-        self.register_buffer("first_pe_weight", w[:, pe].detach().contiguous())
+        self.register_buffer("first_pe_weight", w[:, pe].detach().clone(memory_format=torch.contiguous_format))
         self.register_buffer("head_weight", _channels_last(net.head.weight))
         self.register_buffer("head_bias", net.head.bias.detach().clone())
         self._pe_terms: dict[tuple, torch.Tensor] = {}
