@@ -28,8 +28,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import torch
-from torch.utils.data import DataLoader, Dataset, Subset
+from torch.utils.data import DataLoader, Subset
 
 from selfmodel.data.cache import RenderSet
 from selfmodel.data.sim import SimDataModule
@@ -225,40 +224,6 @@ def _resize(frames: np.ndarray, masks: np.ndarray, resolution: int) -> tuple[np.
     return f, m >= 0.5
 
 
-class FrameBatches(Dataset):
-    """Clean frames served a batch at a time: item ``b`` is the sample dict of frames ``b * batch_size`` onwards,
-    exactly as :class:`~selfmodel.data.dataset.CompositedDataset` (no background, no noise) and the default
-    collate make it (``image`` = ``clean`` (B, 3, H, W) in [0, 1], ``mask`` (B, 1, H, W) in {0, 1}, ``q``,
-    ``ee``, ``index``, ``epoch`` 0, ``noise_kind`` 0), in one tensor operation per key instead of one per frame.
-    """
-
-    def __init__(self, renders: RenderSet, batch_size: int) -> None:
-        if batch_size < 1:
-            raise ValueError(f"data.eval_batch_size must be >= 1, got {batch_size}")
-        self.renders, self.batch_size = renders, batch_size
-
-    def __len__(self) -> int:
-        return -(-len(self.renders) // self.batch_size)
-
-    def __getitem__(self, b: int) -> dict:
-        if not 0 <= b < len(self):
-            raise IndexError(b)
-        lo, hi = b * self.batch_size, min(len(self.renders), (b + 1) * self.batch_size)
-        r = self.renders
-        image = (torch.from_numpy(np.ascontiguousarray(r.rgb[lo:hi])).permute(0, 3, 1, 2).float() / 255.0).contiguous()
-        n = hi - lo
-        return {
-            "q": torch.from_numpy(r.q[lo:hi]).float(),
-            "image": image,
-            "noise_kind": torch.zeros(n, dtype=torch.int64),
-            "clean": image.clone(),
-            "mask": torch.from_numpy(r.robot_mask[lo:hi])[:, None].float(),
-            "ee": torch.from_numpy(r.ee[lo:hi]).float(),
-            "index": torch.arange(lo, hi),
-            "epoch": torch.zeros(n, dtype=torch.int64),
-        }
-
-
 class LabelledDataModule(SimDataModule):
     """A labelled folder as a test split (``data=labelled data.path=DIR``): every frame, in index order.
 
@@ -320,15 +285,6 @@ class LabelledDataModule(SimDataModule):
                              "score on it with evaluate.py")
         return super().dataset(split, motion_cue)
 
-    def test_dataloader(self) -> DataLoader:
-        """The frames in index order, ``eval_batch_size`` at a time. With nothing to corrupt (``apply_noise``
-        false) the batches are cut from the arrays directly (:class:`FrameBatches`: the same tensors as the
-        per-frame dataset and the default collate give, without the per-frame work); else the per-frame path."""
-        if self.noise is not None:
-            return super().test_dataloader()
-        self.setup()
-        return DataLoader(FrameBatches(self.renders["test"], self.eval_batch_size), batch_size=None)
-
     def family_loaders(self) -> dict[str, DataLoader]:
         """One test loader per family, in order of first appearance (empty without ``families.csv``)."""
         if self.families is None:
@@ -341,5 +297,5 @@ class LabelledDataModule(SimDataModule):
         return out
 
 
-__all__ = ["FrameBatches", "LabelledDataModule", "LabelledSet", "read_labelled", "read_mask", "write_labelled"]
+__all__ = ["LabelledDataModule", "LabelledSet", "read_labelled", "read_mask", "write_labelled"]
 

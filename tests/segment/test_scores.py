@@ -106,20 +106,3 @@ def test_a_labelled_folder_and_its_families_in_one_pass(tmp_path):
         assert metrics[f"test/{fam}/iou"] == want["iou"] and metrics[f"test/{fam}/f1"] == want["f1"]
         assert (tmp_path / "out" / f"segmentation_{fam}.png").is_file()
     assert 0.0 < metrics["test/iou"] < 1.0
-
-
-def test_clean_batches_are_the_per_frame_batches(tmp_path):
-    image, mask = _noisy_arm(n=7)
-    frames = (image.permute(0, 2, 3, 1).numpy() * 255).round().astype(np.uint8)
-    folder = write_labelled(tmp_path / "set", frames, mask[:, 0].numpy() > 0.5, np.ones((7, 4), np.float32))
-    dm = LabelledDataModule(str(folder), resolution=24, eval_batch_size=3, progress=False)
-    dm.setup()
-    fast = list(dm.test_dataloader())
-    slow = list(DataLoader(dm.dataset("test"), batch_size=3))  # the per-frame dataset, default collate
-    assert [len(b["image"]) for b in fast] == [3, 3, 1]
-    for a, b in zip(fast, slow, strict=True):
-        assert set(a) == set(b)
-        for key in a:
-            assert a[key].dtype == b[key].dtype and a[key].shape == b[key].shape, key
-            assert torch.equal(a[key].nan_to_num(-1.0), b[key].nan_to_num(-1.0)), key  # ee is NaN here
-            assert a[key].is_contiguous() == b[key].is_contiguous(), key
