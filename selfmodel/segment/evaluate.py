@@ -211,7 +211,9 @@ def evaluate_segmenter(
     """Score ``model`` and the colour threshold; write tables and pictures into ``out_dir``.
 
     The configured test split (``datamodule.test_dataloader()``, after ``cfg.denoise``) gives ``test/iou``,
-    ``test/f1``, ``test/color_iou``, ``test/color_f1``. With ``cfg.model.evaluation.heldout_grid`` true (default
+    ``test/f1``, ``test/color_iou``, ``test/color_f1``; a datamodule with ``families`` (one name per test frame,
+    a labelled folder's ``families.csv``) also gives ``test/{family}/...``, from the same pass. ``model`` is
+    scored through :func:`scoring_segmenter`. With ``cfg.model.evaluation.heldout_grid`` true (default
     false: scoring one folder should not re-run the whole grid), every ``cfg.model.evaluation.grid``
     background x corruption is also scored on the first ``n_poses`` test poses (after
     ``cfg.model.evaluation.denoise``, default the run's denoiser), under keys ``test/{bg}/{corruption}/...``.

@@ -15,7 +15,7 @@ Three rewrites cut it without changing what the network computes (only the order
   largest tensors of the network.
 
 Frames go through the network ``chunk`` at a time: at one thread a few frames per call keep the full-resolution
-activations in cache (measured by ``bench/segmenter.py --score-folder``). The module is a snapshot of the
+activations in cache (measured by ``bench/segmenter_scoring.py``). The module is a snapshot of the
 weights it was built from; build it again after they change.
 """
 
