@@ -143,9 +143,9 @@ def read_mask(path: Path, shape: tuple[int, int]) -> np.ndarray:
         arr = arr[..., 0]
     if arr.shape != shape:
         raise ValueError(f"{path}: the mask is {arr.shape[1]}x{arr.shape[0]} but its frame is {shape[1]}x{shape[0]}")
-    values = np.unique(arr)
-    bad = values[(values != 0) & (values != 255)]
-    if bad.size:
+    if ((arr != 0) & (arr != 255)).any():  # one pass; the values are listed only for the message
+        values = np.unique(arr)
+        bad = values[(values != 0) & (values != 255)]
         raise ValueError(f"{path}: mask values must be 0 or 255, found {int(bad[0])}"
                          f"{' and others' if bad.size > 1 else ''}")
     return arr == 255
