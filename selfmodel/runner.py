@@ -79,7 +79,9 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         trainer.fit(module, datamodule=dm, ckpt_path=resume)
     trainer.save_checkpoint(ckpt_dir / "last.ckpt")
     metrics = {"time/fit_s": clock.total(), "train/steps": trainer.global_step}
+    scoring = time.time()
     metrics.update(kind.evaluate(module, dm, out_dir, cfg))
+    metrics["time/score_s"] = time.time() - scoring  # the test split's scores, before the tasks
     metrics.update(kind.tasks(module, dm, out_dir, cfg))
     finish_loggers(loggers, metrics)
     return write_metrics(metrics, out_dir, started)
@@ -107,7 +109,9 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
         module = kind.build(cfg, dm)
     loggers = build_loggers(cfg.get("logger"))
     write_run_config(cfg, out_dir)  # written only once the run is built (and Hydra's .hydra/ record)
+    scoring = time.time()
     metrics = kind.evaluate(module, dm, out_dir, cfg)
+    metrics["time/score_s"] = time.time() - scoring
     metrics.update(kind.tasks(module, dm, out_dir, cfg))
     finish_loggers(loggers, metrics)
     return write_metrics(metrics, out_dir, started)
