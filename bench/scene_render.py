@@ -2,6 +2,12 @@
 
     .venv/bin/python bench/scene_render.py                 # 200 frames, 1 and 2 rendering processes
     .venv/bin/python bench/scene_render.py --frames 400 --workers 2
+    .venv/bin/python bench/scene_render.py --baseline DIR  # also: this code against DIR's, taking turns
+
+``--baseline DIR`` (another checkout of the project, e.g. ``git worktree add /tmp/base main``) renders the
+same frames in one process with DIR's code and with this code, in turns (``--rounds`` each), so both see the
+same machine; it prints the frames/s and CPU ms per frame of each turn and the ratio of the medians. Any
+change to the code that makes a frame shows up in the render cache's key, so the two never share a cache.
 
 It renders the training split of ``data=sim background=scene`` without the cache, as the datamodule does
 (spawned workers, each with its own OpenGL context), and prints the time to make the texture bank (once per
@@ -14,11 +20,18 @@ sensitive to the load beside it than wall time).
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import statistics
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 from rich.console import Console
 from rich.table import Table
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's code, not an installed copy
 
 import sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 from selfmodel.data.scenes import SceneBackground, _SceneWorker, procedural_textures
@@ -66,13 +79,78 @@ def stages(resolution: int, n: int = 40) -> tuple[dict[str, float], float]:
     return out, wall
 
 
+# One in-process frame loop, written against the API both this code and an older checkout have (the
+# background, its worker, the simulator), so ``--baseline`` can time either.
+_FRAME_LOOP = """
+import json, sys, time
+import sim
+from selfmodel.data.scenes import SceneBackground, _SceneWorker
+from sim.arm import ArmSimulator
+n, resolution, offset = (int(a) for a in sys.argv[1:4])
+worker = _SceneWorker(SceneBackground(families="mixed", workers=1), ArmSimulator(resolution=resolution))
+q = ArmSimulator(resolution=resolution).sample_valid_poses(offset + n + 1, 0)
+worker.frame(offset, q, "train", 0)
+cpu, wall = time.process_time(), time.perf_counter()
+for i in range(offset + 1, offset + n + 1):
+    worker.frame(i, q, "train", 0)
+cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+worker.close()
+import selfmodel
+print(json.dumps({"fps": n / wall, "cpu_ms": cpu / n * 1000, "code": selfmodel.__file__}))
+"""
+
+
+def frame_loop(code: Path, frames: int, resolution: int, offset: int) -> dict[str, float]:
+    """frames/s (wall) and CPU ms per frame of ``frames`` in-process frames rendered by the checkout ``code``
+    (poses ``offset + 1 ...``, after one warm-up frame), in a fresh process on one thread."""
+    env = {**os.environ, "PYTHONPATH": str(code), "OMP_NUM_THREADS": "1"}
+    out = subprocess.run([sys.executable, "-c", _FRAME_LOOP, str(frames), str(resolution), str(offset)],
+                         cwd=code, env=env, capture_output=True, text=True, check=False)
+    if out.returncode != 0:
+        raise SystemExit(f"bench/scene_render.py: the frame loop failed in {code}:\n{out.stderr[-2000:]}")
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    if not Path(result["code"]).resolve().is_relative_to(code.resolve()):
+        raise SystemExit(f"bench/scene_render.py: the frame loop in {code} imported {result['code']}")
+    return result
+
+
+def compare(baseline: Path, frames: int, resolution: int, rounds: int, console: Console) -> None:
+    """This code against ``baseline``'s, in turns, the same frames each turn; prints a table."""
+    here = Path(__file__).resolve().parent.parent
+    table = Table(title=f"one process, {frames} frames a turn, in turns: {baseline} (before) and {here} (after)")
+    for col in ("turn", "code", "frames/s", "CPU ms per frame", "load before", "load after"):
+        table.add_column(col, justify="right")
+    runs: dict[str, list[dict[str, float]]] = {"before": [], "after": []}
+    for k in range(rounds):
+        for name, code in (("before", baseline), ("after", here)) if k % 2 == 0 else (("after", here),
+                                                                                      ("before", baseline)):
+            before = _load()
+            r = frame_loop(code, frames, resolution, offset=k * frames)
+            runs[name].append(r)
+            table.add_row(str(k + 1), name, f"{r['fps']:.1f}", f"{r['cpu_ms']:.1f}", before, _load())
+    med = {name: {key: statistics.median(r[key] for r in rs) for key in ("fps", "cpu_ms")}
+           for name, rs in runs.items()}
+    table.add_row("median", "before", f"{med['before']['fps']:.1f}", f"{med['before']['cpu_ms']:.1f}", "", "")
+    table.add_row("median", "after", f"{med['after']['fps']:.1f}", f"{med['after']['cpu_ms']:.1f}", "", "")
+    table.add_row("ratio", "after / before", f"{med['after']['fps'] / med['before']['fps']:.2f}x",
+                  f"{med['before']['cpu_ms'] / med['after']['cpu_ms']:.2f}x less", "", "")
+    console.print(table)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=200)
     parser.add_argument("--workers", type=int, nargs="*", default=[1, 2])
     parser.add_argument("--resolution", type=int, default=100)
+    parser.add_argument("--baseline", type=Path, default=None, help="another checkout to time against")
+    parser.add_argument("--rounds", type=int, default=4, help="turns of each code with --baseline")
+    parser.add_argument("--ab-frames", type=int, default=60, help="frames a turn with --baseline")
     args = parser.parse_args()
     console = Console(width=160)
+    if args.baseline is not None:
+        if not (args.baseline / "selfmodel" / "data" / "scenes.py").is_file():
+            raise SystemExit(f"bench/scene_render.py: --baseline {args.baseline} is not a checkout of this project")
+        compare(args.baseline.resolve(), args.ab_frames, args.resolution, args.rounds, console)
     table = Table(title=f"scene frames, 640x480 -> {args.resolution}x{args.resolution}, every effect on "
                         f"({os.cpu_count()} CPUs)")
     for col in ("workers", "frames", "texture bank (s)", "rendering (s)", "frames/s", "8,000 frames (min)",

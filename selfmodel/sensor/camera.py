@@ -15,16 +15,23 @@ import numpy as np
 import torch
 
 from selfmodel.checks import dataclass_settings
-from selfmodel.sensor.effects import (
-    DISPLAY_GAMMA,
-    disc_kernel,
-    motion_blur,
-    vignetting_field,
-)
+from selfmodel.sensor.buffer import motion_blur_hwc, vignetting_gain_hwc
+from selfmodel.sensor.effects import DISPLAY_GAMMA, disc_kernel
 
 # uint8 display value -> linear light, exactly (the renderer's output is display-encoded with gamma 2.2)
 _BLACK = np.float32(1e-30)
 _DECODE_LUT = ((np.arange(256, dtype=np.float32) / np.float32(255.0)) ** np.float32(DISPLAY_GAMMA)).astype(np.float32)
+
+
+def _per_channel(*values: float) -> tuple[float, float, float, float]:
+    """An OpenCV scalar for a 3-channel float32 buffer: one value for every channel, or one per channel,
+    each rounded to float32 first (what numpy's float32 arithmetic uses; a bare float would be applied to
+    the first channel only)."""
+    v = [float(np.float32(x)) for x in values]
+    return (v[0],) * 4 if len(v) == 1 else (v[0], v[1], v[2], 0.0)
+
+
+_ONES = _per_channel(1.0)
 
 
 # -- the whole camera ---------------------------------------------------------------------------------------
@@ -148,32 +155,34 @@ def apply_sensor(
     """
     if params.is_neutral():
         return rgb
-    x = cv2.LUT(np.ascontiguousarray(rgb, dtype=np.uint8), _DECODE_LUT)  # linear light, float32
+    x = cv2.LUT(np.ascontiguousarray(rgb, dtype=np.uint8), _DECODE_LUT)  # linear light, float32, >= 0
     if params.defocus_px > 0:
         x = cv2.filter2D(x, -1, disc_kernel(params.defocus_px).numpy(), borderType=cv2.BORDER_REFLECT_101)
     if params.motion > 0 and flow is not None:
-        f = torch.from_numpy(np.ascontiguousarray(flow, dtype=np.float32)).permute(2, 0, 1)[None]
         # A sample per pixel of the longest motion (9 to 64): long streaks stay smooth, not ghosted copies.
-        samples = int(min(64, max(9, np.ceil(float(np.abs(flow).max())))))
-        x = motion_blur(torch.from_numpy(x).permute(2, 0, 1)[None], f, samples)[0].permute(1, 2, 0).numpy()
-        x = np.ascontiguousarray(x)
+        samples = int(min(64, max(9, np.ceil(max(float(flow.max()), -float(flow.min()))))))
+        x = motion_blur_hwc(x, flow, samples)
+    # The pointwise steps below are OpenCV calls on the whole buffer (a numpy broadcast over the last axis
+    # of size 3 is several times slower); each does the same float32 operation per value as the tensor
+    # function it replaces, so the bytes are the same. Every value is >= 0 here (a decoded image, blurred by
+    # non-negative kernels), so clipping to [0, 1] is taking the minimum with 1.
     if params.exposure_ev:
-        x *= np.float32(2.0 ** params.exposure_ev)
-        np.clip(x, 0.0, 1.0, out=x)
+        cv2.multiply(x, _per_channel(2.0 ** params.exposure_ev), dst=x)
+        cv2.min(x, _ONES, dst=x)
     if params.gains != (1.0, 1.0, 1.0):
-        x *= np.asarray(params.gains, np.float32)
-        np.clip(x, 0.0, 1.0, out=x)
+        cv2.multiply(x, _per_channel(*params.gains), dst=x)
+        cv2.min(x, _ONES, dst=x)
     if params.vignetting:
         h, w = x.shape[:2]
-        x *= vignetting_field(h, w, params.vignetting, sensor)[0, 0].numpy()[..., None]
+        cv2.multiply(x, vignetting_gain_hwc(h, w, params.vignetting, sensor), dst=x)
     if params.shot_noise > 0 or params.read_noise > 0:
         if params.shot_noise < 0 or params.read_noise < 0:
             raise ValueError(f"noise variances must be >= 0, got shot={params.shot_noise}, read={params.read_noise}")
-        sigma = np.maximum(x, 0.0) * np.float32(params.shot_noise)
-        sigma += np.float32(params.read_noise)
+        sigma = cv2.multiply(x, _per_channel(params.shot_noise))
+        cv2.add(sigma, _per_channel(params.read_noise), dst=sigma)
         cv2.sqrt(sigma, sigma)
-        sigma *= torch.randn(x.shape, generator=generator).numpy()
-        x += sigma
+        cv2.multiply(sigma, torch.randn(x.shape, generator=generator).numpy(), dst=sigma)
+        cv2.add(x, sigma, dst=x)
     if params.gamma <= 0:
         raise ValueError(f"gamma must be > 0, got {params.gamma}")
     # Black is lifted to 1e-30 first: OpenCV's pow takes a slow path for zeros (5x the time of the whole

@@ -93,6 +93,8 @@ class SceneRenderer:
         textures: the bank backdrops and the table index into: (h, w, 3) uint8 RGB images.
         texture_size: side of each plane's texture in pixels.
         shadow_size: shadow-map side in pixels.
+        front_to_back: the scene parts drawn after the robot, nearest first (the same image, cheaper; False:
+            the order of earlier versions, see :func:`sim.scene.mjcf.scene_xml`).
     """
 
     def __init__(
@@ -105,6 +107,7 @@ class SceneRenderer:
         texture_size: int = 256,
         shadow_size: int = 512,
         mask_size: int = 100,
+        front_to_back: bool = True,
     ) -> None:
         if width < 1 or height < 1 or width < height:
             raise ValueError(f"scene render size must be width >= height >= 1, got {width}x{height}")
@@ -118,7 +121,7 @@ class SceneRenderer:
                 raise ValueError(f"scene texture {k} must be an (h, w, 3) uint8 image, got shape {t.shape}")
         self.texture_size = int(texture_size)
         self.model = mujoco.MjModel.from_xml_string(
-            scene_xml(robot_xml, texture_size, shadow_size, self.side, self.side)
+            scene_xml(robot_xml, texture_size, shadow_size, self.side, self.side, front_to_back)
         )
         self.data = mujoco.MjData(self.model)
         self._index_model()

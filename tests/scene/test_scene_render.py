@@ -130,3 +130,35 @@ def test_kelvin_colours():
 def test_bad_ranges_fail_naming_the_key(key, value, match):
     with pytest.raises(ValueError, match=match):
         SceneRanges.from_config({key: value})
+
+
+def _names(renderer: SceneRenderer, ids: np.ndarray) -> np.ndarray:
+    return np.array([renderer.model.geom(int(i)).name if i >= 0 else "" for i in ids.ravel()]).reshape(ids.shape)
+
+
+def test_drawing_the_scene_front_to_back_changes_no_pixel(arm32, textures):
+    """The scene parts after the robot, nearest first (cheaper: hidden fragments fail the depth test before
+    they are shaded) give the same image, ids and depth as the planes-first order of earlier versions."""
+    make = lambda mask, order: SceneRenderer(variant_xml("intact"), arm32.camera, 80, 64, textures,  # noqa: E731
+                                             texture_size=16, shadow_size=256, mask_size=mask, front_to_back=order)
+    pairs = [(make(mask, True), make(mask, False)) for mask in (64, 32)]
+    new = pairs[0][0]
+    assert int(new.moving_parts.max()) < int(np.flatnonzero(new.scene_geoms).min())  # the robot is drawn first
+    ranges = SceneRanges(clutter_behind=(3, 6), clutter_front=(1, 3), lights=(1, 3), backdrops=(1, 3)).checked()
+    shown = set()
+    for q in arm32.sample_valid_poses(3, 2):
+        q = q.astype(np.float64)
+        frame = new.scene_frame(arm32.surface_points(q, 64, 0), 0.27)
+        for seed in range(3):
+            spec = sample_scene(np.random.default_rng(seed), ranges, frame, 3, len(new.moving_parts))
+            for fast, old in pairs:
+                a, b = fast.render(q, spec), old.render(q, spec)
+                assert np.array_equal(a.rgb, b.rgb)
+                names = _names(fast, a.geom_id)
+                assert np.array_equal(names, _names(old, b.geom_id))
+                assert np.array_equal(a.depth, b.depth) and np.array_equal(a.robot, b.robot)
+                shown |= set(np.unique(names).tolist())
+    assert {"scene_table", "scene_backdrop_0"} <= shown and any(n.startswith("scene_box") for n in shown), shown
+    for pair in pairs:
+        for r in pair:
+            r.close()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -22,6 +23,9 @@ from selfmodel.sensor import (
     vignetting,
     white_balance,
 )
+from selfmodel.sensor.buffer import motion_blur_hwc, vignetting_gain_hwc
+from selfmodel.sensor.camera import _BLACK, _DECODE_LUT
+from selfmodel.sensor.effects import disc_kernel, vignetting_field
 
 
 def _photo(seed: int = 0, size: int = 64) -> torch.Tensor:
@@ -161,3 +165,73 @@ def test_the_fast_camera_chain_equals_the_composed_tensor_functions():
     noisy = apply_sensor(grey, SensorParams(shot_noise=0.004, read_noise=0.0001, gamma=1.0),
                          generator=torch.Generator().manual_seed(0)).astype(float) / 255
     assert noisy.var() == pytest.approx(0.004 * 0.5 + 0.0001 + 1 / 255**2 / 12, rel=0.08)
+
+
+def _blob_flow(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
+    """A moving blob with a smooth flow of a few pixels, and nothing moving elsewhere."""
+    yy, xx = np.mgrid[:h, :w]
+    blob = (yy - h * 0.4) ** 2 / (h * 0.2) ** 2 + (xx - w * 0.6) ** 2 / (w * 0.25) ** 2 < 1
+    flow = np.zeros((h, w, 2), np.float32)
+    flow[blob] = rng.normal(0, 4, 2).astype(np.float32) + rng.normal(0, 0.5, (int(blob.sum()), 2)).astype(np.float32)
+    return flow
+
+
+def test_motion_blur_on_the_moving_pixels_is_the_tensor_function_bit_for_bit():
+    rng = np.random.default_rng(0)
+    for h, w, samples in ((40, 50, 9), (33, 61, 23), (64, 64, 64)):
+        x = rng.random((h, w, 3), dtype=np.float32) ** 2.2
+        flow = _blob_flow(rng, h, w)
+        flow[0, 0] = (0.0, -3.0)  # a moving pixel in the corner: the border is clamped alike
+        ref = motion_blur(torch.from_numpy(x).permute(2, 0, 1)[None], torch.from_numpy(flow).permute(2, 0, 1)[None],
+                          samples)[0].permute(1, 2, 0).numpy()
+        out = motion_blur_hwc(x.copy(), flow, samples)
+        assert np.array_equal(out, ref)
+        assert not np.array_equal(out, x)
+    still = rng.random((8, 8, 3), dtype=np.float32)
+    assert np.array_equal(motion_blur_hwc(still.copy(), np.zeros((8, 8, 2), np.float32)), still)
+    with pytest.raises(ValueError, match="flow must have shape"):
+        motion_blur_hwc(still, np.zeros((8, 7, 2), np.float32))
+
+
+def test_vignetting_gain_per_channel_is_the_field():
+    field = vignetting_field(48, 64, 0.35, (80, 48))[0, 0].numpy()
+    gain = vignetting_gain_hwc(48, 64, 0.35, (80, 48))
+    assert gain.shape == (48, 64, 3) and gain.dtype == np.float32
+    assert all(np.array_equal(gain[..., c], field) for c in range(3))
+
+
+def _broadcast_chain(rgb, p: SensorParams, flow, sensor, generator) -> np.ndarray:
+    """The camera chain as it was written before its OpenCV pointwise steps: numpy broadcasts over the
+    channels, the tensor motion blur over the moving pixels' box (the reference for the bytes)."""
+    x = _DECODE_LUT[rgb]
+    if p.defocus_px > 0:
+        x = cv2.filter2D(x, -1, disc_kernel(p.defocus_px).numpy(), borderType=cv2.BORDER_REFLECT_101)
+    if p.motion > 0 and flow is not None:
+        samples = int(min(64, max(9, np.ceil(float(np.abs(flow).max())))))
+        f = torch.from_numpy(flow).permute(2, 0, 1)[None]
+        x = motion_blur(torch.from_numpy(x).permute(2, 0, 1)[None], f, samples)[0].permute(1, 2, 0).numpy().copy()
+    if p.exposure_ev:
+        x = np.clip(x * np.float32(2.0 ** p.exposure_ev), 0.0, 1.0)
+    if p.gains != (1.0, 1.0, 1.0):
+        x = np.clip(x * np.asarray(p.gains, np.float32), 0.0, 1.0)
+    if p.vignetting:
+        x = x * vignetting_field(x.shape[0], x.shape[1], p.vignetting, sensor)[0, 0].numpy()[..., None]
+    if p.shot_noise > 0 or p.read_noise > 0:
+        sigma = np.sqrt(np.maximum(x, 0.0) * np.float32(p.shot_noise) + np.float32(p.read_noise))
+        x = x + sigma * torch.randn(x.shape, generator=generator).numpy()
+    return cv2.convertScaleAbs(cv2.pow(np.clip(x, _BLACK, 1.0), 1.0 / p.gamma), alpha=255.0)  # unchanged steps
+
+
+def test_the_camera_chain_is_its_broadcast_form_bit_for_bit():
+    """Every step of apply_sensor before the JPEG (exposure, white balance and vignetting clips, noise from
+    the same generator, motion blur) against the plain numpy/tensor form of the same operations."""
+    rng = np.random.default_rng(1)
+    rgb = (_photo(5, 72)[0].permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
+    flow = _blob_flow(rng, 72, 72)
+    for p in (SensorParams(exposure_ev=0.7, gains=(1.25, 1.0, 0.8), vignetting=0.45, defocus_px=1.3, gamma=2.4,
+                           shot_noise=0.008, read_noise=0.0004, motion=0.1),
+              SensorParams(exposure_ev=-0.9, gains=(0.85, 1.0, 1.2), gamma=1.8, shot_noise=0.002),
+              SensorParams(vignetting=0.3, read_noise=0.0005, motion=0.2)):
+        out = apply_sensor(rgb, p, flow, (96, 72), torch.Generator().manual_seed(3))
+        ref = _broadcast_chain(rgb, p, flow, (96, 72), torch.Generator().manual_seed(3))
+        assert np.abs(out.astype(int) - ref.astype(int)).max() == 0, p
