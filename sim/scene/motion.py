@@ -81,7 +81,10 @@ def spread_flow(flow: np.ndarray, robot: np.ndarray) -> np.ndarray:
         return flow
     h, w = robot.shape
     rows, cols = np.flatnonzero(robot.any(axis=1)), np.flatnonzero(robot.any(axis=0))
-    longest = float(np.sqrt((flow[robot] ** 2).sum(axis=-1).max()))
+    # Lengths as x * x + y * y written out: the same float32 values as a sum over the last axis, which numpy
+    # makes slow for an axis of two.
+    moving = flow[robot]
+    longest = float(np.sqrt((moving[:, 0] * moving[:, 0] + moving[:, 1] * moving[:, 1]).max()))
     pad = int(np.ceil(longest)) + 2
     r0, r1 = max(0, rows[0] - pad), min(h, rows[-1] + 1 + pad)
     c0, c1 = max(0, cols[0] - pad), min(w, cols[-1] + 1 + pad)
@@ -94,7 +97,8 @@ def spread_flow(flow: np.ndarray, robot: np.ndarray) -> np.ndarray:
     order[labels[zero_y, zero_x]] = zero_y * win_robot.shape[1] + zero_x
     nearest = order[labels].reshape(-1)
     near = win_flow.reshape(-1, 2)[nearest].reshape(win_flow.shape)
-    reach = np.linalg.norm(near, axis=-1) >= dist
+    reach = np.sqrt(near[..., 0] * near[..., 0] + near[..., 1] * near[..., 1]) >= dist
+    near[~(win_robot | reach)] = 0.0
     out = np.zeros_like(flow, dtype=np.float32)
-    out[r0:r1, c0:c1] = np.where((win_robot | reach)[..., None], near, 0.0)
+    out[r0:r1, c0:c1] = near
     return out

@@ -28,7 +28,7 @@ import numpy as np
 from sim.camera import CameraSpec
 from sim.scene.mjcf import HIDDEN_GROUP, MESHES, VISIBLE_GROUP, scene_xml, slot_names
 from sim.scene.ranges import MAX_BACKDROPS
-from sim.scene.spec import Backdrop, SceneFrame, SceneSpec
+from sim.scene.spec import Backdrop, SceneFrame, SceneSpec, cross3
 
 _SEGMENT = int(mujoco.mjtRndFlag.mjRND_SEGMENT)
 _IDCOLOR = int(mujoco.mjtRndFlag.mjRND_IDCOLOR)
@@ -67,9 +67,9 @@ def rotation_from_rotvec(rotvec: np.ndarray) -> np.ndarray:
 def _plane_quat(normal: np.ndarray, spin: float) -> np.ndarray:
     z = normal / np.linalg.norm(normal)
     helper = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    x = np.cross(helper, z)
+    x = cross3(helper, z)
     x /= np.linalg.norm(x)
-    y = np.cross(z, x)
+    y = cross3(z, x)
     c, s = math.cos(spin), math.sin(spin)
     x, y = c * x + s * y, -s * x + c * y
     return _quat_from_matrix(np.stack([x, y, z], axis=1))

@@ -12,7 +12,18 @@ import math
 import numpy as np
 
 from sim.scene.ranges import MESH_SCALE, PRIMITIVES, SceneRanges
-from sim.scene.spec import ArmLook, Backdrop, Clutter, Light, SceneFrame, SceneSpec, arm_colour, hsv, kelvin_to_rgb
+from sim.scene.spec import (
+    ArmLook,
+    Backdrop,
+    Clutter,
+    Light,
+    SceneFrame,
+    SceneSpec,
+    arm_colour,
+    cross3,
+    hsv,
+    kelvin_to_rgb,
+)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -27,7 +38,7 @@ def _random_quat(rng: np.random.Generator) -> np.ndarray:
 def _backdrop(rng: np.random.Generator, r: SceneRanges, frame: SceneFrame, n_textures: int) -> Backdrop:
     view = _unit(frame.look_at - frame.camera_pos)
     up = _unit(frame.up - view * float(frame.up @ view))
-    side = np.cross(view, up)
+    side = cross3(view, up)
     depth = frame.reach + rng.uniform(*r.backdrop_distance)
     centre = frame.look_at + view * depth + side * rng.uniform(-0.3, 0.3) + up * rng.uniform(-0.15, 0.25)
     tilt = math.radians(rng.uniform(*r.backdrop_tilt_deg))
@@ -73,7 +84,7 @@ def _clutter(
 ) -> Clutter | None:
     view = _unit(frame.look_at - frame.camera_pos)
     up = _unit(frame.up - view * float(frame.up @ view))
-    side = np.cross(view, up)
+    side = cross3(view, up)
     for _ in range(20):
         shape, size = _clutter_shape(rng, r)
         if front and shape in PRIMITIVES:
@@ -111,7 +122,7 @@ def _light(rng: np.random.Generator, r: SceneRanges, frame: SceneFrame, castshad
     az = math.radians(rng.uniform(*r.light_azimuth_deg))
     el = math.radians(rng.uniform(*r.light_elevation_deg))
     toward_camera = -flat
-    horiz = np.cross(np.array([0.0, 0.0, 1.0]), toward_camera)
+    horiz = cross3(np.array([0.0, 0.0, 1.0]), toward_camera)
     d = (math.cos(el) * (math.cos(az) * toward_camera + math.sin(az) * horiz) + math.sin(el) * np.array([0, 0, 1.0]))
     pos = frame.look_at + d * rng.uniform(1.2, 2.0)
     aim = frame.look_at + rng.normal(0, 0.05, size=3)

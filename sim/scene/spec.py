@@ -131,6 +131,19 @@ def kelvin_to_rgb(kelvin: float) -> np.ndarray:
     return rgb / rgb.max()
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(3,) float64 cross product of two 3-vectors: ``np.cross``'s products and differences in its order (the
+    same values), without its general-shape machinery (a tenth of the time on one pair).
+
+    Example:
+        >>> cross3(np.array([1.0, 0, 0]), np.array([0, 1.0, 0])).tolist()
+        [0.0, 0.0, 1.0]
+    """
+    a0, a1, a2 = (float(v) for v in a)
+    b0, b1, b2 = (float(v) for v in b)
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def hsv(h: float, s: float, v: float) -> np.ndarray:
     i = int(h * 6) % 6
     f = h * 6 - int(h * 6)
@@ -168,5 +181,5 @@ class SceneFrame:
     reach: float  # radius (m) around ``look_at`` that the robot may occupy in any pose
 
 
-__all__ = ["ArmLook", "Backdrop", "Clutter", "Light", "SceneFrame", "SceneSpec", "arm_colour", "hsv",
+__all__ = ["ArmLook", "Backdrop", "Clutter", "Light", "SceneFrame", "SceneSpec", "arm_colour", "cross3", "hsv",
            "kelvin_to_rgb"]
