@@ -8,18 +8,20 @@ same bytes as its (B, C, H, W) tensor function in :mod:`selfmodel.sensor.effects
   of the moving pixels' bounding box; here only the moving pixels themselves are sampled, all samples in one
   ``grid_sample`` call (the same sampler on the same coordinates, summed in the same order);
 - :func:`vignetting_gain_hwc`: the vignetting field of :func:`~selfmodel.sensor.effects.vignetting_field`
-  spread over the channels, so one OpenCV multiply applies it (a numpy broadcast over a last axis of size 3
-  is several times slower).
+  spread over the channels (from squared radii cached per size), so one OpenCV multiply applies it (a numpy
+  broadcast over a last axis of size 3 is several times slower).
 """
 
 from __future__ import annotations
+
+import functools
 
 import cv2
 import numpy as np
 import torch
 import torch.nn.functional as F
 
-from selfmodel.sensor.effects import vignetting_field
+from selfmodel.sensor.effects import _radius2
 
 
 def motion_blur_hwc(image: np.ndarray, flow: np.ndarray, samples: int = 9) -> np.ndarray:
@@ -68,18 +70,31 @@ def motion_blur_hwc(image: np.ndarray, flow: np.ndarray, samples: int = 9) -> np
     return image
 
 
+@functools.lru_cache(maxsize=8)
+def _radius2_hwc(height: int, width: int, sensor: tuple[int, int] | None, channels: int) -> np.ndarray:
+    r2 = _radius2(height, width, sensor).numpy()
+    out = cv2.merge([r2] * channels)  # several times faster than np.repeat over a last axis
+    out.flags.writeable = False
+    return out
+
+
 def vignetting_gain_hwc(
     height: int, width: int, strength: float, sensor: tuple[int, int] | None = None, channels: int = 3
 ) -> np.ndarray:
-    """(H, W, channels) float32 gain of :func:`vignetting_field` (the same values), one per channel.
+    """(H, W, channels) float32 gain of :func:`vignetting_field` (the same values), one per channel:
+    ``1 - strength * r2`` in float32 from the cached squared radii, as the tensor function computes it.
 
     Example:
         >>> g = vignetting_gain_hwc(64, 64, 0.4)
         >>> g.shape, round(float(g[0, 0, 2]), 2), round(float(g[32, 32, 0]), 3)
         ((64, 64, 3), 0.61, 1.0)
     """
-    field = vignetting_field(height, width, strength, sensor)[0, 0].numpy()
-    return cv2.merge([field] * channels)  # several times faster than np.repeat over a last axis
+    if not 0.0 <= strength <= 1.0:
+        raise ValueError(f"vignetting strength must be in [0, 1], got {strength}")
+    sensor = None if sensor is None else (int(sensor[0]), int(sensor[1]))
+    r2 = _radius2_hwc(int(height), int(width), sensor, int(channels))
+    s = float(np.float32(strength))
+    return cv2.subtract((1.0,) * 4, cv2.multiply(r2, (s,) * 4))
 
 
 __all__ = ["motion_blur_hwc", "vignetting_gain_hwc"]
