@@ -10,12 +10,13 @@ same machine; it prints the frames/s and CPU ms per frame of each turn and the r
 change to the code that makes a frame shows up in the render cache's key, so the two never share a cache.
 
 It renders the training split of ``data=sim background=scene`` without the cache, as the datamodule does
-(spawned workers, each with its own OpenGL context), and prints the time to make the texture bank (once per
-run), the workers' start-up (timed apart, by starting the same pool once), frames/s with start-up and without
-it (steady), the time of an 8,000-frame training set extrapolated from them (bank + start-up + 8,000 frames
-at the steady rate), and the machine's load average before and after each run: on a shared machine the
-numbers are only as good as the load beside them. It also prints the CPU time of each stage of one
-in-process frame (CPU time is less sensitive to the load beside it than wall time).
+(worker processes, each with its own OpenGL context), and prints the time to make the texture bank (once per
+run), the workers' start-up (timed apart by starting the same pool: the first time, with the fork server the
+workers are forked from, and again), frames/s with start-up and without it (steady), the time of an
+8,000-frame training set extrapolated from them (bank + first start-up + 8,000 frames at the steady rate),
+and the machine's load average before and after each run: on a shared machine the numbers are only as good
+as the load beside them. It also prints the CPU time of each stage of one in-process frame (CPU time is less
+sensitive to the load beside it than wall time).
 """
 
 from __future__ import annotations
@@ -27,8 +28,6 @@ import statistics
 import subprocess
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 from pathlib import Path
 
 from rich.console import Console
@@ -37,7 +36,7 @@ from rich.table import Table
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's code, not an installed copy
 
 import sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
-from selfmodel.data.scenes import SceneBackground, _init_worker, _SceneWorker, procedural_textures
+from selfmodel.data.scenes import SceneBackground, _SceneWorker, procedural_textures, start_workers
 from selfmodel.data.sim import SimDataModule
 from sim.arm import ArmSimulator
 
@@ -46,39 +45,19 @@ def _load() -> str:
     return "{:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
 
 
-_BARRIER = None
-
-
-def _init(background: SceneBackground, simulator, barrier) -> None:
-    global _BARRIER
-    _BARRIER = barrier
-    _init_worker(background, simulator)
-
-
-def _ready(_: int) -> int:
-    """Wait until every worker of the pool holds one of these tasks (so each one has started)."""
-    _BARRIER.wait(timeout=600)
-    return os.getpid()
-
-
-def startup(bg: SceneBackground, simulator, workers: int) -> float:
-    """Seconds until ``workers`` rendering processes are ready (spawned, imports, renderer compiled), started
-    as :meth:`SceneBackground.render_split` starts them; 0 for one worker (it renders in this process)."""
+def startup(bg: SceneBackground, simulator, workers: int) -> tuple[float, float]:
+    """Seconds until ``workers`` rendering processes are ready, started as ``render_split`` starts them: the
+    first time (the fork server starts too, once per process) and again (forked from the running server, as
+    the frames' own pool is); (0, 0) for one worker (it renders in this process)."""
     if workers == 1:
-        return 0.0
-    ctx = get_context("spawn")
-    t = time.perf_counter()
-    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init,
-                             initargs=(bg, simulator, ctx.Barrier(workers))) as pool:
-        pids = set(pool.map(_ready, range(workers)))
-    if len(pids) != workers:
-        raise SystemExit(f"bench/scene_render.py: {workers} workers expected, {len(pids)} answered")
-    return time.perf_counter() - t
+        return 0.0, 0.0
+    return start_workers(bg, simulator, workers), start_workers(bg, simulator, workers)
 
 
-def run(frames: int, workers: int, resolution: int) -> tuple[float, float, float, str, str]:
-    """Seconds to make the texture bank, to start the workers (measured apart, as ``render_split`` starts
-    them), to render ``frames`` (worker start-up included); load average before and after."""
+def run(frames: int, workers: int, resolution: int) -> tuple[float, float, float, float, str, str]:
+    """Seconds to make the texture bank, to start the workers the first time and again (measured apart, as
+    ``render_split`` starts them), to render ``frames`` (its own worker start-up included); load average
+    before and after."""
     bg = SceneBackground(families="mixed", workers=workers)
     dm = SimDataModule(resolution=resolution, n_train=frames, n_val=1, n_test=1, cache_dir=None, background=bg,
                        progress=False)
@@ -88,10 +67,10 @@ def run(frames: int, workers: int, resolution: int) -> tuple[float, float, float
     t = time.perf_counter()
     bg.bank()
     bank = time.perf_counter() - t
-    start = startup(bg, dm.simulator, workers)
+    first, again = startup(bg, dm.simulator, workers)
     t = time.perf_counter()
     bg.render_split(dm.simulator, q, "train", 0, progress=False)
-    return bank, start, time.perf_counter() - t, before, _load()
+    return bank, first, again, time.perf_counter() - t, before, _load()
 
 
 def stages(resolution: int, n: int = 40) -> tuple[dict[str, float], float]:
@@ -186,16 +165,17 @@ def main() -> None:
             raise SystemExit(f"bench/scene_render.py: --baseline {args.baseline} is not a checkout of this project")
         compare(args.baseline.resolve(), args.ab_frames, args.resolution, args.rounds, console)
     table = Table(title=f"scene frames, 640x480 -> {args.resolution}x{args.resolution}, every effect on "
-                        f"({os.cpu_count()} CPUs); 8,000 frames = bank + start-up + 8,000 / steady frames/s "
-                        "(an extrapolation from this run)")
-    for col in ("workers", "frames", "texture bank (s)", "worker start-up (s)", "rendering (s)",
-                "frames/s (with start-up)", "steady frames/s", "8,000 frames (min)", "load before", "load after"):
+                        f"({os.cpu_count()} CPUs); 8,000 frames = bank + first start-up + 8,000 / steady "
+                        "frames/s (an extrapolation from this run)")
+    for col in ("workers", "frames", "texture bank (s)", "start-up, first (s)", "start-up, again (s)",
+                "rendering (s)", "frames/s (with start-up)", "steady frames/s", "8,000 frames (min)", "load before",
+                "load after"):
         table.add_column(col, justify="right")
     for w in args.workers:
-        bank, start, seconds, before, after = run(args.frames, w, args.resolution)
-        steady = args.frames / max(seconds - start, 1e-9)
-        table.add_row(str(w), str(args.frames), f"{bank:.1f}", f"{start:.1f}", f"{seconds:.1f}",
-                      f"{args.frames / seconds:.1f}", f"{steady:.1f}", f"{(bank + start + 8000 / steady) / 60:.1f}",
+        bank, first, again, seconds, before, after = run(args.frames, w, args.resolution)
+        steady = args.frames / max(seconds - again, 1e-9)  # the frames' pool starts from the running server
+        table.add_row(str(w), str(args.frames), f"{bank:.1f}", f"{first:.1f}", f"{again:.1f}", f"{seconds:.1f}",
+                      f"{args.frames / seconds:.1f}", f"{steady:.1f}", f"{(bank + first + 8000 / steady) / 60:.1f}",
                       before, after)
     console.print(table)
     before = _load()

@@ -10,18 +10,22 @@ to the data's resolution. The mask is the arm's visible moving parts from MuJoCo
 :class:`selfmodel.data.sim.SimDataModule` calls :meth:`SceneBackground.render_split` instead of its white-wall
 renderer when the background ``renders_scenes``; the frames are cached on disk like every render (the cache
 key holds every setting of this object), and the ``noise=`` corruptions still apply on top, per epoch.
-Rendering runs in ``workers`` processes (spawned, each with its own OpenGL context).
+Rendering runs in ``workers`` processes (forked from a fork server, :func:`worker_context`; each with its own
+OpenGL context).
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import os
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
-from multiprocessing import get_context
+from multiprocessing import get_all_start_methods, get_context
+from multiprocessing.context import BaseContext
 from pathlib import Path
 
 import cv2
@@ -269,9 +273,10 @@ class SceneBackground:
                     worker.close()
                     torch.set_num_threads(threads)
             else:
-                with ProcessPoolExecutor(self.workers, mp_context=get_context("spawn"),
+                with ProcessPoolExecutor(self.workers, mp_context=worker_context(),
                                          initializer=_init_worker, initargs=(self, simulator)) as pool:
-                    futures = {int(c[0]): pool.submit(_render_chunk, c, q, split, seed) for c in chunks}
+                    with _entry_point_hidden():  # the workers are launched as the chunks are submitted
+                        futures = {int(c[0]): pool.submit(_render_chunk, c, q, split, seed) for c in chunks}
                     for start, fut in futures.items():
                         results[start] = fut.result()
                         bar.advance(task, len(results[start][0]))
@@ -373,12 +378,73 @@ class _SceneWorker:
 
 
 _WORKER: _SceneWorker | None = None
+# What the rendering workers need, imported once by the fork server they are forked from.
+_PRELOAD = ["sim", "selfmodel.data.scenes"]
+
+
+@contextlib.contextmanager
+def _entry_point_hidden():
+    """While workers are launched, hide the caller's entry point from multiprocessing, which otherwise makes
+    every worker run it again (``train.py``: torch, Lightning, Hydra; seconds a worker, for every split). The
+    workers need nothing from it: their tasks and everything they unpickle live in importable modules."""
+    main = sys.modules.get("__main__")
+    saved = {k: main.__dict__[k] for k in ("__file__", "__spec__") if main is not None and k in main.__dict__}
+    try:
+        main.__dict__.pop("__file__", None)
+        if "__spec__" in saved:
+            main.__spec__ = None  # multiprocessing reads it, and runs a module given by name again
+        yield
+    finally:
+        if main is not None:
+            main.__dict__.update(saved)
+
+
+def worker_context() -> BaseContext:
+    """How rendering workers start: forked from a fork server that has imported the renderer's modules once
+    (``spawn`` re-imports torch, MuJoCo and the caller's entry point in every worker, 4 s and more each, and
+    again for every split); ``spawn`` where there is no fork server. Either way a worker opens its own OpenGL
+    context after it starts, and its frames are the same (each frame comes from its own seed)."""
+    if "forkserver" not in get_all_start_methods():
+        return get_context("spawn")
+    ctx = get_context("forkserver")
+    ctx.set_forkserver_preload(_PRELOAD)
+    return ctx
 
 
 def _init_worker(background: SceneBackground, simulator) -> None:
     global _WORKER
     os.environ.setdefault("MUJOCO_GL", "egl")
     _WORKER = _SceneWorker(background, simulator)
+
+
+def start_workers(background: SceneBackground, simulator, workers: int) -> float:
+    """Seconds until ``workers`` rendering processes are ready (started as :meth:`SceneBackground.render_split`
+    starts them, each with its renderer built), measured by holding each one in a barrier until all have
+    started; ``bench/scene_render.py`` reports it apart from the frames."""
+    ctx = worker_context()
+    t = time.perf_counter()
+    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_probe,
+                             initargs=(background, simulator, ctx.Barrier(workers))) as pool:
+        with _entry_point_hidden():
+            futures = [pool.submit(_probe, k) for k in range(workers)]
+        pids = {f.result() for f in futures}
+    if len(pids) != workers:
+        raise RuntimeError(f"{workers} rendering workers expected, {len(pids)} answered")
+    return time.perf_counter() - t
+
+
+_BARRIER = None
+
+
+def _init_probe(background: SceneBackground, simulator, barrier) -> None:
+    global _BARRIER
+    _BARRIER = barrier
+    _init_worker(background, simulator)
+
+
+def _probe(_: int) -> int:
+    _BARRIER.wait(timeout=600)  # every worker holds one task: each has started
+    return os.getpid()
 
 
 def _render_chunk(idx: np.ndarray, q_all: np.ndarray, split: str, seed: int):

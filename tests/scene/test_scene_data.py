@@ -55,6 +55,21 @@ def test_scene_frames_are_cached_seeded_and_the_mask_is_visible_robot(tmp_path):
     assert (r.rgb[~r.geometry_mask] < 250).mean() > 0.5
 
 
+def test_two_rendering_workers_give_the_frames_of_one(tmp_path):
+    """Frames rendered by worker processes (forked from the fork server) are the in-process frames."""
+    from sim.arm import ArmSimulator
+
+    sim32 = ArmSimulator(resolution=32)
+    q = sim32.sample_valid_poses(8, 3)
+    one = SceneBackground(families="mixed", **SMALL).render_split(sim32, q, "train", 0, progress=False)
+    two = SceneBackground(families="mixed", **{**SMALL, "workers": 2}).render_split(sim32, q, "train", 0,
+                                                                                    progress=False)
+    for field in ("rgb", "robot_mask", "geometry_mask", "q", "ee"):
+        assert np.array_equal(getattr(one, field), getattr(two, field)), field
+    assert one.rgb.std() > 5
+    sim32.close()
+
+
 def test_occluded_family_covers_a_tenth_to_two_fifths_of_the_arm(tmp_path):
     from selfmodel.data.scenes import _SceneWorker
     from sim.arm import ArmSimulator
