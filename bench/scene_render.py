@@ -6,8 +6,7 @@
 
 ``--baseline DIR`` (another checkout of the project, e.g. ``git worktree add /tmp/base main``) renders the
 same frames in one process with DIR's code and with this code, in turns (``--rounds`` each), so both see the
-same machine; it prints the frames/s and CPU ms per frame of each turn and the ratio of the medians. Any
-change to the code that makes a frame shows up in the render cache's key, so the two never share a cache.
+same machine; it prints the frames/s and CPU ms per frame of each turn and the ratio of the medians.
 
 It renders the training split of ``data=sim background=scene`` without the cache, as the datamodule does
 (worker processes, each with its own OpenGL context), and prints the time to make the texture bank (once per

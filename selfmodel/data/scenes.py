@@ -275,7 +275,10 @@ class SceneBackground:
             else:
                 with ProcessPoolExecutor(self.workers, mp_context=worker_context(),
                                          initializer=_init_worker, initargs=(self, simulator)) as pool:
-                    with _entry_point_hidden():  # the workers are launched as the chunks are submitted
+                    # The workers are launched as the chunks are submitted. A composite background whose class
+                    # lives in the entry point needs it run again in every worker.
+                    hide = type(self.composite).__module__ != "__main__"
+                    with _entry_point_hidden() if hide else contextlib.nullcontext():
                         futures = {int(c[0]): pool.submit(_render_chunk, c, q, split, seed) for c in chunks}
                     for start, fut in futures.items():
                         results[start] = fut.result()
