@@ -33,6 +33,7 @@ trainer:
   enable_progress_bar: false  # parallel jobs write logs, not terminals
 model:
   module:
+    lr: 3.0e-3             # the rate the grid's cells in docs/study.md were measured with
     warmup_steps: 100
     decay_steps: ${trainer.max_steps}
   evaluation:

@@ -36,7 +36,7 @@ module:
   focus_region: mask       # mask: focus rays on the dilated mask | edge: on the band within focus_dilation px of its edge
   warmup_steps: 200
   warmup_crop: 0.5
-  lr: 3.0e-3
+  lr: 6.0e-3               # 3e-3 before empty-space skipping; 6e-3 is ahead at every step of a 2,400-step run
   lr_final: 1.0e-4
   decay_steps: ${trainer.max_steps}
   collapse_patience: 50
@@ -53,16 +53,17 @@ module:
   # from step `start` (null: the end of the warm-up) an occupancy grid of the field, remade every `every` steps
   # at the `poses` most recent training poses, lets each step evaluate the field only at samples in cells
   # where it may be dense (a sample's share alpha * sigmoid(vis) >= threshold at a cell centre, dilated by
-  # `dilation` cells), and at every sample of the rays whose target is robot (keep_robot_rays).
+  # `dilation` cells) (keep_robot_rays: also at every sample of the rays whose target is robot). Same error per
+  # step, 2-4x fewer field points per step (docs/architecture.md).
   occupancy:
-    enabled: false
+    enabled: true
     start: 50
     every: 50
     poses: 64
     resolution: 24
     threshold: 1.0e-3
     dilation: 1
-    keep_robot_rays: true
+    keep_robot_rays: false
 evaluation:
   n_3d_poses: 50           # test poses scored in 3-D (voxel grid + surface points)
   voxel_resolution: 48

@@ -2,7 +2,7 @@
 _target_: lightning.pytorch.Trainer
 accelerator: cpu
 devices: 1
-max_steps: 4000
+max_steps: 20000          # the time limit ends a CPU run (empty-space skipping made ~4,000 steps too few)
 max_time: "00:00:10:00"
 max_epochs: -1
 val_check_interval: 1000
