@@ -9,10 +9,11 @@ from torch import nn
 from selfmodel.checks import dataclass_settings
 from selfmodel.ffksm.convention import check_convention
 from selfmodel.ffksm.field import FFKSMField
+from selfmodel.ffksm.images import render_silhouettes
 from selfmodel.ffksm.memo import MaskMemo
 from selfmodel.ffksm.occupancy import OccupancyGrid, TrainingOccupancy, occupancy_grid
 from selfmodel.ffksm.render import SilhouetteRenderer
-from selfmodel.ffksm.samplers import SphereSampler, dilate_masks, sample_pixels
+from selfmodel.ffksm.samplers import SphereSampler, sample_pixels
 from selfmodel.ffksm.static import composite_static, constant_pixels
 from selfmodel.guards import all_finite, guard_stage
 from selfmodel.metrics.mask import mask_mse
@@ -222,62 +223,24 @@ class FFKSMModule(L.LightningModule):
     def render_images(
         self, q: torch.Tensor, coarse_to_fine: bool | None = None, occupancy: OccupancyGrid | None = None
     ) -> torch.Tensor:
-        """Full silhouettes (P, 1, H, W) for poses ``q``, chunked to bound memory.
+        """Full silhouettes (P, 1, H, W) for poses ``q``, in chunks of ``render_chunk_points`` samples
+        (:func:`selfmodel.ffksm.images.render_silhouettes`).
 
         With ``coarse_to_fine`` (default: the ``eval_coarse_to_fine`` hyper-parameter) every second pixel of
-        every second row is rendered first; full resolution is then rendered only within
-        ``coarse_dilation`` px of where the coarse pass saw any silhouette (>= ``coarse_threshold``), and the
-        rest is 0. Links are >= 2 px wide, so a 2-px lattice cannot step over them. With ``occupancy`` (a grid
+        every second row is rendered first, then full resolution only within ``coarse_dilation`` px of where
+        the coarse pass saw any silhouette (>= ``coarse_threshold``). With ``occupancy`` (a grid
         of this trained field: :func:`selfmodel.ffksm.occupancy.occupancy_grid`) only samples in occupied
         cells are evaluated, and a ray with none is 0 without touching the network.
         """
         hp = self.hparams
-        h, w = self.cam.height, self.cam.width
-        n = h * w
         use_c2f = hp.eval_coarse_to_fine if coarse_to_fine is None else coarse_to_fine
-        out = torch.zeros(len(q), n, device=q.device)
-        if not use_c2f:
-            self._render_pixels(q, torch.ones(len(q), n, dtype=torch.bool, device=q.device), out, occupancy)
-            return out.reshape(len(q), 1, h, w)
-        lattice = torch.zeros(h, w, dtype=torch.bool, device=q.device)
-        lattice[::2, ::2] = True
-        coarse = torch.zeros_like(out)
-        self._render_pixels(q, lattice.flatten().expand(len(q), -1), coarse, occupancy)
-        seen = (coarse.reshape(len(q), 1, h, w) >= hp.coarse_threshold).float()
-        region = dilate_masks(seen, hp.coarse_dilation).reshape(len(q), n) & ~lattice.flatten()[None]
-        out = coarse
-        self._render_pixels(q, region, out, occupancy)
-        return out.reshape(len(q), 1, h, w)
 
-    def _render_pixels(
-        self, q: torch.Tensor, which: torch.Tensor, out: torch.Tensor, occupancy: OccupancyGrid | None = None
-    ) -> None:
-        """Render the pixels where ``which`` (P, H*W) is True into ``out`` (P, H*W), in bounded chunks: as many
-        poses per call as fit ``render_chunk_points`` (each padded to the group's largest pixel count), and a
-        pose with more pixels than that alone, in pieces."""
-        budget = max(1, self.hparams.render_chunk_points // self.sampler.num_samples)  # rays per call
-        counts = which.sum(1).tolist()
-        order = torch.argsort((~which).to(torch.int8), dim=1, stable=True)  # each pose's pixels first
-        p0 = 0
-        while p0 < len(q):
-            if counts[p0] > budget:  # one pose in pieces
-                idx = order[p0, : counts[p0]]
-                for r0 in range(0, idx.numel(), budget):
-                    part = idx[None, r0 : r0 + budget]
-                    out[p0, part[0]] = self.render_rays(q[p0 : p0 + 1], part, jitter=False, occupancy=occupancy)[0]
-                p0 += 1
-                continue
-            p1, widest = p0 + 1, counts[p0]
-            while p1 < len(q) and counts[p1] <= budget and (p1 + 1 - p0) * max(widest, counts[p1]) <= budget:
-                widest = max(widest, counts[p1])
-                p1 += 1
-            if widest:
-                idx = order[p0:p1, :widest]
-                values = self.render_rays(q[p0:p1], idx, jitter=False, occupancy=occupancy)
-                real = torch.arange(widest, device=q.device)[None, :] < which[p0:p1].sum(1, keepdim=True)
-                rows = torch.arange(p0, p1, device=q.device)[:, None].expand_as(idx)
-                out[rows[real], idx[real]] = values[real]
-            p0 = p1
+        def render(q_part: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
+            return self.render_rays(q_part, idx, jitter=False, occupancy=occupancy)
+
+        return render_silhouettes(render, q, self.cam.height, self.cam.width,
+                                  hp.render_chunk_points // self.sampler.num_samples, use_c2f,
+                                  hp.coarse_threshold, hp.coarse_dilation)
 
     @torch.no_grad()
     def occupancy_grid(
