@@ -9,7 +9,7 @@ and training render (``kinematic_injection=trunk``, ``train_clamp=none``) for th
 ``--threads`` sets torch's thread count (the runs take turns, never side by side). The learning rate decays over
 ``--minutes`` as in a time-boxed ``python train.py``.
 
-    .venv/bin/python bench/ffksm_speed.py --minutes 10 --threads 2 --every 100
+    .venv/bin/python bench/ffksm_speed.py --minutes 10 --threads 2 --every 100 --at 30,60
     .venv/bin/python bench/ffksm_speed.py --minutes 4 --reference --option occupancy:model.module.occupancy.enabled=true
     .venv/bin/python bench/ffksm_speed.py --minutes 3 model.module.field.width=128
 """
@@ -131,6 +131,14 @@ def first_reached(run: dict, threshold: float) -> str:
     return f"{hit[1]:.0f} s @ {hit[0]}" if hit else "not reached"
 
 
+def seconds_list(text: str) -> list[float]:
+    """``30,60,120`` as floats (a comma list, so that Hydra overrides after it stay overrides)."""
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -138,8 +146,9 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=10.0, help="training time budget (as trainer.max_time)")
     parser.add_argument("--subset", type=int, default=200, help="test poses scored at each snapshot")
     parser.add_argument("--every", type=int, default=250, help="snapshot every N steps")
-    parser.add_argument("--at", type=float, nargs="*", default=[60.0], help="also snapshot at these seconds")
-    parser.add_argument("--thresholds", type=float, nargs="*", default=[0.5, 0.35, 0.2], help="MSE / NN targets")
+    parser.add_argument("--at", type=seconds_list, default=[60.0], help="also snapshot at these seconds: 30,60")
+    parser.add_argument("--thresholds", type=seconds_list, default=[0.5, 0.35, 0.2],
+                        help="MSE / NN targets: 0.5,0.35,0.2")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     parser.add_argument("--reference", action="store_true", help="also train FFKSM's own layout, same budget")
     parser.add_argument("--option", action="append", default=[], metavar="NAME:OVERRIDE[,OVERRIDE...]",
