@@ -9,6 +9,9 @@ from hydra.core.global_hydra import GlobalHydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, open_dict
 
+from selfmodel.ffksm.module import FFKSMModule
+from sim.camera_file import camera_to_mapping
+
 CONF_DIR = str(Path(__file__).resolve().parents[1] / "conf")
 
 # Small but real: 32x32 frames, a few poses, a few steps.
@@ -46,3 +49,13 @@ def compose_config(out_dir: Path, cache_dir: Path, overrides: list[str] = ()) ->
         cfg.paths.cache_dir = str(cache_dir)
         del cfg["hydra"]
     return cfg
+
+
+def small_ffksm(dm, **kw):
+    """A small FFKSMModule (width 32, 6 octaves, 12 samples, softplus) on the camera and workspace of ``dm``."""
+    return FFKSMModule(
+        camera=camera_to_mapping(dm.camera),
+        field=dict(width=32, num_frequencies=6, density_bias=-3.0),
+        renderer=dict(num_samples=12, workspace_radius=dm.workspace_radius, activation="softplus"),
+        **kw,
+    )

@@ -1,25 +1,15 @@
 import torch
 
 from selfmodel.ffksm.evaluate import nearest_pose_indices
-from selfmodel.ffksm.module import FFKSMModule
 from selfmodel.ffksm.samplers import sample_pixels
 from selfmodel.metrics.mask import mask_mse
-from sim.camera_file import camera_to_mapping
-
-
-def _module(dm, **kw):
-    return FFKSMModule(
-        camera=camera_to_mapping(dm.camera),
-        field=dict(width=32, num_frequencies=6, density_bias=-3.0),
-        renderer=dict(num_samples=12, workspace_radius=dm.workspace_radius, activation="softplus"),
-        **kw,
-    )
+from tests.helpers import small_ffksm
 
 
 def test_camera_rays_agree_with_the_simulator_masks(tiny_datamodule):
     """Rays through robot pixels pass near the simulator's surface points; rays elsewhere do not."""
     dm = tiny_datamodule
-    m = _module(dm)
+    m = small_ffksm(dm)
     q = dm.renders["test"].q[0]
     mask = torch.from_numpy(dm.renders["test"].robot_mask[0]).flatten()
     pts = torch.from_numpy(dm.simulator.surface_points(q, 4000, rng=0))
@@ -35,7 +25,7 @@ def test_camera_rays_agree_with_the_simulator_masks(tiny_datamodule):
 def test_self_model_fits_a_handful_of_poses(tiny_datamodule):
     torch.manual_seed(0)
     dm = tiny_datamodule
-    m = _module(dm, warmup_steps=0)
+    m = small_ffksm(dm, warmup_steps=0)
     q = torch.from_numpy(dm.renders["train"].q[:4])
     gt = torch.from_numpy(dm.renders["train"].robot_mask[:4])[:, None].float()
     opt = torch.optim.Adam(m.field.parameters(), lr=3e-3)
@@ -54,7 +44,7 @@ def test_self_model_fits_a_handful_of_poses(tiny_datamodule):
 def test_coarse_to_fine_rendering_matches_the_full_render(tiny_datamodule):
     torch.manual_seed(1)
     dm = tiny_datamodule
-    m = _module(dm, warmup_steps=0)
+    m = small_ffksm(dm, warmup_steps=0)
     with torch.no_grad():  # make the field sparse: a ball of density around one link position
         m.field.head[-1].bias[0] = -3.0
     q = torch.from_numpy(dm.renders["test"].q[:2])
@@ -73,7 +63,7 @@ def test_nearest_neighbour_baseline_is_exact_on_training_poses(tiny_datamodule):
 
 def test_training_step_runs_and_warmup_uses_the_centre_crop(tiny_datamodule):
     dm = tiny_datamodule
-    m = _module(dm, warmup_steps=5)
+    m = small_ffksm(dm, warmup_steps=5)
     batch = next(iter(dm.train_dataloader()))
     loss = m.training_step(batch, 0)
     assert torch.isfinite(loss) and loss > 0
@@ -83,7 +73,7 @@ def test_training_step_runs_and_warmup_uses_the_centre_crop(tiny_datamodule):
 
 def test_collapse_guard_revives_a_dead_density(tiny_datamodule):
     dm = tiny_datamodule
-    m = _module(dm, warmup_steps=0, collapse_patience=3)
+    m = small_ffksm(dm, warmup_steps=0, collapse_patience=3)
     m.renderer.activation = "relu"
     with torch.no_grad():
         m.field.head[-1].bias[0] = -50.0  # relu(density) is 0 everywhere: no gradient can bring it back
@@ -107,7 +97,7 @@ def test_end_to_end_training_reaches_the_denoiser_parameters(tiny_datamodule):
     dm = tiny_datamodule
     median = Median(3, blend=0.8, learn_blend=True)
     pipe = MaskPipeline(median, ColorThresholdSegmenter(temperature=0.05))
-    m = _module(dm, warmup_steps=0, pipeline=pipe, train_pipeline=True)
+    m = small_ffksm(dm, warmup_steps=0, pipeline=pipe, train_pipeline=True)
     m.log = lambda *a, **k: None
     batch = next(iter(dm.train_dataloader()))
     m.train()
@@ -116,7 +106,7 @@ def test_end_to_end_training_reaches_the_denoiser_parameters(tiny_datamodule):
     assert median.blend.grad is not None and median.blend.grad.abs() > 0
     assert any(p is median.blend for g in m.configure_optimizers()["optimizer"].param_groups for p in g["params"])
     # Without end-to-end training the pipeline is a fixed, hard preprocessing step.
-    m2 = _module(dm, warmup_steps=0, pipeline=MaskPipeline(Median(3), ColorThresholdSegmenter(temperature=0.05)))
+    m2 = small_ffksm(dm, warmup_steps=0, pipeline=MaskPipeline(Median(3), ColorThresholdSegmenter(temperature=0.05)))
     m2.train()
     masks = m2.masks_from_images(batch)
     assert set(masks.unique().tolist()) <= {0.0, 1.0} and not masks.requires_grad

@@ -7,12 +7,10 @@ from torch import nn
 from selfmodel.config_check import ConfigError, check_config
 from selfmodel.ffksm.evaluate import reference_poses
 from selfmodel.ffksm.field import rotate_into_virtual_frame, rotate_out_of_virtual_frame
-from selfmodel.ffksm.module import FFKSMModule
 from selfmodel.ffksm.occupancy import OccupancyGrid, cell_centres, dilate_grid, occupancy_grid
 from selfmodel.ffksm.samplers import sample_pixels
 from selfmodel.ffksm.static import StaticParts
-from sim.camera_file import camera_to_mapping
-from tests.helpers import TINY, compose_config
+from tests.helpers import TINY, compose_config, small_ffksm
 
 
 class BallField(nn.Module):
@@ -43,15 +41,6 @@ class BallField(nn.Module):
         inside = (frame_points - self.centre).norm(dim=-1) < self.radius
         sigma = torch.where(inside, torch.full_like(inside, 5.0, dtype=frame_points.dtype), torch.tensor(-20.0))
         return sigma, torch.full_like(sigma, 2.0)
-
-
-def _module(dm, **kw):
-    return FFKSMModule(
-        camera=camera_to_mapping(dm.camera),
-        field=dict(width=32, num_frequencies=6, density_bias=-3.0),
-        renderer=dict(num_samples=12, workspace_radius=dm.workspace_radius, activation="softplus"),
-        **kw,
-    )
 
 
 def test_grid_lookup_cells_and_dilation_have_known_answers():
@@ -95,7 +84,7 @@ def test_reference_poses_spread_through_the_scored_poses():
 
 def test_skipping_empty_space_renders_the_ball_field_exactly_with_far_fewer_points(tiny_datamodule):
     dm = tiny_datamodule
-    m = _module(dm)
+    m = small_ffksm(dm)
     m.field = BallField()
     q = torch.from_numpy(dm.renders["test"].q[:3])
     full = m.render_images(q, coarse_to_fine=False)
@@ -113,7 +102,7 @@ def test_skipping_empty_space_renders_the_ball_field_exactly_with_far_fewer_poin
 def test_skipped_render_of_a_trained_field_equals_the_full_render(tiny_datamodule):
     torch.manual_seed(0)
     dm = tiny_datamodule
-    m = _module(dm, warmup_steps=0)
+    m = small_ffksm(dm, warmup_steps=0)
     q_train = torch.from_numpy(dm.renders["train"].q[:8])
     gt = torch.from_numpy(dm.renders["train"].robot_mask[:8])[:, None].float()
     opt = torch.optim.Adam(m.field.parameters(), lr=3e-3)

@@ -5,10 +5,9 @@ import pytest
 import torch
 
 from selfmodel.ffksm.field import FFKSMField
-from selfmodel.ffksm.module import FFKSMModule
 from selfmodel.ffksm.occupancy import OccupancyGrid, TrainingOccupancy
 from selfmodel.ffksm.samplers import sample_pixels
-from sim.camera_file import camera_to_mapping
+from tests.helpers import small_ffksm
 
 
 @pytest.mark.parametrize("injection", ["trunk", "every_layer", "gated"])
@@ -31,18 +30,9 @@ def test_flat_per_point_field_is_the_batched_field(injection, frame):
     assert torch.allclose(sub_sigma, sigma.flatten()[keep], atol=1e-5)
 
 
-def _module(dm, **kw):
-    return FFKSMModule(
-        camera=camera_to_mapping(dm.camera),
-        field=dict(width=32, num_frequencies=6, density_bias=-3.0),
-        renderer=dict(num_samples=12, workspace_radius=dm.workspace_radius, activation="softplus"),
-        **kw,
-    )
-
-
 def test_an_empty_grid_skips_every_sample_except_on_robot_rays(tiny_datamodule):
     dm = tiny_datamodule
-    m = _module(dm)
+    m = small_ffksm(dm)
     q = torch.from_numpy(dm.renders["train"].q[:4])
     masks = torch.from_numpy(dm.renders["train"].robot_mask[:4])[:, None].float()
     idx, _ = sample_pixels(masks, 64, 0.5, 2, generator=torch.Generator().manual_seed(0))
@@ -60,7 +50,7 @@ def test_an_empty_grid_skips_every_sample_except_on_robot_rays(tiny_datamodule):
 
 def test_training_remakes_the_grid_every_few_steps_at_recent_poses(tiny_datamodule):
     dm = tiny_datamodule
-    m = _module(dm, warmup_steps=2, occupancy=dict(enabled=True, every=3, poses=6, resolution=8))
+    m = small_ffksm(dm, warmup_steps=2, occupancy=dict(enabled=True, every=3, poses=6, resolution=8))
     assert m.train_occupancy.start == 2  # null start: the end of the warm-up
     m.log = lambda *args, **kwargs: None  # no trainer here
     made, real = [], m.occupancy_grid
@@ -82,7 +72,7 @@ def test_training_remakes_the_grid_every_few_steps_at_recent_poses(tiny_datamodu
 
 def test_a_training_step_with_skipping_trains_and_evaluates_fewer_points(tiny_datamodule):
     dm = tiny_datamodule
-    m = _module(dm, warmup_steps=0, occupancy=dict(enabled=True, every=1, poses=8, resolution=8, threshold=0.9))
+    m = small_ffksm(dm, warmup_steps=0, occupancy=dict(enabled=True, every=1, poses=8, resolution=8, threshold=0.9))
     m.log = lambda *args, **kwargs: None
     counted = {"n": 0}
     forward_points = m.field.forward_points
