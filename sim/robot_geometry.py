@@ -98,8 +98,9 @@ class InsideTest:
             # Only points in the geom's bounding sphere (MuJoCo's geom_rbound, about the geom's frame) can be
             # inside it: a voxel grid of the workspace then tests a few percent of its points per geom.
             centre, bound = data.geom_xpos[g], float(self.model.geom_rbound[g])
-            near = np.flatnonzero(((points - centre) ** 2).sum(1) <= (bound * (1 + 1e-6) + 1e-9) ** 2)
-            if bound <= 0:
+            if bound > 0:
+                near = np.flatnonzero(((points - centre) ** 2).sum(1) <= (bound * (1 + 1e-6) + 1e-9) ** 2)
+            else:  # no bound known: every point
                 near = np.arange(len(points))
             if not len(near):
                 continue

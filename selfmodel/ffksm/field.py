@@ -263,6 +263,24 @@ class FFKSMField(nn.Module):
         return self._axes_default
 
     # -- forward ------------------------------------------------------------------------------------------
+    def _layer_terms(self, q: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Everything of the network that depends on the pose only, once per pose: ``b1`` (P, width), the first
+        layer's bias (with its gate applied); ``gate`` (P, width), only with ``gated`` injection; ``w2``
+        (width, width), the coordinate encoder's last layer and the trunk's coordinate half as one matrix (two
+        linear maps in a row: exact); ``b2`` (P, width) its bias with the kinematic half; ``b3`` (P, 32)."""
+        width = self.trunk.out_features
+        biases = self.pose_biases(q)
+        lin1, lin2, mid = self.coord_encoder[0], self.coord_encoder[2], self.head[1]
+        w_coord = self.trunk.weight[:, :width]
+        b1 = lin1.bias.expand(len(q), -1)
+        terms = {"w2": w_coord @ lin2.weight, "b2": lin2.bias @ w_coord.T + biases["trunk"]}
+        if "gate" in biases:  # (W x + b) * g = (W x) * g + b * g
+            terms["gate"] = biases["gate"]
+            b1 = b1 * biases["gate"]
+        terms["b1"] = b1 + biases["coord"] if "coord" in biases else b1
+        terms["b3"] = mid.bias + biases["head"] if "head" in biases else mid.bias.expand(len(q), -1)
+        return terms
+
     def forward(self, points: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Density and visibility logits.
 
@@ -272,30 +290,17 @@ class FFKSMField(nn.Module):
         Returns:
             sigma (P, N) raw density, vis (P, N) visibility logit.
         """
-        width = self.trunk.out_features
         p, n, _ = points.shape
-        biases = self.pose_biases(q)
-        lin1, lin2 = self.coord_encoder[0], self.coord_encoder[2]
-        mid, last = self.head[1], self.head[3]
+        t = self._layer_terms(q)
+        lin1, mid, last = self.coord_encoder[0], self.head[1], self.head[3]
         x = positional_encoding(self.query_points(points, q), self.num_frequencies)  # (P, N, C)
-        # Every per-pose term rides as the bias of a batched product (one pass per layer). The coordinate
-        # encoder's last layer and the trunk's coordinate half are two linear maps in a row: one matrix (exact).
+        # Every per-pose term rides as the bias of a batched product (one pass per layer).
         w1 = lin1.weight.T.expand(p, -1, -1)
-        b1 = lin1.bias.expand(p, 1, -1)
-        if "gate" in biases:  # (W x + b) * g = (W * g) x + b * g
-            w1 = w1 * biases["gate"][:, None, :]
-            b1 = b1 * biases["gate"][:, None, :]
-        if "coord" in biases:
-            b1 = b1 + biases["coord"][:, None, :]
-        h = torch.relu_(torch.baddbmm(b1.contiguous(), x, w1))  # a stride-0 bias is several times slower
-        w_coord = self.trunk.weight[:, :width]
-        fused_w = w_coord @ lin2.weight
-        b2 = (lin2.bias @ w_coord.T + biases["trunk"])[:, None, :]
-        h = torch.relu_(torch.baddbmm(b2, h, fused_w.T.expand(p, -1, -1)))
-        b3 = mid.bias.expand(p, 1, -1)
-        if "head" in biases:
-            b3 = b3 + biases["head"][:, None, :]
-        h = torch.relu_(torch.baddbmm(b3.contiguous(), h, mid.weight.T.expand(p, -1, -1)))
+        if "gate" in t:
+            w1 = w1 * t["gate"][:, None, :]
+        h = torch.relu_(torch.baddbmm(t["b1"][:, None, :].contiguous(), x, w1))  # a stride-0 bias is slower
+        h = torch.relu_(torch.baddbmm(t["b2"][:, None, :], h, t["w2"].T.expand(p, -1, -1)))
+        h = torch.relu_(torch.baddbmm(t["b3"][:, None, :].contiguous(), h, mid.weight.T.expand(p, -1, -1)))
         out = torch.addmm(last.bias, h.reshape(p * n, -1), last.weight.T).reshape(p, n, 2)
         return out[..., 0], out[..., 1]
 
@@ -318,24 +323,14 @@ class FFKSMField(nn.Module):
             >>> s.shape
             torch.Size([5])
         """
-        width = self.trunk.out_features
-        biases = self.pose_biases(q)
-        lin1, lin2 = self.coord_encoder[0], self.coord_encoder[2]
-        mid, last = self.head[1], self.head[3]
-        x = positional_encoding(frame_points, self.num_frequencies)  # (N, C)
-        h = x @ lin1.weight.T
-        if "gate" in biases:
-            gate = biases["gate"]
-            h = (h + lin1.bias) * gate.index_select(0, pose) + biases["coord"].index_select(0, pose)
-        else:
-            b1 = lin1.bias + biases["coord"] if "coord" in biases else lin1.bias.expand(len(q), -1)
-            h = h + b1.index_select(0, pose)
-        h = torch.relu(h)
-        w_coord = self.trunk.weight[:, :width]
-        b2 = lin2.bias @ w_coord.T + biases["trunk"]
-        h = torch.relu(h @ (w_coord @ lin2.weight).T + b2.index_select(0, pose))
-        b3 = mid.bias + biases["head"] if "head" in biases else mid.bias.expand(len(q), -1)
-        h = torch.relu(h @ mid.weight.T + b3.index_select(0, pose))
+        t = self._layer_terms(q)
+        lin1, mid, last = self.coord_encoder[0], self.head[1], self.head[3]
+        h = positional_encoding(frame_points, self.num_frequencies) @ lin1.weight.T  # (N, width)
+        if "gate" in t:
+            h = h * t["gate"].index_select(0, pose)
+        h = torch.relu(h + t["b1"].index_select(0, pose))
+        h = torch.relu(h @ t["w2"].T + t["b2"].index_select(0, pose))
+        h = torch.relu(h @ mid.weight.T + t["b3"].index_select(0, pose))
         out = torch.addmm(last.bias, h, last.weight.T)
         return out[:, 0], out[:, 1]
 

@@ -54,7 +54,8 @@ def render_pixels(render: RayRenderer, q: torch.Tensor, which: torch.Tensor, out
         if widest:
             idx = order[p0:p1, :widest]
             values = render(q[p0:p1], idx)
-            real = torch.arange(widest, device=q.device)[None, :] < which[p0:p1].sum(1, keepdim=True)
+            have = torch.tensor(counts[p0:p1], device=q.device)[:, None]
+            real = torch.arange(widest, device=q.device)[None, :] < have
             rows = torch.arange(p0, p1, device=q.device)[:, None].expand_as(idx)
             out[rows[real], idx[real]] = values[real]
         p0 = p1

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import lightning as L
 import torch
 from torch import nn
@@ -72,7 +74,7 @@ class FFKSMModule(L.LightningModule):
             ``field.virtual_frame_prior=auto`` on data without kinematics, the joint-convention check
             (``selfmodel.ffksm.convention``, on the first ``convention_frames``).
         occupancy: empty-space skipping in training, :class:`~selfmodel.ffksm.occupancy.TrainingOccupancy`
-            fields (``start`` null or absent: ``warmup_steps``); None: off.
+            fields (``start`` None: ``warmup_steps``); None: off.
     """
 
     def __init__(
@@ -110,10 +112,9 @@ class FFKSMModule(L.LightningModule):
         if rays_per_image < 1:
             raise ValueError(f"model.rays_per_image must be >= 1, got {rays_per_image}")
         self.save_hyperparameters(ignore=["pipeline"])
-        occ = dataclass_settings(TrainingOccupancy, occupancy, "model.module.occupancy", "an occupancy setting")
-        if occ.get("start") is None:
-            occ["start"] = warmup_steps
-        self.train_occupancy = TrainingOccupancy(**occ)
+        occ = TrainingOccupancy(**dataclass_settings(TrainingOccupancy, occupancy, "model.module.occupancy",
+                                                     "an occupancy setting"))
+        self.train_occupancy = occ if occ.start is not None else replace(occ, start=warmup_steps)
         self.cam = CameraSpec() if camera is None else camera_from_mapping(camera, "model.module.camera")
         self.field = FFKSMField(**(field or {}))
         composite = dict(renderer or {})

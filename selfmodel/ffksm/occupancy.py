@@ -21,9 +21,9 @@ sphere, less of it. The grid is made from the field, not from the data, so it fo
 **In training** (:class:`TrainingOccupancy`, ``model.module.occupancy``) the grid is remade every ``every`` steps
 from the field as it is then, at the most recent training poses, as instant-NGP keeps its grid up to date. A
 skipped sample has zero density and no gradient, which is safe where the target is 0 (it adds less than the
-threshold, and if the field grows there the next grid keeps the cell and the loss pushes it down); on rays
-whose target is robot every sample is kept (``keep_robot_rays``), so a part the grid has not yet found can
-still grow.
+threshold, and if the field grows there the next grid keeps the cell and the loss pushes it down). With
+``keep_robot_rays`` every sample of the rays whose target is robot is kept too, so that a part the grid has not
+found can grow; it measured no better per step at 1.6x the cost, so the config leaves it off.
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ class TrainingOccupancy:
 
     Attributes:
         enabled: skip samples in empty cells after ``start`` steps (false: every sample, as FFKSM).
-        start: first step that skips (null in the config: the end of the warm-up).
+        start: first step that skips (None: the end of the warm-up, set by the module).
         every: steps between two grids of the field.
         poses: the grid is the union over this many most recent training poses.
         resolution, threshold, dilation: as :func:`occupancy_grid`.
@@ -79,7 +79,7 @@ class TrainingOccupancy:
     """
 
     enabled: bool = False
-    start: int = 200
+    start: int | None = None
     every: int = 50
     poses: int = 64
     resolution: int = 24
@@ -95,6 +95,8 @@ class TrainingOccupancy:
             raise ValueError(f"{key}.keep_robot_rays must be true or false, got {self.keep_robot_rays!r}")
         for name, lo in (("start", 0), ("every", 1), ("poses", 1), ("resolution", 2), ("dilation", 0)):
             value = getattr(self, name)
+            if name == "start" and value is None:
+                continue
             if isinstance(value, bool) or not isinstance(value, int) or value < lo:
                 raise ValueError(f"{key}.{name} must be an integer >= {lo}, got {value!r}")
         t = self.threshold
