@@ -187,6 +187,16 @@ class FrameDataModule(L.LightningDataModule):
             drop_last=shuffle and len(dataset) >= batch_size,
         )
 
+    def split_truth(self, split: str) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """What the split's samples hold besides images, straight from its renders (no frame is made):
+        joint angles (N, J), true robot masks (N, 1, H, W) in {0, 1} and end-effector positions (N, 3), float32
+        as in the loader's batches."""
+        self.setup()
+        r = self.renders[split]
+        return (torch.from_numpy(np.ascontiguousarray(r.q)).float(),
+                torch.from_numpy(np.ascontiguousarray(r.robot_mask))[:, None].float(),
+                torch.from_numpy(np.ascontiguousarray(r.ee)).float())
+
     def loader(self, split: str, batch_size: int | None = None, shuffle: bool = False) -> DataLoader:
         """A loader over a whole split in a fixed order (epoch 0), e.g. for scoring."""
         return self._loader(self.dataset(split), batch_size or self.eval_batch_size, shuffle)

@@ -11,6 +11,7 @@ from rich.progress import track
 
 from selfmodel.ffksm import figures
 from selfmodel.ffksm.module import FFKSMModule
+from selfmodel.ffksm.occupancy import OccupancyGrid
 from selfmodel.ffksm.render import alpha_from_density
 from selfmodel.metrics.mask import mask_f1, mask_iou, mask_mse
 from selfmodel.metrics.shape import chamfer_l2, links_occupancy, voxel_grid, voxel_iou
@@ -36,6 +37,22 @@ def pipeline_masks(
     return torch.cat(qs), torch.cat(masks), torch.cat(gts)
 
 
+def training_masks(module: FFKSMModule, datamodule) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The pipeline's masks of every training frame (the nearest-neighbour baseline's masks), like
+    :func:`pipeline_masks` over the training split; when the self-model's memo kept all of them (a frozen
+    pipeline after a training run that saw every frame of epoch 0), taken from it and the renders without
+    making a single image.
+
+    Returns:
+        q (N, J), pipeline masks (N, 1, H, W) bool, ground-truth masks (N, 1, H, W) bool.
+    """
+    q, gt, _ = datamodule.split_truth("train")
+    kept = None if module.train_pipeline else module.train_masks.first(len(q))
+    if kept is not None and kept.shape[1:] == gt.shape[1:]:
+        return q, kept, gt.bool()
+    return pipeline_masks(module, datamodule.loader("train", batch_size=256), training_split=True)
+
+
 def reference_poses(q: torch.Tensor, n: int) -> torch.Tensor:
     """``n`` poses spread evenly through ``q`` (N, J) (all of them when N <= n): the poses an occupancy grid
     of the field is made at (:func:`selfmodel.ffksm.occupancy.occupancy_grid`).
@@ -58,18 +75,36 @@ def nearest_pose_indices(train_q: torch.Tensor, test_q: torch.Tensor) -> torch.T
 
 @torch.no_grad()
 def predicted_occupancy(
-    module: FFKSMModule, q: torch.Tensor, points: torch.Tensor, threshold: float
+    module: FFKSMModule, q: torch.Tensor, points: torch.Tensor, threshold: float,
+    occupancy: OccupancyGrid | None = None,
 ) -> torch.Tensor:
-    """Which of ``points`` (N, 3) the field says are inside the body at pose ``q`` (4,): alpha > threshold."""
-    occ = []
-    for s in range(0, len(points), 200_000):
-        sigma, _ = module.field(points[None, s : s + 200_000], q[None])
-        occ.append(alpha_from_density(sigma[0], activation=module.renderer.activation) > threshold)
-    return torch.cat(occ)
+    """Which of ``points`` (N, 3) the field says are inside the body at pose ``q`` (4,): alpha > threshold.
+
+    With ``occupancy`` (the scoring grid of this field) the field is evaluated only at points in cells the
+    grid calls occupied; the others are empty (the grid marks every cell where alpha >= its threshold, far
+    below ``threshold``, at a reference pose, dilated)."""
+    act = module.renderer.activation
+    if occupancy is None:
+        occ = []
+        for s in range(0, len(points), 200_000):
+            sigma, _ = module.field(points[None, s : s + 200_000], q[None])
+            occ.append(alpha_from_density(sigma[0], activation=act) > threshold)
+        return torch.cat(occ)
+    frame = module.field.query_points(points[None], q[None])[0]
+    where = occupancy(frame).nonzero()[:, 0]
+    occ = torch.zeros(len(points), dtype=torch.bool)
+    for s in range(0, len(where), 200_000):
+        part = where[s : s + 200_000]
+        sigma, _ = module.field.forward_points(frame[part], torch.zeros(len(part), dtype=torch.long), q[None])
+        occ[part] = alpha_from_density(sigma, activation=act) > threshold
+    return occ
 
 
-def evaluate_morphology(module: FFKSMModule, datamodule, q: torch.Tensor, ee: torch.Tensor, ecfg) -> dict:
-    """3-D errors on the first ``n_3d_poses`` test poses (needs the simulator's ground truth)."""
+def evaluate_morphology(
+    module: FFKSMModule, datamodule, q: torch.Tensor, ee: torch.Tensor, ecfg, occupancy: OccupancyGrid | None = None
+) -> tuple[dict, list]:
+    """3-D errors on the first ``n_3d_poses`` test poses (needs the simulator's ground truth); ``occupancy``:
+    the scoring grid (:func:`predicted_occupancy`)."""
     sim = datamodule.simulator
     radius = float(datamodule.workspace_radius)
     grid = voxel_grid(radius, int(ecfg.voxel_resolution))
@@ -78,7 +113,7 @@ def evaluate_morphology(module: FFKSMModule, datamodule, q: torch.Tensor, ee: to
     n = min(int(ecfg.n_3d_poses), len(q))
     for k in track(range(n), description="3-D morphology", transient=True):
         qk = q[k]
-        occ = predicted_occupancy(module, qk, grid, float(ecfg.density_threshold))
+        occ = predicted_occupancy(module, qk, grid, float(ecfg.density_threshold), occupancy)
         gt_occ = torch.from_numpy(links_occupancy(sim, qk.numpy(), grid.numpy()))
         surface = torch.from_numpy(sim.surface_points(qk.numpy(), int(ecfg.n_surface_points), rng=k))
         pred_pts = grid[occ]
@@ -104,15 +139,8 @@ def evaluate_ffksm(module: FFKSMModule, datamodule, out_dir: Path, cfg) -> dict:
     out_dir = Path(out_dir)
     module.eval()
     ecfg = cfg.model.evaluation
-    train_q, train_masks, train_gt = pipeline_masks(
-        module, datamodule.loader("train", batch_size=256), training_split=True
-    )
-    test_q, test_gt, test_ee = [], [], []
-    for batch in datamodule.test_dataloader():
-        test_q.append(batch["q"])
-        test_gt.append(batch["mask"])
-        test_ee.append(batch["ee"])
-    q, gt, ee = torch.cat(test_q), torch.cat(test_gt), torch.cat(test_ee)
+    train_q, train_masks, train_gt = training_masks(module, datamodule)
+    q, gt, ee = datamodule.split_truth("test")  # scored against the clean truth: no test image is made
     occupancy = None
     if ecfg.get("occupancy", False):  # empty-space skipping (selfmodel.ffksm.occupancy)
         occupancy = module.occupancy_grid(
@@ -148,7 +176,7 @@ def evaluate_ffksm(module: FFKSMModule, datamodule, out_dir: Path, cfg) -> dict:
     }
     examples = []
     if hasattr(datamodule, "simulator") and np.isfinite(ee.numpy()).all():
-        morph, examples = evaluate_morphology(module, datamodule, q, ee, ecfg)
+        morph, examples = evaluate_morphology(module, datamodule, q, ee, ecfg, occupancy)
         metrics.update(morph)
     n_pic = int(ecfg.n_picture_poses)
     figures.mask_grid(gt[:n_pic], pred[:n_pic], out_dir / "test_masks.png")

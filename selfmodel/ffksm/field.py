@@ -84,6 +84,45 @@ KINEMATIC_INJECTIONS = ("trunk", "every_layer", "gated")
 VIRTUAL_FRAME_MODES = (True, False, "auto")
 
 
+class _PoseBias:
+    """Adds per-pose rows (P, C) to the rows (N, C) of points, each point with its pose (``pose`` (N,), sorted
+    ascending, as ``nonzero`` of a (P, samples) mask gives it).
+
+    Without a gradient, each pose's row is added in place to its run of points: no gathered (N, C) copy, half
+    the memory traffic of a gather and an add (scoring renders hundreds of millions of points). With one, the
+    rows are gathered into the product's bias (``addmm``), whose backward is an ``index_add``; the values are
+    the same either way (a sum of the same two terms).
+    """
+
+    def __init__(self, pose: torch.Tensor, n_poses: int) -> None:
+        self.pose = pose
+        self.grad = torch.is_grad_enabled()
+        if not self.grad:
+            if len(pose) > 1 and not bool((pose[1:] >= pose[:-1]).all()):
+                raise ValueError("forward_points: pose must be sorted ascending (points grouped by pose)")
+            ends = torch.searchsorted(pose, torch.arange(1, n_poses + 1, device=pose.device)).tolist()
+            self.runs = [(s, e) for s, e in zip([0, *ends[:-1]], ends, strict=True)]
+
+    def __call__(self, h: torch.Tensor, rows: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:
+        """h * gain[pose] + rows[pose] (gain: (P, C) or None)."""
+        if self.grad:
+            if gain is not None:
+                h = h * gain.index_select(0, self.pose)
+            return h + rows.index_select(0, self.pose)
+        for p, (s, e) in enumerate(self.runs):
+            if e > s:
+                if gain is not None:
+                    h[s:e].mul_(gain[p])
+                h[s:e].add_(rows[p])
+        return h
+
+    def linear(self, x: torch.Tensor, weight: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+        """x @ weight.T + rows[pose]."""
+        if self.grad:
+            return torch.addmm(rows.index_select(0, self.pose), x, weight.T)
+        return self(x @ weight.T, rows)
+
+
 class FFKSMField(nn.Module):
     """The self-model's networks.
 
@@ -312,7 +351,8 @@ class FFKSMField(nn.Module):
 
         Args:
             frame_points: (N, 3) points already in the field's own frame (:meth:`query_points`).
-            pose: (N,) long, which row of ``q`` each point belongs to.
+            pose: (N,) long, which row of ``q`` each point belongs to, sorted ascending (points grouped by
+                pose, as ``nonzero`` of a (P, samples) mask gives them).
             q: (P, n_joints) joint angles, radians.
         Returns:
             sigma (N,) raw density, vis (N,) visibility logit.
@@ -325,13 +365,15 @@ class FFKSMField(nn.Module):
         """
         t = self._layer_terms(q)
         lin1, mid, last = self.coord_encoder[0], self.head[1], self.head[3]
-        h = positional_encoding(frame_points, self.num_frequencies) @ lin1.weight.T  # (N, width)
+        x = positional_encoding(frame_points, self.num_frequencies)
+        add = _PoseBias(pose, len(q))
         if "gate" in t:
-            h = h * t["gate"].index_select(0, pose)
-        h = torch.relu(h + t["b1"].index_select(0, pose))
-        h = torch.relu(h @ t["w2"].T + t["b2"].index_select(0, pose))
-        h = torch.relu(h @ mid.weight.T + t["b3"].index_select(0, pose))
-        out = torch.addmm(last.bias, h, last.weight.T)
+            h = add(x @ lin1.weight.T, t["b1"], gain=t["gate"])
+        else:
+            h = add.linear(x, lin1.weight, t["b1"])
+        h = add.linear(h.relu_(), t["w2"], t["b2"])
+        h = add.linear(h.relu_(), mid.weight, t["b3"])
+        out = torch.addmm(last.bias, h.relu_(), last.weight.T)
         return out[:, 0], out[:, 1]
 
     def forward_reference(self, points: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -28,6 +28,12 @@ class MaskMemo:
     def clear(self) -> None:
         self._masks.clear()
 
+    def first(self, n: int) -> torch.Tensor | None:
+        """The masks (n, 1, H, W) bool of frames 0 .. n-1 when the memo holds every one of them, else None."""
+        if n < 1 or any(i not in self._masks for i in range(n)):
+            return None
+        return torch.stack([self._masks[i] for i in range(n)])
+
     def masks(self, batch: dict, pipeline) -> torch.Tensor:
         """The pipeline's masks (B, 1, H, W) for ``batch``, from the memo where it has them.
 

@@ -75,6 +75,10 @@ class FFKSMModule(L.LightningModule):
             (``selfmodel.ffksm.convention``, on the first ``convention_frames``).
         occupancy: empty-space skipping in training, :class:`~selfmodel.ffksm.occupancy.TrainingOccupancy`
             fields (``start`` None: ``warmup_steps``); None: off.
+        render_chunk_points: samples per field call when rendering whole images (scoring, validation,
+            grids). 100,000 keeps each temporary (samples x width floats) under glibc's 32 MB mmap threshold:
+            larger ones are mapped and unmapped per call, and their page faults cost as much system time as
+            the field's arithmetic (measured in docs/architecture.md, "Scoring speed").
     """
 
     def __init__(
@@ -92,7 +96,7 @@ class FFKSMModule(L.LightningModule):
         lr_final: float = 1e-4,
         decay_steps: int = 3000,
         collapse_patience: int = 50,
-        render_chunk_points: int = 400_000,
+        render_chunk_points: int = 100_000,
         eval_coarse_to_fine: bool = True,
         coarse_threshold: float = 0.02,
         coarse_dilation: int = 3,

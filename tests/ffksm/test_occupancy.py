@@ -1,15 +1,18 @@
 """Empty-space skipping: the occupancy grid of a field, and renders that skip its empty cells."""
 
+from types import SimpleNamespace
+
 import pytest
 import torch
 from torch import nn
 
 from selfmodel.config_check import ConfigError, check_config
-from selfmodel.ffksm.evaluate import reference_poses
-from selfmodel.ffksm.field import rotate_into_virtual_frame, rotate_out_of_virtual_frame
+from selfmodel.ffksm.evaluate import predicted_occupancy, reference_poses
+from selfmodel.ffksm.field import FFKSMField, rotate_into_virtual_frame, rotate_out_of_virtual_frame
 from selfmodel.ffksm.occupancy import OccupancyGrid, cell_centres, dilate_grid, occupancy_grid
 from selfmodel.ffksm.samplers import sample_pixels
 from selfmodel.ffksm.static import StaticParts
+from selfmodel.metrics.shape import voxel_grid
 from tests.helpers import TINY, compose_config, small_ffksm
 
 
@@ -151,3 +154,34 @@ def test_bad_occupancy_settings_are_refused_in_one_line(tmp_path, override, mess
     with pytest.raises(ConfigError, match=message) as info:
         check_config(cfg, "train")  # train.py scores after training
     assert "\n" not in str(info.value)
+
+
+def test_morphology_with_the_grid_finds_the_same_voxels_with_fewer_points():
+    field = BallField()
+    module = SimpleNamespace(field=field, renderer=SimpleNamespace(activation="relu"))
+    q = torch.tensor([0.4, -0.3, 0.2, 0.1])
+    points = voxel_grid(0.3, 24)
+    full = predicted_occupancy(module, q, points, 0.5)
+    asked_full, field.points = field.points, 0
+    grid = occupancy_grid(field, q[None], 0.3, 16, 1e-4, 1, activation="relu")
+    field.points = 0
+    skipped = predicted_occupancy(module, q, points, 0.5, occupancy=grid)
+    assert int(full.sum()) > 0 and torch.equal(skipped, full)
+    assert field.points < asked_full / 3  # only points in the ball's (dilated) cells were asked
+
+
+@pytest.mark.parametrize("injection", ["trunk", "every_layer", "gated"])
+def test_flat_field_without_gradient_equals_the_flat_field_with_it(injection):
+    torch.manual_seed(0)
+    field = FFKSMField(width=16, num_frequencies=3, n_joints=4, kinematic_injection=injection)
+    q = torch.rand(3, 4)
+    pose = torch.tensor([0, 0, 0, 2, 2, 2, 2])  # pose 1 has no points
+    pts = torch.rand(7, 3) - 0.5
+    with torch.no_grad():
+        s0, v0 = field.forward_points(pts, pose, q)
+    s1, v1 = field.forward_points(pts, pose, q)
+    assert s1.requires_grad
+    torch.testing.assert_close(s0, s1.detach(), rtol=0, atol=1e-6)
+    torch.testing.assert_close(v0, v1.detach(), rtol=0, atol=1e-6)
+    with torch.no_grad(), pytest.raises(ValueError, match="sorted"):
+        field.forward_points(pts, pose.flip(0), q)
