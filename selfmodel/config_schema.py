@@ -199,6 +199,7 @@ RULES: dict[str, Rule] = {
     "model.evaluation.heldout_grid": Bool(),
     "model.evaluation.fold_batchnorm": Bool(),
     "model.evaluation.net_batch": Int(1, null=True),
+    "model.evaluation.num_threads": Int(1, null=True),
     "model.evaluation.occupancy": Bool(),
     "model.evaluation.occupancy_resolution": Int(1),
     "model.evaluation.occupancy_poses": Int(1),

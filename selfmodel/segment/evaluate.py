@@ -14,7 +14,8 @@ from __future__ import annotations
 import csv
 import io
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -205,6 +206,39 @@ def scoring_segmenter(model: nn.Module, evaluation: Mapping[str, Any] | None = N
     return InferenceSegmenter(net.eval(), chunk)
 
 
+def scoring_threads_setting(evaluation: Mapping[str, Any] | None) -> int | None:
+    """``model.evaluation.num_threads``: torch's thread count while the segmenters score (an integer >= 1), or
+    None (absent or null) for the run's own ``num_threads``."""
+    n = (evaluation or {}).get("num_threads")
+    if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+        raise ValueError(f"model.evaluation.num_threads must be an integer >= 1 or null, got {n!r}")
+    return n
+
+
+@contextmanager
+def torch_threads(n: int | None) -> Iterator[None]:
+    """Run the block at ``n`` torch threads (None: as it is), then restore the count before it.
+
+    Measured not to change the scores: all test/... metrics, ``segmentation.csv`` and the picture grids of the
+    2,000-frame folder are bit-identical at one and two threads (docs/segmenter.md, "Scoring speed").
+
+    Example:
+        >>> before = torch.get_num_threads()
+        >>> with torch_threads(1):
+        ...     torch.get_num_threads()
+        1
+        >>> torch.get_num_threads() == before
+        True
+    """
+    before = torch.get_num_threads()
+    if n is not None:
+        torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
 def evaluate_segmenter(
     model: nn.Module, datamodule, out_dir: str | os.PathLike, cfg=None
 ) -> dict[str, float]:
@@ -217,10 +251,15 @@ def evaluate_segmenter(
     false: scoring one folder should not re-run the whole grid), every ``cfg.model.evaluation.grid``
     background x corruption is also scored on the first ``n_poses`` test poses (after
     ``cfg.model.evaluation.denoise``, default the run's denoiser), under keys ``test/{bg}/{corruption}/...``.
+    Everything runs at ``cfg.model.evaluation.num_threads`` torch threads (:func:`torch_threads`).
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     ev = (cfg.model.get("evaluation") if cfg is not None else None) or {}
+    with torch_threads(scoring_threads_setting(ev)):
+        return _evaluate_segmenter(model, datamodule, Path(out_dir), cfg, ev)
+
+
+def _evaluate_segmenter(model: nn.Module, datamodule, out: Path, cfg, ev: Mapping[str, Any]) -> dict[str, float]:
+    out.mkdir(parents=True, exist_ok=True)
     denoiser = _instantiate(cfg.get("denoise")) if cfg is not None else None
     threshold = 0.35
     if cfg is not None and cfg.get("segment") is not None and "threshold" in cfg.segment:
