@@ -15,7 +15,9 @@ Times what ``python evaluate.py model=segmenter ckpt_path=CKPT data=labelled dat
   against per-frame confusion counts summed per family (:mod:`selfmodel.segment.scores`), on the same masks;
 - the whole command as a user runs it, in this checkout and, with ``--baseline``, in another one (e.g. main
   before the change), alternating, ``--repeats`` times each; then the largest difference between the
-  ``test/...`` metrics the two wrote.
+  ``test/...`` metrics the two wrote, and how many of ``segmentation.csv`` and the picture grids are the same
+  bytes. ``--scoring-threads`` sets this checkout's ``model.evaluation.num_threads`` (the scoring thread count,
+  default 2 in the config) and adds a row of the inference form at that count.
 
 Prints timings; never asserts them. On a shared machine read the CPU seconds and the ratios of one run.
 """
@@ -77,9 +79,12 @@ def run_child(cmd: list[str], cwd: Path, threads: int) -> tuple[float, float, st
     return wall, cpu, done.stdout
 
 
-def command(folder: str, ckpt: str, threads: int, out: Path) -> list[str]:
+def command(folder: str, ckpt: str, threads: int, out: Path, scoring: str | None = None) -> list[str]:
+    """The user's command; ``scoring``: ``model.evaluation.num_threads`` (None: not passed, the checkout's default;
+    a checkout before that key existed scores at ``num_threads``)."""
+    extra = [] if scoring is None else [f"model.evaluation.num_threads={scoring}"]
     return [sys.executable, "evaluate.py", "model=segmenter", f"ckpt_path={ckpt}", "data=labelled",
-            f"data.path={folder}", f"num_threads={threads}", "data.progress=false", f"hydra.run.dir={out}"]
+            f"data.path={folder}", f"num_threads={threads}", "data.progress=false", f"hydra.run.dir={out}", *extra]
 
 
 def metric_diff(a: Path, b: Path) -> str:
@@ -90,7 +95,10 @@ def metric_diff(a: Path, b: Path) -> str:
         return "the two runs wrote different metric keys"
     same = sum(ma[k] == mb[k] for k in keys)
     worst = max(abs(ma[k] - mb[k]) for k in keys)
-    return f"{len(keys)} test/ metrics: {same} bit-identical, largest |difference| {worst:.3g}"
+    files = sorted(p.name for p in a.parent.glob("segmentation*") if p.suffix in (".csv", ".png"))
+    equal = sum((b.parent / f).is_file() and (a.parent / f).read_bytes() == (b.parent / f).read_bytes() for f in files)
+    return (f"{len(keys)} test/ metrics: {same} bit-identical, largest |difference| {worst:.3g}; "
+            f"{equal} of {len(files)} tables and picture grids byte-identical")
 
 
 def main() -> None:
@@ -102,7 +110,14 @@ def main() -> None:
     parser.add_argument("--batch", type=int, default=32, help="loader batch (data.eval_batch_size)")
     parser.add_argument("--repeats", type=int, default=2, help="runs of the whole command per checkout")
     parser.add_argument("--baseline", default=None, help="another checkout to run the same command in")
+    parser.add_argument("--scoring-threads", default=None,
+                        help="model.evaluation.num_threads of this checkout's command and of a second "
+                             "inference-form row (default: --threads; 'config': the config's own, 2); the "
+                             "baseline scores at --threads")
     args = parser.parse_args()
+    scoring = str(args.threads) if args.scoring_threads is None else args.scoring_threads
+    scoring_arg = None if scoring == "config" else scoring
+    scoring_n = 2 if scoring == "config" else int(scoring)
     torch.set_num_threads(args.threads)
     folder = str(Path(args.folder).resolve())
     ckpt = str((ROOT / args.ckpt).resolve()) if not Path(args.ckpt).is_absolute() else args.ckpt
@@ -146,12 +161,23 @@ def main() -> None:
                     out = fast[c](image)
                 diff[c] = max(diff[c], float((out - ref).abs().max()))
                 masks[c].append(logits_to_mask(out))
+    if scoring_n != args.threads:  # the inference form at the scoring thread count, on the same batches
+        best = min(chunks, key=lambda c: clocks[c].cpu)
+        more = Clock()
+        torch.set_num_threads(scoring_n)
+        with torch.no_grad(), more:
+            flipped = [logits_to_mask(fast[best](b["image"])) for b in batches]
+        torch.set_num_threads(args.threads)
     ref_mask = torch.cat(masks["ref"])
     rows.append((f"network: SegmenterNet, batches of {args.batch} (before)", clocks["ref"], None, ""))
     for c in chunks:
         flips = int((torch.cat(masks[c]) != ref_mask).sum())
         rows.append((f"network: inference form, {c} frames per call", None, clocks[c],
                      f"max |logit diff| {diff[c]:.1e}, {flips} of {ref_mask.numel():,} pixels flipped"))
+    if scoring_n != args.threads:
+        same = bool(torch.equal(torch.cat(flipped), torch.cat(masks[best])))
+        rows.append((f"network: inference form, {best} per call, at {scoring_n} threads", None, more,
+                     f"masks {'bit-identical to' if same else 'DIFFERENT from'} {args.threads} thread(s)"))
 
     target = torch.cat([b["mask"] for b in batches])
     families = labelled.families or []
@@ -181,7 +207,8 @@ def main() -> None:
             for r in range(args.repeats):
                 order = [k for k in ("before", "after") if trees[k]]
                 for k in order if r % 2 == 0 else order[::-1]:
-                    c = child(trees[k], command(folder, ckpt, args.threads, Path(tmp) / f"{k}{r}"))
+                    own = scoring_arg if k == "after" else None
+                    c = child(trees[k], command(folder, ckpt, args.threads, Path(tmp) / f"{k}{r}", own))
                     whole[k].wall += c.wall / args.repeats
                     whole[k].cpu += c.cpu / args.repeats
             note = ""
@@ -189,8 +216,8 @@ def main() -> None:
                 note = metric_diff(Path(tmp) / "before0" / "metrics.json", Path(tmp) / "after0" / "metrics.json")
         rows.append((f"whole command (mean of {args.repeats})", whole.get("before"), whole["after"], note))
 
-    table = Table(title=f"Scoring {folder} at {args.threads} thread(s); load average {load_start:.1f} at the start, "
-                        f"{os.getloadavg()[0]:.1f} at the end")
+    table = Table(title=f"Scoring {folder} at {args.threads} thread(s) (after: scoring at {scoring}); "
+                        f"load average {load_start:.1f} at the start, {os.getloadavg()[0]:.1f} at the end")
     for col in ("stage", "before: wall s", "before: CPU s", "after: wall s", "after: CPU s", "CPU before / after",
                 "check"):
         table.add_column(col, justify="left" if col in ("stage", "check") else "right")

@@ -23,6 +23,7 @@ import math
 import os
 import shutil
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -151,21 +152,47 @@ def read_mask(path: Path, shape: tuple[int, int]) -> np.ndarray:
     return arr == 255
 
 
-def read_labelled(path: str | os.PathLike) -> LabelledSet:
-    """Read and check a labelled folder (see the module docstring); frames keep their size."""
+def _read_pair(root: Path, index: int) -> tuple[np.ndarray | Exception, np.ndarray | Exception | None]:
+    """Frame ``index`` and its mask (checked against the frame's size), or the error each raised."""
+    try:
+        rgb = _read_rgb(root / "frames" / _name(index))
+    except (FileNotFoundError, ValueError) as err:
+        return err, None
+    try:
+        return rgb, read_mask(root / "masks" / _name(index), rgb.shape[:2])
+    except (FileNotFoundError, ValueError) as err:
+        return rgb, err
+
+
+def read_labelled(path: str | os.PathLike, threads: int | None = None) -> LabelledSet:
+    """Read and check a labelled folder (see the module docstring); frames keep their size.
+
+    The PNGs are decoded by ``threads`` threads (default: the CPUs this process may use, at most 4; OpenCV
+    decodes without holding Python's lock); the checks run in index order, so the error raised is the one of
+    the first bad frame, as when read one by one.
+    """
     root = Path(path).expanduser()
     if not root.is_dir():
         raise FileNotFoundError(f"data.path {root} is not a folder (a labelled folder: frames/, masks/, joints.csv)")
     indices, q = _read_joints(root / "joints.csv")
     families = _read_families(root / "families.csv", indices)
-    frames, masks = [], []
-    for i in indices:
-        rgb = _read_rgb(root / "frames" / _name(int(i)))
-        if frames and rgb.shape != frames[0].shape:
-            raise ValueError(f"{root / 'frames' / _name(int(i))}: {rgb.shape[1]}x{rgb.shape[0]}, the first frame is "
-                             f"{frames[0].shape[1]}x{frames[0].shape[0]}; all frames must be one size")
-        frames.append(rgb)
-        masks.append(read_mask(root / "masks" / _name(int(i)), rgb.shape[:2]))
+    n_threads = threads or min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
+    pool = ThreadPoolExecutor(max_workers=max(1, n_threads))
+    try:
+        pairs = pool.map(lambda i: _read_pair(root, int(i)), indices)
+        frames, masks = [], []
+        for i, (rgb, mask) in zip(indices, pairs, strict=True):
+            if isinstance(rgb, Exception):
+                raise rgb
+            if frames and rgb.shape != frames[0].shape:
+                raise ValueError(f"{root / 'frames' / _name(int(i))}: {rgb.shape[1]}x{rgb.shape[0]}, the first frame "
+                                 f"is {frames[0].shape[1]}x{frames[0].shape[0]}; all frames must be one size")
+            if isinstance(mask, Exception):
+                raise mask
+            frames.append(rgb)
+            masks.append(mask)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)  # a bad frame stops the reading of those after it
     return LabelledSet(np.stack(frames), np.stack(masks), q, indices, families)
 
 
