@@ -14,8 +14,7 @@ from __future__ import annotations
 import csv
 import io
 import os
-from collections.abc import Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +27,7 @@ from selfmodel.atomic import atomic_write_text
 from selfmodel.data.dataset import CompositedDataset
 from selfmodel.guards import guard_stage
 from selfmodel.segment.color import ColorThresholdSegmenter
-from selfmodel.segment.inference import InferenceSegmenter
+from selfmodel.segment.inference import AtThreads, InferenceSegmenter
 from selfmodel.segment.net import SegmenterNet
 from selfmodel.segment.scores import confusion_counts, iou_f1
 from selfmodel.segment.visualize import save_segmentation_grid
@@ -192,8 +191,11 @@ def _instantiate(node):
 def scoring_segmenter(model: nn.Module, evaluation: Mapping[str, Any] | None = None) -> nn.Module:
     """The segmenter that scores ``model``: its network in inference form (:class:`InferenceSegmenter`: BatchNorm
     folded, ``evaluation.net_batch`` frames per call) when ``evaluation.fold_batchnorm`` (default true) and
-    ``model`` holds a :class:`SegmenterNet` as ``net``; else ``model`` itself."""
+    ``model`` holds a :class:`SegmenterNet` as ``net``; else ``model`` itself. Either runs at
+    ``evaluation.num_threads`` torch threads (:class:`AtThreads`; the loader, the colour threshold and the
+    counts stay at the run's own count: small per-frame operations only lose from a second thread)."""
     ev = evaluation or {}
+    threads = scoring_threads_setting(ev)
     fold = ev.get("fold_batchnorm", True)
     if not isinstance(fold, bool):
         raise ValueError(f"model.evaluation.fold_batchnorm must be true or false, got {fold!r}")
@@ -201,9 +203,8 @@ def scoring_segmenter(model: nn.Module, evaluation: Mapping[str, Any] | None = N
     if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
         raise ValueError(f"model.evaluation.net_batch must be an integer >= 1 or null, got {chunk!r}")
     net = getattr(model, "net", None)
-    if not fold or not isinstance(net, SegmenterNet):
-        return model
-    return InferenceSegmenter(net.eval(), chunk)
+    scorer = InferenceSegmenter(net.eval(), chunk) if fold and isinstance(net, SegmenterNet) else model
+    return scorer if threads is None else AtThreads(scorer, threads)
 
 
 def scoring_threads_setting(evaluation: Mapping[str, Any] | None) -> int | None:
@@ -213,30 +214,6 @@ def scoring_threads_setting(evaluation: Mapping[str, Any] | None) -> int | None:
     if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
         raise ValueError(f"model.evaluation.num_threads must be an integer >= 1 or null, got {n!r}")
     return n
-
-
-@contextmanager
-def torch_threads(n: int | None) -> Iterator[None]:
-    """Run the block at ``n`` torch threads (None: as it is), then restore the count before it.
-
-    Measured not to change the scores: all test/... metrics, ``segmentation.csv`` and the picture grids of the
-    2,000-frame folder are bit-identical at one and two threads (docs/segmenter.md, "Scoring speed").
-
-    Example:
-        >>> before = torch.get_num_threads()
-        >>> with torch_threads(1):
-        ...     torch.get_num_threads()
-        1
-        >>> torch.get_num_threads() == before
-        True
-    """
-    before = torch.get_num_threads()
-    if n is not None:
-        torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
 
 
 def evaluate_segmenter(
@@ -251,15 +228,10 @@ def evaluate_segmenter(
     false: scoring one folder should not re-run the whole grid), every ``cfg.model.evaluation.grid``
     background x corruption is also scored on the first ``n_poses`` test poses (after
     ``cfg.model.evaluation.denoise``, default the run's denoiser), under keys ``test/{bg}/{corruption}/...``.
-    Everything runs at ``cfg.model.evaluation.num_threads`` torch threads (:func:`torch_threads`).
     """
-    ev = (cfg.model.get("evaluation") if cfg is not None else None) or {}
-    with torch_threads(scoring_threads_setting(ev)):
-        return _evaluate_segmenter(model, datamodule, Path(out_dir), cfg, ev)
-
-
-def _evaluate_segmenter(model: nn.Module, datamodule, out: Path, cfg, ev: Mapping[str, Any]) -> dict[str, float]:
+    out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    ev = (cfg.model.get("evaluation") if cfg is not None else None) or {}
     denoiser = _instantiate(cfg.get("denoise")) if cfg is not None else None
     threshold = 0.35
     if cfg is not None and cfg.get("segment") is not None and "threshold" in cfg.segment:

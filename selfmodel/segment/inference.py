@@ -21,6 +21,9 @@ weights it was built from; build it again after they change.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -235,4 +238,59 @@ class InferenceSegmenter(nn.Module):
         return logits_to_mask(self.net(image, reference))
 
 
-__all__ = ["InferenceSegmenter", "InferenceSegmenterNet", "fold_batchnorm"]
+@contextmanager
+def torch_threads(n: int | None) -> Iterator[None]:
+    """Run the block at ``n`` torch threads (None: as it is), then restore the count before it.
+
+    Example:
+        >>> before = torch.get_num_threads()
+        >>> with torch_threads(1):
+        ...     torch.get_num_threads()
+        1
+        >>> torch.get_num_threads() == before
+        True
+    """
+    before = torch.get_num_threads()
+    if n is not None and n != before:
+        torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        if torch.get_num_threads() != before:
+            torch.set_num_threads(before)
+
+
+class AtThreads(nn.Module):
+    """A segmenter run at ``threads`` torch threads, the rest of the program at its own count.
+
+    For scoring: at 100 x 100 the network's convolutions gain from a second thread on a quiet machine, while the
+    per-frame work around it (the loader, the colour threshold) only pays the threads' synchronisation. Measured
+    not to change the masks (docs/segmenter.md, "Scoring speed": all test/... metrics, ``segmentation.csv`` and
+    the picture grids of the 2,000-frame folder bit-identical at one and two threads).
+
+    Args:
+        segmenter: ``forward(image, reference=None) -> (B, 1, H, W)``; threads: >= 1.
+
+    Example:
+        >>> seg = AtThreads(InferenceSegmenter(SegmenterNet(pe_bands=2, width=4).eval()), threads=1)
+        >>> seg(torch.rand(2, 3, 16, 16)).shape
+        torch.Size([2, 1, 16, 16])
+    """
+
+    def __init__(self, segmenter: nn.Module, threads: int) -> None:
+        super().__init__()
+        if threads < 1:
+            raise ValueError(f"threads must be >= 1, got {threads}")
+        self.segmenter, self.threads = segmenter, threads
+
+    @property
+    def uses_reference(self) -> bool:
+        return bool(getattr(self.segmenter, "uses_reference", False))
+
+    def forward(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
+        """The segmenter's mask (B, 1, H, W), computed at ``threads`` threads."""
+        with torch_threads(self.threads):
+            return self.segmenter(image, reference)
+
+
+__all__ = ["AtThreads", "InferenceSegmenter", "InferenceSegmenterNet", "fold_batchnorm", "torch_threads"]

@@ -1,4 +1,4 @@
-"""``model.evaluation.num_threads``: the segmenters score at that torch thread count, with the same scores and
+"""``model.evaluation.num_threads``: the learned segmenter scores at that torch thread count, with the same scores and
 pictures as at one thread, and the run's own count is restored afterwards."""
 
 from __future__ import annotations
@@ -10,7 +10,8 @@ import torch
 from omegaconf import OmegaConf
 from torch import nn
 
-from selfmodel.segment.evaluate import evaluate_segmenter, scoring_threads_setting, torch_threads
+from selfmodel.segment.evaluate import evaluate_segmenter, scoring_threads_setting
+from selfmodel.segment.inference import torch_threads
 from selfmodel.segment.learned import DEFAULT_CHECKPOINT, load_segmenter_net
 from tests.segment.synthetic import synthetic_arm
 
