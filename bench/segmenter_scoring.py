@@ -16,8 +16,9 @@ Times what ``python evaluate.py model=segmenter ckpt_path=CKPT data=labelled dat
 - the whole command as a user runs it, in this checkout and, with ``--baseline``, in another one (e.g. main
   before the change), alternating, ``--repeats`` times each; then the largest difference between the
   ``test/...`` metrics the two wrote, and how many of ``segmentation.csv`` and the picture grids are the same
-  bytes. ``--scoring-threads`` sets this checkout's ``model.evaluation.num_threads`` (the scoring thread count,
-  default 2 in the config) and adds a row of the inference form at that count.
+  bytes. ``--scoring-threads`` sets this checkout's ``model.evaluation.num_threads`` (the network's thread count
+  while scoring; the config's null is the run's ``num_threads``) and adds a row of the inference form at that
+  count.
 
 Prints timings; never asserts them. On a shared machine read the CPU seconds and the ratios of one run.
 """
@@ -112,12 +113,12 @@ def main() -> None:
     parser.add_argument("--baseline", default=None, help="another checkout to run the same command in")
     parser.add_argument("--scoring-threads", default=None,
                         help="model.evaluation.num_threads of this checkout's command and of a second "
-                             "inference-form row (default: --threads; 'config': the config's own, 2); the "
-                             "baseline scores at --threads")
+                             "inference-form row (default: --threads; 'config': the config's own, null, which is "
+                             "--threads); the baseline scores at --threads")
     args = parser.parse_args()
     scoring = str(args.threads) if args.scoring_threads is None else args.scoring_threads
     scoring_arg = None if scoring == "config" else scoring
-    scoring_n = 2 if scoring == "config" else int(scoring)
+    scoring_n = args.threads if scoring == "config" else int(scoring)
     torch.set_num_threads(args.threads)
     folder = str(Path(args.folder).resolve())
     ckpt = str((ROOT / args.ckpt).resolve()) if not Path(args.ckpt).is_absolute() else args.ckpt

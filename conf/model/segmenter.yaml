@@ -46,8 +46,9 @@ model:
                            # positional encoding's term once): the same masks up to float rounding, ~1.5x
                            # faster (docs/segmenter.md, "Scoring speed"); false: the trained module as it is
     net_batch: 8           # frames per network call when scoring (null: the loader's batch); fastest at 1 thread
-    num_threads: 2         # torch threads while scoring (null: the run's num_threads, 1 above, set for training);
-                           # the scores are bit-identical at 1 and 2 (docs/segmenter.md, "Scoring speed")
+    num_threads: null      # torch threads of the network while scoring (null: the run's num_threads, 1 above);
+                           # 2 on a quiet 2-core machine; on a loaded one 2 threads were 3x slower. The scores
+                           # are bit-identical at 1 and 2 (docs/segmenter.md, "Scoring speed")
     n_poses: 100           # test poses per grid condition
     grid:                  # held-out conditions (backgrounds never used in training) x corruptions
       backgrounds:

@@ -263,9 +263,11 @@ def torch_threads(n: int | None) -> Iterator[None]:
 class AtThreads(nn.Module):
     """A segmenter run at ``threads`` torch threads, the rest of the program at its own count.
 
-    For scoring: at 100 x 100 the network's convolutions gain from a second thread on a quiet machine, while the
-    per-frame work around it (the loader, the colour threshold) only pays the threads' synchronisation. Measured
-    not to change the masks (docs/segmenter.md, "Scoring speed": all test/... metrics, ``segmentation.csv`` and
+    For scoring (``model.evaluation.num_threads``): the network's convolutions are the work a second thread can
+    share; the per-frame work around it (the loader, the colour threshold) stays at the program's count. On a
+    machine whose cores are busy with other jobs a second thread made the network about 3x slower (the threads
+    wait for each other), hence the config's default null (the run's own count). Measured not to change the
+    masks (docs/segmenter.md, "Scoring speed": all test/... metrics, ``segmentation.csv`` and
     the picture grids of the 2,000-frame folder bit-identical at one and two threads).
 
     Args:
