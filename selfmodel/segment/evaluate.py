@@ -27,7 +27,7 @@ from selfmodel.atomic import atomic_write_text
 from selfmodel.data.dataset import CompositedDataset
 from selfmodel.guards import guard_stage
 from selfmodel.segment.color import ColorThresholdSegmenter
-from selfmodel.segment.inference import InferenceSegmenter
+from selfmodel.segment.inference import AtThreads, InferenceSegmenter
 from selfmodel.segment.net import SegmenterNet
 from selfmodel.segment.scores import confusion_counts, iou_f1
 from selfmodel.segment.visualize import save_segmentation_grid
@@ -191,8 +191,11 @@ def _instantiate(node):
 def scoring_segmenter(model: nn.Module, evaluation: Mapping[str, Any] | None = None) -> nn.Module:
     """The segmenter that scores ``model``: its network in inference form (:class:`InferenceSegmenter`: BatchNorm
     folded, ``evaluation.net_batch`` frames per call) when ``evaluation.fold_batchnorm`` (default true) and
-    ``model`` holds a :class:`SegmenterNet` as ``net``; else ``model`` itself."""
+    ``model`` holds a :class:`SegmenterNet` as ``net``; else ``model`` itself. Either runs at
+    ``evaluation.num_threads`` torch threads (:class:`AtThreads`; the loader, the colour threshold and the
+    counts stay at the run's own count: small per-frame operations only lose from a second thread)."""
     ev = evaluation or {}
+    threads = scoring_threads_setting(ev)
     fold = ev.get("fold_batchnorm", True)
     if not isinstance(fold, bool):
         raise ValueError(f"model.evaluation.fold_batchnorm must be true or false, got {fold!r}")
@@ -200,9 +203,17 @@ def scoring_segmenter(model: nn.Module, evaluation: Mapping[str, Any] | None = N
     if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
         raise ValueError(f"model.evaluation.net_batch must be an integer >= 1 or null, got {chunk!r}")
     net = getattr(model, "net", None)
-    if not fold or not isinstance(net, SegmenterNet):
-        return model
-    return InferenceSegmenter(net.eval(), chunk)
+    scorer = InferenceSegmenter(net.eval(), chunk) if fold and isinstance(net, SegmenterNet) else model
+    return scorer if threads is None else AtThreads(scorer, threads)
+
+
+def scoring_threads_setting(evaluation: Mapping[str, Any] | None) -> int | None:
+    """``model.evaluation.num_threads``: torch's thread count while the segmenters score (an integer >= 1), or
+    None (absent or null) for the run's own ``num_threads``."""
+    n = (evaluation or {}).get("num_threads")
+    if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+        raise ValueError(f"model.evaluation.num_threads must be an integer >= 1 or null, got {n!r}")
+    return n
 
 
 def evaluate_segmenter(
