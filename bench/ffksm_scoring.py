@@ -10,14 +10,23 @@ grid's build time (and its field points) are counted in its rows. A second table
 
     .venv/bin/python bench/ffksm_scoring.py --ckpt outputs/ffksm/RUN/checkpoints/last.ckpt
     .venv/bin/python bench/ffksm_scoring.py --ckpt PATH --poses 500 --full --grids 24,1e-3,1 32,1e-3,1
+    .venv/bin/python bench/ffksm_scoring.py --ckpt PATH --threads 2 --whole
+
+``--whole`` times the scoring stage exactly as ``train.py`` runs it after training (``evaluate_ffksm`` on every
+test pose, pictures included; its ``time/score_s``): the self-model's memo first holds the training split's masks,
+as it does after a run that saw every training frame, outside the clock. It prints wall, user and system seconds
+of each part.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import resource
 import sys
+import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -30,8 +39,11 @@ from rich.table import Table  # noqa: E402
 
 from selfmodel.builders import build_datamodule  # noqa: E402
 from selfmodel.checkpoints import load_checkpoint  # noqa: E402
+from selfmodel.ffksm import evaluate as ffksm_evaluate  # noqa: E402
+from selfmodel.ffksm import figures  # noqa: E402
 from selfmodel.ffksm.build import build_ffksm  # noqa: E402
 from selfmodel.ffksm.evaluate import (  # noqa: E402
+    evaluate_ffksm,
     evaluate_morphology,
     nearest_pose_indices,
     pipeline_masks,
@@ -61,6 +73,60 @@ class PointCounter:
         self.points += int(args[0].shape[0] * args[0].shape[1])
 
 
+class StageClock:
+    """Wall, user and system seconds spent inside named functions (wrapped in place while timing)."""
+
+    def __init__(self) -> None:
+        self.rows: dict[str, list[float]] = {}
+
+    @contextmanager
+    def span(self, name: str):
+        r0, w0 = resource.getrusage(resource.RUSAGE_SELF), time.perf_counter()
+        try:
+            yield
+        finally:
+            r1 = resource.getrusage(resource.RUSAGE_SELF)
+            row = self.rows.setdefault(name, [0.0, 0.0, 0.0])
+            row[0] += time.perf_counter() - w0
+            row[1] += r1.ru_utime - r0.ru_utime
+            row[2] += r1.ru_stime - r0.ru_stime
+
+    def wrap(self, owner, attr: str, name: str) -> None:
+        inner = getattr(owner, attr)
+
+        def timed(*a, **kw):
+            with self.span(name):
+                return inner(*a, **kw)
+
+        setattr(owner, attr, timed)
+
+
+def score_whole(module, dm, cfg) -> None:
+    """``evaluate_ffksm`` as train.py calls it, memo filled first; a table of its parts."""
+    pipeline_masks(module, dm.loader("train", batch_size=256), training_split=True)  # as training leaves it
+    clock = StageClock()
+    clock.wrap(module, "occupancy_grid", "occupancy grid (scoring)")
+    clock.wrap(module, "render_images", "render the test poses")
+    clock.wrap(ffksm_evaluate, "training_masks", "NN baseline: training masks (memo)")
+    clock.wrap(ffksm_evaluate, "evaluate_morphology", "3-D scores")
+    for fig in ("mask_grid", "body_scatter", "training_curves"):
+        clock.wrap(figures, fig, "pictures")
+    with tempfile.TemporaryDirectory() as out, clock.span("whole scoring stage (time/score_s)"):
+        metrics = evaluate_ffksm(module, dm, Path(out), cfg)
+    table = Table(title=f"evaluate_ffksm on {metrics['test/n_poses']} test poses, {torch.get_num_threads()} "
+                        f"threads, load average {os.getloadavg()[0]:.1f} at the end")
+    for col in ("part", "wall s", "user s", "system s"):
+        table.add_column(col, justify="right" if col != "part" else "left")
+    whole = clock.rows.pop("whole scoring stage (time/score_s)")
+    rest = [whole[k] - sum(r[k] for r in clock.rows.values()) for k in range(3)]
+    for name, row in [*clock.rows.items(), ("the rest (baselines, metrics, ...)", rest),
+                      ("**whole stage**", whole)]:
+        table.add_row(name, *(f"{v:.2f}" for v in row))
+    Console(width=160).print(table)
+    print(f"test/mask_mse_ratio_nn {metrics['test/mask_mse_ratio_nn']:.4f}  test/iou {metrics['test/iou']:.4f}  "
+          f"test/voxel_iou {metrics['test/voxel_iou']:.4f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--ckpt", required=True, help="an FFKSM checkpoint (train.py's last.ckpt)")
@@ -71,6 +137,8 @@ def main() -> None:
                         help="grid settings RESOLUTION,THRESHOLD,DILATION to compare (default: the config's)")
     parser.add_argument("--parts", action="store_true", help="also time the other parts of evaluate_ffksm")
     parser.add_argument("--nn", action="store_true", help="also make every training mask for MSE / NN")
+    parser.add_argument("--whole", action="store_true",
+                        help="only time the whole scoring stage as train.py runs it, part by part")
     args, overrides = parser.parse_known_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -83,6 +151,9 @@ def main() -> None:
     dm.setup()
     module = build_ffksm(cfg, dm, trained=load_checkpoint(args.ckpt, "ffksm"))
     module.eval()
+    if args.whole:
+        score_whole(module, dm, cfg)
+        return
     counter = PointCounter(module.field)
     parts: list[tuple[str, float]] = []
 
