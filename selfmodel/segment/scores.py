@@ -32,8 +32,8 @@ def confusion_counts(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         raise ValueError(f"pred {tuple(pred.shape)} and target {tuple(target.shape)} must be (B, ...) of one shape")
     p = (pred > 0.5).flatten(1)
     t = (target > 0.5).flatten(1)
-    tp = (p & t).sum(1)
-    return torch.stack([tp, p.sum(1) - tp, t.sum(1) - tp], dim=1)
+    tp = torch.count_nonzero(p & t, dim=1)  # count_nonzero: many times faster than sum() on bool
+    return torch.stack([tp, torch.count_nonzero(p, dim=1) - tp, torch.count_nonzero(t, dim=1) - tp], dim=1)
 
 
 def iou_f1(counts: torch.Tensor) -> tuple[float, float]:
