@@ -58,6 +58,8 @@ sensor:                  # selfmodel.sensor.SensorRanges, applied at the render'
 # Training on a mix: this share of frames (drawn per frame) is today's white-wall render pasted onto
 # `composite` instead of a scene, e.g. background.composite_share=0.5 (0: scenes only).
 composite_share: 0.0
+composite_fresh: false    # true: a fresh composite background per sample and epoch (as background=clutter gives),
+                          # pasted behind the cached white-wall arm; false: the one cached with the render
 composite:
   _target_: selfmodel.data.backgrounds.ProceduralBackground
   families: mixed

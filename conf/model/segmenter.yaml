@@ -31,11 +31,14 @@ model:
     motion_input: diff     # diff: |image - reference| | both: the reference frame itself
     width: 12              # channels at full resolution (x2 per level); 8 was saturated (docs/segmenter.md)
     depth: 3               # 2x downsamplings
+    input_norm: none       # per-image input normalisation in the network: none | image (mean/std of the frame)
+                           # | channel (per colour channel: also white balance); stored with the checkpoint
     lr: 3.0e-3             # decays exponentially to lr_final over decay_steps or trainer.max_time,
     lr_final: 3.0e-4       # whichever is spent first (a time-boxed run ends at lr_final)
     decay_steps: ${trainer.max_steps}
     robot_weight: 1.0      # cross-entropy weight of the robot class
     dice_weight: 1.0       # + soft Dice on the robot class (0: plain cross-entropy, as in the paper)
+    lovasz_weight: 0.0     # + Lovasz hinge of the robot class (a surrogate of 1 - IoU; 0: off)
     weight_decay: 0.0
   evaluation:              # the grid's denoiser: model.evaluation.denoise (auto, from the defaults list;
                            # `denoise@model.evaluation.denoise=none` scores the raw corrupted inputs)

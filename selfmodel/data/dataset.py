@@ -57,6 +57,8 @@ class CompositedDataset(Dataset):
         split: ``train``, ``val`` or ``test`` (enters the per-sample seed).
         background: object with ``sample(generator, H, W) -> (3, H, W)``; None keeps the white background.
         noise: module ``noise(x, generator)`` on (1, 3, H, W); None leaves frames clean.
+        paste: (N,) bool, the frames ``background`` is pasted behind (None: every frame); the others keep their
+            rendered background (a scene). With a motion cue a reference frame follows its own entry.
         motion_cue: also return ``reference``, the same scene with the arm in another pose.
         fresh_each_epoch: False: every epoch returns epoch 0's sample, made once and then kept in this object
             (about 0.3 MB per sample at 100 px; with ``num_workers > 0`` each worker keeps its own copy for
@@ -72,7 +74,11 @@ class CompositedDataset(Dataset):
         noise: nn.Module | None = None,
         motion_cue: bool = False,
         fresh_each_epoch: bool = True,
+        paste: np.ndarray | None = None,
     ) -> None:
+        if paste is not None and len(paste) != len(renders):
+            raise ValueError(f"paste has {len(paste)} entries for {len(renders)} frames")
+        self.paste = None if paste is None else np.asarray(paste, dtype=bool)
         self.renders, self.split, self.seed = renders, split, seed
         self.background, self.noise, self.motion_cue = background, noise, motion_cue
         self.fresh_each_epoch = fresh_each_epoch
@@ -83,7 +89,7 @@ class CompositedDataset(Dataset):
 
     def _frame(self, j: int, bg: torch.Tensor | None) -> torch.Tensor:
         rgb = torch.from_numpy(np.ascontiguousarray(self.renders.rgb[j])).permute(2, 0, 1).float() / 255.0
-        if bg is None:
+        if bg is None or (self.paste is not None and not self.paste[j]):
             return rgb
         geom = torch.from_numpy(self.renders.geometry_mask[j])[None]
         return torch.where(geom, rgb, bg)

@@ -168,14 +168,28 @@ class FrameDataModule(L.LightningDataModule):
             self.renders[split],
             split,
             self.seed,
-            background=None if self.renders_scenes else self.background,  # scenes are in the renders
+            background=self._pasted_background(),
             noise=self.noise,
             motion_cue=motion_cue,
             fresh_each_epoch=self.fresh_each_epoch,
+            paste=self._paste(split),
         )
         if not self.fresh_each_epoch:
             self._datasets[key] = ds
         return ds
+
+    def _pasted_background(self):
+        """What the dataset pastes behind the arm: the background, or for scenes (whose backgrounds are in the
+        renders) their composite share's background when it is drawn fresh per sample (None otherwise)."""
+        if not self.renders_scenes:
+            return self.background
+        return self.background.composite if getattr(self.background, "composite_fresh", False) else None
+
+    def _paste(self, split: str) -> np.ndarray | None:
+        """Which frames get :meth:`_pasted_background` (None: all): for scenes, the composited ones only."""
+        if not (self.renders_scenes and getattr(self.background, "composite_fresh", False)):
+            return None
+        return self.background.composite_frames(self.seed, split, len(self.renders[split]))
 
     def _loader(self, dataset, batch_size: int, shuffle: bool, limit: int | None = None) -> DataLoader:
         n = len(dataset) if limit is None else min(limit, len(dataset))

@@ -100,6 +100,10 @@ class SceneBackground:
             pasted onto ``composite`` (a background object, e.g. procedural clutter): training on a mix of
             scenes and composites. Those frames are made once, like the scenes; ``noise=`` still applies.
         composite: the background of the composited frames (required when ``composite_share > 0``).
+        composite_fresh: the composited frames get a fresh ``composite`` background per sample and epoch, as
+            ``background=clutter`` gives (the dataset pastes it behind the cached white-wall arm, see
+            :meth:`composite_frames`), instead of the one made once with the render. Not in the cache key: the
+            cached frames are the same either way.
     """
 
     name = "scene"
@@ -123,6 +127,7 @@ class SceneBackground:
         workers: int = 2,
         composite_share: float = 0.0,
         composite=None,
+        composite_fresh: bool = False,
     ) -> None:
         self.families = check_families(list(families) if not isinstance(families, str) else families)
         if isinstance(width, bool) or int(width) != width or isinstance(height, bool) or int(height) != height:
@@ -156,6 +161,7 @@ class SceneBackground:
             raise ValueError("background.composite must be a pasted background (clutter, images), not a scene")
         self.composite_share = float(composite_share)
         self.composite = composite if composite_share > 0 else None
+        self.composite_fresh = bool(composite_fresh) and self.composite is not None
         # Validate every family's ranges now: a bad key fails before anything renders.
         self._presets = {f: self._preset(f, None) for f in self.families}
         self._bank: list[np.ndarray] | None = None
@@ -245,6 +251,13 @@ class SceneBackground:
         rng = self.frame_rng(seed, split, index)
         family = self.families[int(rng.integers(len(self.families)))]
         return "composite" if self.composite is not None and rng.uniform() < self.composite_share else family
+
+    def composite_frames(self, seed: int, split: str, n: int) -> np.ndarray:
+        """(n,) bool: which frames of ``split`` are composited (white-wall arm on ``composite``), from their
+        seeds alone (no rendering); all False without a composite share."""
+        if self.composite is None:
+            return np.zeros(n, dtype=bool)
+        return np.array([self.family_of(seed, split, i) == "composite" for i in range(n)], dtype=bool)
 
     def render_split(self, simulator, q: np.ndarray, split: str, seed: int, progress: bool = True) -> RenderSet:
         """Render every pose of ``q`` (N, DOF) in its scene; the :class:`RenderSet` the datamodule caches."""

@@ -6,7 +6,7 @@ from hydra.utils import instantiate
 
 from selfmodel.checkpoints import hparam_mismatch_message
 from selfmodel.guards import guard_stage
-from selfmodel.segment.module import SegmenterModule
+from selfmodel.segment.module import OPTIONAL_NET_KEYS, SegmenterModule
 
 
 def build_segmenter(cfg, datamodule, trained: dict | None = None) -> SegmenterModule:
@@ -25,7 +25,8 @@ def build_segmenter(cfg, datamodule, trained: dict | None = None) -> SegmenterMo
     if module.uses_reference and not getattr(datamodule, "motion_cue", False):
         raise ValueError("model.motion_cue needs reference frames: set data.motion_cue=true")
     if trained is not None:
-        hp = trained.get("hyper_parameters", {})
+        # settings added after a checkpoint was written take the value its network had (net.py's defaults)
+        hp = {**OPTIONAL_NET_KEYS, **trained.get("hyper_parameters", {})}
         message = hparam_mismatch_message(cfg.get("ckpt_path"), hp, dict(module.hparams), module.net_config())
         if message:
             raise ValueError(message)

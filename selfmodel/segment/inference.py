@@ -26,7 +26,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from selfmodel.encoding import pixel_coordinate_encoding
-from selfmodel.segment.net import SegmenterNet, logits_to_mask, motion_features
+from selfmodel.segment.net import SegmenterNet, logits_to_mask, motion_features, normalise_input
 
 
 def fold_batchnorm(
@@ -132,6 +132,7 @@ class InferenceSegmenterNet(nn.Module):
             raise ValueError(f"chunk must be >= 1 or None, got {chunk}")
         self.chunk = chunk
         self.motion, self.pe_bands, self.pe_channels = net.motion, net.pe_bands, net.pe_channels
+        self.input_norm = net.input_norm
         self.down = nn.ModuleList(_folded_block(b) for b in net.down)
         # decoder level k sees cat[upsampled level k + 1 (widths[k + 1] channels), skip of level k]
         widths = [block[-1].weight.shape[0] for block in self.down]
@@ -164,6 +165,9 @@ class InferenceSegmenterNet(nn.Module):
         return self._pe_terms[key]
 
     def _logits(self, image: torch.Tensor, reference: torch.Tensor | None) -> torch.Tensor:
+        image = normalise_input(image, self.input_norm)  # the network's own input normalisation (net.py)
+        if reference is not None and self.motion != "none":
+            reference = normalise_input(reference, self.input_norm)
         x = image
         if self.motion != "none":
             if reference is None:

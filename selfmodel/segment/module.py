@@ -21,6 +21,8 @@ from selfmodel.schedule import adam_with_budget_decay, budget_progress
 from selfmodel.segment.net import SegmenterNet, logits_to_mask
 
 NET_KEYS = ("pe_bands", "motion_cue", "motion_input", "width", "depth")
+# added later: checkpoints written before it hold none (their networks had no input normalisation)
+OPTIONAL_NET_KEYS = {"input_norm": "none"}
 
 
 def net_kwargs(hparams) -> dict:
@@ -31,13 +33,45 @@ def net_kwargs(hparams) -> dict:
         "motion": motion,
         "width": hparams["width"],
         "depth": hparams["depth"],
+        "input_norm": hparams.get("input_norm", OPTIONAL_NET_KEYS["input_norm"]),
     }
 
 
+def lovasz_hinge(margin: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Lovász hinge (Berman et al., CVPR 2018): a convex surrogate of 1 - IoU of the robot class, per image.
+
+    Args:
+        margin: (B, H, W) robot logit minus background logit; mask: (B, H, W) in {0, 1}.
+
+    Returns:
+        scalar, the mean over images of the Lovász extension of the Jaccard loss at the hinge errors
+        ``relu(1 - margin * (2 mask - 1))``. With margins of exactly +-1 it is 2 (1 - IoU) of the signs.
+
+    Example:
+        >>> m = torch.tensor([[[1.0, -1.0], [-1.0, 1.0]]]); t = torch.tensor([[[1.0, 1.0], [0.0, 0.0]]])
+        >>> round(float(lovasz_hinge(m, t)), 4)  # prediction {0, 3}, truth {0, 1}: IoU 1/3, 2 (1 - 1/3)
+        1.3333
+    """
+    b = margin.shape[0]
+    m, t = margin.reshape(b, -1), mask.reshape(b, -1).to(margin.dtype)
+    errors = 1.0 - m * (2.0 * t - 1.0)
+    errors, order = errors.sort(dim=1, descending=True)
+    gt = t.gather(1, order)
+    total = gt.sum(1, keepdim=True)
+    jaccard = 1.0 - (total - gt.cumsum(1)) / (total + (1.0 - gt).cumsum(1))
+    grad = torch.cat([jaccard[:, :1], jaccard[:, 1:] - jaccard[:, :-1]], dim=1)
+    return (F.relu(errors) * grad.detach()).sum(1).mean()
+
+
 def segmentation_loss(
-    logits: torch.Tensor, mask: torch.Tensor, robot_weight: float = 1.0, dice_weight: float = 1.0
+    logits: torch.Tensor,
+    mask: torch.Tensor,
+    robot_weight: float = 1.0,
+    dice_weight: float = 1.0,
+    lovasz_weight: float = 0.0,
 ) -> torch.Tensor:
-    """Cross-entropy (robot class weighted by ``robot_weight``) + ``dice_weight`` * (1 - soft Dice).
+    """Cross-entropy (robot class weighted by ``robot_weight``) + ``dice_weight`` * (1 - soft Dice)
+    + ``lovasz_weight`` * the Lovász hinge of the robot class (:func:`lovasz_hinge`).
 
     Args:
         logits: (B, 2, H, W); mask: (B, 1, H, W) in {0, 1}.
@@ -51,6 +85,8 @@ def segmentation_loss(
         inter = (p * t).flatten(1).sum(1)
         dice = (2 * inter + 1) / (p.flatten(1).sum(1) + t.flatten(1).sum(1) + 1)
         loss = loss + dice_weight * (1 - dice).mean()
+    if lovasz_weight > 0:
+        loss = loss + lovasz_weight * lovasz_hinge(logits[:, 1] - logits[:, 0], mask[:, 0])
     return loss
 
 
@@ -66,6 +102,9 @@ class SegmenterModule(L.LightningModule):
             is spent first, so a time-boxed run ends at ``lr_final`` however fast the machine is.
         robot_weight: cross-entropy weight of the robot class (background has 1).
         dice_weight: weight of the soft-Dice term (0: plain cross-entropy, as in the paper).
+        lovasz_weight: weight of the Lovász hinge of the robot class (0: off), a surrogate of 1 - IoU.
+        input_norm: per-image input normalisation inside the network ("none", "image", "channel":
+            :func:`~selfmodel.segment.net.normalise_input`), stored with the checkpoint.
     """
 
     def __init__(
@@ -81,13 +120,16 @@ class SegmenterModule(L.LightningModule):
         robot_weight: float = 1.0,
         dice_weight: float = 1.0,
         weight_decay: float = 0.0,
+        input_norm: str = "none",
+        lovasz_weight: float = 0.0,
     ) -> None:
         super().__init__()
         if lr <= 0 or lr_final <= 0:
             raise ValueError(f"model.lr and model.lr_final must be > 0, got {lr} and {lr_final}")
-        if robot_weight <= 0 or dice_weight < 0:
+        if robot_weight <= 0 or dice_weight < 0 or lovasz_weight < 0:
             raise ValueError(
-                f"robot_weight must be > 0 and dice_weight >= 0, got {robot_weight}, {dice_weight}"
+                f"robot_weight must be > 0, dice_weight and lovasz_weight >= 0, got {robot_weight}, "
+                f"{dice_weight}, {lovasz_weight}"
             )
         if motion_input not in ("diff", "both"):
             raise ValueError(f"model.module.motion_input must be 'diff' or 'both', got {motion_input!r}")
@@ -163,17 +205,21 @@ class SegmenterModule(L.LightningModule):
             )
         return batch["reference"]
 
+    def _loss(self, logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        hp = self.hparams
+        return segmentation_loss(logits, mask, hp.robot_weight, hp.dice_weight, hp.get("lovasz_weight", 0.0))
+
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         batch = self.prepare_batch(batch, self._denoise_fraction)
         logits = self.net(batch["image"], self._reference(batch))
-        loss = segmentation_loss(logits, batch["mask"], self.hparams.robot_weight, self.hparams.dice_weight)
+        loss = self._loss(logits, batch["mask"])
         self.log("train/loss", loss, prog_bar=True, batch_size=batch["image"].shape[0])
         return loss
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
         batch = self.prepare_batch(batch)
         logits = self.net(batch["image"], self._reference(batch))
-        loss = segmentation_loss(logits, batch["mask"], self.hparams.robot_weight, self.hparams.dice_weight)
+        loss = self._loss(logits, batch["mask"])
         pred = logits_to_mask(logits).flatten()
         target = batch["mask"].flatten().long()
         self.val_iou.update(pred, target)
@@ -201,4 +247,5 @@ class SegmenterModule(L.LightningModule):
 
     def net_config(self) -> dict:
         """The hyperparameters that define :attr:`net` (see :func:`net_kwargs`)."""
-        return {k: self.hparams[k] for k in NET_KEYS}
+        optional = {k: self.hparams.get(k, v) for k, v in OPTIONAL_NET_KEYS.items()}
+        return {k: self.hparams[k] for k in NET_KEYS} | optional

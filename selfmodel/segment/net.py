@@ -22,6 +22,50 @@ from torch import nn
 from selfmodel.encoding import pixel_coordinate_encoding
 
 MOTION_MODES = ("none", "diff", "both")
+NORM_MODES = ("none", "image", "channel")
+
+
+def normalise_input(image: torch.Tensor, mode: str = "none", eps: float = 0.02) -> torch.Tensor:
+    """Per-image input normalisation, the same at training and at test (``SegmenterNet.input_norm``).
+
+    ``image``: ``(B, C, H, W)`` in [0, 1]. ``mode``:
+
+    - ``"none"``: the image as it is;
+    - ``"image"``: every image minus its mean over all channels and pixels, divided by its standard deviation
+      (+ ``eps``): invariant to exposure and contrast (gain and offset), keeps the colour ratios;
+    - ``"channel"``: the same per channel of every image: also invariant to white balance (a gain per channel).
+
+    ``eps`` keeps a flat (nearly constant) frame from being amplified into its noise. Returns ``(B, C, H, W)``,
+    zero mean and about unit variance per image (or channel) for ``"image"`` / ``"channel"``.
+
+    Example:
+        >>> x = torch.rand(2, 3, 8, 8)
+        >>> y = normalise_input(0.5 * x + 0.1, "image")
+        >>> torch.allclose(y, normalise_input(x, "image", eps=0.04), atol=1e-5)
+        True
+    """
+    if mode not in NORM_MODES:
+        raise ValueError(f"input_norm must be one of {NORM_MODES}, got {mode!r}")
+    if image.ndim != 4:
+        raise ValueError(f"expected an image of shape (B, C, H, W), got {tuple(image.shape)}")
+    if mode == "none":
+        return image
+    dims = (1, 2, 3) if mode == "image" else (2, 3)
+    std, mean = torch.std_mean(image, dim=dims, keepdim=True, correction=0)
+    return (image - mean) / (std + eps)
+
+
+class InputNorm(nn.Module):
+    """:func:`normalise_input` as a module (no parameters)."""
+
+    def __init__(self, mode: str = "none", eps: float = 0.02) -> None:
+        super().__init__()
+        if mode not in NORM_MODES:
+            raise ValueError(f"input_norm must be one of {NORM_MODES}, got {mode!r}")
+        self.mode, self.eps = mode, eps
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        return normalise_input(image, self.mode, self.eps)
 
 
 def motion_features(image: torch.Tensor, reference: torch.Tensor, mode: str) -> torch.Tensor:
@@ -58,10 +102,16 @@ class SegmenterNet(nn.Module):
         motion: "none" | "diff" | "both" (see the module docstring).
         width: channels at full resolution; level k has width * 2^k.
         depth: number of 2x downsamplings (1..4).
+        input_norm: per-image normalisation of the image (and reference) before the network: "none",
+            "image" or "channel" (:func:`normalise_input`); the positional encoding is not normalised.
     """
 
-    def __init__(self, pe_bands: int = 4, motion: str = "none", width: int = 12, depth: int = 3) -> None:
+    def __init__(
+        self, pe_bands: int = 4, motion: str = "none", width: int = 12, depth: int = 3, input_norm: str = "none"
+    ) -> None:
         super().__init__()
+        if input_norm not in NORM_MODES:
+            raise ValueError(f"input_norm must be one of {NORM_MODES}, got {input_norm!r}")
         if pe_bands < 0:
             raise ValueError(f"pe_bands must be >= 0 (0 = no positional encoding), got {pe_bands}")
         if motion not in MOTION_MODES:
@@ -72,6 +122,7 @@ class SegmenterNet(nn.Module):
             raise ValueError(f"depth must be in 1..4, got {depth}")
         self.pe_bands = pe_bands
         self.motion = motion
+        self.input_norm = input_norm
         self.pe_channels = 0 if pe_bands == 0 else 2 * (1 + 2 * pe_bands)
         self.in_channels = 3 + self.pe_channels + (3 if motion != "none" else 0)
         widths = [width * 2**k for k in range(depth + 1)]
@@ -97,8 +148,11 @@ class SegmenterNet(nn.Module):
         """The concatenated input tensor (B, in_channels, H, W)."""
         if image.ndim != 4 or image.shape[1] != 3:
             raise ValueError(f"expected an image of shape (B, 3, H, W), got {tuple(image.shape)}")
-        parts = [image]
         b, _, h, w = image.shape
+        image = normalise_input(image, self.input_norm)
+        if reference is not None and self.motion != "none":
+            reference = normalise_input(reference, self.input_norm)
+        parts = [image]
         if self.pe_channels:
             parts.append(self.encoding(h, w, image.device, image.dtype).expand(b, -1, -1, -1))
         if self.motion != "none":

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 from omegaconf import OmegaConf
 
 from selfmodel.data.scenes import SceneBackground
@@ -136,3 +137,28 @@ def test_a_mix_pastes_the_white_wall_render_onto_the_composite_background(tmp_pa
             assert (a.rgb[i][~b.geometry_mask[i]] < 250).any()  # and not on white
     with pytest.raises(ValueError, match="background.composite"):
         SceneBackground(composite_share=0.5)
+
+
+def test_fresh_composites_are_pasted_per_sample_and_epoch_and_the_scenes_left_as_rendered(tmp_path):
+    from selfmodel.data.backgrounds import ProceduralBackground
+
+    kw = {"families": "random", "composite_share": 0.5, **SMALL}
+    cached = SceneBackground(composite=ProceduralBackground("blobs"), **kw)
+    fresh = SceneBackground(composite=ProceduralBackground("blobs"), composite_fresh=True, **kw)
+    assert fresh.cache_spec() == cached.cache_spec()  # the same cached frames either way
+    a, b = _dm(tmp_path, cached, n=12), _dm(tmp_path, fresh, n=12)
+    flags = fresh.composite_frames(0, "train", 12)
+    assert list(flags) == [fresh.family_of(0, "train", i) == "composite" for i in range(12)] and 0 < flags.sum() < 12
+    da, db = a.dataset("train"), b.dataset("train")
+    geom = b.renders["train"].geometry_mask
+    for i in range(12):
+        sa, sb, sb1 = da[(i, 0)], db[(i, 0)], db[(i, 1)]
+        assert torch.equal(sa["mask"], sb["mask"])
+        arm = torch.from_numpy(geom[i])[None].expand(3, -1, -1)
+        assert torch.equal(sa["clean"][arm], sb["clean"][arm])  # the arm as rendered
+        if flags[i]:  # another background than the cached one, and another in the next epoch
+            assert not torch.equal(sa["clean"][~arm], sb["clean"][~arm])
+            assert not torch.equal(sb["clean"][~arm], sb1["clean"][~arm])
+        else:  # a scene: exactly the render, every epoch
+            assert torch.equal(sa["clean"], sb["clean"]) and torch.equal(sb["clean"], sb1["clean"])
+    assert not SceneBackground(composite_fresh=True, **SMALL).composite_fresh  # no share: nothing to paste

@@ -53,6 +53,8 @@ def test_fold_batchnorm_equals_conv_then_batchnorm():
         {"pe_bands": 0, "width": 4, "depth": 1},
         {"pe_bands": 2, "width": 4, "depth": 4, "motion": "diff"},
         {"pe_bands": 1, "width": 5, "depth": 2, "motion": "both"},
+        {"pe_bands": 4, "width": 6, "depth": 3, "input_norm": "channel"},
+        {"pe_bands": 2, "width": 4, "depth": 4, "motion": "diff", "input_norm": "image"},
     ],
 )
 @pytest.mark.parametrize("chunk", [1, 3, None])

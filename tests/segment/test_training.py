@@ -226,7 +226,8 @@ def test_the_shipped_segmenter_fits_its_config_and_another_width_is_named(tmp_pa
     data = SimpleNamespace(motion_cue=False)
     cfg = compose_config(tmp_path, tmp_path, ["model=segmenter", f"ckpt_path={DEFAULT_CHECKPOINT}"])
     module = build_segmenter(cfg, data, trained=trained)
-    assert module.net_config() == {k: trained["hyper_parameters"][k] for k in module.net_config()}
+    written = {"input_norm": "none", **trained["hyper_parameters"]}  # the key came after the shipped model
+    assert module.net_config() == {k: written[k] for k in module.net_config()}
     cfg = compose_config(tmp_path, tmp_path, ["model=segmenter", "model.module.width=8"])
     with pytest.raises(ValueError, match=r"width=12 in the checkpoint, 8 in the config\): add model.module.width=12$"):
         build_segmenter(cfg, data, trained=trained)
