@@ -57,6 +57,7 @@ sensor:                  # selfmodel.sensor.SensorRanges, applied at the render'
   enabled: [exposure, gamma, white_balance, vignetting, defocus, motion, noise, jpeg]   # []: every effect off
 # Training on a mix: this share of frames (drawn per frame) is today's white-wall render pasted onto
 # `composite` instead of a scene, e.g. background.composite_share=0.5 (0: scenes only).
+# The shipped segmenter: composite_share=0.75 with composite_fresh=true (docs/segmenter.md).
 composite_share: 0.0
 composite_fresh: false    # true: a fresh composite background per sample and epoch (as background=clutter gives),
                           # pasted behind the cached white-wall arm; false: the one cached with the render

@@ -4,6 +4,9 @@
 # corruption at random levels; the checkpoint then serves `segment=learned segment.ckpt_path=PATH`.
 # Global package, because it also sets what the model trains on (clutter, random corruptions, motion cue).
 # Held-out testing: `python evaluate.py model=segmenter ckpt_path=PATH background=images background.dir=DIR`.
+# The shipped model (selfmodel/segment/weights/segmenter.ckpt, session 8) is these defaults trained on a mix of
+# 3-D scenes and composites: `python train.py model=segmenter background=scene background.composite_share=0.75
+# background.composite_fresh=true data.n_train=8000 data.n_val=100 data.n_test=100` (docs/segmenter.md).
 defaults:
   - /denoise@model.evaluation.denoise: auto   # the grid's denoiser (the issue's conditions: denoise=auto)
   - override /background: clutter
