@@ -16,13 +16,35 @@ def mask_mse(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return ((pred.float() - target.float()) ** 2).flatten(1).mean(dim=1)
 
 
+def confusion_counts(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Per-frame true positives, false positives and false negatives of the robot class.
+
+    Args:
+        pred, target: (B, ...) masks of the same shape, robot > 0.5 (e.g. (B, 1, H, W) in {0, 1}, float or bool).
+
+    Returns:
+        (B, 3) int64: tp, fp, fn of each frame.
+
+    Example:
+        >>> pred = torch.tensor([[[[1.0, 1.0], [0.0, 0.0]]]])
+        >>> target = torch.tensor([[[[1.0, 0.0], [1.0, 0.0]]]])
+        >>> confusion_counts(pred, target).tolist()
+        [[1, 1, 1]]
+    """
+    if pred.shape != target.shape or pred.ndim < 1:
+        raise ValueError(f"pred {tuple(pred.shape)} and target {tuple(target.shape)} must be (B, ...) of one shape")
+    p = (pred > 0.5).reshape(len(pred), -1)
+    t = (target > 0.5).reshape(len(target), -1)
+    tp = torch.count_nonzero(p & t, dim=1)  # count_nonzero: ~25x faster than sum() on bool
+    return torch.stack([tp, torch.count_nonzero(p, dim=1) - tp, torch.count_nonzero(t, dim=1) - tp], dim=1)
+
+
 def _counts(pred: torch.Tensor, target: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """tp, fp, fn over every pixel of the batch."""
     if pred.shape != target.shape:
         raise ValueError(f"pred {tuple(pred.shape)} and target {tuple(target.shape)} must have one shape")
-    p = pred.flatten() > 0.5
-    t = target.flatten() > 0.5
-    tp = torch.count_nonzero(p & t)  # count_nonzero: ~25x faster than sum() on bool
-    return tp, torch.count_nonzero(p) - tp, torch.count_nonzero(t) - tp
+    tp, fp, fn = confusion_counts(pred.reshape(1, -1), target.reshape(1, -1))[0]
+    return tp, fp, fn
 
 
 def _ratio(num: torch.Tensor, den: torch.Tensor) -> torch.Tensor:

@@ -1,6 +1,7 @@
 """IoU and F1 of binary robot masks from per-frame confusion counts, with torchmetrics' arithmetic.
 
-Scoring keeps three integers per frame (true positives, false positives, false negatives of the robot class)
+Scoring keeps three integers per frame (true positives, false positives, false negatives of the robot class;
+:func:`selfmodel.metrics.mask.confusion_counts`, re-exported here)
 instead of a metric object per segmenter and per condition: a set's IoU and F1 are its frames' counts summed,
 so one pass over a labelled folder scores the whole folder and every family in it (before, each family's frames
 went through the network a second time). :func:`iou_f1` does torchmetrics' ``BinaryJaccardIndex`` /
@@ -12,28 +13,7 @@ from __future__ import annotations
 
 import torch
 
-
-def confusion_counts(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Per-frame true positives, false positives and false negatives of the robot class.
-
-    Args:
-        pred, target: (B, ...) masks of the same shape, robot > 0.5 (e.g. (B, 1, H, W) in {0, 1}, float or bool).
-
-    Returns:
-        (B, 3) int64: tp, fp, fn of each frame.
-
-    Example:
-        >>> pred = torch.tensor([[[[1.0, 1.0], [0.0, 0.0]]]])
-        >>> target = torch.tensor([[[[1.0, 0.0], [1.0, 0.0]]]])
-        >>> confusion_counts(pred, target).tolist()
-        [[1, 1, 1]]
-    """
-    if pred.shape != target.shape or pred.ndim < 1:
-        raise ValueError(f"pred {tuple(pred.shape)} and target {tuple(target.shape)} must be (B, ...) of one shape")
-    p = (pred > 0.5).flatten(1)
-    t = (target > 0.5).flatten(1)
-    tp = torch.count_nonzero(p & t, dim=1)  # count_nonzero: many times faster than sum() on bool
-    return torch.stack([tp, torch.count_nonzero(p, dim=1) - tp, torch.count_nonzero(t, dim=1) - tp], dim=1)
+from selfmodel.metrics.mask import confusion_counts
 
 
 def iou_f1(counts: torch.Tensor) -> tuple[float, float]:
