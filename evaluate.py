@@ -10,12 +10,13 @@ from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from selfmodel.cli import preflight, run_entry
+from selfmodel.runner.evaluate import evaluate
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")
 def main(cfg: DictConfig) -> float | None:
     in_sweep = HydraConfig.get().mode == RunMode.MULTIRUN
-    return run_entry("evaluate", cfg, in_sweep=in_sweep)
+    return run_entry(evaluate, cfg, in_sweep=in_sweep)
 
 
 if __name__ == "__main__":

@@ -37,6 +37,7 @@ from selfmodel.builders import build_datamodule  # noqa: E402
 from selfmodel.ffksm.build import build_ffksm  # noqa: E402
 from selfmodel.ffksm.evaluate import nearest_pose_indices, pipeline_masks  # noqa: E402
 from selfmodel.metrics.mask import mask_mse  # noqa: E402
+from selfmodel.training_data import TrainingData  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -100,7 +101,7 @@ def train_and_time(overrides: list[str], minutes: float, subset: int, every: int
         limit_val_batches=0,
     )
     t0 = time.monotonic()
-    trainer.fit(module, datamodule=dm)
+    trainer.fit(module, datamodule=TrainingData(dm))
     wall = time.monotonic() - t0
     module.eval()
     history = []

@@ -28,6 +28,7 @@ from selfmodel.data.sim import SimDataModule
 from selfmodel.segment.color import ColorThresholdSegmenter
 from selfmodel.segment.evaluate import score_segmenters, table_rows, write_table
 from selfmodel.segment.module import SegmenterModule
+from selfmodel.training_data import TrainingData
 
 REFERENCE = {"clean": None, "blur": GaussianBlur(1.5), "sp": SaltAndPepper(0.1), "gauss": GaussianNoise(25.0)}
 
@@ -98,7 +99,7 @@ def main() -> None:
         enable_model_summary=False,
     )
     t0 = time.time()
-    trainer.fit(module, datamodule=dm)
+    trainer.fit(module, datamodule=TrainingData(dm))
     fit_s = time.time() - t0
     trainer.save_checkpoint(out / "segmenter.ckpt")
     print(

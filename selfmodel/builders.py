@@ -1,5 +1,5 @@
 """Building the run's parts from a composed config: optional nodes, the datamodule with its background and
-noise, the Lightning callbacks of the ``callbacks`` group, the thread count.
+noise, the thread count (the Lightning callbacks of training: :mod:`selfmodel.callbacks`).
 
 Shared by the runner, the model kinds' build functions, the tasks and the tuning command. A leaf module (no
 project imports): what it builds is named by the config's ``_target_`` entries.
@@ -7,10 +7,8 @@ project imports): what it builds is named by the config's ``_target_`` entries.
 
 from __future__ import annotations
 
-import lightning as L
 import torch
 from hydra.utils import instantiate
-from lightning.pytorch.callbacks import LearningRateMonitor, ProgressBar
 from omegaconf import DictConfig
 
 
@@ -26,23 +24,6 @@ def build_datamodule(cfg: DictConfig):
     background = instantiate_optional(cfg.get("background"))
     noise = instantiate_optional(cfg.get("noise"))
     return instantiate(cfg.data, background=background, noise=noise)
-
-
-def build_callbacks(node, with_logger: bool, progress_bar: bool) -> list[L.Callback]:
-    """The callbacks of the ``callbacks`` group in their order; a learning-rate monitor only ``with_logger``
-    (Lightning refuses one without a logger), a progress bar only if ``progress_bar``
-    (``trainer.enable_progress_bar``)."""
-    out = []
-    for sub in (node or {}).values():
-        callback = instantiate_optional(sub)
-        if callback is None:
-            continue
-        if isinstance(callback, LearningRateMonitor) and not with_logger:
-            continue
-        if isinstance(callback, ProgressBar) and not progress_bar:
-            continue
-        out.append(callback)
-    return out
 
 
 def apply_threads(cfg: DictConfig) -> None:

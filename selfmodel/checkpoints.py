@@ -2,10 +2,10 @@
 the network the config builds.
 
 Every checkpoint written by ``train.py`` holds, under :data:`CHECKPOINT_KEY`, the model kind and the run's
-resolved config (written by :class:`ConfigInCheckpoint`), so a checkpoint rebuilds itself. A checkpoint whose
-network does not fit the one configured is refused with one line naming the override that matches it, instead
-of the framework's list of tensor size mismatches; one whose weights are not finite is refused too. A leaf
-module (only the finite guards, another leaf, below it).
+resolved config (written by :class:`selfmodel.callbacks.ConfigInCheckpoint`), so a checkpoint rebuilds itself.
+A checkpoint whose network does not fit the one configured is refused with one line naming the override that
+matches it, instead of the framework's list of tensor size mismatches; one whose weights are not finite is
+refused too. A leaf module (only the finite guards, another leaf, below it).
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
-import lightning as L
 import torch
 from torch import nn
 
@@ -21,16 +20,6 @@ from selfmodel.guards import check_finite_state
 
 # The entry of every checkpoint that holds {"kind": model kind, "config": the run's resolved config}.
 CHECKPOINT_KEY = "selfmodel"
-
-
-class ConfigInCheckpoint(L.Callback):
-    """Stores the model kind and the resolved config in every checkpoint, so a checkpoint rebuilds itself."""
-
-    def __init__(self, kind: str, config: dict) -> None:
-        self.kind, self.config = kind, config
-
-    def on_save_checkpoint(self, trainer, pl_module, checkpoint: dict) -> None:
-        checkpoint[CHECKPOINT_KEY] = {"kind": self.kind, "config": self.config}
 
 
 def load_checkpoint(path: str | Path, kind: str) -> dict:

@@ -11,13 +11,13 @@ import hashlib
 import json
 import sys
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 from rich.console import Console
 from rich.table import Table
 
-from selfmodel import runner
 from selfmodel.atomic import atomic_write_json
 from selfmodel.errors import USER_ERRORS, user_error
 from selfmodel.preflight import preflight  # noqa: F401 - the entry points' check, re-exported
@@ -74,8 +74,9 @@ def finished_metrics(cfg: DictConfig, out_dir: Path) -> dict | None:
         return None
 
 
-def run_entry(command: str, cfg: DictConfig, in_sweep: bool = False) -> float | None:
-    """Run ``train`` or ``evaluate``.
+def run_entry(run: Callable[[DictConfig], dict], cfg: DictConfig, in_sweep: bool = False) -> float | None:
+    """Run ``run`` (:func:`selfmodel.runner.train.train` or :func:`selfmodel.runner.evaluate.evaluate`: each entry
+    point imports its own, so scoring imports nothing of training).
 
     Outside a sweep, user errors end the process with one line and exit code 2. In a sweep every failure is
     recorded in the job's ``error.json`` and the next job runs.
@@ -86,7 +87,7 @@ def run_entry(command: str, cfg: DictConfig, in_sweep: bool = False) -> float | 
         print(f"{out_dir}: already finished, skipped")
         return _objective(cfg, done)
     try:
-        metrics = getattr(runner, command)(cfg)
+        metrics = run(cfg)
     except Exception as err:  # noqa: BLE001 - sorted below into user errors, sweep records and real bugs
         cause = user_error(err)
         if in_sweep:

@@ -5,29 +5,30 @@ naming the full key.
 the pipeline's own checks of :func:`selfmodel.config_values.check_values` (steps 1-5 there), and then:
 
 6. the model kind fits the command (``evaluate.py`` of a trainable kind needs ``ckpt_path``), the trainer's
-   accelerator exists here, and for a self-model training, the downstream tasks' settings, including whether
-   the trajectory's targets are within the arm's reach, are checked before the training budget is spent.
+   accelerator exists here, and for a training, the kind's own check (:attr:`ModelKind.check`; the self-model's
+   downstream tasks' settings, including whether the trajectory's targets are within the arm's reach,
+   :mod:`selfmodel.model_kinds.ffksm_tasks`) runs before the training budget is spent.
 
-It sits just below the runner: it knows the model kinds and the tasks.
+``evaluate.py`` neither imports nor builds what it does not use (so that scoring imports no Lightning, issue
+17): the ``trainer`` and ``callbacks`` nodes; ``model.module`` of a kind scored without its training module
+(its ``scorer`` checks that node against the checkpoint); and a CSV logger, whose final row the project writes
+(:mod:`selfmodel.loggers`; its keys are checked here). The ranges of the schema still hold for every key.
+
+It sits just below the runner: it knows the model kinds (and imports only the kind that runs).
 """
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from selfmodel.config_values import ConfigError, check_values, resolved_tree, value_at
+from selfmodel.loggers import check_csv_logger, is_csv_logger
 from selfmodel.model_kinds import MODEL_KINDS
-from selfmodel.tasks.settings import configured_task_configs
-from selfmodel.tasks.trajectory import check_reachable, spiral, straight_reach
-from sim.arm import ArmSimulator
-from sim.robot import options_from_config
-from sim.variants import VARIANTS
 
-__all__ = ["ConfigError", "arm_reach", "check_config", "check_tasks", "check_values"]
+__all__ = ["ConfigError", "check_config", "check_values"]
 
 
 def _check_kind(tree: dict, command: str) -> None:
@@ -51,53 +52,19 @@ def _check_trainer(tree: dict) -> None:
                           "trainer=default (CPU)")
 
 
-def arm_reach(data: dict) -> float:
-    """How far the end effector of the arm that ``data`` (the resolved ``data`` node) simulates reaches from the
-    shoulder (metres): the project's arm or a robot file (``data.robot``, docs/robots.md), in its variant, measured
-    as the trajectory task measures it (:func:`selfmodel.tasks.trajectory.straight_reach`)."""
-    options = options_from_config(
-        data.get("robot"), str(data.get("variant") or "intact"), data.get("variant_link"), data.get("joints"),
-        data.get("joint_limits"), data.get("rest"), data.get("mask_base"), data.get("package_dirs") or (),
-        data.get("ee_body"),
-    )
-    return straight_reach(ArmSimulator(options.variant, 8, robot=options))
-
-
-def check_tasks(cfg: DictConfig, tree: dict) -> None:
-    """The downstream tasks a self-model run will do after training: names, keys, values, reachability."""
-    try:
-        configs = configured_task_configs(cfg)
-    except ValueError as err:
-        raise ConfigError(f"tasks: {err}") from None
-    if "trajectory" in configs:
-        c = OmegaConf.to_container(configs["trajectory"], resolve=True)
-        for name in ("steps", "first_steps", "restarts", "floor_restarts"):
-            if not (isinstance(c.get(name), int) and not isinstance(c.get(name), bool) and c[name] >= 1):
-                raise ConfigError(f"tasks.trajectory.{name} must be an integer >= 1, got {c.get(name)!r}")
-        for name in ("lr", "rest_weight"):
-            v = c.get(name)
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0):
-                raise ConfigError(f"tasks.trajectory.{name} must be a number >= 0, got {v!r}")
-        reach = arm_reach(value_at(tree, "data") or {})  # a bad robot file is the data's own error, not the spiral's
-        try:
-            sp = c["spiral"]
-            targets = spiral(**{**sp, "centre": tuple(sp["centre"]) if isinstance(sp.get("centre"), list)
-                                else sp.get("centre")})
-            check_reachable(targets, reach)
-        except (ValueError, TypeError) as err:
-            raise ConfigError(f"tasks.trajectory.spiral: {err}") from None
-    if "damage" in configs:
-        c = OmegaConf.to_container(configs["damage"], resolve=True)
-        damaged = [v for v in VARIANTS if v != "intact"]
-        if c.get("variant") not in damaged:
-            raise ConfigError(f"tasks.damage.variant must be one of {', '.join(damaged)}, got {c.get('variant')!r}")
-        frames = c.get("recover", {}).get("frames")
-        if not (isinstance(frames, list) and frames and all(isinstance(n, int) and n >= 1 for n in frames)):
-            raise ConfigError(f"tasks.damage.recover.frames must be a list of integers >= 1, got {frames!r}")
-        for name in ("n_calibration", "n_intact", "n_damaged", "window"):
-            v = c.get("detect", {}).get(name)
-            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
-                raise ConfigError(f"tasks.damage.detect.{name} must be an integer >= 1, got {v!r}")
+def unused_by_evaluate(tree: dict) -> tuple[str, ...]:
+    """The nodes ``evaluate.py`` does not build (see the module docstring); their CSV loggers' keys checked."""
+    skip = ["trainer", "callbacks"]
+    if MODEL_KINDS[value_at(tree, "model.kind")].scorer_path is not None:
+        skip.append("model.module")
+    for name, node in (tree.get("logger") or {}).items():
+        if isinstance(node, dict) and is_csv_logger(node):
+            try:
+                check_csv_logger(f"logger.{name}", node)
+            except ValueError as err:
+                raise ConfigError(str(err)) from None
+            skip.append(f"logger.{name}")
+    return tuple(skip)
 
 
 def check_config(cfg: DictConfig, command: str = "train") -> None:
@@ -105,9 +72,10 @@ def check_config(cfg: DictConfig, command: str = "train") -> None:
     ``command`` (``train`` or ``evaluate``); see the module docstring for what is checked."""
     tree = resolved_tree(cfg)
     _check_kind(tree, command)
-    check_values(cfg, tree)
-    _check_trainer(tree)
-    if command == "train" and value_at(tree, "model.kind") == "ffksm":
-        check_tasks(cfg, tree)
+    check_values(cfg, tree, skip=unused_by_evaluate(tree) if command == "evaluate" else ())
+    if command == "train":
+        _check_trainer(tree)
+    if command == "train":
+        MODEL_KINDS[value_at(tree, "model.kind")].check(cfg)  # e.g. the self-model's tasks, before training
 
 

@@ -12,8 +12,9 @@ denoiser tuning command uses this alone). It checks that:
    ``model.module.lr=0``);
 4. every other value has the type its constructor's type hint asks for, for every ``_target_`` node, so a new
    option is type-checked with no entry anywhere;
-5. the image pipeline's nodes (noise, background, denoise, segment, the segmenter's grid) and the segmenter's
-   network are built once, dry, so their own checks run now; their messages are given the full key.
+5. the image pipeline's nodes (noise, background, denoise, segment, the segmenter's grid when it is scored)
+   and the segmenter's network are built once, dry, so their own checks run now; their messages are given the
+   full key.
 
 A low module (only :mod:`selfmodel.config_schema` below it): the classes it checks against are named by the
 config's ``_target_`` entries and imported by name, so every layer's command may use it.
@@ -103,16 +104,22 @@ def _flat(node: Any, prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def _nodes_with_target(node: Any, prefix: str = ""):
-    """(dotted key, node) of every dict holding ``_target_``, depth first."""
+def _skipped(key: str, skip: tuple[str, ...]) -> bool:
+    return any(key == s or key.startswith(f"{s}.") for s in skip)
+
+
+def _nodes_with_target(node: Any, prefix: str = "", skip: tuple[str, ...] = ()):
+    """(dotted key, node) of every dict holding ``_target_``, depth first; none at or below a key of ``skip``."""
+    if _skipped(prefix, skip):
+        return
     if isinstance(node, dict):
         if "_target_" in node:
             yield prefix, node
         for k, v in node.items():
-            yield from _nodes_with_target(v, f"{prefix}.{k}" if prefix else str(k))
+            yield from _nodes_with_target(v, f"{prefix}.{k}" if prefix else str(k), skip)
     elif isinstance(node, list):
         for i, v in enumerate(node):
-            yield from _nodes_with_target(v, f"{prefix}[{i}]")
+            yield from _nodes_with_target(v, f"{prefix}[{i}]", skip)
 
 
 def _import(path: str):
@@ -251,12 +258,12 @@ def _check_node(key: str, node: dict, target_paths: str | tuple[str, ...], stric
             raise ConfigError(message)
 
 
-def _nullable_keys(tree: dict) -> set[str]:
+def _nullable_keys(tree: dict, skip: tuple[str, ...] = ()) -> set[str]:
     """Full keys of ``_target_`` parameters whose constructor takes None (hinted ``... | None`` or defaulting to
     None): there null means "derive it", whatever a rule shared with other classes says (``data.resolution``
     is null for data read from a file, an integer >= 8 for rendered data)."""
     out = set()
-    for key, node in _nodes_with_target(tree):
+    for key, node in _nodes_with_target(tree, skip=skip):
         target = _import(str(node["_target_"]))
         found = _parameters(target) if target is not None else None
         for name, param in (found[0] if found else {}).items():
@@ -325,25 +332,30 @@ def value_at(tree: dict, key: str) -> Any:
     return node
 
 
-def check_values(cfg: DictConfig, tree: dict | None = None, extra_top_level: set[str] = frozenset()) -> None:
+def check_values(
+    cfg: DictConfig, tree: dict | None = None, extra_top_level: set[str] = frozenset(), skip: tuple[str, ...] = ()
+) -> None:
     """Steps 1-5 of the module docstring: keys, types, ranges and the pipeline's own checks, for a command that
     uses the project's config without training or scoring a model kind (e.g. the denoiser tuning command, whose
-    own keys are ``extra_top_level``)."""
+    own keys are ``extra_top_level``). The ``_target_`` nodes at or below a key of ``skip`` (nodes the command
+    does not build, or checks itself) are neither imported nor built; the ranges still hold there."""
     tree = resolved_tree(cfg) if tree is None else tree
     allowed = TOP_LEVEL | set(extra_top_level)
     unknown = sorted(set(tree) - allowed)
     if unknown:
         raise ConfigError(f"unknown top-level key {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}")
     # first: a value given once (seed) is named where it was given, not where it lands
-    _check_rules(_flat(tree), _nullable_keys(tree))
-    for key, node in _nodes_with_target(tree):
+    _check_rules(_flat(tree), _nullable_keys(tree, skip))
+    for key, node in _nodes_with_target(tree, skip=skip):
         _check_node(key, node, str(node["_target_"]))
     for key in DRY_RUN:
-        _dry_run(key, value_at(tree, key))
-    grid = value_at(tree, "model.evaluation.grid") or {}
+        if not _skipped(key, skip):
+            _dry_run(key, value_at(tree, key))
+    # the segmenter's held-out grid is built only when it is scored (model.evaluation.heldout_grid=true)
+    grid = (value_at(tree, "model.evaluation.grid") or {}) if value_at(tree, "model.evaluation.heldout_grid") else {}
     for group in ("backgrounds", "corruptions"):
         for name, node in (grid.get(group) or {}).items():
             _dry_run(f"model.evaluation.grid.{group}.{name}", node)
     module = value_at(tree, "model.module")
-    if value_at(tree, "model.kind") == "segmenter" and isinstance(module, dict):
+    if value_at(tree, "model.kind") == "segmenter" and isinstance(module, dict) and not _skipped("model.module", skip):
         _dry_run("model.module", module)

@@ -7,10 +7,11 @@ score of NaN images against clean ones can even look perfect. Three guards make 
   ``denoiser``, ``segmenter``, ...) whose output first holds a non-finite value;
   :func:`guard_stage` attaches that check to a module's output (a forward hook), so every call site of the
   stage is covered, including ones added later;
-- :class:`FiniteGuard`, a Lightning callback, stops training at the first non-finite loss (before the
-  optimiser step uses it) or parameter (after the step), with one line naming the step and the likely cause;
-  it raises before any checkpoint of that step is written, so ``last.ckpt`` keeps the last finite weights, and
-  the runner writes no ``metrics.json``;
+- :class:`selfmodel.callbacks.FiniteGuard`, a Lightning callback (in the training-side module, so that scoring
+  does not import Lightning), stops training at the first non-finite loss (before the optimiser step uses it)
+  or parameter (after the step), with one line naming the step and the likely cause; it raises before any
+  checkpoint of that step is written, so ``last.ckpt`` keeps the last finite weights, and the runner writes no
+  ``metrics.json``;
 - :func:`check_finite_state` refuses a checkpoint whose weights are not finite (one written before this guard).
 
 Every error here is a ``ValueError`` subclass, so the entry points report it as one line with exit code 2.
@@ -21,7 +22,6 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-import lightning as L
 import torch
 
 
@@ -29,7 +29,8 @@ class NonFiniteError(ValueError):
     """A value that must be finite is NaN or infinite."""
 
 
-def _count(x: torch.Tensor) -> str:
+def describe_non_finite(x: torch.Tensor) -> str:
+    """How many values of ``x`` are NaN and infinite, in words (for an error message)."""
     nan = int(torch.isnan(x).sum())
     inf = int(torch.isinf(x).sum())
     parts = [f"{nan} NaN" if nan else "", f"{inf} infinite" if inf else ""]
@@ -77,7 +78,7 @@ def check_finite(stage: str, value: Any, hint: str = "") -> Any:
     for t in _tensors(value):
         if not all_finite(t):
             more = f"; {hint}" if hint else ""
-            raise NonFiniteError(f"the {stage} stage produced non-finite values ({_count(t)}){more}")
+            raise NonFiniteError(f"the {stage} stage produced non-finite values ({describe_non_finite(t)}){more}")
     return value
 
 
@@ -121,52 +122,3 @@ def check_finite_state(state: Mapping[str, Any], what: str) -> None:
             f"{what} holds non-finite weights ({len(bad)} of {len(state)} tensors, e.g. {bad[0]}): the training "
             "that wrote it diverged; retrain with a lower model.module.lr"
         )
-
-
-def _learning_rate(trainer: L.Trainer) -> float | None:
-    try:
-        return float(trainer.optimizers[0].param_groups[0]["lr"])
-    except (AttributeError, IndexError, KeyError, TypeError):
-        return None
-
-
-def likely_cause(trainer: L.Trainer, pl_module: L.LightningModule) -> str:
-    """A short guess at why training produced a non-finite value, with the setting to change."""
-    lr = _learning_rate(trainer)
-    configured = getattr(getattr(pl_module, "hparams", None), "get", lambda *_: None)("lr")
-    if lr is not None and (lr > 0.1 or (configured is not None and float(configured) > 0.1)):
-        return (f"learning rate {configured if configured is not None else lr:g} is far too high; lower "
-                "model.module.lr (and model.module.lr_final)")
-    if trainer.global_step == 0:
-        return "the first step already diverged: check the inputs and model.module settings"
-    return ("the optimisation diverged; lower model.module.lr or set trainer.gradient_clip_val=1.0")
-
-
-class FiniteGuard(L.Callback):
-    """Stop training at the first non-finite loss or parameter, with one line naming the step and the cause.
-
-    The loss is checked before the backward pass, so the weights of that step are never touched; parameters
-    are checked after each optimiser step (an overflow can come from a finite loss). The error is raised in
-    ``on_train_batch_end`` before Lightning's checkpoint callbacks (which it runs last) see the step, so the
-    last checkpoint on disk is the last finite one.
-    """
-
-    def on_before_backward(self, trainer: L.Trainer, pl_module: L.LightningModule, loss: torch.Tensor) -> None:
-        if not bool(torch.isfinite(loss.detach()).all()):
-            value = float(loss.detach().float().reshape(-1)[0])
-            raise NonFiniteError(
-                f"training stopped at step {trainer.global_step}: the loss is {value} (not finite); likely "
-                f"cause: {likely_cause(trainer, pl_module)}. No metrics.json written; the last finite "
-                "checkpoint (if any) is kept"
-            )
-
-    def on_train_batch_end(self, trainer: L.Trainer, pl_module: L.LightningModule, outputs, batch,
-                           batch_idx: int) -> None:
-        for name, p in pl_module.named_parameters():
-            if not bool(torch.isfinite(p.detach()).all()):
-                raise NonFiniteError(
-                    f"training stopped at step {trainer.global_step}: parameter {name} is not finite "
-                    f"({_count(p.detach())}); likely cause: {likely_cause(trainer, pl_module)}. No metrics.json "
-                    "written; the last finite checkpoint (if any) is kept"
-                )
-

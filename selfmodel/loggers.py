@@ -1,12 +1,29 @@
-"""Experiment loggers from the ``logger`` config group (CSV by default; TensorBoard; wandb, offline-friendly)."""
+"""Experiment loggers from the ``logger`` config group (CSV by default; TensorBoard; wandb, offline-friendly).
+
+Training hands Lightning the instantiated loggers (:func:`build_loggers`). A scoring run logs one row, its final
+metrics (:func:`record_evaluation`): a CSV logger's row is written here, in Lightning's ``CSVLogger`` layout and
+format (``save_dir/name/version/metrics.csv``, sorted columns, ``step`` 0), so ``evaluate.py`` with the default
+``logger=csv`` imports no Lightning (issue 17); any other logger is instantiated and given the row.
+"""
 
 from __future__ import annotations
 
+import csv
+import io
 import os
+import re
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
+
+from selfmodel.atomic import atomic_write_text
+
+CSV_LOGGERS = ("lightning.pytorch.loggers.CSVLogger", "lightning.pytorch.loggers.csv_logs.CSVLogger")
+#: the settings of Lightning's CSVLogger that a scoring run's row follows
+CSV_SETTINGS = ("save_dir", "name", "version", "prefix", "flush_logs_every_n_steps")
 
 
 def wandb_has_credentials() -> bool:
@@ -41,3 +58,57 @@ def finish_loggers(loggers: list, metrics: dict) -> None:
         experiment = getattr(logger, "_experiment", None)
         if experiment is not None and hasattr(experiment, "finish"):
             experiment.finish()
+
+
+def is_csv_logger(node: Mapping) -> bool:
+    """Whether a ``logger`` node builds Lightning's CSV logger."""
+    return str(node.get("_target_", "")) in CSV_LOGGERS
+
+
+def check_csv_logger(key: str, node: Mapping) -> None:
+    """Refuse a key of a CSV logger node (at ``key``, e.g. ``logger.csv``) that its row cannot follow."""
+    for name in node:
+        if name != "_target_" and name not in CSV_SETTINGS:
+            raise ValueError(f"{key}.{name} is not a setting of CSVLogger ({key}); allowed: {', '.join(CSV_SETTINGS)}")
+
+
+def csv_log_dir(node: Mapping) -> Path:
+    """The folder Lightning's CSVLogger of ``node`` writes into: ``save_dir/name/version``, where a version
+    that is null takes the next free ``version_N`` and an integer N is ``version_N``."""
+    root = Path(str(node.get("save_dir", "."))) / str(node.get("name", "lightning_logs") or "")
+    version = node.get("version")
+    if version is None:
+        taken = [int(m.group(1)) for d in (root.iterdir() if root.is_dir() else [])
+                 if d.is_dir() and (m := re.fullmatch(r"version_(\d+)", d.name))]
+        version = max(taken, default=-1) + 1
+    return root / (version if isinstance(version, str) else f"version_{version}")
+
+
+def write_csv_row(node: Mapping, metrics: Mapping[str, Any]) -> Path:
+    """Write ``metrics`` as the one row (``step`` 0) of a CSV logger's ``metrics.csv``, as Lightning's would
+    after logging them once; returns the file."""
+    prefix = str(node.get("prefix") or "")
+    row = {f"{prefix}-{k}" if prefix else k: v for k, v in metrics.items()}
+    row["step"] = 0
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=sorted(row), lineterminator="\r\n")
+    writer.writeheader()
+    writer.writerow(row)
+    path = csv_log_dir(node) / "metrics.csv"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, buf.getvalue())
+    return path
+
+
+def record_evaluation(cfg: DictConfig | None, metrics: dict) -> None:
+    """Log a scoring run's final metrics to every logger of the group (see the module docstring)."""
+    flat = {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}
+    others = {}
+    for name, node in (cfg or {}).items():
+        plain = OmegaConf.to_container(node, resolve=True)
+        if is_csv_logger(plain):
+            write_csv_row(plain, flat)
+        else:
+            others[name] = node
+    if others:
+        finish_loggers(build_loggers(OmegaConf.create(others)), metrics)

@@ -3,7 +3,7 @@
 import pytest
 from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint
 
-from selfmodel.builders import build_callbacks
+from selfmodel.callbacks import build_callbacks
 from selfmodel.progress import BudgetProgressBar
 from tests.helpers import compose_config
 

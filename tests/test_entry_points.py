@@ -6,7 +6,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from selfmodel import runner
+from selfmodel.runner.evaluate import evaluate
+from selfmodel.runner.train import train
 from tests.helpers import TINY, compose_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,7 +29,7 @@ def trained_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
     cache = tmp_path_factory.mktemp("cache")
     cfg = compose_config(out, cache, TINY)
-    metrics = runner.train(cfg)
+    metrics = train(cfg)
     return out, cache, metrics
 
 
@@ -47,7 +48,7 @@ def test_train_writes_metrics_config_and_checkpoint(trained_run):
 def test_evaluate_rescores_the_checkpoint_with_the_same_numbers(trained_run, tmp_path):
     out, cache, metrics = trained_run
     cfg = compose_config(tmp_path, cache, TINY + [f"ckpt_path={out / 'checkpoints' / 'last.ckpt'}"])
-    again = runner.evaluate(cfg)
+    again = evaluate(cfg)
     assert again["test/mask_mse"] == pytest.approx(metrics["test/mask_mse"], rel=1e-5)
     assert again["test/nn_mask_mse"] == pytest.approx(metrics["test/nn_mask_mse"], rel=1e-6)
 
@@ -59,11 +60,11 @@ def test_a_checkpoint_of_another_model_is_refused(trained_run, tmp_path):
     torch.save(ckpt, tmp_path / "other.ckpt")
     cfg = compose_config(tmp_path, cache, TINY + [f"ckpt_path={tmp_path / 'other.ckpt'}"])
     with pytest.raises(ValueError, match="holds a 'segmenter' model"):
-        runner.evaluate(cfg)
+        evaluate(cfg)
     (tmp_path / "junk.ckpt").write_bytes(b"not a checkpoint")
     cfg = compose_config(tmp_path, cache, TINY + [f"ckpt_path={tmp_path / 'junk.ckpt'}"])
     with pytest.raises(ValueError, match="cannot be read"):
-        runner.evaluate(cfg)
+        evaluate(cfg)
 
 
 def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
@@ -96,4 +97,4 @@ def test_resuming_from_a_checkpoint_of_another_network_names_the_setting(trained
     cfg = compose_config(tmp_path, cache, TINY + [f"ckpt_path={ckpt}", "model.module.field.width=8"])
     expected = r"field.width=16 in the checkpoint, 8 in the config\): add model.module.field.width=16$"
     with pytest.raises(ValueError, match=expected):
-        runner.train(cfg)
+        train(cfg)

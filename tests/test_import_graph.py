@@ -28,6 +28,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
               # issue 14's guards: finite checks, a run's history over resumes, a sweep's exit code, the checks
               # of config values (the classes they check are named by the config, imported by name)
               "selfmodel.guards", "selfmodel.training_history", "selfmodel.sweep_status",
+              # training's Lightning side: its callbacks, the data module as Lightning's (scoring imports neither)
+              "selfmodel.callbacks", "selfmodel.training_data",
               "selfmodel.config_schema", "selfmodel.config_values")),
     # pure operations and the file formats: the simulator, corruption, metrics, the colour threshold, the
     # recording format that the data modules read and hardware writes
@@ -203,8 +205,8 @@ def test_the_parser_sees_both_kinds_of_import(tmp_path):
     assert [i.target for i in collector.found] == ["selfmodel.tasks.settings", "selfmodel.tasks.runners"]
     # a script block runs after import, like a function
     collector = _Collector("selfmodel.cli", False, MODULES)
-    collector.visit(ast.parse("if __name__ == '__main__':\n    from selfmodel.runner import train\n"))
-    assert [(i.target, i.in_function) for i in collector.found] == [("selfmodel.runner", True)]
+    collector.visit(ast.parse("if __name__ == '__main__':\n    from selfmodel.runner.train import train\n"))
+    assert [(i.target, i.in_function) for i in collector.found] == [("selfmodel.runner.train", True)]
 
 
 def test_find_cycle_finds_one_and_only_one():
@@ -278,9 +280,11 @@ def test_known_function_level_imports_are_still_there():
     assert not gone, f"remove these from KNOWN_FUNCTION_LEVEL, they are fixed: {gone}"
 
 
-@pytest.mark.parametrize("entry", ["train.py", "evaluate.py"])
+@pytest.mark.parametrize("entry", ["train", "evaluate"])
 def test_entry_points_go_through_the_cli(entry):
-    tree = ast.parse((ROOT / entry).read_text())
+    """An entry point imports the cli and its own runner, nothing else of the project (so ``evaluate.py``
+    imports nothing of training)."""
+    tree = ast.parse((ROOT / f"{entry}.py").read_text())
     targets = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
     project = {t for t in targets if t.split(".")[0] in PACKAGES}
-    assert project == {"selfmodel.cli"}, project
+    assert project == {"selfmodel.cli", f"selfmodel.runner.{entry}"}, project

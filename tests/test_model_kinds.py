@@ -29,9 +29,12 @@ def test_an_unknown_kind_is_refused_naming_the_allowed_ones():
 
 
 def test_the_runner_has_no_branch_on_a_kind_name():
-    tree = ast.parse((ROOT / "selfmodel" / "runner.py").read_text())
-    literals = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)}
-    assert not literals & set(MODEL_KINDS)
+    files = sorted((ROOT / "selfmodel" / "runner").glob("*.py"))
+    assert {f.name for f in files} >= {"train.py", "evaluate.py", "common.py"}
+    for path in files:
+        tree = ast.parse(path.read_text())
+        literals = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and isinstance(n.value, str)}
+        assert not literals & set(MODEL_KINDS), path.name
 
 
 def test_a_kind_is_imported_only_when_its_functions_are_asked_for():

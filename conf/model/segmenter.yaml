@@ -51,10 +51,12 @@ model:
     fold_batchnorm: true   # score the network in inference form (BatchNorm folded into the convolutions, the
                            # positional encoding's term once): the same masks up to float rounding, ~1.5x
                            # faster (docs/segmenter.md, "Scoring speed"); false: the trained module as it is
-    net_batch: 8           # frames per network call when scoring (null: the loader's batch); fastest at 1 thread
-    num_threads: null      # torch threads of the network while scoring (null: the run's num_threads, 1 above);
-                           # 2 on a quiet 2-core machine; on a loaded one 2 threads were 3x slower. The scores
-                           # are bit-identical at 1 and 2 (docs/segmenter.md, "Scoring speed")
+    net_batch: 16          # frames per network call when scoring (null: the loader's batch); 8-16 fastest at
+                           # 1 thread, 16-32 at 2 (docs/segmenter.md, "Scoring speed")
+    num_threads: all       # torch threads of the network while scoring: all (every CPU this process may use),
+                           # an integer, or null (the run's num_threads, 1 above, set for training). On a machine
+                           # busy with other jobs 2 threads were 3x slower than 1: set 1 there. The scores are
+                           # bit-identical at 1 and 2 (docs/segmenter.md, "Scoring speed")
     n_poses: 100           # test poses per grid condition
     grid:                  # held-out conditions (backgrounds never used in training) x corruptions
       backgrounds:

@@ -24,7 +24,6 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from typing import Any, TypedDict, Unpack
 
-import lightning as L
 import numpy as np
 import torch
 from torch.utils.data import DataLoader
@@ -106,7 +105,7 @@ def permuted_splits(n: int, counts: dict[str, int], seed: int, stream: int) -> d
     return out
 
 
-class FrameDataModule(L.LightningDataModule):
+class FrameDataModule:
     """The dataset and loaders over ``self.renders`` (split name -> clean :class:`RenderSet`).
 
     Args:
@@ -134,7 +133,6 @@ class FrameDataModule(L.LightningDataModule):
         progress: bool = True,
         fresh_each_epoch: bool = True,
     ) -> None:
-        super().__init__()
         check_count("resolution", resolution, 8)
         for split, value in (counts or {}).items():
             check_count(f"n_{split}", value, 1)

@@ -1,4 +1,4 @@
-"""SelfSimRobot's (FFKSM's) data set format as a LightningDataModule: ``data=npz data.path=FILE.npz``.
+"""SelfSimRobot's (FFKSM's) data set format as a data module: ``data=npz data.path=FILE.npz``.
 
 Why: researchers who ran FFKSM's public code hold their images and angles in one ``.npz``; this reads it into
 the same sample dict as simulated and recorded frames, so noise, backgrounds, denoisers, segmenters, the

@@ -1,4 +1,4 @@
-"""A recording of the arm (``hardware.record``) as a LightningDataModule: ``data=recorded data.path=DIR``.
+"""A recording of the arm (``hardware.record``) as a data module: ``data=recorded data.path=DIR``.
 
 It yields the same sample dict, through the same dataset and sampler, as :class:`SimDataModule`, so noise,
 background, denoising, segmentation and the self-model run on recorded frames unchanged. What differs:

@@ -1,4 +1,4 @@
-"""The simulated arm as a LightningDataModule: valid poses, renders cached on disk, frames made on the fly.
+"""The simulated arm as a data module: valid poses, renders cached on disk, frames made on the fly.
 
 Why: the simulator is the one source with ground truth (masks, surface points, the end-effector), so it is what
 trains and scores the self-model by default. What is its own here: the robot (the project's arm or a robot file),

@@ -57,6 +57,9 @@ class ModelKind:
     ``build(cfg, datamodule, trained=None) -> nn.Module`` (``trained``: a loaded checkpoint);
     ``evaluate(model, datamodule, out_dir, cfg) -> {"test/...": value}``; ``check(cfg)`` raises on a setting
     that would fail only after training; ``tasks(model, datamodule, out_dir, cfg) -> {"task/...": value}``.
+    ``scorer(cfg, checkpoint) -> nn.Module`` (optional): the model ``evaluate.py`` scores, built from the
+    checkpoint without the kind's training module (no Lightning); it checks ``model.module`` against the
+    checkpoint itself, so the config check leaves that node to it.
     """
 
     name: str
@@ -65,6 +68,7 @@ class ModelKind:
     evaluate_path: str
     check_path: str = "selfmodel.model_kinds:no_check"
     tasks_path: str = "selfmodel.model_kinds:no_tasks"
+    scorer_path: str | None = None
 
     @property
     def build(self) -> Callable:
@@ -82,6 +86,10 @@ class ModelKind:
     def tasks(self) -> Callable[..., dict]:
         return resolve(self.tasks_path)
 
+    @property
+    def scorer(self) -> Callable | None:
+        return resolve(self.scorer_path) if self.scorer_path is not None else None
+
 
 MODEL_KINDS: dict[str, ModelKind] = {
     "ffksm": ModelKind(
@@ -90,7 +98,8 @@ MODEL_KINDS: dict[str, ModelKind] = {
         tasks_path="selfmodel.model_kinds.ffksm_tasks:ffksm_tasks",
     ),
     "segmenter": ModelKind(
-        "segmenter", True, "selfmodel.segment.build:build_segmenter", "selfmodel.segment.evaluate:evaluate_segmenter"
+        "segmenter", True, "selfmodel.segment.build:build_segmenter", "selfmodel.segment.evaluate:evaluate_segmenter",
+        scorer_path="selfmodel.segment.learned:segmenter_from_checkpoint",
     ),
     "denoise": ModelKind(
         "denoise", False, "selfmodel.denoise.build:build_denoiser", "selfmodel.denoise.evaluate:evaluate_denoiser"

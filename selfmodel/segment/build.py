@@ -6,7 +6,8 @@ from hydra.utils import instantiate
 
 from selfmodel.checkpoints import hparam_mismatch_message
 from selfmodel.guards import guard_stage
-from selfmodel.segment.module import OPTIONAL_NET_KEYS, SegmenterModule
+from selfmodel.segment.module import SegmenterModule
+from selfmodel.segment.net import OPTIONAL_NET_KEYS
 
 
 def build_segmenter(cfg, datamodule, trained: dict | None = None) -> SegmenterModule:

@@ -207,12 +207,20 @@ def scoring_segmenter(model: nn.Module, evaluation: Mapping[str, Any] | None = N
     return scorer if threads is None else AtThreads(scorer, threads)
 
 
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity where the platform has one)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
 def scoring_threads_setting(evaluation: Mapping[str, Any] | None) -> int | None:
-    """``model.evaluation.num_threads``: torch's thread count while the segmenters score (an integer >= 1), or
-    None (absent or null) for the run's own ``num_threads``."""
+    """``model.evaluation.num_threads``: torch's thread count while the segmenters score: an integer >= 1,
+    ``all`` (every CPU this process may use, :func:`usable_cpus`), or None (absent or null) for the run's own
+    ``num_threads``."""
     n = (evaluation or {}).get("num_threads")
+    if n == "all":
+        return usable_cpus()
     if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
-        raise ValueError(f"model.evaluation.num_threads must be an integer >= 1 or null, got {n!r}")
+        raise ValueError(f"model.evaluation.num_threads must be an integer >= 1, all or null, got {n!r}")
     return n
 
 

@@ -268,10 +268,11 @@ class AtThreads(nn.Module):
     """A segmenter run at ``threads`` torch threads, the rest of the program at its own count.
 
     For scoring (``model.evaluation.num_threads``): the network's convolutions are the work a second thread can
-    share; the per-frame work around it (the loader, the colour threshold) stays at the program's count. On a
-    machine whose cores are busy with other jobs a second thread made the network about 3x slower (the threads
-    wait for each other), hence the config's default null (the run's own count). Measured not to change the
-    masks (docs/segmenter.md, "Scoring speed": all test/... metrics, ``segmentation.csv`` and
+    share; the per-frame work around it (the loader, the colour threshold) stays at the program's count. The
+    config's default is every CPU (``all``): on a quiet 2-core machine two threads score a folder ~1.6x faster
+    than one; on a machine whose cores are busy with other jobs a second thread made the network about 3x
+    slower (the threads wait for each other), so there set ``model.evaluation.num_threads=1``. Measured not to
+    change the masks (docs/segmenter.md, "Scoring speed": all test/... metrics, ``segmentation.csv`` and
     the picture grids of the 2,000-frame folder bit-identical at one and two threads).
 
     Args:

@@ -1,7 +1,9 @@
 """``segment=learned``: the trained segmenter loaded from a checkpoint, as a plain nn.Module.
 
 ``LearnedSegmenter(ckpt_path)`` rebuilds the network from the hyperparameters the checkpoint holds, so it
-needs nothing but the file written by ``python train.py model=segmenter``.
+needs nothing but the file written by ``python train.py model=segmenter``. It is also what
+``evaluate.py model=segmenter ckpt_path=...`` scores (:func:`segmenter_from_checkpoint`): the network alone,
+without the LightningModule that trained it, so scoring imports neither Lightning nor torchmetrics.
 """
 
 from __future__ import annotations
@@ -13,13 +15,17 @@ import torch
 from torch import nn
 
 from selfmodel.atomic import atomic_write
-from selfmodel.checkpoints import CHECKPOINT_KEY
-from selfmodel.segment.module import NET_KEYS, net_kwargs
-from selfmodel.segment.net import SegmenterNet, logits_to_mask
+from selfmodel.checkpoints import CHECKPOINT_KEY, hparam_mismatch_message
+from selfmodel.segment.net import NET_KEYS, OPTIONAL_NET_KEYS, SegmenterNet, logits_to_mask, net_kwargs
 
 # ``segment.ckpt_path=default``: the segmenter shipped with the package (trained by
 # ``python train.py model=segmenter``, then ``python -m selfmodel.segment.learned export RUN/checkpoints/last.ckpt``).
 DEFAULT_CHECKPOINT = Path(__file__).with_name("weights") / "segmenter.ckpt"
+
+# Every setting of ``model.module`` (the parameters of SegmenterModule, which trains the network; a test holds
+# the two equal), so that evaluate.py refuses an unknown key without importing the training module.
+SEGMENTER_SETTINGS = (*NET_KEYS, *OPTIONAL_NET_KEYS, "lr", "lr_final", "decay_steps", "robot_weight",
+                      "dice_weight", "lovasz_weight", "weight_decay")
 
 
 def resolve_checkpoint(ckpt_path: str | os.PathLike) -> Path:
@@ -106,6 +112,34 @@ class LearnedSegmenter(nn.Module):
     def forward(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
         """Mask (B, 1, H, W) for image (B, 3, H, W) in [0, 1]; ``reference`` is required with a motion cue."""
         return logits_to_mask(self.net(image, reference))
+
+
+def segmenter_from_checkpoint(cfg, trained: dict) -> LearnedSegmenter:
+    """What ``evaluate.py model=segmenter ckpt_path=PATH`` scores: the checkpoint's network as a
+    :class:`LearnedSegmenter` (the model kind's ``scorer``, :mod:`selfmodel.model_kinds`).
+
+    ``cfg.model.module`` is checked against the checkpoint: every key must be a segmenter setting, and each
+    network setting it gives (``width``, ``depth``, ...) must be the checkpoint's (one line naming the override
+    that matches it); the training settings (``lr``, the loss weights) are not used to score.
+
+    Raises:
+        ValueError: an unknown key, a network that differs from the checkpoint's, or a motion cue without
+            ``data.motion_cue=true``.
+    """
+    node = dict(cfg.model.get("module") or {})
+    unknown = [k for k in node if k not in SEGMENTER_SETTINGS and not (k.startswith("_") and k.endswith("_"))]
+    if unknown:
+        raise ValueError(f"model.module.{unknown[0]} is not a setting of the segmenter; allowed: "
+                         f"{', '.join(SEGMENTER_SETTINGS)}")
+    saved = {**OPTIONAL_NET_KEYS, **trained.get("hyper_parameters", {})}
+    given = [k for k in (*NET_KEYS, *OPTIONAL_NET_KEYS) if k in node]
+    message = hparam_mismatch_message(cfg.get("ckpt_path"), saved, node, given)
+    if message:
+        raise ValueError(message)
+    segmenter = LearnedSegmenter(cfg.ckpt_path)
+    if segmenter.uses_reference and not cfg.data.get("motion_cue", False):
+        raise ValueError("model.motion_cue needs reference frames: set data.motion_cue=true")
+    return segmenter
 
 
 if __name__ == "__main__":

@@ -18,23 +18,7 @@ import torch.nn.functional as F
 from torchmetrics.classification import BinaryF1Score, BinaryJaccardIndex
 
 from selfmodel.schedule import adam_with_budget_decay, budget_progress
-from selfmodel.segment.net import SegmenterNet, logits_to_mask
-
-NET_KEYS = ("pe_bands", "motion_cue", "motion_input", "width", "depth")
-# added later: checkpoints written before it hold none (their networks had no input normalisation)
-OPTIONAL_NET_KEYS = {"input_norm": "none"}
-
-
-def net_kwargs(hparams) -> dict:
-    """SegmenterNet keyword arguments from the module's hyperparameters."""
-    motion = hparams["motion_input"] if hparams["motion_cue"] else "none"
-    return {
-        "pe_bands": hparams["pe_bands"],
-        "motion": motion,
-        "width": hparams["width"],
-        "depth": hparams["depth"],
-        "input_norm": hparams.get("input_norm", OPTIONAL_NET_KEYS["input_norm"]),
-    }
+from selfmodel.segment.net import NET_KEYS, OPTIONAL_NET_KEYS, SegmenterNet, logits_to_mask, net_kwargs
 
 
 def lovasz_hinge(margin: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

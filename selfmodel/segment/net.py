@@ -23,6 +23,23 @@ from selfmodel.encoding import pixel_coordinate_encoding
 
 MOTION_MODES = ("none", "diff", "both")
 NORM_MODES = ("none", "image", "channel")
+# the settings of ``model.module`` (and a checkpoint's hyper-parameters) that define the network
+NET_KEYS = ("pe_bands", "motion_cue", "motion_input", "width", "depth")
+# added later: checkpoints written before it hold none (their networks had no input normalisation)
+OPTIONAL_NET_KEYS = {"input_norm": "none"}
+
+
+def net_kwargs(hparams) -> dict:
+    """SegmenterNet keyword arguments from a segmenter's settings (``model.module``, a checkpoint's
+    ``hyper_parameters``)."""
+    motion = hparams["motion_input"] if hparams["motion_cue"] else "none"
+    return {
+        "pe_bands": hparams["pe_bands"],
+        "motion": motion,
+        "width": hparams["width"],
+        "depth": hparams["depth"],
+        "input_norm": hparams.get("input_norm", OPTIONAL_NET_KEYS["input_norm"]),
+    }
 
 
 def normalise_input(image: torch.Tensor, mode: str = "none", eps: float = 0.02) -> torch.Tensor:

@@ -1,7 +1,7 @@
 """The self-model segments each training frame once when the image set is fixed (data.fresh_each_epoch=false)."""
 
-from selfmodel import runner
 from selfmodel.ffksm import module as ffksm_module
+from selfmodel.runner.train import train
 from tests.helpers import TINY, compose_config
 
 
@@ -17,6 +17,6 @@ def test_a_fixed_image_set_is_segmented_once_across_epochs_and_scoring(tmp_path,
     # 40 training poses, batches of 8, 10 steps: two epochs; no validation during training.
     cfg = compose_config(tmp_path, tmp_path / "cache", [
         *TINY, "data.fresh_each_epoch=false", "trainer.max_steps=10", "trainer.val_check_interval=1000"])
-    metrics = runner.train(cfg)
+    metrics = train(cfg)
     assert sum(seen) == 40  # every training frame once; the NN baseline reused them all
     assert metrics["test/train_mask_iou"] == 1.0

@@ -11,11 +11,13 @@ import torch
 from torch import nn
 from torch.utils.data import DataLoader, TensorDataset
 
-from selfmodel import runner
+from selfmodel.callbacks import FiniteGuard
 from selfmodel.data.cache import RenderSet
 from selfmodel.data.dataset import CompositedDataset
 from selfmodel.ffksm.module import MaskPipeline
-from selfmodel.guards import FiniteGuard, NonFiniteError, check_finite, check_finite_state, guard_stage
+from selfmodel.guards import NonFiniteError, check_finite, check_finite_state, guard_stage
+from selfmodel.runner.evaluate import evaluate
+from selfmodel.runner.train import train
 from tests.helpers import TINY, compose_config
 
 
@@ -120,7 +122,7 @@ def test_the_guard_stops_at_a_parameter_that_overflowed_from_a_finite_loss(tmp_p
 @pytest.fixture(scope="module")
 def finished(tmp_path_factory):
     out, cache = tmp_path_factory.mktemp("run"), tmp_path_factory.mktemp("cache")
-    runner.train(compose_config(out, cache, TINY))
+    train(compose_config(out, cache, TINY))
     return out, cache
 
 
@@ -129,7 +131,7 @@ def test_nan_training_stops_with_one_line_and_writes_no_metrics(finished, tmp_pa
     cfg = compose_config(tmp_path, cache, TINY + ["trainer.max_steps=30", "model.module.lr=1e30",
                                                   "model.module.lr_final=1e30"])
     with pytest.raises(NonFiniteError, match=r"^training stopped at step \d+: .*model.module.lr"):
-        runner.train(cfg)
+        train(cfg)
     assert not (tmp_path / "metrics.json").exists()
     assert not list(tmp_path.glob("checkpoints/*.ckpt"))  # no NaN checkpoint, none finite was due
 
@@ -142,7 +144,7 @@ def test_a_checkpoint_with_nan_weights_is_refused_by_evaluate(finished, tmp_path
     torch.save(ckpt, tmp_path / "nan.ckpt")
     cfg = compose_config(tmp_path / "eval", cache, TINY + [f"ckpt_path={tmp_path / 'nan.ckpt'}"])
     with pytest.raises(NonFiniteError, match=r"holds non-finite weights \(1 of \d+ tensors"):
-        runner.evaluate(cfg)
+        evaluate(cfg)
     assert not (tmp_path / "eval" / "metrics.json").exists()
     with pytest.raises(NonFiniteError):
         check_finite_state({"a": torch.tensor([1.0, float("inf")])}, "x")
@@ -154,10 +156,10 @@ def test_a_denoiser_making_nan_stops_evaluate_and_train_naming_the_denoiser(fini
     cfg = compose_config(tmp_path / "den", cache, ["model=denoise", "data.resolution=32", "data.n_train=40",
                                                    "data.n_val=8", "data.n_test=8", "data.progress=false", *bad])
     with pytest.raises(NonFiniteError, match=r"^the denoiser \(NLM\) stage produced non-finite values"):
-        runner.evaluate(cfg)
+        evaluate(cfg)
     assert not (tmp_path / "den" / "metrics.json").exists()
     with pytest.raises(NonFiniteError, match=r"^the denoiser \(NLM\) stage produced non-finite values"):
-        runner.train(compose_config(tmp_path / "ffksm", cache, TINY + bad))
+        train(compose_config(tmp_path / "ffksm", cache, TINY + bad))
     assert not (tmp_path / "ffksm" / "metrics.json").exists()
     good = json.loads((finished[0] / "metrics.json").read_text())
     assert good["test/train_mask_iou"] == 1.0  # the valid run is untouched by all this

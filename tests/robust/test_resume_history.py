@@ -6,7 +6,7 @@ import csv
 import lightning as L
 import pytest
 
-from selfmodel import runner
+from selfmodel.runner.train import train
 from selfmodel.training_history import MID_EPOCH_NOTE
 from tests.helpers import TINY, compose_config
 
@@ -36,15 +36,15 @@ def _steps(folder) -> list[str]:
 
 def test_a_killed_and_resumed_run_keeps_its_whole_history_and_total_time(tmp_path, monkeypatch, capsys):
     cache = tmp_path / "cache"
-    whole = runner.train(compose_config(tmp_path / "whole", cache, TINY))
+    whole = train(compose_config(tmp_path / "whole", cache, TINY))
     with monkeypatch.context() as m:
         m.setattr(L.pytorch.callbacks, "ModelCheckpoint", CheckpointThenKill)
         with pytest.raises(KilledError):
-            runner.train(compose_config(tmp_path / "killed", cache, TINY))
+            train(compose_config(tmp_path / "killed", cache, TINY))
     assert not (tmp_path / "killed" / "metrics.json").exists()
     before = _steps(tmp_path / "killed")
     capsys.readouterr()
-    resumed = runner.train(compose_config(tmp_path / "killed", cache, TINY))
+    resumed = train(compose_config(tmp_path / "killed", cache, TINY))
     assert MID_EPOCH_NOTE in capsys.readouterr().out  # 4 steps of 5 per epoch: resumed mid-epoch
     after = _steps(tmp_path / "killed")
     assert after[: len(before)] == before and len(before) >= 4

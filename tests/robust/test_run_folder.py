@@ -12,9 +12,11 @@ from pathlib import Path
 
 import pytest
 
-from selfmodel import cli, runner
+from selfmodel import cli
 from selfmodel.config_check import ConfigError
 from selfmodel.run_folder import FolderInUseError, config_identity, folder_identity, strict_metrics, write_metrics
+from selfmodel.runner.evaluate import evaluate
+from selfmodel.runner.train import train
 from tests.helpers import TINY, compose_config
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -34,7 +36,7 @@ def _csv_rows(folder: Path) -> list[dict]:
 @pytest.fixture(scope="module")
 def finished(tmp_path_factory):
     out, cache = tmp_path_factory.mktemp("run"), tmp_path_factory.mktemp("cache")
-    metrics = runner.train(compose_config(out, cache, TINY))
+    metrics = train(compose_config(out, cache, TINY))
     return out, cache, metrics
 
 
@@ -52,12 +54,12 @@ def test_a_failed_run_in_a_finished_folder_leaves_every_file_as_it_was(finished)
     out, cache, _ = finished
     before = _tree(out)
     with pytest.raises(ConfigError, match=r"^noise.p must be"):
-        runner.train(compose_config(out, cache, TINY + ["noise=sp", "noise.p=1.5"]))
+        train(compose_config(out, cache, TINY + ["noise=sp", "noise.p=1.5"]))
     with pytest.raises(FolderInUseError, match=r"holds the results of a run of another config \(.*noise.p: None "
                                                r"-> 0.2.*nothing was written"):
-        runner.train(compose_config(out, cache, TINY + ["noise=sp", "noise.p=0.2"]))
+        train(compose_config(out, cache, TINY + ["noise=sp", "noise.p=0.2"]))
     with pytest.raises(FolderInUseError):  # evaluate into a training run's folder is another config too
-        runner.evaluate(compose_config(out, cache, TINY + [f"ckpt_path={out / 'checkpoints' / 'last.ckpt'}"]))
+        evaluate(compose_config(out, cache, TINY + [f"ckpt_path={out / 'checkpoints' / 'last.ckpt'}"]))
     assert _tree(out) == before
 
 
@@ -68,7 +70,7 @@ def test_a_moved_run_folder_is_recognised_and_re_run_keeps_history_and_total_tim
     cfg = compose_config(moved, cache, TINY)
     assert cli.finished_metrics(cfg, moved) == json.loads((out / "metrics.json").read_text())  # a sweep skips it
     rows = _csv_rows(moved)
-    again = runner.train(cfg)  # outside a sweep: resumes from its last checkpoint (at max_steps: nothing to fit)
+    again = train(cfg)  # outside a sweep: resumes from its last checkpoint (at max_steps: nothing to fit)
     assert again["train/steps"] == metrics["train/steps"]
     assert again["time/fit_s"] >= metrics["time/fit_s"]  # the total, not the last part only
     assert again["test/mask_mse"] == pytest.approx(metrics["test/mask_mse"], rel=1e-5)
@@ -93,7 +95,7 @@ def test_a_run_with_undefined_scores_writes_strict_json(finished, tmp_path):
     # no corruption: every noisy frame equals its clean one, so the noisy PSNR is undefined
     cfg = compose_config(tmp_path, cache, ["model=denoise", "data.resolution=32", "data.n_train=40",
                                            "data.n_val=8", "data.n_test=8", "data.progress=false"])
-    runner.evaluate(cfg)
+    evaluate(cfg)
     on_disk = json.loads((tmp_path / "metrics.json").read_text(),
                          parse_constant=lambda c: pytest.fail(f"non-strict JSON constant {c}"))
     assert on_disk["test/psnr_noisy"] is None and "test/psnr_noisy/undefined" in on_disk

@@ -97,7 +97,7 @@ def test_export_then_evaluate_the_shipped_segmenter_per_family(tmp_path):
                          text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "nope" in bad.stderr
 
-    from selfmodel.runner import evaluate
+    from selfmodel.runner.evaluate import evaluate
 
     cfg = compose_config(tmp_path / "eval", tmp_path / "cache", [
         "model=segmenter", "ckpt_path=selfmodel/segment/weights/segmenter.ckpt", "data=labelled",

@@ -3,6 +3,7 @@ pictures as at one thread, and the run's own count is restored afterwards."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -76,6 +77,8 @@ def test_torch_threads_restores_after_an_error() -> None:
 
 @pytest.mark.parametrize("bad", [0, -1, 1.5, "two", True])
 def test_a_bad_thread_count_is_refused_naming_the_key(bad) -> None:
-    with pytest.raises(ValueError, match=r"^model.evaluation.num_threads must be an integer >= 1 or null"):
+    with pytest.raises(ValueError, match=r"^model.evaluation.num_threads must be an integer >= 1, all or null"):
         scoring_threads_setting({"num_threads": bad})
     assert scoring_threads_setting({}) is None and scoring_threads_setting({"num_threads": 2}) == 2
+    # all: every CPU this process may run on
+    assert scoring_threads_setting({"num_threads": "all"}) == len(os.sched_getaffinity(0))

@@ -5,7 +5,7 @@ import json
 import pytest
 from omegaconf import OmegaConf
 
-from selfmodel import runner
+from selfmodel.runner.train import train
 from selfmodel.tasks.settings import tasks_for_run
 from tests.helpers import TINY, compose_config
 
@@ -32,7 +32,7 @@ def test_train_runs_the_configured_tasks_into_metrics_json(tmp_path):
         "+tasks.damage.detect.window=1", "+tasks.damage.recover.frames=[2]", "+tasks.damage.recover.max_steps=1",
         "+tasks.damage.recover.batch_size=2", "+tasks.damage.n_test=2",
     ])
-    metrics = runner.train(cfg)
+    metrics = train(cfg)
     on_disk = json.loads((tmp_path / "metrics.json").read_text())
     assert on_disk["task/trajectory_n_waypoints"] == 2
     assert on_disk["task/damage_variant"] == "short_link"
@@ -52,7 +52,7 @@ def test_bare_names_are_lists_and_a_cell_filter_needs_a_cell():
 def test_bad_task_settings_fail_before_training(tmp_path):
     cfg = compose_config(tmp_path, tmp_path / "cache", [*TINY, "tasks.run=[trajectory]", "+tasks.trajectory.speed=3"])
     with pytest.raises(ValueError, match="bad override for task trajectory"):
-        runner.train(cfg)
+        train(cfg)
     assert not (tmp_path / "checkpoints").exists()  # nothing was trained
 
 
@@ -62,5 +62,5 @@ def test_an_unreachable_task_target_is_refused_before_training(tmp_path):
         *TINY, "tasks.run=[trajectory]", "+tasks.trajectory.spiral.centre=[0,0,0.4]",
         "+tasks.trajectory.spiral.n_waypoints=2"])
     with pytest.raises(ValueError, match=r"^tasks.trajectory.spiral: .* the arm reaches at most"):
-        runner.train(cfg)
+        train(cfg)
     assert not (tmp_path / "metrics.json").exists() and not (tmp_path / "config_resolved.yaml").exists()

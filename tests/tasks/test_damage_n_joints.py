@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from selfmodel import runner
 from selfmodel.data.sim import SimDataModule
 from selfmodel.ffksm.module import MaskPipeline
+from selfmodel.runner.train import train
 from selfmodel.tasks.command import main
 from selfmodel.tasks.damage import detect_damage
 from tests.helpers import TINY, compose_config
@@ -23,7 +23,7 @@ ARGS = ["detect.n_calibration=6", "detect.n_intact=4", "detect.n_damaged=4", "de
 def test_damage_task_runs_and_scores_on_n_joint_arms(tmp_path, robot, n, variant):
     path = (two_dof_mjcf if robot == "two" else six_dof_mjcf)(tmp_path / f"{robot}.xml")
     run = tmp_path / "run"
-    runner.train(compose_config(run, tmp_path / "cache", [*TINY, f"data.robot={path}"]))
+    train(compose_config(run, tmp_path / "cache", [*TINY, f"data.robot={path}"]))
     ckpt = run / "checkpoints" / "last.ckpt"
     out = tmp_path / "task"
     assert main(["task=damage", f"ckpt_path={ckpt}", f"out_dir={out}", f"variant={variant}", *ARGS]) == 0

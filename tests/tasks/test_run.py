@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from selfmodel import runner
+from selfmodel.runner.train import train
 from selfmodel.tasks.command import main
 from selfmodel.tasks.settings import task_config
 from tests.helpers import TINY, compose_config
@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def checkpoint(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
     cfg = compose_config(out, tmp_path_factory.mktemp("cache"), TINY)
-    runner.train(cfg)
+    train(cfg)
     return out / "checkpoints" / "last.ckpt"
 
 
