@@ -11,7 +11,8 @@ the pipeline's own checks of :func:`selfmodel.config_values.check_values` (steps
 
 ``evaluate.py`` neither imports nor builds what it does not use (so that scoring imports no Lightning, issue
 17): the ``trainer`` and ``callbacks`` nodes; ``model.module`` of a kind scored without its training module
-(its ``scorer`` checks that node against the checkpoint); and a CSV logger, whose final row the project writes
+(its ``scorer`` checks that node against the checkpoint); the held-out grid's denoiser
+(``model.evaluation.denoise``) unless the grid is scored; and a CSV logger, whose final row the project writes
 (:mod:`selfmodel.loggers`; its keys are checked here). The ranges of the schema still hold for every key.
 
 It sits just below the runner: it knows the model kinds (and imports only the kind that runs).
@@ -57,6 +58,8 @@ def unused_by_evaluate(tree: dict) -> tuple[str, ...]:
     skip = ["trainer", "callbacks"]
     if MODEL_KINDS[value_at(tree, "model.kind")].scorer_path is not None:
         skip.append("model.module")
+    if not value_at(tree, "model.evaluation.heldout_grid"):
+        skip.append("model.evaluation.denoise")  # the held-out grid's denoiser (training's too), not scored here
     for name, node in (tree.get("logger") or {}).items():
         if isinstance(node, dict) and is_csv_logger(node):
             try:

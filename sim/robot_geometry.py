@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
-from scipy.spatial import ConvexHull
 
 from sim.geometry import SUPPORTED, sample_surface, sample_union_surface, signed_distance, surface_area
 
@@ -82,6 +81,9 @@ class InsideTest:
     def _hull(self, geom: int) -> tuple[np.ndarray, np.ndarray]:
         mesh = int(self.model.geom_dataid[geom])
         if mesh not in self._hulls:
+            # imported here: scipy.spatial costs ~0.3 s of every command's start-up, and only mesh geoms need it
+            from scipy.spatial import ConvexHull
+
             v0, nv = int(self.model.mesh_vertadr[mesh]), int(self.model.mesh_vertnum[mesh])
             hull = ConvexHull(self.model.mesh_vert[v0 : v0 + nv].astype(np.float64))
             self._hulls[mesh] = (hull.equations[:, :3], hull.equations[:, 3])
