@@ -14,6 +14,7 @@ from __future__ import annotations
 import lightning as L
 import torch
 from lightning.pytorch.callbacks import LearningRateMonitor, ProgressBar
+from omegaconf import DictConfig
 
 from selfmodel.builders import instantiate_optional
 from selfmodel.checkpoints import CHECKPOINT_KEY
@@ -26,9 +27,8 @@ class ConfigInCheckpoint(L.Callback):
     def __init__(self, kind: str, config: dict) -> None:
         self.kind, self.config = kind, config
 
-    def on_save_checkpoint(self, trainer, pl_module, checkpoint: dict) -> None:
+    def on_save_checkpoint(self, trainer: L.Trainer, pl_module: L.LightningModule, checkpoint: dict) -> None:
         checkpoint[CHECKPOINT_KEY] = {"kind": self.kind, "config": self.config}
-
 
 
 def _learning_rate(trainer: L.Trainer) -> float | None:
@@ -79,7 +79,7 @@ class FiniteGuard(L.Callback):
                 )
 
 
-def build_callbacks(node, with_logger: bool, progress_bar: bool) -> list[L.Callback]:
+def build_callbacks(node: DictConfig | None, with_logger: bool, progress_bar: bool) -> list[L.Callback]:
     """The callbacks of the ``callbacks`` group in their order; a learning-rate monitor only ``with_logger``
     (Lightning refuses one without a logger), a progress bar only if ``progress_bar``
     (``trainer.enable_progress_bar``)."""

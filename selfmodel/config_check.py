@@ -4,16 +4,17 @@ naming the full key.
 :func:`check_config` runs before a run writes, renders or trains anything. It checks the keys, types, ranges and
 the pipeline's own checks of :func:`selfmodel.config_values.check_values` (steps 1-5 there), and then:
 
-6. the model kind fits the command (``evaluate.py`` of a trainable kind needs ``ckpt_path``), the trainer's
-   accelerator exists here, and for a training, the kind's own check (:attr:`ModelKind.check`; the self-model's
+6. the model kind fits the command (``evaluate.py`` of a trainable kind needs ``ckpt_path``); for a training,
+   the trainer's accelerator exists here, and the kind's own check (:attr:`ModelKind.check`; the self-model's
    downstream tasks' settings, including whether the trajectory's targets are within the arm's reach,
    :mod:`selfmodel.model_kinds.ffksm_tasks`) runs before the training budget is spent.
 
 ``evaluate.py`` neither imports nor builds what it does not use (so that scoring imports no Lightning, issue
 17): the ``trainer`` and ``callbacks`` nodes; ``model.module`` of a kind scored without its training module
-(its ``scorer`` checks that node against the checkpoint); the held-out grid's denoiser
-(``model.evaluation.denoise``) unless the grid is scored; and a CSV logger, whose final row the project writes
-(:mod:`selfmodel.loggers`; its keys are checked here). The ranges of the schema still hold for every key.
+(its ``scorer`` checks that node against the checkpoint); the held-out grid and its denoiser
+(``model.evaluation.grid``, ``model.evaluation.denoise``) unless the grid is scored; the accelerator; and a CSV
+logger, whose final row the project writes (:mod:`selfmodel.loggers`; its keys are checked here). The ranges of
+the schema still hold for every key (null passes in a node left out).
 
 It sits just below the runner: it knows the model kinds (and imports only the kind that runs).
 """
@@ -58,8 +59,8 @@ def unused_by_evaluate(tree: dict) -> tuple[str, ...]:
     skip = ["trainer", "callbacks"]
     if MODEL_KINDS[value_at(tree, "model.kind")].scorer_path is not None:
         skip.append("model.module")
-    if not value_at(tree, "model.evaluation.heldout_grid"):
-        skip.append("model.evaluation.denoise")  # the held-out grid's denoiser (training's too), not scored here
+    if not value_at(tree, "model.evaluation.heldout_grid"):  # the held-out grid and its denoiser: not scored
+        skip += ["model.evaluation.grid", "model.evaluation.denoise"]
     for name, node in (tree.get("logger") or {}).items():
         if isinstance(node, dict) and is_csv_logger(node):
             try:
@@ -78,7 +79,6 @@ def check_config(cfg: DictConfig, command: str = "train") -> None:
     check_values(cfg, tree, skip=unused_by_evaluate(tree) if command == "evaluate" else ())
     if command == "train":
         _check_trainer(tree)
-    if command == "train":
         MODEL_KINDS[value_at(tree, "model.kind")].check(cfg)  # e.g. the self-model's tasks, before training
 
 

@@ -12,9 +12,8 @@ denoiser tuning command uses this alone). It checks that:
    ``model.module.lr=0``);
 4. every other value has the type its constructor's type hint asks for, for every ``_target_`` node, so a new
    option is type-checked with no entry anywhere;
-5. the image pipeline's nodes (noise, background, denoise, segment, the segmenter's grid when it is scored)
-   and the segmenter's network are built once, dry, so their own checks run now; their messages are given the
-   full key.
+5. the image pipeline's nodes (noise, background, denoise, segment, the segmenter's grid) and the segmenter's
+   network are built once, dry, so their own checks run now; their messages are given the full key.
 
 A low module (only :mod:`selfmodel.config_schema` below it): the classes it checks against are named by the
 config's ``_target_`` entries and imported by name, so every layer's command may use it.
@@ -273,11 +272,13 @@ def _nullable_keys(tree: dict, skip: tuple[str, ...] = ()) -> set[str]:
     return out
 
 
-def _check_rules(flat: dict[str, Any], nullable: set[str] = frozenset()) -> None:
+def _check_rules(flat: dict[str, Any], nullable: set[str] = frozenset(), skip: tuple[str, ...] = ()) -> None:
+    """The schema's ranges; null passes where the constructor takes it (``nullable``) or where it is not read
+    (below a key of ``skip``: the constructor that would say is not imported)."""
     for key, value in flat.items():
         for pattern, rule in RULES.items():
             if fnmatchcase(key, pattern):
-                if value is None and key in nullable:
+                if value is None and (key in nullable or _skipped(key, skip)):
                     break
                 if not rule.ok(value):
                     raise ConfigError(f"{key} must be {rule.allowed}, got {value!r}")
@@ -345,14 +346,13 @@ def check_values(
     if unknown:
         raise ConfigError(f"unknown top-level key {unknown[0]!r}; allowed: {', '.join(sorted(allowed))}")
     # first: a value given once (seed) is named where it was given, not where it lands
-    _check_rules(_flat(tree), _nullable_keys(tree, skip))
+    _check_rules(_flat(tree), _nullable_keys(tree, skip), skip)
     for key, node in _nodes_with_target(tree, skip=skip):
         _check_node(key, node, str(node["_target_"]))
     for key in DRY_RUN:
         if not _skipped(key, skip):
             _dry_run(key, value_at(tree, key))
-    # the segmenter's held-out grid is built only when it is scored (model.evaluation.heldout_grid=true)
-    grid = (value_at(tree, "model.evaluation.grid") or {}) if value_at(tree, "model.evaluation.heldout_grid") else {}
+    grid = {} if _skipped("model.evaluation.grid", skip) else value_at(tree, "model.evaluation.grid") or {}
     for group in ("backgrounds", "corruptions"):
         for name, node in (grid.get(group) or {}).items():
             _dry_run(f"model.evaluation.grid.{group}.{name}", node)

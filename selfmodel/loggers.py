@@ -1,7 +1,7 @@
 """Experiment loggers from the ``logger`` config group (CSV by default; TensorBoard; wandb, offline-friendly).
 
 Training hands Lightning the instantiated loggers (:func:`build_loggers`). A scoring run logs one row, its final
-metrics (:func:`record_evaluation`): a CSV logger's row is written here, in Lightning's ``CSVLogger`` layout and
+metrics (:func:`evaluation_loggers`): a CSV logger's row is written here, in Lightning's ``CSVLogger`` layout and
 format (``save_dir/name/version/metrics.csv``, sorted columns, ``step`` 0), so ``evaluate.py`` with the default
 ``logger=csv`` imports no Lightning (issue 17); any other logger is instantiated and given the row.
 """
@@ -11,8 +11,7 @@ from __future__ import annotations
 import csv
 import io
 import os
-import re
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -66,20 +65,23 @@ def is_csv_logger(node: Mapping) -> bool:
 
 
 def check_csv_logger(key: str, node: Mapping) -> None:
-    """Refuse a key of a CSV logger node (at ``key``, e.g. ``logger.csv``) that its row cannot follow."""
+    """Refuse a CSV logger node (at ``key``, e.g. ``logger.csv``) whose row this module cannot write as
+    Lightning's would: a key CSVLogger does not take, or no ``save_dir`` string (Lightning requires one)."""
     for name in node:
-        if name != "_target_" and name not in CSV_SETTINGS:
+        if not (name.startswith("_") and name.endswith("_")) and name not in CSV_SETTINGS:
             raise ValueError(f"{key}.{name} is not a setting of CSVLogger ({key}); allowed: {', '.join(CSV_SETTINGS)}")
+    if not isinstance(node.get("save_dir"), str):
+        raise ValueError(f"{key}.save_dir must be a folder (a string), got {node.get('save_dir')!r}")
 
 
 def csv_log_dir(node: Mapping) -> Path:
     """The folder Lightning's CSVLogger of ``node`` writes into: ``save_dir/name/version``, where a version
     that is null takes the next free ``version_N`` and an integer N is ``version_N``."""
-    root = Path(str(node.get("save_dir", "."))) / str(node.get("name", "lightning_logs") or "")
+    root = Path(str(node["save_dir"])) / str(node.get("name", "lightning_logs") or "")
     version = node.get("version")
-    if version is None:
-        taken = [int(m.group(1)) for d in (root.iterdir() if root.is_dir() else [])
-                 if d.is_dir() and (m := re.fullmatch(r"version_(\d+)", d.name))]
+    if version is None:  # Lightning's count: every folder version_N[_...] takes N
+        taken = [int(d.name.split("_")[1]) for d in (root.iterdir() if root.is_dir() else [])
+                 if d.is_dir() and d.name.startswith("version_") and d.name.split("_")[1].isdigit()]
         version = max(taken, default=-1) + 1
     return root / (version if isinstance(version, str) else f"version_{version}")
 
@@ -100,15 +102,22 @@ def write_csv_row(node: Mapping, metrics: Mapping[str, Any]) -> Path:
     return path
 
 
-def record_evaluation(cfg: DictConfig | None, metrics: dict) -> None:
-    """Log a scoring run's final metrics to every logger of the group (see the module docstring)."""
-    flat = {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}
-    others = {}
+def evaluation_loggers(cfg: DictConfig | None) -> Callable[[dict], None]:
+    """The loggers of a scoring run, made before it scores (a bad logger fails before the work): returns the
+    function that logs the final metrics to each (see the module docstring) and closes them."""
+    csv_nodes, others = [], {}
     for name, node in (cfg or {}).items():
-        plain = OmegaConf.to_container(node, resolve=True)
+        plain = OmegaConf.to_container(node, resolve=True)  # resolved against the whole config
         if is_csv_logger(plain):
-            write_csv_row(plain, flat)
+            csv_nodes.append(plain)
         else:
-            others[name] = node
-    if others:
-        finish_loggers(build_loggers(OmegaConf.create(others)), metrics)
+            others[name] = plain
+    loggers = build_loggers(OmegaConf.create(others)) if others else []
+
+    def finish(metrics: dict) -> None:
+        flat = {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}
+        for node in csv_nodes:
+            write_csv_row(node, flat)
+        finish_loggers(loggers, metrics)
+
+    return finish

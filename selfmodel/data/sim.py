@@ -158,7 +158,7 @@ class SimDataModule(FrameDataModule):
             self.counts[split], rng=sample_seed(self.seed, split, 0, stream=99)
         )
 
-    # -- Lightning hooks -----------------------------------------------------------------------------------
+    # -- setup and loaders -----------------------------------------------------------------------------------
     def setup(self, stage: str | None = None) -> None:
         for split in SPLIT_NAMES:
             if split in self.renders:

@@ -12,9 +12,11 @@ from typing import Any
 import numpy as np
 import torch
 from omegaconf import DictConfig
+from torch import nn
 
 from selfmodel.builders import apply_threads
 from selfmodel.config_check import check_config
+from selfmodel.data.frame_module import FrameDataModule
 from selfmodel.model_kinds import ModelKind, model_kind
 from selfmodel.run_folder import claim, write_metrics
 
@@ -39,8 +41,8 @@ def start(cfg: DictConfig, command: str) -> tuple[float, Path, ModelKind]:
 
 
 def score_and_finish(
-    kind: ModelKind, model, datamodule, out_dir: Path, cfg: DictConfig, metrics: dict[str, Any],
-    started: float, finish_loggers: Callable[[dict], None],
+    kind: ModelKind, model: nn.Module, datamodule: FrameDataModule, out_dir: Path, cfg: DictConfig,
+    metrics: dict[str, Any], started: float, finish_loggers: Callable[[dict], None],
 ) -> dict[str, Any]:
     """Score ``model`` on the test split (``time/score_s``), run the kind's tasks, hand the metrics to the
     loggers and write ``metrics.json``."""

@@ -14,7 +14,7 @@ from omegaconf import DictConfig
 
 from selfmodel.builders import build_datamodule
 from selfmodel.checkpoints import load_checkpoint
-from selfmodel.loggers import record_evaluation
+from selfmodel.loggers import evaluation_loggers
 from selfmodel.run_folder import write_run_config
 from selfmodel.runner.common import score_and_finish, seed_everything, start
 
@@ -36,6 +36,6 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     dm.setup()
     if model is None:
         model = kind.build(cfg, dm, trained=ckpt) if ckpt is not None else kind.build(cfg, dm)
+    finish_loggers = evaluation_loggers(cfg.get("logger"))
     write_run_config(cfg, out_dir)  # written only once the run is built (and Hydra's .hydra/ record)
-    return score_and_finish(kind, model, dm, out_dir, cfg, {}, started,
-                            lambda final: record_evaluation(cfg.get("logger"), final))
+    return score_and_finish(kind, model, dm, out_dir, cfg, {}, started, finish_loggers)

@@ -199,7 +199,7 @@ def scoring_segmenter(model: nn.Module, evaluation: Mapping[str, Any] | None = N
     fold = ev.get("fold_batchnorm", True)
     if not isinstance(fold, bool):
         raise ValueError(f"model.evaluation.fold_batchnorm must be true or false, got {fold!r}")
-    chunk = ev.get("net_batch", 8)
+    chunk = ev.get("net_batch", 16)
     if chunk is not None and (isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1):
         raise ValueError(f"model.evaluation.net_batch must be an integer >= 1 or null, got {chunk!r}")
     net = getattr(model, "net", None)

@@ -1,9 +1,10 @@
 """``segment=learned``: the trained segmenter loaded from a checkpoint, as a plain nn.Module.
 
 ``LearnedSegmenter(ckpt_path)`` rebuilds the network from the hyperparameters the checkpoint holds, so it
-needs nothing but the file written by ``python train.py model=segmenter``. It is also what
-``evaluate.py model=segmenter ckpt_path=...`` scores (:func:`segmenter_from_checkpoint`): the network alone,
-without the LightningModule that trained it, so scoring imports neither Lightning nor torchmetrics.
+needs nothing but the file written by ``python train.py model=segmenter``. The same network
+(:class:`TrainedSegmenter`) is what ``evaluate.py model=segmenter ckpt_path=...`` scores
+(:func:`segmenter_from_checkpoint`): without the LightningModule that trained it, so scoring imports neither
+Lightning nor torchmetrics.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import os
 from pathlib import Path
 
 import torch
+from omegaconf import DictConfig
 from torch import nn
 
 from selfmodel.atomic import atomic_write
@@ -24,6 +26,7 @@ DEFAULT_CHECKPOINT = Path(__file__).with_name("weights") / "segmenter.ckpt"
 
 # Every setting of ``model.module`` (the parameters of SegmenterModule, which trains the network; a test holds
 # the two equal), so that evaluate.py refuses an unknown key without importing the training module.
+SEGMENTER_TARGET = "selfmodel.segment.module.SegmenterModule"
 SEGMENTER_SETTINGS = (*NET_KEYS, *OPTIONAL_NET_KEYS, "lr", "lr_final", "decay_steps", "robot_weight",
                       "dice_weight", "lovasz_weight", "weight_decay")
 
@@ -44,8 +47,34 @@ def export_segmenter(ckpt_path: str | os.PathLike, out: str | os.PathLike = DEFA
     return atomic_write(out, lambda f: torch.save(slim, f))
 
 
+def segmenter_net_from(ckpt: dict, where: str) -> SegmenterNet:
+    """The :class:`SegmenterNet` of a loaded segmenter checkpoint (``torch.load``'s dict), weights loaded, in
+    eval mode; ``where`` names the file in the errors (``"ckpt_path PATH"``).
+
+    Raises:
+        ValueError: the checkpoint holds another model, or no segmenter network, or weights that do not fit it.
+    """
+    if not isinstance(ckpt, dict):
+        raise ValueError(f"{where} is not a Lightning checkpoint")
+    meta = ckpt.get(CHECKPOINT_KEY)
+    if isinstance(meta, dict) and meta.get("kind") not in (None, "segmenter"):
+        raise ValueError(f"{where} holds a '{meta['kind']}' model, not a segmenter")
+    hparams = ckpt.get("hyper_parameters") or {}
+    state = ckpt.get("state_dict") or {}
+    net_state = {k[len("net.") :]: v for k, v in state.items() if k.startswith("net.")}
+    if not all(k in hparams for k in NET_KEYS) or not net_state:
+        raise ValueError(f"{where} is not a segmenter checkpoint (no segmenter network inside)")
+    net = SegmenterNet(**net_kwargs(hparams))
+    try:
+        net.load_state_dict(net_state)
+    except RuntimeError as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise ValueError(f"{where}: weights do not fit the segmenter network ({first})") from err
+    return net.eval()
+
+
 def load_segmenter_net(ckpt_path: str | os.PathLike) -> SegmenterNet:
-    """The :class:`SegmenterNet` of a segmenter checkpoint, weights loaded, in eval mode.
+    """The :class:`SegmenterNet` of the segmenter checkpoint at ``ckpt_path``, weights loaded, in eval mode.
 
     Raises:
         FileNotFoundError: no file at ``ckpt_path``.
@@ -62,39 +91,22 @@ def load_segmenter_net(ckpt_path: str | os.PathLike) -> SegmenterNet:
         raise ValueError(
             f"segment.ckpt_path {path} is not a readable checkpoint ({type(err).__name__})"
         ) from err
-    if not isinstance(ckpt, dict):
-        raise ValueError(f"segment.ckpt_path {path} is not a Lightning checkpoint")
-    meta = ckpt.get(CHECKPOINT_KEY)
-    if isinstance(meta, dict) and meta.get("kind") not in (None, "segmenter"):
-        raise ValueError(f"segment.ckpt_path {path} holds a '{meta['kind']}' model, not a segmenter")
-    hparams = ckpt.get("hyper_parameters") or {}
-    state = ckpt.get("state_dict") or {}
-    net_state = {k[len("net.") :]: v for k, v in state.items() if k.startswith("net.")}
-    if not all(k in hparams for k in NET_KEYS) or not net_state:
-        raise ValueError(
-            f"segment.ckpt_path {path} is not a segmenter checkpoint (no segmenter network inside)"
-        )
-    net = SegmenterNet(**net_kwargs(hparams))
-    try:
-        net.load_state_dict(net_state)
-    except RuntimeError as err:
-        raise ValueError(
-            f"segment.ckpt_path {path}: weights do not fit the segmenter network ({err})"
-        ) from err
-    return net.eval()
+    return segmenter_net_from(ckpt, f"segment.ckpt_path {path}")
 
 
-class LearnedSegmenter(nn.Module):
-    """A trained segmenter: ``forward(image, reference=None) -> (B, 1, H, W)`` mask in {0, 1}.
+class TrainedSegmenter(nn.Module):
+    """A trained :class:`SegmenterNet` as a segmenter: ``forward(image, reference=None) -> (B, 1, H, W)`` mask in
+    {0, 1}; inference only (its weights take no gradient, BatchNorm stays on its running statistics).
 
-    Args:
-        ckpt_path: checkpoint written by ``python train.py model=segmenter``.
+    Example:
+        >>> seg = TrainedSegmenter(SegmenterNet(pe_bands=2, width=4))
+        >>> seg(torch.rand(2, 3, 16, 16)).shape
+        torch.Size([2, 1, 16, 16])
     """
 
-    def __init__(self, ckpt_path: str | os.PathLike) -> None:
+    def __init__(self, net: SegmenterNet) -> None:
         super().__init__()
-        self.ckpt_path = str(ckpt_path)
-        self.net = load_segmenter_net(ckpt_path)
+        self.net = net.eval()
         for p in self.net.parameters():
             p.requires_grad_(False)
 
@@ -102,7 +114,7 @@ class LearnedSegmenter(nn.Module):
     def uses_reference(self) -> bool:
         return self.net.motion != "none"
 
-    def train(self, mode: bool = True) -> LearnedSegmenter:
+    def train(self, mode: bool = True) -> TrainedSegmenter:
         # inference only: keep BatchNorm on its running statistics even inside a training loop
         super().train(mode)
         self.net.eval()
@@ -114,19 +126,34 @@ class LearnedSegmenter(nn.Module):
         return logits_to_mask(self.net(image, reference))
 
 
-def segmenter_from_checkpoint(cfg, trained: dict) -> LearnedSegmenter:
+class LearnedSegmenter(TrainedSegmenter):
+    """``segment=learned``: the segmenter of a checkpoint file (see :class:`TrainedSegmenter`).
+
+    Args:
+        ckpt_path: checkpoint written by ``python train.py model=segmenter`` (``default``: the shipped one).
+    """
+
+    def __init__(self, ckpt_path: str | os.PathLike) -> None:
+        super().__init__(load_segmenter_net(ckpt_path))
+        self.ckpt_path = str(ckpt_path)
+
+
+def segmenter_from_checkpoint(cfg: DictConfig, trained: dict) -> TrainedSegmenter:
     """What ``evaluate.py model=segmenter ckpt_path=PATH`` scores: the checkpoint's network as a
-    :class:`LearnedSegmenter` (the model kind's ``scorer``, :mod:`selfmodel.model_kinds`).
+    :class:`TrainedSegmenter` (the model kind's ``scorer``, :mod:`selfmodel.model_kinds`).
 
     ``cfg.model.module`` is checked against the checkpoint: every key must be a segmenter setting, and each
     network setting it gives (``width``, ``depth``, ...) must be the checkpoint's (one line naming the override
     that matches it); the training settings (``lr``, the loss weights) are not used to score.
 
     Raises:
-        ValueError: an unknown key, a network that differs from the checkpoint's, or a motion cue without
-            ``data.motion_cue=true``.
+        ValueError: another ``_target_``, an unknown key, a network that differs from the checkpoint's, or a
+            motion cue without ``data.motion_cue=true``.
     """
     node = dict(cfg.model.get("module") or {})
+    target = node.get("_target_", SEGMENTER_TARGET)
+    if target != SEGMENTER_TARGET:
+        raise ValueError(f"model.module._target_ must be {SEGMENTER_TARGET} for model=segmenter, got {target}")
     unknown = [k for k in node if k not in SEGMENTER_SETTINGS and not (k.startswith("_") and k.endswith("_"))]
     if unknown:
         raise ValueError(f"model.module.{unknown[0]} is not a setting of the segmenter; allowed: "
@@ -136,7 +163,7 @@ def segmenter_from_checkpoint(cfg, trained: dict) -> LearnedSegmenter:
     message = hparam_mismatch_message(cfg.get("ckpt_path"), saved, node, given)
     if message:
         raise ValueError(message)
-    segmenter = LearnedSegmenter(cfg.ckpt_path)
+    segmenter = TrainedSegmenter(segmenter_net_from(trained, f"ckpt_path {cfg.get('ckpt_path')}"))
     if segmenter.uses_reference and not cfg.data.get("motion_cue", False):
         raise ValueError("model.motion_cue needs reference frames: set data.motion_cue=true")
     return segmenter

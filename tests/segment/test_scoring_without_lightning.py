@@ -117,3 +117,44 @@ def test_evaluate_py_scores_a_folder_without_importing_lightning(tmp_path):
     assert 0.0 <= metrics["test/dark/iou"] <= 1.0 and 0.0 <= metrics["test/lab/color_f1"] <= 1.0
     header = (out / "csv" / "metrics.csv").read_text().splitlines()[0].split(",")
     assert header == sorted(header) and "test/iou" in header and "step" in header
+
+
+def _evaluate_cfg(tmp_path, *extra):
+    return compose_config(tmp_path, tmp_path, ["model=segmenter", f"ckpt_path={DEFAULT_CHECKPOINT}", *extra])
+
+
+def test_evaluate_checks_what_it_builds_and_train_still_checks_everything(tmp_path):
+    # null where the constructor takes it: evaluate does not read the trainer, so it does not refuse it either
+    check_config(_evaluate_cfg(tmp_path, "trainer.log_every_n_steps=null"), "evaluate")
+    with pytest.raises(ValueError, match=r"^trainer.max_steps must be an integer >= 1"):
+        check_config(_evaluate_cfg(tmp_path, "trainer.max_steps=0"), "evaluate")  # ranges hold everywhere
+    bad_grid = "model.evaluation.grid.backgrounds.clutter_unseen.families=nope"
+    check_config(_evaluate_cfg(tmp_path, bad_grid), "evaluate")  # the grid is not scored: not built
+    with pytest.raises(ValueError, match=r"^model.evaluation.grid.backgrounds.clutter_unseen.families"):
+        check_config(_evaluate_cfg(tmp_path, bad_grid, "model.evaluation.heldout_grid=true"), "evaluate")
+    with pytest.raises(ValueError, match=r"^model.evaluation.grid.backgrounds.clutter_unseen.families"):
+        check_config(compose_config(tmp_path, tmp_path, ["model=segmenter", bad_grid]), "train")
+    with pytest.raises(ValueError, match=r"^logger.csv.save_dir must be a folder"):
+        check_config(_evaluate_cfg(tmp_path, "logger.csv.save_dir=null"), "evaluate")
+
+
+def test_another_target_for_the_segmenter_is_refused(tmp_path):
+    cfg = _evaluate_cfg(tmp_path, "model.module._target_=selfmodel.ffksm.module.FFKSMModule")
+    with pytest.raises(ValueError, match=r"^model.module._target_ must be selfmodel.segment.module.SegmenterModule"):
+        segmenter_from_checkpoint(cfg, _shipped())
+
+
+def test_evaluate_with_a_lightning_logger_writes_its_results(tmp_path):
+    """A logger other than CSV (TensorBoard here) is built before scoring and given the final row."""
+    from selfmodel.runner.evaluate import evaluate
+
+    rng = np.random.default_rng(1)
+    folder = write_labelled(tmp_path / "set", rng.integers(0, 256, (4, 24, 24, 3), dtype=np.uint8),
+                            np.zeros((4, 24, 24), bool), rng.uniform(-1, 1, (4, 4)).astype(np.float32))
+    out = tmp_path / "run"
+    metrics = evaluate(compose_config(out, tmp_path / "cache", [
+        "model=segmenter", f"ckpt_path={DEFAULT_CHECKPOINT}", "data=labelled", f"data.path={folder}",
+        "data.progress=false", "logger=tensorboard",
+    ]))
+    assert (out / "metrics.json").is_file() and "test/iou" in metrics
+    assert any((out / "tensorboard").rglob("events.out.tfevents.*"))
