@@ -257,7 +257,9 @@ class LabelledDataModule(SimDataModule):
     Frames that are not square are centre-cropped, then resized to ``resolution`` (area interpolation when
     shrinking; the masks by the same area average, >= 0.5 is arm). The frames keep their own backgrounds
     (``background=`` is not applied) and are scored as they are unless ``apply_noise`` adds the configured
-    ``noise=`` (``model=segmenter`` sets ``noise=random``, which would otherwise corrupt them). ``families``
+    ``noise=`` (``model=segmenter`` sets ``noise=random``, which would otherwise corrupt them); without noise the
+    frames are served from memory in this process (``num_workers`` is for the corruption: a worker only adds
+    the copies between processes, ~7 % of scoring a 2,000-frame folder). ``families``
     (from ``families.csv``) lets scorers report each condition on its own (:meth:`family_loaders`). The
     folder is a held-out set: asking for a training or validation split fails.
     """
@@ -272,7 +274,8 @@ class LabelledDataModule(SimDataModule):
         super().__init__(variant="intact", resolution=resolution, n_train=1, n_val=1, n_test=1, seed=seed,
                          cache_dir=None, background=None, noise=noise if apply_noise else None,
                          batch_size=batch_size,
-                         eval_batch_size=eval_batch_size, num_workers=num_workers, val_subset=None,
+                         eval_batch_size=eval_batch_size, num_workers=num_workers if apply_noise else 0,
+                         val_subset=None,
                          motion_cue=False, progress=progress, fresh_each_epoch=True)
         if motion_cue:
             raise ValueError("data=labelled has no reference frames: data.motion_cue must be false")

@@ -110,3 +110,12 @@ def test_export_then_evaluate_the_shipped_segmenter_per_family(tmp_path):
     assert (tmp_path / "eval" / "segmentation_dark.png").is_file()
     table = (tmp_path / "eval" / "segmentation.md").read_text()
     assert "family:dark" in table and "family:occluded" in table and "labelled:scenes" in table
+
+
+def test_clean_frames_are_served_in_process_and_corrupted_ones_by_the_workers(folder):
+    clean = LabelledDataModule(path=str(folder), resolution=24, num_workers=1, progress=False)
+    clean.setup()
+    assert clean.test_dataloader().num_workers == 0
+    noisy = LabelledDataModule(path=str(folder), resolution=24, num_workers=1, progress=False, apply_noise=True)
+    noisy.setup()
+    assert noisy.test_dataloader().num_workers == 1
