@@ -33,6 +33,11 @@ def wandb_has_credentials() -> bool:
     return netrc.is_file() and "api.wandb.ai" in netrc.read_text(errors="ignore")
 
 
+def numbers(metrics: Mapping[str, Any]) -> dict[str, float]:
+    """The metrics that are numbers, as floats (what a logger records)."""
+    return {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}
+
+
 def build_loggers(cfg: DictConfig | None) -> list:
     """Instantiate every logger of the group; ``offline: auto`` for wandb means offline without a key."""
     if cfg is None:
@@ -50,7 +55,7 @@ def build_loggers(cfg: DictConfig | None) -> list:
 
 def finish_loggers(loggers: list, metrics: dict) -> None:
     """Log the final metrics to every logger and close runs (so multirun jobs do not share a wandb run)."""
-    flat = {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}
+    flat = numbers(metrics)
     for logger in loggers:
         logger.log_metrics(flat)
         logger.finalize("success")
@@ -115,9 +120,8 @@ def evaluation_loggers(cfg: DictConfig | None) -> Callable[[dict], None]:
     loggers = build_loggers(OmegaConf.create(others)) if others else []
 
     def finish(metrics: dict) -> None:
-        flat = {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}
         for node in csv_nodes:
-            write_csv_row(node, flat)
+            write_csv_row(node, numbers(metrics))
         finish_loggers(loggers, metrics)
 
     return finish

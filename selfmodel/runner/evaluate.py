@@ -24,11 +24,7 @@ def evaluate(cfg: DictConfig) -> dict[str, Any]:
     started, out_dir, kind = start(cfg, "evaluate")  # the whole config before any work
     seed_everything(cfg.seed)
     ckpt = model = None
-    if kind.trainable:
-        if cfg.get("ckpt_path") is None:
-            raise ValueError(
-                f"evaluate.py model={cfg.model.kind} needs ckpt_path=PATH (a checkpoint from train.py)"
-            )
+    if kind.trainable:  # the config check has made sure that ckpt_path is given
         ckpt = load_checkpoint(cfg.ckpt_path, cfg.model.kind)
         if kind.scorer is not None:
             model = kind.scorer(cfg, ckpt)

@@ -29,10 +29,6 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         resume = str(interrupted)
     resolved = OmegaConf.to_container(cfg, resolve=True)
     L.seed_everything(cfg.seed, workers=True)
-    if not kind.trainable:
-        raise ValueError(
-            f"model={cfg.model.kind} has nothing to train; use evaluate.py model={cfg.model.kind}"
-        )
     dm = build_datamodule(cfg)
     dm.setup()
     module = kind.build(cfg, dm)

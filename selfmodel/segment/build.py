@@ -4,10 +4,9 @@ from __future__ import annotations
 
 from hydra.utils import instantiate
 
-from selfmodel.checkpoints import hparam_mismatch_message
 from selfmodel.guards import guard_stage
+from selfmodel.segment.learned import check_against_checkpoint
 from selfmodel.segment.module import SegmenterModule
-from selfmodel.segment.net import OPTIONAL_NET_KEYS
 
 
 def build_segmenter(cfg, datamodule, trained: dict | None = None) -> SegmenterModule:
@@ -26,11 +25,7 @@ def build_segmenter(cfg, datamodule, trained: dict | None = None) -> SegmenterMo
     if module.uses_reference and not getattr(datamodule, "motion_cue", False):
         raise ValueError("model.motion_cue needs reference frames: set data.motion_cue=true")
     if trained is not None:
-        # settings added after a checkpoint was written take the value its network had (net.py's defaults)
-        hp = {**OPTIONAL_NET_KEYS, **trained.get("hyper_parameters", {})}
-        message = hparam_mismatch_message(cfg.get("ckpt_path"), hp, dict(module.hparams), module.net_config())
-        if message:
-            raise ValueError(message)
+        check_against_checkpoint(cfg, trained)  # the same one-line refusals as scoring's
         module.load_state_dict(trained["state_dict"])
     elif train_denoise_fraction(cfg) > 0:
         denoiser = guard_stage(training_denoiser(cfg), "denoiser")  # issue 14

@@ -138,18 +138,11 @@ class LearnedSegmenter(TrainedSegmenter):
         self.ckpt_path = str(ckpt_path)
 
 
-def segmenter_from_checkpoint(cfg: DictConfig, trained: dict) -> TrainedSegmenter:
-    """What ``evaluate.py model=segmenter ckpt_path=PATH`` scores: the checkpoint's network as a
-    :class:`TrainedSegmenter` (the model kind's ``scorer``, :mod:`selfmodel.model_kinds`).
-
-    ``cfg.model.module`` is checked against the checkpoint: every key must be a segmenter setting, and each
-    network setting it gives (``width``, ``depth``, ...) must be the checkpoint's (one line naming the override
-    that matches it); the training settings (``lr``, the loss weights) are not used to score.
-
-    Raises:
-        ValueError: another ``_target_``, an unknown key, a network that differs from the checkpoint's, or a
-            motion cue without ``data.motion_cue=true``.
-    """
+def check_against_checkpoint(cfg: DictConfig, trained: dict) -> None:
+    """Refuse, in one line, a ``cfg.model.module`` that does not fit the segmenter checkpoint ``trained``:
+    another ``_target_``, a key that is not a segmenter setting, or a network setting it gives (``width``,
+    ``depth``, ...) that differs from the checkpoint's (the message names the override that matches it). The
+    training settings (``lr``, the loss weights) are not compared: they do not change the network."""
     node = dict(cfg.model.get("module") or {})
     target = node.get("_target_", SEGMENTER_TARGET)
     if target != SEGMENTER_TARGET:
@@ -163,6 +156,18 @@ def segmenter_from_checkpoint(cfg: DictConfig, trained: dict) -> TrainedSegmente
     message = hparam_mismatch_message(cfg.get("ckpt_path"), saved, node, given)
     if message:
         raise ValueError(message)
+
+
+def segmenter_from_checkpoint(cfg: DictConfig, trained: dict) -> TrainedSegmenter:
+    """What ``evaluate.py model=segmenter ckpt_path=PATH`` scores: the checkpoint's network as a
+    :class:`TrainedSegmenter` (the model kind's ``scorer``, :mod:`selfmodel.model_kinds`), after
+    :func:`check_against_checkpoint`.
+
+    Raises:
+        ValueError: a ``model.module`` that does not fit the checkpoint, or a motion cue without
+            ``data.motion_cue=true``.
+    """
+    check_against_checkpoint(cfg, trained)
     segmenter = TrainedSegmenter(segmenter_net_from(trained, f"ckpt_path {cfg.get('ckpt_path')}"))
     if segmenter.uses_reference and not cfg.data.get("motion_cue", False):
         raise ValueError("model.motion_cue needs reference frames: set data.motion_cue=true")
