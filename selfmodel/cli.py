@@ -44,6 +44,7 @@ HEADLINE = (
     "test/mask_mse_ratio_nn",
     "test/iou",
     "test/f1",
+    "test/visible_mask_mse",
     "test/psnr",
     "test/boundary_f1",
     "test/chamfer_l2",

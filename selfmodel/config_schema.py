@@ -189,6 +189,7 @@ RULES: dict[str, Rule] = {
     "model.train_denoise": Rule("true, false or a fraction in [0, 1]",
                                 lambda v: isinstance(v, bool) or (_is_num(v) and 0 <= float(v) <= 1)),
     "model.motion_cue": Bool(),
+    "model.scene_camera": Choice("per_frame", "fixed", "none"),
     "model.evaluation.n_3d_poses": Int(0),
     "model.evaluation.voxel_resolution": Int(2),
     "model.evaluation.density_threshold": FRACTION,

@@ -15,6 +15,11 @@ shadow_size: 512         # shadow-map side, pixels (a pass per shadow-casting li
 seed_offset: 0           # another value: other scenes for the same poses (held-out sets)
 coverage_tries: 8        # redraws of an occluded scene until its front objects cover 10-40 % of the arm
 workers: 2               # rendering processes (1: in the main process)
+# per_frame: every frame its own camera jitter (the scene.camera_* ranges: many cameras, what the segmenter
+# trains on); fixed: one jittered camera drawn from the seed for every frame of every split (a bench's camera a
+# few mm off its calibration); none: the configured camera in every frame (a calibrated bench: what the
+# self-model renders with). Default: the model's model.scene_camera (per_frame for model=segmenter), else none.
+camera_jitter: ${oc.select:model.scene_camera,none}
 scene:                   # sim.scene.SceneRanges
   backdrops: [1, 3]                # textured planes behind the arm (0-3)
   backdrop_distance: [0.35, 0.9]   # m behind the arm's reach

@@ -24,6 +24,8 @@ trainer:
 model:
   kind: segmenter
   motion_cue: false        # also feed a frame of the same scene with the arm elsewhere (data.reference)
+  scene_camera: per_frame  # background=scene: a camera jittered per frame (background.camera_jitter), so the
+                           # network learns no one camera's pose prior (the self-model's scenes: none)
   train_denoise: false     # share of training samples fed after model.evaluation.denoise (the pipeline's
                            # denoise=auto), the rest raw: false/0 none, true/1 all, or a fraction
                            # (measured in docs/segmenter.md)

@@ -37,6 +37,9 @@ class RenderSet:
         robot_mask: (N, H, W) bool, movable links.
         geometry_mask: (N, H, W) bool, robot and base (what a background must not cover).
         ee: (N, 3) float32 end-effector positions.
+        body_mask: (N, H, W) bool or None: the movable links' whole silhouette where something may cover them
+            (a scene's objects in front, its table), so that ``robot_mask`` holds only their visible pixels;
+            None where the two are the same (:meth:`body`).
     """
 
     q: np.ndarray
@@ -44,6 +47,11 @@ class RenderSet:
     robot_mask: np.ndarray
     geometry_mask: np.ndarray
     ee: np.ndarray
+    body_mask: np.ndarray | None = None
+
+    def body(self) -> np.ndarray:
+        """(N, H, W) bool: the movable links' whole silhouette (``body_mask``, else ``robot_mask``)."""
+        return self.robot_mask if self.body_mask is None else self.body_mask
 
     def __len__(self) -> int:
         return len(self.q)
@@ -51,7 +59,8 @@ class RenderSet:
     def digest(self) -> str:
         """A content hash of every array (BLAKE2b over shapes, dtypes and bytes)."""
         h = hashlib.blake2b(digest_size=16)
-        for a in (self.q, self.rgb, self.robot_mask, self.geometry_mask, self.ee):
+        arrays = [self.q, self.rgb, self.robot_mask, self.geometry_mask, self.ee]
+        for a in arrays + ([] if self.body_mask is None else [self.body_mask]):
             a = np.ascontiguousarray(a)
             h.update(f"{a.dtype.str}{a.shape}".encode())
             h.update(a.data)
@@ -67,6 +76,7 @@ class RenderSet:
             robot_mask=np.packbits(self.robot_mask, axis=-1),
             geometry_mask=np.packbits(self.geometry_mask, axis=-1),
             ee=self.ee,
+            **({} if self.body_mask is None else {"body_mask": np.packbits(self.body_mask, axis=-1)}),
             width=np.array(self.rgb.shape[2]),
             spec_key=np.array(key),
             digest=np.array(self.digest()),
@@ -92,6 +102,7 @@ def _read(path: Path) -> tuple[RenderSet, str | None, str | None]:
             robot_mask=np.unpackbits(z["robot_mask"], axis=-1, count=w).astype(bool),
             geometry_mask=np.unpackbits(z["geometry_mask"], axis=-1, count=w).astype(bool),
             ee=z["ee"],
+            body_mask=np.unpackbits(z["body_mask"], axis=-1, count=w).astype(bool) if "body_mask" in z.files else None,
         )
         key = str(z["spec_key"]) if "spec_key" in z.files else None
         digest = str(z["digest"]) if "digest" in z.files else None
@@ -112,10 +123,14 @@ def check_renders(renders: RenderSet, spec: dict) -> None:
         raise CacheInvalidError(f"its images have shape {rgb.shape} ({rgb.dtype}), expected ({n}, H, W, 3) uint8")
     if res is not None and rgb.shape[1:3] != (int(res), int(res)):
         raise CacheInvalidError(f"its images are {rgb.shape[1]}x{rgb.shape[2]}, the spec asks for {res}x{res}")
-    for name in ("robot_mask", "geometry_mask"):
+    for name in ("robot_mask", "geometry_mask", "body_mask"):
         m = getattr(renders, name)
+        if m is None:
+            continue
         if m.shape != renders.rgb.shape[:3]:
             raise CacheInvalidError(f"its {name} has shape {m.shape}, expected {renders.rgb.shape[:3]}")
+    if spec.get("scene") is not None and renders.body_mask is None:
+        raise CacheInvalidError("it holds scene frames without the links' body masks (an older version's file)")
     if renders.ee.shape != (n, 3):
         raise CacheInvalidError(f"its end-effector positions have shape {renders.ee.shape}, expected ({n}, 3)")
     if not (np.isfinite(renders.q).all() and np.isfinite(renders.ee).all()):

@@ -131,6 +131,8 @@ class CompositedDataset(Dataset):
             "index": i,
             "epoch": epoch,
         }
+        if self.renders.body_mask is not None:  # scenes: the links' whole silhouette beside their visible pixels
+            sample["body"] = torch.from_numpy(self.renders.body_mask[i])[None].float()
         if self.motion_cue:
             n = len(self.renders)
             j = (i + 1 + int(torch.randint(0, max(n - 1, 1), (1,), generator=gen(REFERENCE_STREAM)))) % n

@@ -22,7 +22,7 @@ parameters too, so every ``data.*`` key is still checked by name and type.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any, TypedDict, Unpack
+from typing import Any, Literal, TypedDict, Unpack
 
 import numpy as np
 import torch
@@ -199,15 +199,26 @@ class FrameDataModule:
             drop_last=shuffle and len(dataset) >= batch_size,
         )
 
-    def split_truth(self, split: str) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def split_truth(
+        self, split: str, mask: Literal["visible", "body"] = "visible"
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """What the split's samples hold besides images, straight from its renders (no frame is made):
         joint angles (N, J), true robot masks (N, 1, H, W) in {0, 1} and end-effector positions (N, 3), float32
-        as in the loader's batches."""
+        as in the loader's batches. ``mask``: ``visible`` (the links' visible pixels, the batches' ``mask``) or
+        ``body`` (their whole silhouette, whatever covers them: :meth:`RenderSet.body`)."""
+        if mask not in ("visible", "body"):
+            raise ValueError(f"mask must be 'visible' or 'body', got {mask!r}")
         self.setup()
         r = self.renders[split]
+        m = r.robot_mask if mask == "visible" else r.body()
         return (torch.from_numpy(np.ascontiguousarray(r.q)).float(),
-                torch.from_numpy(np.ascontiguousarray(r.robot_mask))[:, None].float(),
+                torch.from_numpy(np.ascontiguousarray(m))[:, None].float(),
                 torch.from_numpy(np.ascontiguousarray(r.ee)).float())
+
+    def has_occlusion(self, split: str) -> bool:
+        """Whether the split's frames may hide part of the links (its renders hold a separate body mask)."""
+        self.setup()
+        return self.renders[split].body_mask is not None
 
     def loader(self, split: str, batch_size: int | None = None, shuffle: bool = False) -> DataLoader:
         """A loader over a whole split in a fixed order (epoch 0), e.g. for scoring."""

@@ -39,10 +39,12 @@ from selfmodel.data.clutter import FAMILIES as TEXTURE_FAMILIES
 from selfmodel.data.scene_families import SCENE_FAMILIES, check_families
 from selfmodel.data.seeding import sample_seed
 from selfmodel.sensor import SensorRanges, apply_sensor, area_downsample, sample_sensor
-from sim.scene import SceneRanges, SceneRenderer, pixel_flow, sample_scene, spread_flow
+from sim.scene import SceneRanges, SceneRenderer, pixel_flow, sample_camera, sample_scene, spread_flow
 from sim.variants import variant_xml
 
 SCENE_STREAM = 7
+CAMERA_STREAM = 8  # the one camera of camera_jitter='fixed'
+CAMERA_JITTER = ("per_frame", "fixed", "none")
 TEXTURE_SOURCES = ("procedural", "photos", "dir")
 _MIX = 0x9E3779B97F4A7C15
 
@@ -104,6 +106,12 @@ class SceneBackground:
             ``background=clutter`` gives (the dataset pastes it behind the cached white-wall arm, see
             :meth:`composite_frames`), instead of the one made once with the render. Not in the cache key: the
             cached frames are the same either way.
+        camera_jitter: ``per_frame`` (every frame its own camera jitter: many cameras, what a segmenter trains
+            on), ``fixed`` (one jittered camera, drawn from the seed, for every frame of every split: a bench's
+            camera a few mm off the pose it was calibrated at, for the whole recording) or ``none`` (the
+            configured camera in every frame: a calibrated bench, what a self-model renders with);
+            :meth:`recording_camera`. ``fixed`` takes no composite share: composited frames are white-wall
+            renders from the configured camera.
     """
 
     name = "scene"
@@ -128,6 +136,7 @@ class SceneBackground:
         composite_share: float = 0.0,
         composite=None,
         composite_fresh: bool = False,
+        camera_jitter: str = "per_frame",
     ) -> None:
         self.families = check_families(list(families) if not isinstance(families, str) else families)
         if isinstance(width, bool) or int(width) != width or isinstance(height, bool) or int(height) != height:
@@ -162,6 +171,12 @@ class SceneBackground:
         self.composite_share = float(composite_share)
         self.composite = composite if composite_share > 0 else None
         self.composite_fresh = bool(composite_fresh) and self.composite is not None
+        if camera_jitter not in CAMERA_JITTER:
+            raise ValueError(f"background.camera_jitter = {camera_jitter!r}; allowed: {', '.join(CAMERA_JITTER)}")
+        if camera_jitter == "fixed" and self.composite is not None:
+            raise ValueError("background.camera_jitter=fixed cannot go with background.composite_share > 0: the "
+                             "composited frames are rendered from the configured camera (use none or per_frame)")
+        self.camera_jitter = camera_jitter
         # Validate every family's ranges now: a bad key fails before anything renders.
         self._presets = {f: self._preset(f, None) for f in self.families}
         self._bank: list[np.ndarray] | None = None
@@ -206,6 +221,7 @@ class SceneBackground:
             "shadow_size": self.shadow_size, "scene": self.scene_overrides, "sensor": self.sensor_overrides,
             "seed_offset": self.seed_offset, "texture_seed": self.texture_seed, "coverage_tries": self.coverage_tries,
             "composite_share": self.composite_share,
+            "camera_jitter": self.camera_jitter,
             "composite": None if self.composite is None else {
                 "type": type(self.composite).__name__,
                 **{k: v for k, v in vars(self.composite).items() if isinstance(v, (int, float, str, list, tuple))},
@@ -244,6 +260,18 @@ class SceneBackground:
     def frame_rng(self, seed: int, split: str, index: int) -> np.random.Generator:
         base = sample_seed(seed, split, index, stream=SCENE_STREAM)
         return np.random.default_rng((base + self.seed_offset * _MIX) % 2**63)
+
+    def recording_camera(self, seed: int) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """The camera jitter (shift, rotation vector, field-of-view change) every frame shares, or None where
+        each frame draws its own (``per_frame``). ``none``: zero, the configured camera. ``fixed``: one draw of
+        :func:`sim.scene.sample_camera` with the configured ranges from the seed alone, so every split, and
+        another ``seed_offset`` (other scenes in the same room), sees the camera the training frames saw."""
+        if self.camera_jitter == "per_frame":
+            return None
+        if self.camera_jitter == "none":
+            return np.zeros(3), np.zeros(3), 0.0
+        rng = np.random.default_rng(sample_seed(seed, "train", 0, stream=CAMERA_STREAM))
+        return sample_camera(rng, SceneRanges.from_config(self.scene_overrides))
 
     def family_of(self, seed: int, split: str, index: int) -> str:
         """The family frame ``index`` of ``split`` is drawn from (its first draws, no rendering):
@@ -297,9 +325,10 @@ class SceneBackground:
                         results[start] = fut.result()
                         bar.advance(task, len(results[start][0]))
         parts = [results[k] for k in sorted(results)]
-        rgb, robot, geom = (np.concatenate([p[j] for p in parts]) for j in range(3))
+        rgb, robot, geom, body = (np.concatenate([p[j] for p in parts]) for j in range(4))
         ee = np.stack([simulator.end_effector(qi) for qi in q]).astype(np.float32)
-        return RenderSet(q=q.astype(np.float32), rgb=rgb, robot_mask=robot, geometry_mask=geom, ee=ee)
+        return RenderSet(q=q.astype(np.float32), rgb=rgb, robot_mask=robot, geometry_mask=geom, ee=ee,
+                         body_mask=body)
 
 
 class _SceneWorker:
@@ -326,9 +355,15 @@ class _SceneWorker:
             self.timings[stage] = self.timings.get(stage, 0.0) + now - since
         return now
 
-    def frame(self, i: int, q_all: np.ndarray, split: str, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def frame(
+        self, i: int, q_all: np.ndarray, split: str, seed: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Frame ``i`` of ``split``: its RGB (res, res, 3) uint8, the arm's visible moving parts, the robot and
+        base (what a composited background must not cover) and the arm's whole silhouette (occluders ignored),
+        each (res, res) bool."""
         bg, r = self.bg, self.renderer
         t = time.process_time()
+        camera = bg.recording_camera(seed)
         rng = bg.frame_rng(seed, split, i)
         fam = self.presets[bg.families[int(rng.integers(len(bg.families)))]]
         if bg.composite is not None and rng.uniform() < bg.composite_share:
@@ -341,6 +376,8 @@ class _SceneWorker:
         t = self._tick("scene draw", t)
         for _ in range(bg.coverage_tries if fam.coverage else 1):
             spec = sample_scene(rng, fam.scene, frame, len(fam.textures), len(r.moving_parts))
+            if camera is not None:
+                spec.camera_shift, spec.camera_rotvec, spec.fov_delta_deg = camera
             for b in [*spec.backdrops, *([spec.table] if spec.table is not None else [])]:
                 b.texture = fam.textures[b.texture]
             t = self._tick("scene draw", t)
@@ -354,6 +391,8 @@ class _SceneWorker:
                 break
         out = r.render(q, spec)
         t = self._tick("render (dress, lit + ids)", t)
+        body = r.robot_only_mask()  # what the self-model is scored against: the body, whatever covers it
+        t = self._tick("body mask", t)
         params = sample_sensor(rng, fam.sensor)
         flow = None
         if params.motion > 0:
@@ -373,9 +412,11 @@ class _SceneWorker:
         rgb = area_downsample(rgb[None], self.resolution)[0]
         geometry = (out.geom_id >= 0) & ~r.scene_geoms[np.maximum(out.geom_id, 0)]
         self._tick("downsample", t)
-        return rgb, out.robot, geometry
+        return rgb, out.robot, geometry, body
 
-    def _composited(self, q: np.ndarray, rng: np.random.Generator):
+    def _composited(
+        self, q: np.ndarray, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Today's white-wall render of ``q`` pasted onto the composite background."""
         out = self.sim.render(q)
         g = torch.Generator().manual_seed(int(rng.integers(2**62)))
@@ -383,11 +424,12 @@ class _SceneWorker:
         back = self.bg.composite.sample(g, h, w).float().clamp(0, 1)
         back = (back.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
         rgb = np.where(out.geometry_mask[..., None], out.rgb, back)
-        return rgb, out.robot_mask, out.geometry_mask
+        return rgb, out.robot_mask, out.geometry_mask, out.robot_mask
 
-    def render(self, idx: np.ndarray, q_all: np.ndarray, split: str, seed: int):
+    def render(self, idx: np.ndarray, q_all: np.ndarray, split: str, seed: int) -> tuple[np.ndarray, ...]:
+        """The frames ``idx`` of ``split`` stacked: RGB, visible masks, geometry masks, body masks."""
         frames = [self.frame(int(i), q_all, split, seed) for i in idx]
-        return tuple(np.stack([f[j] for f in frames]) for j in range(3))
+        return tuple(np.stack([f[j] for f in frames]) for j in range(4))
 
     def close(self) -> None:
         self.renderer.close()

@@ -1,5 +1,10 @@
 """Score a trained self-model on the test poses: mask MSE beside the NN and random baselines, 3-D morphology,
-the end-effector, and pictures. Always against the simulator's clean ground truth, whatever the pipeline saw."""
+the end-effector, and pictures. Always against the simulator's clean ground truth, whatever the pipeline saw.
+
+The truth is the links' whole silhouette: what a self-model predicts is its body, so an object standing in
+front of the arm in a scene (``background=scene``) changes the image the pipeline segments, not the answer.
+Where the test frames can hide part of the links, the scores against their visible pixels are reported
+beside it (``test/visible_mask_mse``, ``test/visible_iou``, ``test/visible_f1``)."""
 
 from __future__ import annotations
 
@@ -140,7 +145,7 @@ def evaluate_ffksm(module: FFKSMModule, datamodule, out_dir: Path, cfg) -> dict:
     module.eval()
     ecfg = cfg.model.evaluation
     train_q, train_masks, train_gt = training_masks(module, datamodule)
-    q, gt, ee = datamodule.split_truth("test")  # scored against the clean truth: no test image is made
+    q, gt, ee = datamodule.split_truth("test", mask="body")  # the clean truth: no test image is made
     occupancy = None
     if ecfg.get("occupancy", False):  # empty-space skipping (selfmodel.ffksm.occupancy)
         occupancy = module.occupancy_grid(
@@ -174,8 +179,13 @@ def evaluate_ffksm(module: FFKSMModule, datamodule, out_dir: Path, cfg) -> dict:
         "test/robot_pixel_frac": float(gt.mean()),
         "test/n_poses": len(q),
     }
+    if datamodule.has_occlusion("test"):
+        visible = datamodule.split_truth("test", mask="visible")[1]
+        metrics["test/visible_mask_mse"] = float(mask_mse(pred, visible).mean())
+        metrics["test/visible_iou"] = float(mask_iou(pred, visible))
+        metrics["test/visible_f1"] = float(mask_f1(pred, visible))
     examples = []
-    if hasattr(datamodule, "simulator") and np.isfinite(ee.numpy()).all():
+    if hasattr(datamodule, "simulator") and np.isfinite(ee.numpy()).all() and int(ecfg.n_3d_poses) > 0:
         morph, examples = evaluate_morphology(module, datamodule, q, ee, ecfg, occupancy)
         metrics.update(morph)
     n_pic = int(ecfg.n_picture_poses)

@@ -401,7 +401,8 @@ class FFKSMModule(L.LightningModule):
         masks = self.masks_from_images(batch)
         n = len(batch["q"])
         self.log("val/mask_mse", mask_mse(pred, masks).mean(), prog_bar=True, batch_size=n)
-        self.log("val/gt_mask_mse", mask_mse(pred, batch["mask"]).mean(), batch_size=n)
+        # the clean truth: the links' whole silhouette where a scene may cover them
+        self.log("val/gt_mask_mse", mask_mse(pred, batch.get("body", batch["mask"])).mean(), batch_size=n)
 
     def configure_optimizers(self):
         hp = self.hparams

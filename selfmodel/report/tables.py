@@ -24,6 +24,7 @@ MAIN_METRICS: dict[str, str] = {
     "test/iou": "iou",
     "test/f1": "f1",
     "test/train_mask_iou": "train_mask_iou",
+    "test/visible_mask_mse": "visible_mask_mse",  # scenes: against the links' visible pixels
     "test/chamfer_l2": "chamfer_l2",
     "test/voxel_iou": "voxel_iou",
     "test/ee_error_m": "ee_error_m",

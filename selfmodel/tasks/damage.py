@@ -165,8 +165,9 @@ def fine_tune(
 
 @torch.no_grad()
 def ground_truth_errors(model, loader) -> torch.Tensor:
-    """Per-frame mask MSE (N,) of the model's silhouettes against the ground-truth masks of ``loader``."""
-    return torch.cat([mask_mse(model.render_images(b["q"]), b["mask"]) for b in loader])
+    """Per-frame mask MSE (N,) of the model's silhouettes against the ground truth of ``loader``: the links'
+    whole silhouette (``body``, scenes) or, where nothing covers them, their mask."""
+    return torch.cat([mask_mse(model.render_images(b["q"]), b.get("body", b["mask"])) for b in loader])
 
 
 @torch.no_grad()
@@ -180,7 +181,7 @@ def nn_errors(pipeline, train_dataset: Dataset, n_frames: int, test_loader) -> t
     out = []
     for b in test_loader:
         idx = torch.cdist(b["q"], q).argmin(dim=1)
-        out.append(mask_mse(masks[idx], b["mask"]))
+        out.append(mask_mse(masks[idx], b.get("body", b["mask"])))
     return torch.cat(out)
 
 

@@ -131,6 +131,23 @@ def _light(rng: np.random.Generator, r: SceneRanges, frame: SceneFrame, castshad
                  castshadow=castshadow)
 
 
+def sample_camera(rng: np.random.Generator, ranges: SceneRanges) -> tuple[np.ndarray, np.ndarray, float]:
+    """The camera's jitter around its configured pose: a shift (3,) in m (``camera_shift_m`` per axis), a rotation
+    vector (3,) in radians about a random axis (``camera_rotation_deg``) and a change of the vertical field of
+    view in degrees (``fov_jitter_deg``), each normal with those standard deviations (zero: no jitter).
+
+    Example:
+        >>> shift, rotvec, fov = sample_camera(np.random.default_rng(0), SceneRanges(camera_shift_m=0.0,
+        ...     camera_rotation_deg=0.0, fov_jitter_deg=0.0))
+        >>> float(abs(shift).max() + abs(rotvec).max() + abs(fov))
+        0.0
+    """
+    shift = rng.normal(0, ranges.camera_shift_m, size=3)
+    axis = _unit(rng.normal(size=3))
+    rotvec = axis * math.radians(rng.normal(0, ranges.camera_rotation_deg))
+    return shift, rotvec, float(rng.normal(0, ranges.fov_jitter_deg))
+
+
 def sample_scene(
     rng: np.random.Generator, ranges: SceneRanges, frame: SceneFrame, n_textures: int, n_moving_parts: int
 ) -> SceneSpec:
@@ -181,14 +198,11 @@ def sample_scene(
         spec.lights.append(_light(rng, r, frame, castshadow=r.shadows and k < r.shadow_lights))
     if n_lights:
         spec.ambient = float(rng.uniform(*r.ambient))
-    spec.camera_shift = rng.normal(0, r.camera_shift_m, size=3)
-    axis = _unit(rng.normal(size=3))
-    spec.camera_rotvec = axis * math.radians(rng.normal(0, r.camera_rotation_deg))
-    spec.fov_delta_deg = float(rng.normal(0, r.fov_jitter_deg))
+    spec.camera_shift, spec.camera_rotvec, spec.fov_delta_deg = sample_camera(rng, r)
     if spec.backdrops or spec.table is not None:
         v = rng.uniform(0.3, 0.95)
         spec.empty_rgb = tuple(int(round(255 * c)) for c in np.clip(v * rng.uniform(0.85, 1.0, 3), 0, 1))
     return spec
 
 
-__all__ = ["sample_scene"]
+__all__ = ["sample_camera", "sample_scene"]

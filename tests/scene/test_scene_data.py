@@ -92,7 +92,7 @@ def test_occluded_family_covers_a_tenth_to_two_fifths_of_the_arm(tmp_path):
 
 def test_scene_config_loads_and_bad_values_fail_naming_the_key():
     cfg = OmegaConf.load("conf/background/scene.yaml")
-    kwargs = {k: v for k, v in OmegaConf.to_container(cfg).items() if k != "_target_"}
+    kwargs = {k: v for k, v in OmegaConf.to_container(cfg, resolve=True).items() if k != "_target_"}
     bg = SceneBackground(**kwargs)
     assert bg.families[0] == "random" and len(bg.families) == 9
     with pytest.raises(ValueError, match="background.scene_thing|background.bogus"):
