@@ -24,7 +24,7 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
-from multiprocessing import get_all_start_methods, get_context
+from multiprocessing import get_all_start_methods, get_context, get_start_method, set_start_method
 from multiprocessing.context import BaseContext
 from pathlib import Path
 
@@ -319,7 +319,7 @@ class SceneBackground:
                     # The workers are launched as the chunks are submitted. A composite background whose class
                     # lives in the entry point needs it run again in every worker.
                     hide = type(self.composite).__module__ != "__main__"
-                    with _entry_point_hidden() if hide else contextlib.nullcontext():
+                    with _standard_start_method(), _entry_point_hidden() if hide else contextlib.nullcontext():
                         futures = {int(c[0]): pool.submit(_render_chunk, c, q, split, seed) for c in chunks}
                     for start, fut in futures.items():
                         results[start] = fut.result()
@@ -457,6 +457,23 @@ def _entry_point_hidden():
             main.__dict__.update(saved)
 
 
+@contextlib.contextmanager
+def _standard_start_method():
+    """While workers are launched, a start method every new Python process knows. A process whose global
+    method is a library's own (joblib's ``loky`` in a Hydra joblib sweep job) would hand that name to the
+    fork server, which cannot find it and dies (BrokenPipeError in the job); the platform's default is
+    used for the launch and the caller's restored after it."""
+    method = get_start_method(allow_none=True)
+    foreign = method is not None and method not in get_all_start_methods()
+    if foreign:
+        set_start_method(None, force=True)
+    try:
+        yield
+    finally:
+        if foreign:
+            set_start_method(method, force=True)
+
+
 def worker_context() -> BaseContext:
     """How rendering workers start: forked from a fork server that has imported the renderer's modules once
     (``spawn`` re-imports torch, MuJoCo and the caller's entry point in every worker, 4 s and more each, and
@@ -483,7 +500,7 @@ def start_workers(background: SceneBackground, simulator, workers: int) -> float
     t = time.perf_counter()
     with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_probe,
                              initargs=(background, simulator, ctx.Barrier(workers))) as pool:
-        with _entry_point_hidden():
+        with _standard_start_method(), _entry_point_hidden():
             futures = [pool.submit(_probe, k) for k in range(workers)]
         pids = {f.result() for f in futures}
     if len(pids) != workers:

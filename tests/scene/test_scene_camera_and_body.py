@@ -166,3 +166,22 @@ def test_scene_batches_carry_the_body_the_damage_task_scores_against_and_old_sce
         check_renders(old, {"scene": bg.cache_spec(), "count": 4})
     check_renders(old, {"count": 4})  # a white-wall file needs none
 
+
+def _render_with_two_workers() -> np.ndarray:
+    sim = ArmSimulator(resolution=32)
+    try:
+        q = sim.sample_valid_poses(4, 3)
+        return SceneBackground(families="mixed", **{**SMALL, "workers": 2}).render_split(
+            sim, q, "train", 0, progress=False).rgb
+    finally:
+        sim.close()
+
+
+def test_scene_workers_start_inside_a_joblib_sweep_job():
+    """A Hydra joblib sweep runs each job in a loky worker, whose start method is loky's own: the rendering
+    workers still start there (the fork server once died on it) and give the frames rendered elsewhere."""
+    import joblib
+
+    here = _render_with_two_workers()
+    (there,) = joblib.Parallel(n_jobs=2, backend="loky")(joblib.delayed(_render_with_two_workers)() for _ in "x")
+    assert np.array_equal(here, there)
