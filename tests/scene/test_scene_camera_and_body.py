@@ -185,3 +185,23 @@ def test_scene_workers_start_inside_a_joblib_sweep_job():
     here = _render_with_two_workers()
     (there,) = joblib.Parallel(n_jobs=2, backend="loky")(joblib.delayed(_render_with_two_workers)() for _ in "x")
     assert np.array_equal(here, there)
+
+
+def test_sample_camera_draws_what_sample_scene_drew_before_it_was_factored_out():
+    """Per-frame scenes keep their bytes: the camera's draws are the same numbers, in the same order, leaving
+    the generator where the inline draws left it."""
+    import math
+
+    from sim.scene import SceneRanges, sample_camera
+
+    ranges = SceneRanges().checked()
+    for seed in range(5):
+        a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+        shift, rotvec, fov = sample_camera(a, ranges)
+        old_shift = b.normal(0, ranges.camera_shift_m, size=3)
+        axis = b.normal(size=3)
+        axis = axis / np.linalg.norm(axis)
+        old_rotvec = axis * math.radians(b.normal(0, ranges.camera_rotation_deg))
+        old_fov = float(b.normal(0, ranges.fov_jitter_deg))
+        assert np.array_equal(shift, old_shift) and np.array_equal(rotvec, old_rotvec) and fov == old_fov
+        assert a.bit_generator.state == b.bit_generator.state
