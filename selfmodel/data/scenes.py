@@ -343,6 +343,7 @@ class _SceneWorker:
         self.resolution = simulator.resolution
         self.reach = float(simulator.workspace[1])
         self.timings: dict[str, float] | None = None  # CPU seconds per stage, when set to a dict
+        self._cameras: dict[int, tuple | None] = {}  # the recording's camera per seed (background.recording_camera)
         self.renderer = SceneRenderer(
             variant_xml(simulator.variant), simulator.camera, background.width, background.height, bank,
             background.texture_size, background.shadow_size, mask_size=simulator.resolution,
@@ -363,7 +364,9 @@ class _SceneWorker:
         each (res, res) bool."""
         bg, r = self.bg, self.renderer
         t = time.process_time()
-        camera = bg.recording_camera(seed)
+        if seed not in self._cameras:
+            self._cameras[seed] = bg.recording_camera(seed)
+        camera = self._cameras[seed]
         rng = bg.frame_rng(seed, split, i)
         fam = self.presets[bg.families[int(rng.integers(len(bg.families)))]]
         if bg.composite is not None and rng.uniform() < bg.composite_share:
@@ -374,6 +377,7 @@ class _SceneWorker:
         points = self.sim.surface_points(q_all[i], 128, rng)
         frame = r.scene_frame(points, self.reach)
         t = self._tick("scene draw", t)
+        body = None  # the links alone at the accepted scene's camera (an occluded family's redraws make it)
         for _ in range(bg.coverage_tries if fam.coverage else 1):
             spec = sample_scene(rng, fam.scene, frame, len(fam.textures), len(r.moving_parts))
             if camera is not None:
@@ -385,13 +389,15 @@ class _SceneWorker:
                 break
             # Redraws need the segmentation pass only; the accepted scene is lit once, below.
             visible = int(r.visible_robot(q, spec).sum())
-            covered = 1.0 - visible / max(int(r.robot_only_mask().sum()), 1)
+            body = r.robot_only_mask()
+            covered = 1.0 - visible / max(int(body.sum()), 1)
             t = self._tick("occlusion check", t)
             if fam.coverage[0] <= covered <= fam.coverage[1]:
                 break
         out = r.render(q, spec)
         t = self._tick("render (dress, lit + ids)", t)
-        body = r.robot_only_mask()  # what the self-model is scored against: the body, whatever covers it
+        if body is None:  # what the self-model is scored against: the body, whatever covers it
+            body = r.robot_only_mask()
         t = self._tick("body mask", t)
         params = sample_sensor(rng, fam.sensor)
         flow = None

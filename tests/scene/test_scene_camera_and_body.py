@@ -75,6 +75,11 @@ def test_camera_jitter_is_the_models_choice_and_a_bad_value_names_the_key(tmp_pa
     assert seg.background.camera_jitter == "per_frame"
     with pytest.raises(ValueError, match="background.camera_jitter"):
         SceneBackground(camera_jitter="sometimes")
+    from selfmodel.config_schema import RULES
+    from selfmodel.data.scenes import CAMERA_JITTER
+
+    rule = RULES["model.scene_camera"]  # the config check allows what the background takes, nothing else
+    assert all(rule.ok(v) for v in CAMERA_JITTER) and not rule.ok("sometimes")
     with pytest.raises(ValueError, match="background.camera_jitter=fixed cannot go with background.composite"):
         SceneBackground(camera_jitter="fixed", composite_share=0.5, composite=ProceduralBackground("blobs"))
 
