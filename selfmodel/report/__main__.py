@@ -21,7 +21,7 @@ from selfmodel.report.html import write_report
 from selfmodel.report.tables import main_table, status_counts
 
 # The main table's columns printed on the terminal (the report has them all).
-PRINTED = ("model", "data", "variant", "experiment", "pipeline", "background", "noise", "level", "n",
+PRINTED = ("model", "data", "variant", "experiment", "pipeline", "background", "camera", "noise", "level", "n",
            "mask_mse", "vs_clean", "nn_mse", "random_mse", "iou", "train_mask_iou", "chamfer_vs_clean")
 
 

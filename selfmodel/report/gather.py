@@ -26,7 +26,7 @@ import yaml
 from selfmodel.denoise.registry import option_of_class
 
 AXES: tuple[str, ...] = (
-    "model", "data", "variant", "pipeline", "background", "noise", "level", "denoise", "segment", "seed",
+    "model", "data", "variant", "pipeline", "background", "camera", "noise", "level", "denoise", "segment", "seed",
 )
 STATUSES: tuple[str, ...] = ("ok", "failed", "missing")
 INFO: tuple[str, ...] = ("job", "status", "error", "error_type", "experiment", "overrides")
@@ -137,6 +137,17 @@ def flatten_metrics(obj: dict, prefix: str = "") -> dict[str, Any]:
     return flat
 
 
+def _scene_camera(overrides: dict[str, str], cfg: dict) -> str:
+    """``background.camera_jitter`` of a scene job: the override, the resolved value, or (a config saved with
+    its interpolation) what that interpolation gives, the model's ``scene_camera`` else ``none``."""
+    if "background.camera_jitter" in overrides:
+        return overrides["background.camera_jitter"]
+    value = _node(cfg, "background.camera_jitter")
+    if isinstance(value, str) and not value.startswith("${"):
+        return value
+    return str(overrides.get("model.scene_camera") or _node(cfg, "model.scene_camera") or "none")
+
+
 def job_axes(overrides: dict[str, str], choices: dict, cfg: dict) -> dict[str, Any]:
     """The axes of one job from its overrides, Hydra's chosen options and its config (in that order)."""
 
@@ -149,6 +160,7 @@ def job_axes(overrides: dict[str, str], choices: dict, cfg: dict) -> dict[str, A
         return _option_from_config(group, _node(cfg, group))
 
     axes: dict[str, Any] = {g: option(g) for g in ("data", "background", "noise", "denoise", "segment")}
+    axes["camera"] = _scene_camera(overrides, cfg) if axes["background"] == "scene" else None
     noise = axes["noise"]
     if noise == "none":
         axes["level"] = 0.0
@@ -223,11 +235,12 @@ def gather(sweep_dir: str | os.PathLike) -> pd.DataFrame:
     """One row per job under ``sweep_dir``.
 
     Columns: ``job`` (path relative to ``sweep_dir``), ``status`` (ok | failed | missing), ``error``,
-    ``error_type``, the axes ``model, data, variant, pipeline, background, noise, level, denoise, segment,
-    seed``, ``experiment``, ``overrides`` (the job's command line), then every metric of its ``metrics.json``
+    ``error_type``, the axes ``model, data, variant, pipeline, background, camera, noise, level, denoise,
+    segment, seed``, ``experiment``, ``overrides`` (the job's command line), then every metric of its ``metrics.json``
     under its own key (``test/mask_mse``, ...), NaN where a job lacks it. ``noise`` is none | blur | sp |
     gauss | random (or the option's name), ``level`` its strength in the paper's units (0 for none, NaN for
-    random). ``pipeline`` is the ``pipeline=`` option or the config's ``pipeline_name``, else
+    random). ``camera`` is a scene job's ``background.camera_jitter`` (per_frame | fixed | none), None for
+    every other background. ``pipeline`` is the ``pipeline=`` option or the config's ``pipeline_name``, else
     ``"<denoise>+<segment>"``.
 
     Raises FileNotFoundError for a missing path and ValueError for a file, an empty folder, or a folder that

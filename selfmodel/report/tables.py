@@ -13,8 +13,10 @@ import pandas as pd
 
 PIPELINE_ORDER = ("ffksm", "ffksm_denoised", "ours")
 NOISE_ORDER = ("none", "blur", "sp", "gauss", "random")
-# Axes that are shown only when they vary across the jobs of a table (seeds are always averaged).
-EXTRA_AXES = ("model", "data", "variant", "experiment")
+# Axes that are shown only when they vary across the jobs of a table (seeds are always averaged). ``camera``
+# (a scene's camera_jitter) is None for other backgrounds: it varies only when two scene jobs differ.
+EXTRA_AXES = ("model", "data", "variant", "experiment", "camera")
+SOME_JOBS_AXES = ("camera",)
 
 MAIN_METRICS: dict[str, str] = {
     "test/mask_mse": "mask_mse",
@@ -52,10 +54,10 @@ def _rank(values: pd.Series, order: tuple[str, ...]) -> pd.Series:
 
 
 def sort_axes(table: pd.DataFrame) -> pd.DataFrame:
-    """Rows by pipeline in the paper's order (ffksm, ffksm_denoised, ours, then the rest), background,
-    corruption (none, blur, sp, gauss, ...) and level."""
+    """Rows by pipeline in the paper's order (ffksm, ffksm_denoised, ours, then the rest), background, a
+    scene's camera, corruption (none, blur, sp, gauss, ...) and level."""
     keys, ranks = [], {}
-    for col, order in (("pipeline", PIPELINE_ORDER), ("background", ()), ("noise", NOISE_ORDER)):
+    for col, order in (("pipeline", PIPELINE_ORDER), ("background", ()), ("camera", ()), ("noise", NOISE_ORDER)):
         if col in table:
             ranks[f"_{col}"] = _rank(table[col], order)
             keys.append(f"_{col}")
@@ -68,7 +70,7 @@ def sort_axes(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def _varying(rows: pd.DataFrame, axes: tuple[str, ...]) -> list[str]:
-    return [a for a in axes if a in rows and rows[a].nunique(dropna=False) > 1]
+    return [a for a in axes if a in rows and rows[a].nunique(dropna=a in SOME_JOBS_AXES) > 1]
 
 
 def aggregate(rows: pd.DataFrame, keys: list[str], metrics: dict[str, str]) -> pd.DataFrame:

@@ -17,6 +17,7 @@ NOISE = {
 BACKGROUND = {
     "white": {"_target_": "selfmodel.data.backgrounds.WhiteBackground", "value": 1.0},
     "clutter": {"_target_": "selfmodel.data.backgrounds.ProceduralBackground", "families": "mixed"},
+    "scene": {"_target_": "selfmodel.data.scenes.SceneBackground", "families": "mixed", "camera_jitter": "none"},
 }
 DENOISE = {"none": "selfmodel.denoise.Identity", "auto": "selfmodel.denoise.detect.AutoDenoiser",
            "median": "selfmodel.denoise.Median"}
@@ -40,6 +41,7 @@ def write_job(
     error: str | None = None,
     hydra_choices: bool = True,
     extra_overrides: tuple[str, ...] = (),
+    camera: str | None = None,
 ) -> Path:
     """One job folder: config_resolved.yaml, .hydra/{overrides,hydra,config}.yaml and metrics.json or
     error.json (neither when both are None: a job that never finished)."""
@@ -51,7 +53,7 @@ def write_job(
         "data": {"_target_": "selfmodel.data.sim.SimDataModule", "variant": "intact", "resolution": 32},
         "model": {"kind": model},
         "noise": noise_node,
-        "background": BACKGROUND[background],
+        "background": dict(BACKGROUND[background]) | ({} if camera is None else {"camera_jitter": camera}),
         "denoise": {"_target_": DENOISE[denoise]},
         "segment": {"_target_": SEGMENT[segment], "threshold": 0.35},
         "seed": seed,

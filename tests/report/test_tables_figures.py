@@ -1,5 +1,6 @@
 import math
 
+import pandas as pd
 import pytest
 
 from selfmodel.report import figures as F
@@ -126,3 +127,44 @@ def test_figures_skip_what_is_missing(tmp_path):
     heights = {c.get_label(): [round(b.get_height(), 2) for b in c] for c in iou_ax.containers}
     # Bars sorted by background / corruption: clutter (trained) / random, clutter_unseen / sp, photos / clean.
     assert heights == {"colour threshold": [0.31, 0.16, 0.19], "learned": [0.81, 0.67, 0.69]}
+
+
+def test_scene_jobs_are_kept_apart_by_their_camera(tmp_path):
+    # ours on the white wall and in scenes with the configured camera and with one fixed camera: the two scene
+    # settings are two rows, each its own clean reference; a white+scene sweep of one setting shows no column.
+    for name, background, camera, noise, mse in (
+        ("w0", "white", None, "none", 0.004), ("w1", "white", None, "sp", 0.005),
+        ("n0", "scene", "none", "none", 0.006), ("n1", "scene", "none", "sp", 0.009),
+        ("f0", "scene", "fixed", "none", 0.010), ("f1", "scene", "fixed", "sp", 0.012),
+    ):
+        write_job(tmp_path / name, background=background, camera=camera, noise=noise,
+                  level=0.1 if noise == "sp" else None, pipeline="ours", metrics=ffksm_metrics(mse))
+    df = gather(tmp_path)
+    cameras = dict(zip(df["job"], df["camera"], strict=True))
+    assert {j: c for j, c in cameras.items() if not pd.isna(c)} == {
+        "f0": "fixed", "f1": "fixed", "n0": "none", "n1": "none"}
+    assert pd.isna(cameras["w0"]) and pd.isna(cameras["w1"])
+    table = T.main_table(df)
+    scene = table[table["background"] == "scene"]
+    assert list(zip(scene["camera"], scene["noise"], strict=True)) == [
+        ("fixed", "none"), ("fixed", "sp"), ("none", "none"), ("none", "sp")]
+    assert scene["vs_clean"].tolist() == pytest.approx([1.0, 1.2, 1.0, 1.5])
+    assert T.main_table(df)["n"].tolist() == [1] * 6  # nothing averaged across cameras
+    side = T.by_pipeline(table, "mask_mse")
+    assert side["ours"].tolist() == pytest.approx([0.010, 0.012, 0.006, 0.009, 0.004, 0.005])
+
+    one = gather(tmp_path)
+    one = one[one["camera"] != "fixed"]
+    assert "camera" not in T.main_table(one)
+
+
+def test_scene_camera_read_from_an_unresolved_config(tmp_path):
+    # A job whose saved config keeps conf/background/scene.yaml's interpolation: the model's scene_camera.
+    write_job(tmp_path / "s", background="scene", camera="${oc.select:model.scene_camera,none}",
+              model="segmenter", extra_overrides=("model.scene_camera=per_frame",), metrics=SEGMENTER_METRICS)
+    write_job(tmp_path / "o", background="scene", extra_overrides=("background.camera_jitter=fixed",),
+              metrics=ffksm_metrics(0.01))
+    write_job(tmp_path / "u", background="scene", camera="${oc.select:model.scene_camera,none}",
+              metrics=ffksm_metrics(0.01))
+    df = gather(tmp_path)
+    assert dict(zip(df["job"], df["camera"], strict=True)) == {"o": "fixed", "s": "per_frame", "u": "none"}
