@@ -3,6 +3,8 @@ silhouette (the body mask) kept beside their visible pixels."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -11,6 +13,7 @@ from selfmodel.data.cache import RenderSet, _read
 from selfmodel.data.scenes import SceneBackground, _SceneWorker
 from selfmodel.data.sim import SimDataModule
 from sim.arm import ArmSimulator
+from sim.scene import SceneRanges, sample_camera
 from tests.helpers import compose_config
 
 SMALL = {"width": 64, "height": 64, "texture_size": 16, "textures_per_family": 1, "shadow_size": 256, "workers": 1}
@@ -195,10 +198,6 @@ def test_scene_workers_start_inside_a_joblib_sweep_job():
 def test_sample_camera_draws_what_sample_scene_drew_before_it_was_factored_out():
     """Per-frame scenes keep their bytes: the camera's draws are the same numbers, in the same order, leaving
     the generator where the inline draws left it."""
-    import math
-
-    from sim.scene import SceneRanges, sample_camera
-
     ranges = SceneRanges().checked()
     for seed in range(5):
         a, b = np.random.default_rng(seed), np.random.default_rng(seed)
