@@ -2,19 +2,23 @@
 
     python -m selfmodel.data.export_labelled out=DIR                        # the 8 hard families x 50 frames
     python -m selfmodel.data.export_labelled out=DIR families=[dark,motion] per_family=20 textures=photos
+    python -m selfmodel.data.export_labelled out=DIR +sensor.enabled=[] +scene.clutter_front=[0,0]   # ablations
 
 The options are Hydra overrides of ``conf/export_labelled.yaml``, as for every command of the project. Every
 family gets its own poses (valid poses of the simulated arm, drawn from ``seed`` and the family) and its own
 scenes (the ``test`` split's seeds with ``seed_offset``, by default far from training's 0, so the scenes are ones
 training never drew); ``textures=photos`` puts scikit-image's photographs on the walls instead of the procedural
-textures training uses. The folder holds ``frames/``, ``masks/`` (the visible arm), ``joints.csv`` and
+textures training uses. ``+scene.KEY=VALUE`` and ``+sensor.KEY=VALUE`` set the settings of ``background.scene``
+and ``background.sensor`` (conf/background/scene.yaml; unset keys keep their defaults), e.g. a set without the
+camera model or without clutter, to measure what each part costs a segmenter; a family's own settings still win
+over them, except parts switched off. The folder holds ``frames/``, ``masks/`` (the visible arm), ``joints.csv`` and
 ``families.csv`` (see :mod:`selfmodel.data.labelled`), written atomically.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from selfmodel.commands import positive_option, run_command
 from selfmodel.data.labelled import write_labelled
@@ -27,7 +31,8 @@ from sim.arm import ArmSimulator
 def export(
     out: str, families: list[str], per_family: int, seed: int = 0, resolution: int = 100, textures: str = "photos",
     texture_dir: str | None = None, seed_offset: int = 1000, width: int = 640, height: int = 480, workers: int = 2,
-    texture_size: int = 256, textures_per_family: int = 8, progress: bool = True,
+    texture_size: int = 256, textures_per_family: int = 8, progress: bool = True, scene: dict | None = None,
+    sensor: dict | None = None,
 ) -> None:
     """Render ``per_family`` frames of each family and write them as a labelled folder at ``out``."""
     if per_family < 1:
@@ -37,7 +42,8 @@ def export(
     for k, fam in enumerate(families):
         bg = SceneBackground(families=[fam], textures=textures, dir=texture_dir, seed_offset=seed_offset + k,
                              texture_seed=1 + seed_offset, width=width, height=height, workers=workers,
-                             texture_size=texture_size, textures_per_family=textures_per_family)
+                             texture_size=texture_size, textures_per_family=textures_per_family,
+                             scene=scene, sensor=sensor)
         q = sim.sample_valid_poses(per_family, rng=sample_seed(seed, "test", k, stream=98))
         r = bg.render_split(sim, q, "test", seed, progress=progress)
         frames.append(r.rgb)
@@ -48,7 +54,8 @@ def export(
     sim.close()
 
 
-USAGE = "usage: python -m selfmodel.data.export_labelled out=DIR [families=[dark,motion]] [per_family=N] [key=value]"
+USAGE = ("usage: python -m selfmodel.data.export_labelled out=DIR [families=[dark,motion]] [per_family=N] [key=value] "
+         "[+scene.KEY=VALUE] [+sensor.KEY=VALUE]")
 
 
 def export_from_config(cfg: DictConfig, choices: dict) -> int:
@@ -63,8 +70,14 @@ def export_from_config(cfg: DictConfig, choices: dict) -> int:
         raise ValueError(f"textures must be one of {', '.join(TEXTURE_SOURCES)}, got {cfg.textures!r}")
     counts = {key: positive_option(cfg, key, int) for key in ("per_family", "resolution", "width", "height",
                                                                "workers", "texture_size", "textures_per_family")}
+    parts = {}
+    for key in ("scene", "sensor"):
+        value = OmegaConf.to_container(cfg[key]) if cfg.get(key) is not None else {}
+        if not isinstance(value, dict):
+            raise ValueError(f"{key} must be a mapping of background.{key} settings, got {value!r}")
+        parts[key] = value
     export(str(cfg.out), families, seed=int(cfg.seed), textures=str(cfg.textures), texture_dir=cfg.texture_dir,
-           seed_offset=int(cfg.seed_offset), **counts)
+           seed_offset=int(cfg.seed_offset), **counts, **parts)
     print(f"wrote {len(families) * counts['per_family']} frames of {', '.join(families)} to {cfg.out}")
     return 0
 

@@ -10,7 +10,9 @@ import cv2
 import numpy as np
 import pytest
 
+from selfmodel.data.export_labelled import main as export_main
 from selfmodel.data.labelled import LabelledDataModule, read_labelled, write_labelled
+from sim.arm import ArmSimulator
 from tests.helpers import compose_config
 
 
@@ -119,3 +121,28 @@ def test_clean_frames_are_served_in_process_and_corrupted_ones_by_the_workers(fo
     noisy = LabelledDataModule(path=str(folder), resolution=24, num_workers=1, progress=False, apply_noise=True)
     noisy.setup()
     assert noisy.test_dataloader().num_workers == 1
+
+
+def test_export_takes_scene_and_sensor_settings_all_off_is_the_white_wall(tmp_path):
+    """``+scene.*`` / ``+sensor.*`` reach every family: with every part and effect off (and an occluded family
+    whose front objects are switched off with them) the written frames are the white-wall renders of their
+    joints; an unknown setting fails in one line naming it."""
+    out = tmp_path / "plain"
+    off = ["+scene.backdrops=[0,0]", "+scene.table=false", "+scene.clutter_behind=[0,0]",
+           "+scene.clutter_front=[0,0]", "+scene.lights=[0,0]", "+scene.arm_colours=[]", "+scene.camera_shift_m=0",
+           "+scene.camera_rotation_deg=0", "+scene.fov_jitter_deg=0", "+sensor.enabled=[]"]
+    small = ["per_family=2", "resolution=32", "width=32", "height=32", "workers=1", "textures=procedural",
+             "texture_size=16", "textures_per_family=1"]
+    assert export_main([f"out={out}", "families=[random,occluded]", *small, *off]) == 0
+    s = read_labelled(out)
+    with ArmSimulator(resolution=32) as sim:
+        white = sim.render_many(s.q)
+    assert np.array_equal(s.frames, white.rgb)
+    assert np.array_equal(s.masks, white.robot_mask)
+    assert export_main([f"out={tmp_path / 'lit'}", "families=[random]", *small]) == 0
+    assert not np.array_equal(read_labelled(tmp_path / "lit").frames, white.rgb[:2])  # the defaults: a scene
+
+    bad = subprocess.run([sys.executable, "-m", "selfmodel.data.export_labelled", f"out={tmp_path / 'x'}",
+                          "+scene.clutter_in_front=[0,0]"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "clutter_in_front" in bad.stderr
+    assert not (tmp_path / "x").exists()
