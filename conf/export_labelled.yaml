@@ -15,6 +15,6 @@ texture_size: 256         # side of each wall's texture, pixels
 textures_per_family: 8    # procedural textures per clutter family
 # Settings of background.scene / background.sensor (conf/background/scene.yaml) for every family, added with a
 # plus: +sensor.enabled=[] (no camera model), +scene.clutter_front=[0,0]; a family's own settings win, except
-# parts switched off; unknown keys fail naming the allowed ones.
+# parts switched off ([0,0] counts, arm_colours=[], sensor.enabled); unknown keys fail naming the allowed ones.
 scene: {}
 sensor: {}

@@ -11,8 +11,9 @@ training never drew); ``textures=photos`` puts scikit-image's photographs on the
 textures training uses. ``+scene.KEY=VALUE`` and ``+sensor.KEY=VALUE`` set the settings of ``background.scene``
 and ``background.sensor`` (conf/background/scene.yaml; unset keys keep their defaults), e.g. a set without the
 camera model or without clutter, to measure what each part costs a segmenter; a family's own settings still win
-over them, except parts switched off. The folder holds ``frames/``, ``masks/`` (the visible arm), ``joints.csv`` and
-``families.csv`` (see :mod:`selfmodel.data.labelled`), written atomically.
+over them, except parts switched off (a ``[0,0]`` count, ``arm_colours=[]``, ``sensor.enabled``). The folder
+holds ``frames/``, ``masks/`` (the visible arm), ``joints.csv`` and ``families.csv`` (see
+:mod:`selfmodel.data.labelled`), written atomically.
 """
 
 from __future__ import annotations
@@ -25,7 +26,9 @@ from selfmodel.data.labelled import write_labelled
 from selfmodel.data.scene_families import HARD_FAMILIES, SCENE_FAMILIES
 from selfmodel.data.scenes import TEXTURE_SOURCES, SceneBackground
 from selfmodel.data.seeding import sample_seed
+from selfmodel.sensor import SensorRanges
 from sim.arm import ArmSimulator
+from sim.scene import SceneRanges
 
 
 def export(
@@ -71,11 +74,12 @@ def export_from_config(cfg: DictConfig, choices: dict) -> int:
     counts = {key: positive_option(cfg, key, int) for key in ("per_family", "resolution", "width", "height",
                                                                "workers", "texture_size", "textures_per_family")}
     parts = {}
-    for key in ("scene", "sensor"):
-        value = OmegaConf.to_container(cfg[key]) if cfg.get(key) is not None else {}
-        if not isinstance(value, dict):
-            raise ValueError(f"{key} must be a mapping of background.{key} settings, got {value!r}")
-        parts[key] = value
+    for key, ranges in (("scene", SceneRanges), ("sensor", SensorRanges)):
+        node = cfg.get(key)
+        if node is not None and not OmegaConf.is_dict(node):
+            raise ValueError(f"{key} must be a mapping of background.{key} settings (+{key}.KEY=VALUE), got {node!r}")
+        parts[key] = OmegaConf.to_container(node) if node is not None else {}
+        ranges.from_config(parts[key], key=key)  # a bad setting fails naming the key the user typed
     export(str(cfg.out), families, seed=int(cfg.seed), textures=str(cfg.textures), texture_dir=cfg.texture_dir,
            seed_offset=int(cfg.seed_offset), **counts, **parts)
     print(f"wrote {len(families) * counts['per_family']} frames of {', '.join(families)} to {cfg.out}")

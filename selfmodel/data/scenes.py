@@ -23,7 +23,7 @@ import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, replace
 from multiprocessing import get_all_start_methods, get_context, get_start_method, set_start_method
 from multiprocessing.context import BaseContext
 from pathlib import Path
@@ -186,10 +186,14 @@ class SceneBackground:
     def _preset(self, family: str, groups: dict[str, tuple[int, ...]] | None) -> _Family:
         preset = SCENE_FAMILIES[family]
         scene = SceneRanges.from_config({**self.scene_overrides, **preset["scene"]})
-        # A switched-off part stays off in every family (the user's override wins over the family's).
-        for key in ("backdrops", "clutter_behind", "clutter_front", "lights"):
-            if key in self.scene_overrides and tuple(self.scene_overrides[key]) == (0, 0):
-                scene = scene.__class__(**{**asdict(scene), key: (0, 0)}).checked()
+        # A switched-off part stays off in every family (the user's override wins over the family's):
+        # a (0, 0) count, or no arm colours (the robot file's own materials).
+        off = {key: (0, 0) for key in ("backdrops", "clutter_behind", "clutter_front", "lights")
+               if key in self.scene_overrides and tuple(self.scene_overrides[key]) == (0, 0)}
+        if "arm_colours" in self.scene_overrides and not tuple(self.scene_overrides["arm_colours"]):
+            off["arm_colours"] = ()
+        if off:
+            scene = replace(scene, **off).checked()
         sensor_cfg = {**self.sensor_overrides, **preset["sensor"]}
         if "enabled" in self.sensor_overrides:
             sensor_cfg["enabled"] = self.sensor_overrides["enabled"]

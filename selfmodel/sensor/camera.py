@@ -34,6 +34,10 @@ def _per_channel(*values: float) -> tuple[float, float, float, float]:
 _ONES = _per_channel(1.0)
 
 
+# Where the sensor settings sit in a training config (errors name SENSOR_KEY.<setting>).
+SENSOR_KEY = "background.sensor"
+
+
 # -- the whole camera ---------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class SensorRanges:
@@ -59,24 +63,36 @@ class SensorRanges:
     EFFECTS = ("exposure", "gamma", "white_balance", "vignetting", "defocus", "motion", "noise", "jpeg")
 
     @classmethod
-    def from_config(cls, values: dict | None) -> SensorRanges:
-        out = cls(**dataclass_settings(cls, values, "background.sensor", "a sensor setting"))
-        bad = [e for e in out.enabled if e not in cls.EFFECTS]
+    def from_config(cls, values: dict | None, key: str = SENSOR_KEY) -> SensorRanges:
+        """Build from a config mapping with every key optional; a bad key or value raises one ValueError
+        naming ``key.<setting>`` (``key``: where the mapping sits in the user's config)."""
+        out = cls(**dataclass_settings(cls, values, key, "a sensor setting"))
+        enabled = out.enabled
+        if isinstance(enabled, str) or not hasattr(enabled, "__iter__"):
+            raise ValueError(f"{key}.enabled must be a list of {', '.join(cls.EFFECTS)}, got {enabled!r}")
+        bad = [e for e in enabled if e not in cls.EFFECTS]
         if bad:
-            raise ValueError(f"background.sensor.enabled: unknown effect {bad[0]!r}; allowed: {', '.join(cls.EFFECTS)}")
+            raise ValueError(f"{key}.enabled: unknown effect {bad[0]!r}; allowed: {', '.join(cls.EFFECTS)}")
         checks = {"exposure_ev": (-8, 8), "gamma": (0.5, 4), "white_balance": (0.3, 3), "vignetting": (0, 1),
                   "defocus_px": (0, 30), "motion": (0, 1), "shot_noise": (0, 1), "read_noise": (0, 1),
                   "jpeg_quality": (0, 100)}
         for name, (lo, hi) in checks.items():
-            a, b = (float(v) for v in getattr(out, name))
+            value = getattr(out, name)
+            try:
+                if isinstance(value, str) or any(isinstance(v, bool) for v in value):
+                    raise TypeError
+                a, b = (float(v) for v in value)
+            except (TypeError, ValueError):
+                raise ValueError(f"{key}.{name} must be a [low, high] pair, got {value!r}") from None
             if not lo <= a <= b <= hi:
-                raise ValueError(f"background.sensor.{name} = [{a}, {b}] must satisfy {lo} <= low <= high <= {hi}")
+                raise ValueError(f"{key}.{name} = [{a}, {b}] must satisfy {lo} <= low <= high <= {hi}")
         jq = out.jpeg_quality
         if 0 < jq[0] < 1:
-            raise ValueError("background.sensor.jpeg_quality must be 0 (off) or in [1, 100]")
-        if not 0.0 <= out.motion_prob <= 1.0:
-            raise ValueError(f"background.sensor.motion_prob must be in [0, 1], got {out.motion_prob}")
-        return replace(out, enabled=tuple(out.enabled))
+            raise ValueError(f"{key}.jpeg_quality must be 0 (off) or in [1, 100]")
+        prob = out.motion_prob
+        if isinstance(prob, bool) or not isinstance(prob, (int, float)) or not 0.0 <= prob <= 1.0:
+            raise ValueError(f"{key}.motion_prob must be in [0, 1], got {prob!r}")
+        return replace(out, enabled=tuple(enabled))
 
     @classmethod
     def off(cls) -> SensorRanges:

@@ -21,22 +21,45 @@ CLUTTER_SHAPES = (*PRIMITIVES, *MESH_SCALE)
 MAX_CLUTTER = 12
 MAX_BACKDROPS = 3
 MAX_LIGHTS = 3
+# Where the scene settings sit in a training config (errors name SCENE_KEY.<setting>).
+SCENE_KEY = "background.scene"
 
 
 def _pair(name: str, value: object, low: float = -math.inf, high: float = math.inf) -> tuple[float, float]:
     try:
+        if isinstance(value, str) or any(isinstance(v, bool) for v in value):  # type: ignore[union-attr]
+            raise TypeError
         a, b = (float(v) for v in value)  # type: ignore[union-attr]
     except (TypeError, ValueError):
-        raise ValueError(f"background.{name} must be a [low, high] pair, got {value!r}") from None
+        raise ValueError(f"{name} must be a [low, high] pair, got {value!r}") from None
     if not (low <= a <= b <= high):
-        raise ValueError(f"background.{name} = [{a}, {b}] must satisfy {low} <= low <= high <= {high}")
+        raise ValueError(f"{name} = [{a}, {b}] must satisfy {low} <= low <= high <= {high}")
     return a, b
+
+
+def _number(name: str, value: object) -> float:
+    if isinstance(value, bool):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    try:
+        return float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+
+
+def _names(name: str, value: object, allowed: tuple[str, ...]) -> tuple[str, ...]:
+    if isinstance(value, str) or not hasattr(value, "__iter__"):
+        raise ValueError(f"{name} must be a list of {', '.join(allowed)}, got {value!r}")
+    names = tuple(str(c) for c in value)  # type: ignore[union-attr]
+    bad = [c for c in names if c not in allowed]
+    if bad:
+        raise ValueError(f"{name}: unknown {bad[0]!r}; allowed: {', '.join(allowed)}")
+    return names
 
 
 def _count(name: str, value: object, high: int) -> tuple[int, int]:
     a, b = _pair(name, value, 0, high)
     if a != int(a) or b != int(b):
-        raise ValueError(f"background.{name} = {list(value)} must be integers")  # type: ignore[arg-type]
+        raise ValueError(f"{name} = {list(value)} must be integers")  # type: ignore[arg-type]
     return int(a), int(b)
 
 
@@ -79,59 +102,55 @@ class SceneRanges:
     textures: int = 1  # how many textures the bank holds must be >= this (checked by the renderer)
 
     @classmethod
-    def from_config(cls, values: dict | None) -> SceneRanges:
-        """Build from a config mapping with every key optional; unknown keys fail naming the allowed ones."""
-        return cls(**dataclass_settings(cls, values, "background", "a scene setting")).checked()
+    def from_config(cls, values: dict | None, key: str = SCENE_KEY) -> SceneRanges:
+        """Build from a config mapping with every key optional; unknown keys fail naming the allowed ones.
+        ``key`` is where the mapping sits in the user's config (errors name ``key.<setting>``)."""
+        return cls(**dataclass_settings(cls, values, key, "a scene setting")).checked(key)
 
-    def checked(self) -> SceneRanges:
-        """Validated copy with tuples (ValueError naming the key on a bad value)."""
+    def checked(self, key: str = SCENE_KEY) -> SceneRanges:
+        """Validated copy with tuples (ValueError naming ``key.<setting>`` on a bad value)."""
         out: dict = {}
         for f in fields(self):
             v = getattr(self, f.name)
+            name = f"{key}.{f.name}"
             if f.name in ("backdrops",):
-                out[f.name] = _count(f.name, v, MAX_BACKDROPS)
+                out[f.name] = _count(name, v, MAX_BACKDROPS)
             elif f.name in ("clutter_behind", "clutter_front"):
-                out[f.name] = _count(f.name, v, MAX_CLUTTER)
+                out[f.name] = _count(name, v, MAX_CLUTTER)
             elif f.name == "lights":
-                out[f.name] = _count(f.name, v, MAX_LIGHTS)
+                out[f.name] = _count(name, v, MAX_LIGHTS)
             elif f.name == "arm_colours":
-                names = tuple(str(c) for c in v)
-                bad = [c for c in names if c not in ARM_COLOURS]
-                if bad:
-                    raise ValueError(f"background.arm_colours: unknown {bad[0]!r}; allowed: {', '.join(ARM_COLOURS)}")
-                out[f.name] = names
+                out[f.name] = _names(name, v, ARM_COLOURS)
             elif f.name == "clutter_shapes":
-                names = tuple(str(c) for c in v)
-                bad = [c for c in names if c not in CLUTTER_SHAPES] or ([] if names else ["(none)"])
-                if bad:
-                    raise ValueError(
-                        f"background.clutter_shapes: unknown {bad[0]!r}; allowed: {', '.join(CLUTTER_SHAPES)}"
-                    )
-                out[f.name] = names
+                out[f.name] = _names(name, v, CLUTTER_SHAPES)
+                if not out[f.name]:
+                    raise ValueError(f"{name} needs at least one shape; allowed: {', '.join(CLUTTER_SHAPES)}")
             elif f.name in ("table", "shadows"):
-                out[f.name] = bool(v)
+                if not isinstance(v, bool):
+                    raise ValueError(f"{name} must be true or false, got {v!r}")
+                out[f.name] = v
             elif f.name in ("clutter_arm_coloured",):
-                if not 0.0 <= float(v) <= 1.0:
-                    raise ValueError(f"background.{f.name} must be in [0, 1], got {v!r}")
+                if not 0.0 <= _number(name, v) <= 1.0:
+                    raise ValueError(f"{name} must be in [0, 1], got {v!r}")
                 out[f.name] = float(v)
             elif f.name in ("camera_shift_m", "camera_rotation_deg", "fov_jitter_deg"):
-                if not 0.0 <= float(v) < 10.0:
-                    raise ValueError(f"background.{f.name} must be in [0, 10), got {v!r}")
+                if not 0.0 <= _number(name, v) < 10.0:
+                    raise ValueError(f"{name} must be in [0, 10), got {v!r}")
                 out[f.name] = float(v)
             elif f.name in ("textures", "shadow_lights"):
-                if int(v) != v or not 0 <= int(v) <= MAX_LIGHTS * 1000:
-                    raise ValueError(f"background.{f.name} must be a non-negative integer, got {v!r}")
+                if not _number(name, v).is_integer() or not 0 <= int(v) <= MAX_LIGHTS * 1000:
+                    raise ValueError(f"{name} must be a non-negative integer, got {v!r}")
                 out[f.name] = int(v)
             else:
                 lo = 0.0 if not f.name.endswith(("azimuth_deg",)) else -360.0
                 hi = {"backdrop_tilt_deg": 80.0, "light_elevation_deg": 90.0, "light_azimuth_deg": 360.0,
                       "arm_specular": 1.0, "arm_shininess": 1.0, "arm_reflectance": 1.0, "ambient": 1.0,
                       "light_intensity": 3.0, "light_temperature_k": 20000.0}.get(f.name, math.inf)
-                out[f.name] = _pair(f.name, v, lo, hi)
+                out[f.name] = _pair(name, v, lo, hi)
         if out["clutter_behind"][1] + out["clutter_front"][1] > MAX_CLUTTER:
-            raise ValueError(f"background.clutter_behind + clutter_front may hold at most {MAX_CLUTTER} objects")
+            raise ValueError(f"{key}.clutter_behind + clutter_front may hold at most {MAX_CLUTTER} objects")
         if out["light_temperature_k"][0] < 1000.0:
-            raise ValueError("background.light_temperature_k must be >= 1000 K")
+            raise ValueError(f"{key}.light_temperature_k must be >= 1000 K")
         return replace(self, **out)
 
     @classmethod
@@ -143,4 +162,4 @@ class SceneRanges:
 
 
 __all__ = ["ARM_COLOURS", "CLUTTER_SHAPES", "MAX_BACKDROPS", "MAX_CLUTTER", "MAX_LIGHTS", "MESH_SCALE",
-           "PRIMITIVES", "SceneRanges"]
+           "PRIMITIVES", "SCENE_KEY", "SceneRanges"]

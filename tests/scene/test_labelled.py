@@ -12,6 +12,7 @@ import pytest
 
 from selfmodel.data.export_labelled import main as export_main
 from selfmodel.data.labelled import LabelledDataModule, read_labelled, write_labelled
+from selfmodel.data.scene_families import SCENE_FAMILIES
 from sim.arm import ArmSimulator
 from tests.helpers import compose_config
 
@@ -123,17 +124,18 @@ def test_clean_frames_are_served_in_process_and_corrupted_ones_by_the_workers(fo
     assert noisy.test_dataloader().num_workers == 1
 
 
-def test_export_takes_scene_and_sensor_settings_all_off_is_the_white_wall(tmp_path):
-    """``+scene.*`` / ``+sensor.*`` reach every family: with every part and effect off (and an occluded family
-    whose front objects are switched off with them) the written frames are the white-wall renders of their
-    joints; an unknown setting fails in one line naming it."""
+def test_export_takes_scene_and_sensor_settings_all_off_is_the_white_wall(tmp_path, capsys):
+    """``+scene.*`` / ``+sensor.*`` reach every family: with every part and effect off the written frames of
+    every family (those with their own arm colours, lights and sensor ranges too) are the white-wall renders of
+    their joints; an unknown setting or a bad value fails in one line naming the key as typed."""
     out = tmp_path / "plain"
     off = ["+scene.backdrops=[0,0]", "+scene.table=false", "+scene.clutter_behind=[0,0]",
            "+scene.clutter_front=[0,0]", "+scene.lights=[0,0]", "+scene.arm_colours=[]", "+scene.camera_shift_m=0",
            "+scene.camera_rotation_deg=0", "+scene.fov_jitter_deg=0", "+sensor.enabled=[]"]
     small = ["per_family=2", "resolution=32", "width=32", "height=32", "workers=1", "textures=procedural",
              "texture_size=16", "textures_per_family=1"]
-    assert export_main([f"out={out}", "families=[random,occluded]", *small, *off]) == 0
+    families = f"families=[{','.join(SCENE_FAMILIES)}]"
+    assert export_main([f"out={out}", families, *small, *off]) == 0
     s = read_labelled(out)
     with ArmSimulator(resolution=32) as sim:
         white = sim.render_many(s.q)
@@ -144,5 +146,15 @@ def test_export_takes_scene_and_sensor_settings_all_off_is_the_white_wall(tmp_pa
 
     bad = subprocess.run([sys.executable, "-m", "selfmodel.data.export_labelled", f"out={tmp_path / 'x'}",
                           "+scene.clutter_in_front=[0,0]"], capture_output=True, text=True, timeout=120)
-    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "clutter_in_front" in bad.stderr
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "scene.clutter_in_front" in bad.stderr
+    assert "background." not in bad.stderr
     assert not (tmp_path / "x").exists()
+    for arg, says in (("+scene.table=maybe", "scene.table must be true or false"),
+                      ("+scene.arm_colours=black", "scene.arm_colours must be a list"),
+                      ("+sensor.gamma=[3,1]", "sensor.gamma = [3.0, 1.0] must satisfy"),
+                      ("scene=5", "scene must be a mapping")):
+        capsys.readouterr()
+        assert export_main([f"out={tmp_path / 'x'}", arg]) == 2, arg
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and says in err and "background.scene." not in err, (arg, err)
+        assert not (tmp_path / "x").exists()

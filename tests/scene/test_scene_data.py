@@ -95,8 +95,12 @@ def test_scene_config_loads_and_bad_values_fail_naming_the_key():
     kwargs = {k: v for k, v in OmegaConf.to_container(cfg, resolve=True).items() if k != "_target_"}
     bg = SceneBackground(**kwargs)
     assert bg.families[0] == "random" and len(bg.families) == 9
-    with pytest.raises(ValueError, match="background.scene_thing|background.bogus"):
+    with pytest.raises(ValueError, match=r"^background\.scene\.bogus is not a scene setting"):
         SceneBackground(scene={"bogus": 1})
+    with pytest.raises(ValueError, match=r"^background\.scene\.table must be true or false"):
+        SceneBackground(scene={"table": "maybe"})
+    with pytest.raises(ValueError, match=r"^background\.scene\.clutter_front must be a \[low, high\] pair"):
+        SceneBackground(scene={"clutter_front": "2"})
     with pytest.raises(ValueError, match="background.families"):
         SceneBackground(families="nope")
     with pytest.raises(ValueError, match="background.textures"):
