@@ -44,7 +44,7 @@ scene:                   # sim.scene.SceneRanges
   arm_colours: [black, grey, white, printed, band]   # [] keeps the robot file's materials
   arm_specular: [0.0, 0.6]         # 0-1
   arm_shininess: [0.0, 0.8]        # 0-1
-  arm_reflectance: [0.0, 0.15]     # 0-1
+  arm_reflectance: [0.0, 0.15]     # 0-1; MuJoCo mirrors only on planes and boxes' top faces: on the arm it rarely shows
   camera_shift_m: 0.003            # standard deviation per axis, m
   camera_rotation_deg: 0.3         # standard deviation of the rotation, degrees
   fov_jitter_deg: 0.5              # standard deviation of the vertical field of view, degrees
