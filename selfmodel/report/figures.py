@@ -13,7 +13,7 @@ import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from selfmodel.report.tables import PIPELINE_ORDER, ok_rows, sort_axes
+from selfmodel.report.tables import PIPELINE_ORDER, SOME_JOBS_AXES, ok_rows, sort_axes
 
 LEVEL_LABEL = {
     "blur": "Gaussian blur σ (pixels)",
@@ -52,11 +52,27 @@ def _baseline(panel: pd.DataFrame, key: str) -> tuple[float, str] | None:
     return float(panel[key].mean()), "mean over jobs"
 
 
+def _lines(label: str, rows: pd.DataFrame, splits: tuple[str, ...]) -> list[tuple[str, pd.DataFrame]]:
+    """``rows`` as one line per value of the ``splits`` columns that vary among them, and of ``camera``
+    (a scene's camera_jitter) where two scene settings share a panel: never averaged into one point."""
+    columns = [*splits, *(c for c in SOME_JOBS_AXES if c in rows and rows[c].dropna().nunique() > 1)]
+    if not columns:
+        return [(label, rows)]
+    keys = rows[columns].astype(object).where(rows[columns].notna(), "")
+    groups = keys.apply(tuple, axis=1)
+    out = []
+    for key in sorted(groups.unique()):
+        named = ", ".join(f"{c}={v}" if c in SOME_JOBS_AXES else str(v)
+                          for c, v in zip(columns, key, strict=True) if v != "")
+        out.append((f"{label} ({named})" if named else label, rows[groups == key]))
+    return out
+
+
 def mask_mse_figures(df: pd.DataFrame) -> dict[str, Figure]:
     """For each corruption type: test mask MSE against its level, one line per pipeline starting at the clean
     level 0 (noise=none), one panel per background, with the nearest-neighbour and random-mask baselines as
     horizontal lines. Keys ``mask_mse_<corruption>``. Points average the jobs that share them (error bars:
-    their standard deviation)."""
+    their standard deviation); variants and scene cameras are lines of their own."""
     rows = ok_rows(df, needs="test/mask_mse")
     if rows.empty:
         return {}
@@ -65,6 +81,7 @@ def mask_mse_figures(df: pd.DataFrame) -> dict[str, Figure]:
     if not kinds and (rows["noise"] == "none").any():
         kinds = ["none"]
     variants = "variant" in rows and rows["variant"].nunique() > 1
+    splits = ("variant",) if variants else ()
     figures = {}
     for kind in kinds:
         backgrounds = sorted(rows.loc[rows["noise"].isin([kind, "none"]), "background"].dropna().unique())
@@ -73,12 +90,7 @@ def mask_mse_figures(df: pd.DataFrame) -> dict[str, Figure]:
         for ax, background in zip(axes, backgrounds, strict=True):
             panel = rows[(rows["background"] == background) & rows["noise"].isin([kind, "none"])]
             for pipeline in _pipelines(panel):
-                mine = panel[panel["pipeline"] == pipeline]
-                lines = [(pipeline, mine)]
-                if variants:
-                    lines = [(f"{pipeline} ({v})", mine[mine["variant"] == v])
-                             for v in sorted(mine["variant"].unique())]
-                for label, line in lines:
+                for label, line in _lines(pipeline, panel[panel["pipeline"] == pipeline], splits):
                     stats = line.groupby("level")["test/mask_mse"].agg(["mean", "std", "size"]).sort_index()
                     err = stats["std"].where(stats["size"] > 1)
                     ax.errorbar(stats.index.to_numpy(float), stats["mean"].to_numpy(),
@@ -133,7 +145,8 @@ def segmentation_figure(seg: pd.DataFrame) -> Figure | None:
 def task_figure(tasks: pd.DataFrame) -> Figure | None:
     """One panel per downstream-task metric (trajectory error, damage numbers), bars per pipeline grouped by
     condition (``tasks`` from :func:`selfmodel.report.tables.task_table`)."""
-    axes_cols = {"model", "data", "variant", "experiment", "pipeline", "background", "noise", "level", "n"}
+    axes_cols = {"model", "data", "variant", "experiment", "camera", "pipeline", "background", "noise", "level",
+                 "n"}
     # bookkeeping the table shows but a bar chart need not (the same for every pipeline, or not a number)
     bookkeeping = ("_n_waypoints", "_floor_m", "_floor_max_m", "_valid_frac", "_threshold", "_variant")
     metrics = [c for c in tasks.columns if c not in axes_cols and not c.endswith("_std")
@@ -142,7 +155,11 @@ def task_figure(tasks: pd.DataFrame) -> Figure | None:
         return None
     tasks = sort_axes(tasks)
     level = tasks["level"].map(lambda v: "" if pd.isna(v) or v == 0 else f" {v:g}")
-    tasks = tasks.assign(_cond=tasks["background"].astype(str) + " " + tasks["noise"].astype(str) + level)
+    cond = tasks["background"].astype(str)
+    for col in SOME_JOBS_AXES:  # a scene's camera, where the table keeps two apart
+        if col in tasks:
+            cond = cond + tasks[col].map(lambda v, c=col: "" if pd.isna(v) else f" ({c}={v})")
+    tasks = tasks.assign(_cond=cond + " " + tasks["noise"].astype(str) + level)
     conditions = list(dict.fromkeys(tasks["_cond"]))
     fig = new_figure(max(5.0, 1.0 * len(conditions) + 2.5) * min(len(metrics), 3) / 1.5,
                      3.4 * ((len(metrics) + 2) // 3))

@@ -138,7 +138,8 @@ def test_scene_jobs_are_kept_apart_by_their_camera(tmp_path):
         ("f0", "scene", "fixed", "none", 0.010), ("f1", "scene", "fixed", "sp", 0.012),
     ):
         write_job(tmp_path / name, background=background, camera=camera, noise=noise,
-                  level=0.1 if noise == "sp" else None, pipeline="ours", metrics=ffksm_metrics(mse))
+                  level=0.1 if noise == "sp" else None, pipeline="ours",
+                  metrics=ffksm_metrics(mse, **{"task/trajectory_error_m": 2 * mse}))
     df = gather(tmp_path)
     cameras = dict(zip(df["job"], df["camera"], strict=True))
     assert {j: c for j, c in cameras.items() if not pd.isna(c)} == {
@@ -156,6 +157,20 @@ def test_scene_jobs_are_kept_apart_by_their_camera(tmp_path):
     one = gather(tmp_path)
     one = one[one["camera"] != "fixed"]
     assert "camera" not in T.main_table(one)
+
+    # The figures keep them apart too: one line per camera in the scene panel, one bar group per camera.
+    scene_ax, white_ax = F.mask_mse_figures(df)["mask_mse_sp"].axes
+    assert scene_ax.get_title().endswith("scene background")
+    lines = series(scene_ax)
+    assert set(lines) == {"ours (camera=fixed)", "ours (camera=none)"}
+    assert lines["ours (camera=fixed)"][1] == pytest.approx([0.010, 0.012])
+    assert lines["ours (camera=none)"][1] == pytest.approx([0.006, 0.009])
+    assert set(series(white_ax)) == {"ours"}
+    (bars,) = [ax for ax in F.task_figure(T.task_table(df)).axes if ax.get_visible()]
+    ticks = [t.get_text() for t in bars.get_xticklabels()]
+    assert ticks == ["scene (camera=fixed) none", "scene (camera=fixed) sp 0.1", "scene (camera=none) none",
+                     "scene (camera=none) sp 0.1", "white none", "white sp 0.1"]
+    assert [round(b.get_height(), 3) for b in bars.containers[0]] == [0.02, 0.024, 0.012, 0.018, 0.008, 0.01]
 
 
 def test_scene_camera_read_from_an_unresolved_config(tmp_path):
