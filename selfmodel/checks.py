@@ -1,8 +1,8 @@
 """Shape and value checks shared by the image operations, each raising the project's one-line ``ValueError``.
 
-A leaf module (it imports only torch): the corruptions, the filters and the metrics all validate their inputs
-the same way, so a bad value reads the same wherever it is caught, and the message names what was given
-(``name`` is the full config key where one exists, e.g. ``denoise.patch_size``).
+A leaf module (it imports only torch): the corruptions, the filters, the metrics and the scene and sensor
+settings validate their inputs the same way, so a bad value reads the same wherever it is caught, and the
+message names what was given (``name`` is the full config key where one exists, e.g. ``denoise.patch_size``).
 
 Example:
     >>> check_odd("denoise.patch_size", 3)
@@ -63,14 +63,50 @@ def check_nonnegative(name: str, value: object) -> float:
 
 
 def check_in_range(name: str, value: object, lo: float, hi: float) -> float:
-    """``value`` as a float if ``lo <= value <= hi``, else a one-line ValueError."""
+    """``value`` as a float if ``lo <= value <= hi`` (bools refused), else a one-line ValueError."""
     try:
-        v = float(value)  # type: ignore[arg-type]
+        v = float("nan") if isinstance(value, bool) else float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         v = float("nan")
     if not lo <= v <= hi:
         raise ValueError(f"{name} must be in [{lo:g}, {hi:g}], got {value}")
     return v
+
+
+def check_range_pair(name: str, value: object, low: float = -math.inf, high: float = math.inf) -> tuple[float, float]:
+    """``value`` as ``(a, b)`` floats if it is a two-number sequence with ``low <= a <= b <= high`` (a string or
+    bools refused), else a one-line ValueError naming ``name``.
+
+    Example:
+        >>> check_range_pair("background.sensor.gamma", [1.8, 2.6], 0.5, 4)
+        (1.8, 2.6)
+    """
+    try:
+        if isinstance(value, str) or any(isinstance(v, bool) for v in value):  # type: ignore[union-attr]
+            raise TypeError
+        a, b = (float(v) for v in value)  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a [low, high] pair, got {value!r}") from None
+    if not (low <= a <= b <= high):
+        raise ValueError(f"{name} = [{a}, {b}] must satisfy {low} <= low <= high <= {high}")
+    return a, b
+
+
+def check_names(name: str, value: object, allowed: tuple[str, ...]) -> tuple[str, ...]:
+    """``value`` as a tuple of strings if it is a list of names out of ``allowed`` (a bare string refused: it
+    would read as letters), else a one-line ValueError naming ``name`` and the allowed names.
+
+    Example:
+        >>> check_names("background.scene.arm_colours", ["black"], ("black", "white"))
+        ('black',)
+    """
+    if isinstance(value, str) or not hasattr(value, "__iter__"):
+        raise ValueError(f"{name} must be a list of {', '.join(allowed)}, got {value!r}")
+    names = tuple(str(c) for c in value)  # type: ignore[union-attr]
+    bad = [c for c in names if c not in allowed]
+    if bad:
+        raise ValueError(f"{name}: unknown {bad[0]!r}; allowed: {', '.join(allowed)}")
+    return names
 
 
 def dataclass_settings(cls: type, values: Mapping | None, key: str, what: str) -> dict:

@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 import torch
 
-from selfmodel.checks import dataclass_settings
+from selfmodel.checks import check_in_range, check_names, check_range_pair, dataclass_settings
 from selfmodel.sensor.buffer import motion_blur_hwc, vignetting_gain_hwc
 from selfmodel.sensor.effects import DISPLAY_GAMMA, disc_kernel
 
@@ -67,32 +67,17 @@ class SensorRanges:
         """Build from a config mapping with every key optional; a bad key or value raises one ValueError
         naming ``key.<setting>`` (``key``: where the mapping sits in the user's config)."""
         out = cls(**dataclass_settings(cls, values, key, "a sensor setting"))
-        enabled = out.enabled
-        if isinstance(enabled, str) or not hasattr(enabled, "__iter__"):
-            raise ValueError(f"{key}.enabled must be a list of {', '.join(cls.EFFECTS)}, got {enabled!r}")
-        bad = [e for e in enabled if e not in cls.EFFECTS]
-        if bad:
-            raise ValueError(f"{key}.enabled: unknown effect {bad[0]!r}; allowed: {', '.join(cls.EFFECTS)}")
+        enabled = check_names(f"{key}.enabled", out.enabled, cls.EFFECTS)
         checks = {"exposure_ev": (-8, 8), "gamma": (0.5, 4), "white_balance": (0.3, 3), "vignetting": (0, 1),
                   "defocus_px": (0, 30), "motion": (0, 1), "shot_noise": (0, 1), "read_noise": (0, 1),
                   "jpeg_quality": (0, 100)}
         for name, (lo, hi) in checks.items():
-            value = getattr(out, name)
-            try:
-                if isinstance(value, str) or any(isinstance(v, bool) for v in value):
-                    raise TypeError
-                a, b = (float(v) for v in value)
-            except (TypeError, ValueError):
-                raise ValueError(f"{key}.{name} must be a [low, high] pair, got {value!r}") from None
-            if not lo <= a <= b <= hi:
-                raise ValueError(f"{key}.{name} = [{a}, {b}] must satisfy {lo} <= low <= high <= {hi}")
+            check_range_pair(f"{key}.{name}", getattr(out, name), lo, hi)
         jq = out.jpeg_quality
         if 0 < jq[0] < 1:
             raise ValueError(f"{key}.jpeg_quality must be 0 (off) or in [1, 100]")
-        prob = out.motion_prob
-        if isinstance(prob, bool) or not isinstance(prob, (int, float)) or not 0.0 <= prob <= 1.0:
-            raise ValueError(f"{key}.motion_prob must be in [0, 1], got {prob!r}")
-        return replace(out, enabled=tuple(enabled))
+        check_in_range(f"{key}.motion_prob", out.motion_prob, 0.0, 1.0)
+        return replace(out, enabled=enabled)
 
     @classmethod
     def off(cls) -> SensorRanges:

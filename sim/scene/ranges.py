@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields, replace
 
-from selfmodel.checks import dataclass_settings
+from selfmodel.checks import check_in_range, check_names, check_range_pair, dataclass_settings
 
 ARM_COLOURS = ("black", "grey", "white", "printed", "band")
 PRIMITIVES = ("box", "sphere", "cylinder", "capsule", "ellipsoid")
@@ -25,39 +25,8 @@ MAX_LIGHTS = 3
 SCENE_KEY = "background.scene"
 
 
-def _pair(name: str, value: object, low: float = -math.inf, high: float = math.inf) -> tuple[float, float]:
-    try:
-        if isinstance(value, str) or any(isinstance(v, bool) for v in value):  # type: ignore[union-attr]
-            raise TypeError
-        a, b = (float(v) for v in value)  # type: ignore[union-attr]
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a [low, high] pair, got {value!r}") from None
-    if not (low <= a <= b <= high):
-        raise ValueError(f"{name} = [{a}, {b}] must satisfy {low} <= low <= high <= {high}")
-    return a, b
-
-
-def _number(name: str, value: object) -> float:
-    if isinstance(value, bool):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    try:
-        return float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-
-
-def _names(name: str, value: object, allowed: tuple[str, ...]) -> tuple[str, ...]:
-    if isinstance(value, str) or not hasattr(value, "__iter__"):
-        raise ValueError(f"{name} must be a list of {', '.join(allowed)}, got {value!r}")
-    names = tuple(str(c) for c in value)  # type: ignore[union-attr]
-    bad = [c for c in names if c not in allowed]
-    if bad:
-        raise ValueError(f"{name}: unknown {bad[0]!r}; allowed: {', '.join(allowed)}")
-    return names
-
-
 def _count(name: str, value: object, high: int) -> tuple[int, int]:
-    a, b = _pair(name, value, 0, high)
+    a, b = check_range_pair(name, value, 0, high)
     if a != int(a) or b != int(b):
         raise ValueError(f"{name} = {list(value)} must be integers")  # type: ignore[arg-type]
     return int(a), int(b)
@@ -120,9 +89,9 @@ class SceneRanges:
             elif f.name == "lights":
                 out[f.name] = _count(name, v, MAX_LIGHTS)
             elif f.name == "arm_colours":
-                out[f.name] = _names(name, v, ARM_COLOURS)
+                out[f.name] = check_names(name, v, ARM_COLOURS)
             elif f.name == "clutter_shapes":
-                out[f.name] = _names(name, v, CLUTTER_SHAPES)
+                out[f.name] = check_names(name, v, CLUTTER_SHAPES)
                 if not out[f.name]:
                     raise ValueError(f"{name} needs at least one shape; allowed: {', '.join(CLUTTER_SHAPES)}")
             elif f.name in ("table", "shadows"):
@@ -130,23 +99,20 @@ class SceneRanges:
                     raise ValueError(f"{name} must be true or false, got {v!r}")
                 out[f.name] = v
             elif f.name in ("clutter_arm_coloured",):
-                if not 0.0 <= _number(name, v) <= 1.0:
-                    raise ValueError(f"{name} must be in [0, 1], got {v!r}")
-                out[f.name] = float(v)
+                out[f.name] = check_in_range(name, v, 0.0, 1.0)
             elif f.name in ("camera_shift_m", "camera_rotation_deg", "fov_jitter_deg"):
-                if not 0.0 <= _number(name, v) < 10.0:
-                    raise ValueError(f"{name} must be in [0, 10), got {v!r}")
-                out[f.name] = float(v)
+                out[f.name] = check_in_range(name, v, 0.0, 10.0)
             elif f.name in ("textures", "shadow_lights"):
-                if not _number(name, v).is_integer() or not 0 <= int(v) <= MAX_LIGHTS * 1000:
+                n = check_in_range(name, v, 0, MAX_LIGHTS * 1000)
+                if not n.is_integer():
                     raise ValueError(f"{name} must be a non-negative integer, got {v!r}")
-                out[f.name] = int(v)
+                out[f.name] = int(n)
             else:
                 lo = 0.0 if not f.name.endswith(("azimuth_deg",)) else -360.0
                 hi = {"backdrop_tilt_deg": 80.0, "light_elevation_deg": 90.0, "light_azimuth_deg": 360.0,
                       "arm_specular": 1.0, "arm_shininess": 1.0, "arm_reflectance": 1.0, "ambient": 1.0,
                       "light_intensity": 3.0, "light_temperature_k": 20000.0}.get(f.name, math.inf)
-                out[f.name] = _pair(name, v, lo, hi)
+                out[f.name] = check_range_pair(name, v, lo, hi)
         if out["clutter_behind"][1] + out["clutter_front"][1] > MAX_CLUTTER:
             raise ValueError(f"{key}.clutter_behind + clutter_front may hold at most {MAX_CLUTTER} objects")
         if out["light_temperature_k"][0] < 1000.0:
