@@ -5,16 +5,24 @@ from __future__ import annotations
 
 import math
 
+import joblib
 import numpy as np
 import pytest
 import torch
 
-from selfmodel.data.cache import RenderSet, _read
-from selfmodel.data.scenes import SceneBackground, _SceneWorker
+from selfmodel.builders import build_datamodule
+from selfmodel.config_schema import RULES
+from selfmodel.data.backgrounds import ProceduralBackground
+from selfmodel.data.cache import CacheInvalidError, RenderSet, _read, check_renders
+from selfmodel.data.scenes import CAMERA_JITTER, SceneBackground, _SceneWorker
 from selfmodel.data.sim import SimDataModule
+from selfmodel.ffksm.build import build_ffksm
+from selfmodel.ffksm.evaluate import evaluate_ffksm
+from selfmodel.metrics.mask import mask_mse
+from selfmodel.tasks.damage import ground_truth_errors
 from sim.arm import ArmSimulator
 from sim.scene import SceneRanges, sample_camera
-from tests.helpers import compose_config
+from tests.helpers import TINY, compose_config
 
 SMALL = {"width": 64, "height": 64, "texture_size": 16, "textures_per_family": 1, "shadow_size": 256, "workers": 1}
 # Nothing but the jittered camera: the mask then depends on the pose and the camera alone.
@@ -71,16 +79,11 @@ def test_a_fixed_camera_is_the_same_for_every_frame_and_split(sim64):
 
 
 def test_camera_jitter_is_the_models_choice_and_a_bad_value_names_the_key(tmp_path):
-    from selfmodel.data.backgrounds import ProceduralBackground
-
     assert compose_config(tmp_path, tmp_path, ["background=scene"]).background.camera_jitter == "none"
     seg = compose_config(tmp_path, tmp_path, ["model=segmenter", "background=scene"])
     assert seg.background.camera_jitter == "per_frame"
     with pytest.raises(ValueError, match="background.camera_jitter"):
         SceneBackground(camera_jitter="sometimes")
-    from selfmodel.config_schema import RULES
-    from selfmodel.data.scenes import CAMERA_JITTER
-
     rule = RULES["model.scene_camera"]  # the config check allows what the background takes, nothing else
     assert all(rule.ok(v) for v in CAMERA_JITTER) and not rule.ok("sometimes")
     with pytest.raises(ValueError, match="background.camera_jitter=fixed cannot go with background.composite"):
@@ -126,11 +129,6 @@ def test_the_body_mask_is_the_arm_alone_and_the_visible_mask_what_is_not_covered
 
 
 def test_the_self_model_is_scored_against_the_body_and_beside_it_the_visible_pixels(tmp_path):
-    from selfmodel.builders import build_datamodule
-    from selfmodel.ffksm.build import build_ffksm
-    from selfmodel.ffksm.evaluate import evaluate_ffksm
-    from selfmodel.metrics.mask import mask_mse
-    from tests.helpers import TINY
 
     small = [f"background.{k}={v}" for k, v in SMALL.items()]
     cfg = compose_config(tmp_path, tmp_path / "cache", [*TINY, "background=scene", "background.families=occluded",
@@ -151,8 +149,6 @@ def test_the_self_model_is_scored_against_the_body_and_beside_it_the_visible_pix
 
 
 def test_scene_batches_carry_the_body_the_damage_task_scores_against_and_old_scene_caches_are_refused(tmp_path):
-    from selfmodel.data.cache import CacheInvalidError, check_renders
-    from selfmodel.tasks.damage import ground_truth_errors
 
     bg = SceneBackground(families="occluded", **SMALL)
     dm = SimDataModule(resolution=64, n_train=4, n_val=2, n_test=4, seed=0, cache_dir=str(tmp_path),
@@ -188,7 +184,6 @@ def _render_with_two_workers() -> np.ndarray:
 def test_scene_workers_start_inside_a_joblib_sweep_job():
     """A Hydra joblib sweep runs each job in a loky worker, whose start method is loky's own: the rendering
     workers still start there (the fork server once died on it) and give the frames rendered elsewhere."""
-    import joblib
 
     here = _render_with_two_workers()
     (there,) = joblib.Parallel(n_jobs=2, backend="loky")(joblib.delayed(_render_with_two_workers)() for _ in "x")
