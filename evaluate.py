@@ -9,8 +9,8 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from selfmodel.cli import preflight, run_entry
-from selfmodel.runner.evaluate import evaluate
+from selfmodel.run.cli import preflight, run_entry
+from selfmodel.run.evaluate import evaluate
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")

@@ -10,8 +10,8 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from selfmodel.cli import preflight, run_entry
-from selfmodel.runner.train import train
+from selfmodel.run.cli import preflight, run_entry
+from selfmodel.run.train import train
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")

@@ -35,8 +35,8 @@ from rich.console import Console
 from rich.table import Table
 from skimage.restoration import denoise_nl_means, wiener
 
-from selfmodel.corrupt import CORRUPTIONS, gaussian_blur, gaussian_kernel2d, gaussian_noise, salt_and_pepper
-from selfmodel.data.backgrounds import ProceduralBackground, composite
+from selfmodel.background.composited import ProceduralBackground, composite
+from selfmodel.corrupt.noise import CORRUPTIONS, gaussian_blur, gaussian_kernel2d, gaussian_noise, salt_and_pepper
 from selfmodel.denoise import NLM, Median, Wiener
 from selfmodel.denoise.auto import AutoDenoiser
 from selfmodel.denoise.detect import detect_corruption

@@ -37,8 +37,7 @@ from omegaconf import open_dict  # noqa: E402
 from rich.console import Console  # noqa: E402
 from rich.table import Table  # noqa: E402
 
-from selfmodel.builders import build_datamodule  # noqa: E402
-from selfmodel.checkpoints import load_checkpoint  # noqa: E402
+from selfmodel.base.builders import build_datamodule  # noqa: E402
 from selfmodel.ffksm import evaluate as ffksm_evaluate  # noqa: E402
 from selfmodel.ffksm import figures  # noqa: E402
 from selfmodel.ffksm.build import build_ffksm  # noqa: E402
@@ -50,6 +49,7 @@ from selfmodel.ffksm.evaluate import (  # noqa: E402
     reference_poses,
 )
 from selfmodel.metrics.mask import mask_mse  # noqa: E402
+from selfmodel.training.checkpoints import load_checkpoint  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -33,11 +33,11 @@ from omegaconf import open_dict  # noqa: E402
 from rich.console import Console  # noqa: E402
 from rich.table import Table  # noqa: E402
 
-from selfmodel.builders import build_datamodule  # noqa: E402
+from selfmodel.base.builders import build_datamodule  # noqa: E402
 from selfmodel.ffksm.build import build_ffksm  # noqa: E402
 from selfmodel.ffksm.evaluate import nearest_pose_indices, pipeline_masks  # noqa: E402
 from selfmodel.metrics.mask import mask_mse  # noqa: E402
-from selfmodel.training_data import TrainingData  # noqa: E402
+from selfmodel.training.lightning_data import TrainingData  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

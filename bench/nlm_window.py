@@ -24,8 +24,8 @@ from rich.console import Console
 from rich.table import Table
 from torch.utils.data import DataLoader, Subset
 
-from selfmodel.corrupt import GaussianNoise
-from selfmodel.data.backgrounds import ProceduralBackground, WhiteBackground
+from selfmodel.background.composited import ProceduralBackground, WhiteBackground
+from selfmodel.corrupt.noise import GaussianNoise
 from selfmodel.data.dataset import CompositedDataset
 from selfmodel.data.sim import SimDataModule
 from selfmodel.denoise import NLM

@@ -35,7 +35,7 @@ from rich.table import Table
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's code, not an installed copy
 
 import sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
-from selfmodel.data.scenes import SceneBackground, _SceneWorker, procedural_textures, start_workers
+from selfmodel.background.scene import SceneBackground, _SceneWorker, procedural_textures, start_workers
 from selfmodel.data.sim import SimDataModule
 from sim.arm import ArmSimulator
 
@@ -96,7 +96,7 @@ def stages(resolution: int, n: int = 40) -> tuple[dict[str, float], float]:
 _FRAME_LOOP = """
 import json, sys, time
 import sim
-from selfmodel.data.scenes import SceneBackground, _SceneWorker
+from selfmodel.background.scene import SceneBackground, _SceneWorker
 from sim.arm import ArmSimulator
 n, resolution, offset = (int(a) for a in sys.argv[1:4])
 worker = _SceneWorker(SceneBackground(families="mixed", workers=1), ArmSimulator(resolution=resolution))

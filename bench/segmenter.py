@@ -20,15 +20,15 @@ import lightning as L
 import torch
 from torch.utils.data import DataLoader, Subset
 
-from selfmodel.corrupt import GaussianBlur, GaussianNoise, NoCorruption, RandomCorruption, SaltAndPepper
-from selfmodel.data.backgrounds import ProceduralBackground, SamplePhotoBackground, WhiteBackground
-from selfmodel.data.clutter import FAMILIES
+from selfmodel.background.clutter import FAMILIES
+from selfmodel.background.composited import ProceduralBackground, SamplePhotoBackground, WhiteBackground
+from selfmodel.corrupt.noise import GaussianBlur, GaussianNoise, NoCorruption, RandomCorruption, SaltAndPepper
 from selfmodel.data.dataset import CompositedDataset
 from selfmodel.data.sim import SimDataModule
 from selfmodel.segment.color import ColorThresholdSegmenter
 from selfmodel.segment.evaluate import score_segmenters, table_rows, write_table
 from selfmodel.segment.module import SegmenterModule
-from selfmodel.training_data import TrainingData
+from selfmodel.training.lightning_data import TrainingData
 
 REFERENCE = {"clean": None, "blur": GaussianBlur(1.5), "sp": SaltAndPepper(0.1), "gauss": GaussianNoise(25.0)}
 

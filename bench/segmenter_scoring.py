@@ -5,7 +5,7 @@
 Times what ``python evaluate.py model=segmenter ckpt_path=CKPT data=labelled data.path=DIR`` spends, at
 ``--threads`` torch threads (OMP_NUM_THREADS too), and prints one table, wall and CPU seconds:
 
-- python and the imports of the entry point (``import selfmodel.cli``), in a fresh process;
+- python and the imports of the entry point (``import selfmodel.run.cli``), in a fresh process;
 - reading the folder (``read_labelled``: decoding and checking every PNG) and iterating the test loader;
 - the network over every frame: the trained :class:`SegmenterNet` in batches of ``data.eval_batch_size`` (the
   path before) against its inference form (:mod:`selfmodel.segment.inference`) at each ``--chunks``, taking
@@ -131,8 +131,8 @@ def main() -> None:
         return c
 
     trees = {"after": ROOT, "before": Path(args.baseline).resolve() if args.baseline else None}
-    imports = {k: child(t, [sys.executable, "-c", "import selfmodel.cli"]) for k, t in trees.items() if t}
-    rows.append(("python + imports (import selfmodel.cli)", imports.get("before"), imports["after"], ""))
+    imports = {k: child(t, [sys.executable, "-c", "import selfmodel.run.cli"]) for k, t in trees.items() if t}
+    rows.append(("python + imports (import selfmodel.run.cli)", imports.get("before"), imports["after"], ""))
 
     read = Clock()
     with read:

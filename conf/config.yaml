@@ -41,13 +41,13 @@ paths:
   cache_dir: ${oc.env:SELFMODEL_CACHE,${hydra:runtime.cwd}/.cache}
 
 hydra:
-  # The run records Hydra's .hydra/ itself (selfmodel.run_folder.write_run_config), only once the config was checked
+  # The run records Hydra's .hydra/ itself (selfmodel.run.folder.write_run_config), only once the config was checked
   # and the run built: a failed run never rewrites the record of a finished one.
   output_subdir: null
   callbacks:
-    # a sweep's exit code is the number of its failed jobs (selfmodel/sweep_status.py)
+    # a sweep's exit code is the number of its failed jobs (selfmodel/run/sweep_status.py)
     sweep_status:
-      _target_: selfmodel.sweep_status.SweepStatus
+      _target_: selfmodel.run.sweep_status.SweepStatus
   run:
     dir: outputs/${task_name}/${now:%Y-%m-%d_%H-%M-%S}
   sweep:

@@ -24,7 +24,7 @@ from PIL import Image
 from hardware.camera import OpenCVCamera
 from hardware.charuco import BoardSpec, calibrate
 from hardware.cli import as_dict, run_command
-from selfmodel.atomic import atomic_write
+from selfmodel.base.atomic import atomic_write
 from sim.camera import CameraSpec
 from sim.camera_file import save_camera
 

@@ -24,7 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from hardware.servo import BusError
-from selfmodel.commands import error_line
+from selfmodel.base.commands import error_line
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf" / "hardware"
 ALIASES = {"--sim": "source=sim"}
@@ -84,7 +84,7 @@ def run_command(
         print("interrupted (torque is off); run the same command again to resume a recording", file=sys.stderr)
         sys.exit(130)
     except Exception as err:  # noqa: BLE001 - sorted into user/hardware errors and bugs below
-        line = error_line(err)  # the project's one error style (selfmodel.commands) for Hydra and user errors
+        line = error_line(err)  # the project's one error style (selfmodel.base.commands) for Hydra and user errors
         if line is None and isinstance(err, HARDWARE_ERRORS):
             line = one_line(err)
         if line is None:

@@ -38,7 +38,7 @@ from hardware.record import (
     reachable_from_rest,
     robot_options,
 )
-from selfmodel.atomic import atomic_write_bytes
+from selfmodel.base.atomic import atomic_write_bytes
 from selfmodel.segment.color import color_threshold_mask
 from selfmodel.segment.learned import LearnedSegmenter
 from sim.arm import ArmSimulator

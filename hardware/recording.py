@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 from PIL import Image
 
-from selfmodel.atomic import atomic_write_bytes, atomic_write_json
+from selfmodel.base.atomic import atomic_write_bytes, atomic_write_json
 
 FORMAT = "selfmodel-recording"
 VERSION = 1

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from selfmodel.atomic import atomic_write_bytes
+from selfmodel.base.atomic import atomic_write_bytes
 
 HEADER_BYTES = 80
 RECORD_DTYPE = np.dtype([("normal", "<f4", (3,)), ("vertices", "<f4", (3, 3)), ("attribute", "<u2")])

@@ -3,8 +3,8 @@
 import pytest
 from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint
 
-from selfmodel.callbacks import build_callbacks
-from selfmodel.progress import BudgetProgressBar
+from selfmodel.training.callbacks import build_callbacks
+from selfmodel.training.progress import BudgetProgressBar
 from tests.helpers import compose_config
 
 

@@ -3,7 +3,7 @@
 import pytest
 from hydra.utils import instantiate
 
-from selfmodel.builders import instantiate_optional
+from selfmodel.base.builders import instantiate_optional
 from tests.helpers import compose_config
 
 COMBINATIONS = [

@@ -6,8 +6,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from selfmodel.runner.evaluate import evaluate
-from selfmodel.runner.train import train
+from selfmodel.run.evaluate import evaluate
+from selfmodel.run.train import train
 from tests.helpers import TINY, compose_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -86,7 +86,7 @@ def test_out_of_range_values_fail_with_one_clear_line(tmp_path):
 
 def test_unknown_config_values_fail_naming_the_choices(tmp_path):
     res = _cli("noise=pepper", cwd=tmp_path)
-    assert res.returncode == 2  # one line since the entry points' preflight (selfmodel/preflight.py)
+    assert res.returncode == 2  # one line since the entry points' preflight (selfmodel/config/preflight.py)
     assert "noise/pepper" in res.stderr and "allowed: blur, gauss, none" in res.stderr
     assert res.stderr.count("\n") == 1 and "Traceback" not in res.stderr
 

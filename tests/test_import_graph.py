@@ -17,51 +17,38 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("selfmodel", "sim", "hardware")
 
-# Lowest first. A module may import its own layer and every layer below, never one above. An entry names a
-# module and everything under it; "=name" names that module alone.
+# Lowest first: one layer a folder (or a few), so ``ls selfmodel/`` reads as the layers. A module may import its
+# own layer and every layer below, never one above. An entry names a module and everything under it; "=name"
+# names that module alone; the longest entry that names a module decides its layer.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    # leaves: no project imports but each other (hardware may use these)
-    ("leaf", ("=selfmodel", "selfmodel.atomic", "selfmodel.errors", "selfmodel.builders", "selfmodel.checkpoints",
-              "selfmodel.run_folder", "selfmodel.loggers", "selfmodel.progress", "selfmodel.terminal",
-              "selfmodel.commands", "selfmodel.schedule",
-              "selfmodel.preflight",
-              # issue 14's guards: finite checks, a run's history over resumes, a sweep's exit code, the checks
-              # of config values (the classes they check are named by the config, imported by name)
-              "selfmodel.guards", "selfmodel.training_history", "selfmodel.sweep_status",
-              # training's Lightning side: its callbacks, the data module as Lightning's (scoring imports neither)
-              "selfmodel.callbacks", "selfmodel.training_data",
-              "selfmodel.config_schema", "selfmodel.config_values")),
-    # pure operations and the file formats: the simulator, corruption, metrics, the colour threshold, the
-    # recording format that the data modules read and hardware writes
-    ("ops", ("sim", "selfmodel.encoding", "selfmodel.corrupt", "selfmodel.sensor", "selfmodel.checks",
-             "selfmodel.metrics",
-             "selfmodel.segment.color", "hardware.recording")),
-    # the data modules; selfmodel.data.frame_module is the base they share (splits, loaders, shared settings)
-    ("data", ("selfmodel.data", "selfmodel.data.frame_module")),
-    # the parts of the pipeline, and the drivers of the real arm
-    ("parts", ("selfmodel.ffksm", "selfmodel.segment", "selfmodel.denoise", "hardware")),
+    # what every layer may use: atomic writes, user errors, value and finite checks, a command's arguments,
+    # building from a config (hardware uses these too)
+    ("base", ("=selfmodel", "selfmodel.base")),
+    # the config's allowed values, and the command line checked before Hydra composes it
+    ("config", ("selfmodel.config",)),
+    # training's machinery: checkpoints, Lightning callbacks, loggers, the progress bar, the LR schedule, a
+    # run's history over resumes, the data module as Lightning's (scoring imports none of the Lightning side)
+    ("training", ("selfmodel.training",)),
+    # pure operations and the file formats: the simulator, the corruptions and the sensor model, metrics, the
+    # positional encoding, the colour threshold, the recording format that the data modules read and hardware
+    # writes
+    ("ops", ("sim", "selfmodel.encoding", "selfmodel.corrupt", "selfmodel.metrics", "selfmodel.segment.color",
+             "hardware.recording")),
+    # the data modules and the backgrounds (composited or rendered scenes) they put behind the arm
+    ("data", ("selfmodel.data", "selfmodel.background")),
+    # the stages of the image-to-mask path, and the drivers of the real arm
+    ("stages", ("selfmodel.denoise", "selfmodel.segment", "hardware")),
+    ("pipeline", ("selfmodel.pipeline",)),
+    ("selfmodel", ("selfmodel.ffksm",)),
     ("tasks", ("selfmodel.tasks",)),
     ("kinds", ("selfmodel.model_kinds",)),
-    # the whole-run config check: knows the model kinds and the tasks' settings
-    ("config", ("selfmodel.config_check",)),
-    ("runner", ("selfmodel.runner",)),
-    ("entry", ("selfmodel.cli", "selfmodel.report")),
+    # the runner, the whole-run config check and the command line of train.py / evaluate.py
+    ("run", ("selfmodel.run",)),
+    ("report", ("selfmodel.report",)),
 )
 # Modules that must not import any project module at all (hardware/recording.py relies on this for its
 # atomic writes; every command on its user errors).
-STRICT_LEAVES = ("selfmodel.atomic", "selfmodel.errors")
-
-# Function-level imports of the project's own modules that are still there, in files of other parts of the
-# redesign (issue 12), each to be removed by its owner. An entry that no longer exists fails the test, so the
-# list only shrinks; a new function-level import anywhere fails it too.
-KNOWN_FUNCTION_LEVEL: frozenset[tuple[str, str]] = frozenset({
-})
-
-# Import edges that close a cycle today, in files of other parts of the redesign; left out of the cycle check
-# until their owner removes them (an entry that is no longer an import fails the test).
-KNOWN_CYCLE_EDGES: frozenset[tuple[str, str]] = frozenset({
-})
-
+STRICT_LEAVES = ("selfmodel.base.atomic", "selfmodel.base.errors")
 
 @dataclass(frozen=True)
 class Import:
@@ -193,20 +180,21 @@ IMPORTS = collect_imports(MODULES)
 
 
 def test_the_parser_sees_both_kinds_of_import(tmp_path):
-    tree = ast.parse("import selfmodel.atomic\n\ndef f():\n    from selfmodel.builders import build_datamodule\n")
-    collector = _Collector("selfmodel.cli", False, MODULES)
+    tree = ast.parse(
+        "import selfmodel.base.atomic\n\ndef f():\n    from selfmodel.base.builders import build_datamodule\n")
+    collector = _Collector("selfmodel.run.cli", False, MODULES)
     collector.visit(tree)
     assert [(i.target, i.in_function) for i in collector.found] == [
-        ("selfmodel.atomic", False), ("selfmodel.builders", True)
+        ("selfmodel.base.atomic", False), ("selfmodel.base.builders", True)
     ]
     # ``from package import module`` is an import of the module; relative imports resolve
     collector = _Collector("selfmodel.tasks.command", False, MODULES)
     collector.visit(ast.parse("from selfmodel.tasks import settings\nfrom .runners import run_task\n"))
     assert [i.target for i in collector.found] == ["selfmodel.tasks.settings", "selfmodel.tasks.runners"]
     # a script block runs after import, like a function
-    collector = _Collector("selfmodel.cli", False, MODULES)
-    collector.visit(ast.parse("if __name__ == '__main__':\n    from selfmodel.runner.train import train\n"))
-    assert [(i.target, i.in_function) for i in collector.found] == [("selfmodel.runner.train", True)]
+    collector = _Collector("selfmodel.run.cli", False, MODULES)
+    collector.visit(ast.parse("if __name__ == '__main__':\n    from selfmodel.run.train import train\n"))
+    assert [(i.target, i.in_function) for i in collector.found] == [("selfmodel.run.train", True)]
 
 
 def test_find_cycle_finds_one_and_only_one():
@@ -215,10 +203,10 @@ def test_find_cycle_finds_one_and_only_one():
 
 
 def test_layer_of_names_modules_by_prefix():
-    assert LAYERS[layer_of("selfmodel")][0] == "leaf"
+    assert LAYERS[layer_of("selfmodel")][0] == "base"
     assert layer_of("selfmodel.unplaced") is None  # the package's own entry does not cover its modules
     assert LAYERS[layer_of("selfmodel.segment.color")][0] == "ops"  # the longest prefix wins
-    assert LAYERS[layer_of("selfmodel.segment.module")][0] == "parts"
+    assert LAYERS[layer_of("selfmodel.segment.module")][0] == "stages"
     assert LAYERS[layer_of("sim.anything_new")][0] == "ops"
 
 
@@ -230,24 +218,18 @@ def test_every_module_has_a_layer():
 def test_no_import_cycle():
     edges: dict[str, set[str]] = {}
     for imp in IMPORTS:
-        if (imp.source, imp.target) not in KNOWN_CYCLE_EDGES:
-            edges.setdefault(imp.source, set()).add(imp.target)
+        edges.setdefault(imp.source, set()).add(imp.target)
     cycle = find_cycle(edges)
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
 
 
-def test_known_cycle_edges_are_still_there():
-    gone = sorted(KNOWN_CYCLE_EDGES - {(i.source, i.target) for i in IMPORTS})
-    assert not gone, f"remove these from KNOWN_CYCLE_EDGES, they are fixed: {gone}"
-
-
 def test_the_cycle_check_sees_a_cycle_hidden_in_a_function():
-    imports = [*IMPORTS, Import("selfmodel.atomic", "selfmodel.cli", 1, True)]
+    imports = [*IMPORTS, Import("selfmodel.base.atomic", "selfmodel.run.cli", 1, True)]
     edges: dict[str, set[str]] = {}
     for imp in imports:
         edges.setdefault(imp.source, set()).add(imp.target)
     cycle = find_cycle(edges)
-    assert cycle is not None and "selfmodel.atomic" in cycle
+    assert cycle is not None and "selfmodel.base.atomic" in cycle
 
 
 def test_no_upward_import():
@@ -269,15 +251,9 @@ def test_strict_leaves_import_nothing_of_the_project():
 
 def test_no_new_function_level_import_of_the_project():
     inside = {(i.source, i.target) for i in IMPORTS if i.in_function}
-    new = sorted(inside - KNOWN_FUNCTION_LEVEL)
+    new = sorted(inside)
     where = [f"{MODULES[s].relative_to(ROOT)}: imports {t} inside a function" for s, t in new]
     assert not new, "import the project's modules at the top of the file:\n" + "\n".join(where)
-
-
-def test_known_function_level_imports_are_still_there():
-    inside = {(i.source, i.target) for i in IMPORTS if i.in_function}
-    gone = sorted(KNOWN_FUNCTION_LEVEL - inside)
-    assert not gone, f"remove these from KNOWN_FUNCTION_LEVEL, they are fixed: {gone}"
 
 
 @pytest.mark.parametrize("entry", ["train", "evaluate"])
@@ -287,4 +263,4 @@ def test_entry_points_go_through_the_cli(entry):
     tree = ast.parse((ROOT / f"{entry}.py").read_text())
     targets = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
     project = {t for t in targets if t.split(".")[0] in PACKAGES}
-    assert project == {"selfmodel.cli", f"selfmodel.runner.{entry}"}, project
+    assert project == {"selfmodel.run.cli", f"selfmodel.run.{entry}"}, project

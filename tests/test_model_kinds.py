@@ -29,7 +29,7 @@ def test_an_unknown_kind_is_refused_naming_the_allowed_ones():
 
 
 def test_the_runner_has_no_branch_on_a_kind_name():
-    files = sorted((ROOT / "selfmodel" / "runner").glob("*.py"))
+    files = sorted((ROOT / "selfmodel" / "run").glob("*.py"))
     assert {f.name for f in files} >= {"train.py", "evaluate.py", "common.py"}
     for path in files:
         tree = ast.parse(path.read_text())

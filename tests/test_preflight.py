@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from selfmodel.preflight import check_overrides, single_runs
+from selfmodel.config.preflight import check_overrides, single_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 

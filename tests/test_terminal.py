@@ -7,7 +7,7 @@ from pathlib import Path
 
 import lightning as L
 
-from selfmodel.progress import BudgetProgressBar, budget_text, time_left
+from selfmodel.training.progress import BudgetProgressBar, budget_text, time_left
 from tests.helpers import TINY
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,5 +1,5 @@
 # Random crops of your own photographs: background=images background.dir=PATH (PNG/JPEG, any size).
-_target_: selfmodel.data.backgrounds.ImageFolderBackground
+_target_: selfmodel.background.composited.ImageFolderBackground
 dir: ???
 min_crop: 0.35
 recursive: true

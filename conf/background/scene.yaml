@@ -2,7 +2,7 @@
 #   python train.py model=segmenter background=scene
 # Frames are rendered once per pose and cached like the white-wall renders; noise= still applies on top.
 # Every range is [low, high] drawn uniformly per frame; a count of [0, 0] or an empty list switches a part off.
-_target_: selfmodel.data.scenes.SceneBackground
+_target_: selfmodel.background.scene.SceneBackground
 families: mixed          # mixed (all) | hard | random | dark | shadow | occluded | glare | low_light | motion
                          # | foliage | lab | a list, e.g. [dark, occluded]
 width: 640               # the sensor in pixels; its centred height x height square is rendered, then
@@ -48,7 +48,7 @@ scene:                   # sim.scene.SceneRanges
   camera_shift_m: 0.003            # standard deviation per axis, m
   camera_rotation_deg: 0.3         # standard deviation of the rotation, degrees
   fov_jitter_deg: 0.5              # standard deviation of the vertical field of view, degrees
-sensor:                  # selfmodel.sensor.SensorRanges, applied at the render's size before downsampling
+sensor:                  # selfmodel.corrupt.sensor.SensorRanges, applied at the render's size before downsampling
   exposure_ev: [-1.0, 0.7]         # stops (-8..8)
   gamma: [1.8, 2.6]                # tone curve x^(1/gamma) of linear light (2.2: neutral)
   white_balance: [0.8, 1.25]       # red and blue gains
@@ -67,7 +67,7 @@ composite_share: 0.0
 composite_fresh: false    # true: a fresh composite background per sample and epoch (as background=clutter gives),
                           # pasted behind the cached white-wall arm; false: the one cached with the render
 composite:
-  _target_: selfmodel.data.backgrounds.ProceduralBackground
+  _target_: selfmodel.background.composited.ProceduralBackground
   families: mixed
   seed_offset: 0
   blur_prob: 0.3

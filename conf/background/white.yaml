@@ -1,3 +1,3 @@
 # FFKSM's setting: the robot in front of a plain white wall.
-_target_: selfmodel.data.backgrounds.WhiteBackground
+_target_: selfmodel.background.composited.WhiteBackground
 value: 1.0

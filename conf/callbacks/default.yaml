@@ -10,5 +10,5 @@ lr_monitor:                                  # left out when no logger is config
   _target_: lightning.pytorch.callbacks.LearningRateMonitor
   logging_interval: step
 progress_bar:                                # the budget bar; left out with trainer.enable_progress_bar=false
-  _target_: selfmodel.progress.BudgetProgressBar
+  _target_: selfmodel.training.progress.BudgetProgressBar
   refresh_rate: 5

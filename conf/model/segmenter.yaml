@@ -63,19 +63,19 @@ model:
     grid:                  # held-out conditions (backgrounds never used in training) x corruptions
       backgrounds:
         photos:
-          _target_: selfmodel.data.backgrounds.SamplePhotoBackground
+          _target_: selfmodel.background.composited.SamplePhotoBackground
         clutter_unseen:
-          _target_: selfmodel.data.backgrounds.ProceduralBackground
+          _target_: selfmodel.background.composited.ProceduralBackground
           families: mixed
           seed_offset: 1
       corruptions:
         clean: null
         blur:
-          _target_: selfmodel.corrupt.GaussianBlur
+          _target_: selfmodel.corrupt.noise.GaussianBlur
           sigma: 1.5
         sp:
-          _target_: selfmodel.corrupt.SaltAndPepper
+          _target_: selfmodel.corrupt.noise.SaltAndPepper
           p: 0.1
         gauss:
-          _target_: selfmodel.corrupt.GaussianNoise
+          _target_: selfmodel.corrupt.noise.GaussianNoise
           sigma: 25.0

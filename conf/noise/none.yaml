@@ -1,2 +1,2 @@
 # No corruption: the clean render (after the background).
-_target_: selfmodel.corrupt.NoCorruption
+_target_: selfmodel.corrupt.noise.NoCorruption

@@ -1,5 +1,5 @@
 # A corruption type and level drawn per sample (training segmenters and the detector on all corruptions).
-_target_: selfmodel.corrupt.RandomCorruption
+_target_: selfmodel.corrupt.noise.RandomCorruption
 kinds: [none, blur, sp, gauss]
 blur_sigma: [0.8, 3.0]   # pixels
 sp_p: [0.02, 0.3]

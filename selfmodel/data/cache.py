@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from selfmodel.atomic import atomic_write_bytes, atomic_write_text
+from selfmodel.base.atomic import atomic_write_bytes, atomic_write_text
 
 CACHE_VERSION = 1
 

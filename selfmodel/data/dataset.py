@@ -15,11 +15,11 @@ import torch
 from torch import nn
 from torch.utils.data import Dataset, Sampler
 
+from selfmodel.base.finite import check_finite
 from selfmodel.data.cache import RenderSet
 from selfmodel.data.seeding import sample_generator
-from selfmodel.guards import check_finite
 
-# Index of each corruption in selfmodel.corrupt.CORRUPTIONS (kept here so data does not import the filters).
+# Index of each corruption in selfmodel.corrupt.noise.CORRUPTIONS (kept here so data does not import the filters).
 CORRUPTION_CODES = {"none": 0, "blur": 1, "sp": 2, "gauss": 3}
 BACKGROUND_STREAM, NOISE_STREAM, REFERENCE_STREAM, REFERENCE_NOISE_STREAM = 0, 1, 2, 3
 
@@ -95,7 +95,7 @@ class CompositedDataset(Dataset):
         return torch.where(geom, rgb, bg)
 
     def _corrupt(self, x: torch.Tensor, g: torch.Generator) -> tuple[torch.Tensor, int]:
-        """The corrupted frame and the index (into ``selfmodel.corrupt.CORRUPTIONS``) of what was applied."""
+        """The corrupted frame and the index (into ``selfmodel.corrupt.noise.CORRUPTIONS``) of what was applied."""
         if self.noise is None:
             return x, 0
         if hasattr(self.noise, "sample"):  # a corruption drawn per sample reports what it drew

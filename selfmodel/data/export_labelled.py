@@ -21,12 +21,12 @@ from __future__ import annotations
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from selfmodel.commands import positive_option, run_command
+from selfmodel.background.scene import TEXTURE_SOURCES, SceneBackground
+from selfmodel.background.scene_families import HARD_FAMILIES, SCENE_FAMILIES
+from selfmodel.base.commands import positive_option, run_command
+from selfmodel.corrupt.sensor import SensorRanges
 from selfmodel.data.labelled import write_labelled
-from selfmodel.data.scene_families import HARD_FAMILIES, SCENE_FAMILIES
-from selfmodel.data.scenes import TEXTURE_SOURCES, SceneBackground
 from selfmodel.data.seeding import sample_seed
-from selfmodel.sensor import SensorRanges
 from sim.arm import ArmSimulator
 from sim.scene import SceneRanges
 

@@ -17,7 +17,7 @@ import numpy as np
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
-from selfmodel.commands import run_command
+from selfmodel.base.commands import run_command
 from selfmodel.data.npz import NpzData, camera_pose, ffksm_pose, write_npz
 from selfmodel.data.sim import SPLIT_NAMES
 

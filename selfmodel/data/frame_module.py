@@ -15,7 +15,7 @@ in metres or derived from the data, the robot mask is also the mask a new backgr
 is no simulator or kinematics behind the frames.
 
 The shared settings are declared once, in :class:`FrameSettings`: a subclass names its own parameters and takes
-``**settings: Unpack[FrameSettings]``, which the config check (:mod:`selfmodel.config_values`) reads as
+``**settings: Unpack[FrameSettings]``, which the config check (:mod:`selfmodel.config.values`) reads as
 parameters too, so every ``data.*`` key is still checked by name and type.
 """
 

@@ -35,7 +35,7 @@ from typing import Unpack
 import cv2
 import numpy as np
 
-from selfmodel.atomic import atomic_write_bytes
+from selfmodel.base.atomic import atomic_write_bytes
 from selfmodel.data.frame_module import SPLIT_NAMES, FileFrameModule, FrameSettings, check_radius, split_counts
 from sim.camera import CameraSpec
 

@@ -12,7 +12,7 @@ import inspect
 import torch
 from torch import nn
 
-from selfmodel.checks import check_image
+from selfmodel.base.checks import check_image
 from selfmodel.denoise.base import Identity
 from selfmodel.denoise.detect import BLUR, GAUSS, NONE, SP, CorruptionDetector, Detection
 from selfmodel.denoise.iftsvm.switching_median import IFTSVMSwitchingMedian

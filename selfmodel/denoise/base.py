@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from selfmodel.checks import check_image
+from selfmodel.base.checks import check_image
 
 
 class Identity(nn.Module):

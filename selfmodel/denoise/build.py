@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from torch import nn
 
-from selfmodel.builders import instantiate_optional
+from selfmodel.base.builders import instantiate_optional
+from selfmodel.base.finite import guard_stage
 from selfmodel.denoise.base import Identity
-from selfmodel.guards import guard_stage
 
 
 def build_denoiser(cfg, datamodule, trained: dict | None = None) -> nn.Module:

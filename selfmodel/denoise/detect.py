@@ -23,15 +23,15 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from selfmodel.checks import check_image
-from selfmodel.corrupt import CORRUPTIONS
+from selfmodel.base.checks import check_image
+from selfmodel.corrupt.noise import CORRUPTIONS
 from selfmodel.denoise.estimate import estimate_blur_sigma, estimate_noise_sigma, impulse_fraction
 
 NONE, BLUR, SP, GAUSS = (CORRUPTIONS.index(k) for k in ("none", "blur", "sp", "gauss"))
 
 
 class Detection(NamedTuple):
-    """Per image: ``kind`` (B,) long index into ``selfmodel.corrupt.CORRUPTIONS``; ``level`` (B,) float
+    """Per image: ``kind`` (B,) long index into ``selfmodel.corrupt.noise.CORRUPTIONS``; ``level`` (B,) float
     (blur σ in px, sp density p, or Gaussian σ in 0–255; 0 for none); the three raw estimates; and the texture
     evidence of :func:`noise_texture_stats` (``textured`` (B,) bool, ``chroma_sigma`` (B,), NaN where unknown)."""
 

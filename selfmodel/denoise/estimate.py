@@ -7,7 +7,7 @@
   differ strongly from their 3×3 median, normalised by where such an impulse would be visible at all.
 - :func:`estimate_blur_sigma`: Gaussian blur σ (pixels) by re-blurring (Zhuo & Sim, Pattern Recognition
   2011): at an edge blurred by s, the gradient maximum falls by R = G(s) / G(sqrt(s² + r²)) after a known
-  extra blur r; R is inverted through a table computed on a step edge blurred as ``selfmodel.corrupt`` does.
+  extra blur r; R is inverted through a table computed on a step edge blurred as ``selfmodel.corrupt.noise`` does.
   The robot's links are thin bars, not steps: their two edges interfere and the step model reads them as
   sharper than they are (≈ 0.7 × σ at σ = 3). A monotone calibration measured on simulated arm renders
   (:func:`blur_calibration`) maps the step-model value back to σ.
@@ -21,8 +21,8 @@ import torch
 import torch.nn.functional as F
 from kornia.filters import spatial_gradient
 
-from selfmodel.checks import check_image
-from selfmodel.corrupt import default_kernel_size, gaussian_blur, gaussian_kernel1d
+from selfmodel.base.checks import check_image
+from selfmodel.corrupt.noise import default_kernel_size, gaussian_blur, gaussian_kernel1d
 from selfmodel.denoise.median import median_filter
 
 _MAD = 0.6744897501960817
@@ -111,7 +111,7 @@ _SIGMA_GRID = torch.linspace(0.0, 6.0, 121)
 def _ratio_table() -> tuple[torch.Tensor, torch.Tensor]:
     """R(s) = max gradient of a step blurred by s / after a further blur by r, for s on the grid.
 
-    A vertical step edge blurred as :func:`selfmodel.corrupt.gaussian_blur` does (separable, reflect border):
+    A vertical step edge blurred as :func:`selfmodel.corrupt.noise.gaussian_blur` does (separable, reflect border):
     every row is the same 1-D profile, so the whole grid is one batched 1-D convolution (kernels zero-padded
     to the largest, which changes no output) instead of hundreds of small 2-D ones."""
     n = 64
@@ -184,7 +184,7 @@ def blur_calibration(clean: torch.Tensor, sigmas: tuple[float, ...], **kw) -> to
 
 @functools.lru_cache(maxsize=8)
 def _blur_matrix(n: int, sigma: float, dtype: torch.dtype) -> torch.Tensor:
-    """(n, n) matrix of :func:`selfmodel.corrupt.gaussian_blur` along one axis (its taps, reflect border
+    """(n, n) matrix of :func:`selfmodel.corrupt.noise.gaussian_blur` along one axis (its taps, reflect border
     folded in): blurring a batch is then two matrix products, much faster than a one-channel conv2d."""
     k = default_kernel_size(sigma)
     half = k // 2

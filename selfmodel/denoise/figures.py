@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
 
-from selfmodel.atomic import atomic_write  # noqa: E402
+from selfmodel.base.atomic import atomic_write  # noqa: E402
 
 
 def denoise_grid(clean, noisy, out, mask, gt, path: Path) -> None:

@@ -16,7 +16,7 @@ from selfmodel.denoise.wiener import Wiener
 
 
 def matched_filter(noise: nn.Module | None, median_size: int = 3) -> nn.Module:
-    """The filter matched to a fixed corruption module of ``selfmodel.corrupt`` (None: no corruption)."""
+    """The filter matched to a fixed corruption module of ``selfmodel.corrupt.noise`` (None: no corruption)."""
     kind = "none" if noise is None else getattr(noise, "kind", None)
     if kind == "none":
         return Identity()

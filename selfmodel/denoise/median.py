@@ -17,7 +17,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from selfmodel.checks import check_image, check_odd
+from selfmodel.base.checks import check_image, check_odd
 from selfmodel.denoise.tuned_file import load_tuned
 
 _BORDERS = ("reflect", "replicate")

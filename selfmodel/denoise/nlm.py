@@ -22,7 +22,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from selfmodel.checks import check_image, check_odd
+from selfmodel.base.checks import check_image, check_odd
 from selfmodel.denoise.estimate import estimate_noise_sigma
 from selfmodel.denoise.tuned_file import load_tuned
 

@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 import torch
 from torch import nn
 
-from selfmodel.atomic import atomic_write_bytes
-from selfmodel.checkpoints import nested_differences
+from selfmodel.base.atomic import atomic_write_bytes
+from selfmodel.training.checkpoints import nested_differences
 
 
 @dataclass

@@ -20,8 +20,8 @@ import torch.nn.functional as F
 from kornia.filters import get_gaussian_kernel2d
 from torch import nn
 
-from selfmodel.checks import check_image, check_odd
-from selfmodel.corrupt import default_kernel_size
+from selfmodel.base.checks import check_image, check_odd
+from selfmodel.corrupt.noise import default_kernel_size
 from selfmodel.denoise.estimate import estimate_blur_sigma
 from selfmodel.denoise.tuned_file import load_tuned
 

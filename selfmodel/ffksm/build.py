@@ -5,17 +5,11 @@ from __future__ import annotations
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from selfmodel.builders import instantiate_optional
-from selfmodel.checkpoints import checkpoint_config
 from selfmodel.encoding import encoded_dim
-from selfmodel.ffksm.module import FFKSMModule, MaskPipeline
+from selfmodel.ffksm.module import FFKSMModule
+from selfmodel.pipeline import build_pipeline
+from selfmodel.training.checkpoints import checkpoint_config
 from sim.camera_file import camera_to_mapping
-
-
-def build_pipeline(cfg: DictConfig) -> MaskPipeline:
-    denoiser = instantiate_optional(cfg.get("denoise"))
-    segmenter = instantiate_optional(cfg.get("segment"))
-    return MaskPipeline(denoiser=denoiser, segmenter=segmenter)
 
 
 def resolve_virtual_frame(field: dict, datamodule, state: dict | None = None) -> None:

@@ -12,7 +12,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 import torch  # noqa: E402
 
-from selfmodel.atomic import atomic_write  # noqa: E402
+from selfmodel.base.atomic import atomic_write  # noqa: E402
 
 
 def _save(fig, path: Path) -> None:

@@ -6,9 +6,8 @@ from dataclasses import replace
 
 import lightning as L
 import torch
-from torch import nn
 
-from selfmodel.checks import dataclass_settings
+from selfmodel.base.checks import dataclass_settings
 from selfmodel.ffksm.convention import check_convention
 from selfmodel.ffksm.field import FFKSMField
 from selfmodel.ffksm.images import render_silhouettes
@@ -17,37 +16,13 @@ from selfmodel.ffksm.occupancy import OccupancyGrid, TrainingOccupancy, occupanc
 from selfmodel.ffksm.render import SilhouetteRenderer
 from selfmodel.ffksm.samplers import SphereSampler, sample_pixels
 from selfmodel.ffksm.static import composite_static, constant_pixels
-from selfmodel.guards import all_finite, guard_stage
 from selfmodel.metrics.mask import mask_mse
-from selfmodel.schedule import adam_with_budget_decay, budget_progress
-from selfmodel.segment.color import ColorThresholdSegmenter
+from selfmodel.pipeline import MaskPipeline
+from selfmodel.training.schedule import adam_with_budget_decay, budget_progress
 from sim.camera import CameraSpec
 from sim.camera_file import camera_from_mapping
 
 EMPTY_SIGMA = -1e4  # the raw density of a skipped sample: relu and softplus give exactly 0 (float32)
-
-
-class MaskPipeline(nn.Module):
-    """The image-to-mask path in front of the self-model: denoiser, then segmenter.
-
-    Both are optional; without a segmenter the ground-truth-free colour threshold is the caller's job.
-    """
-
-    def __init__(self, denoiser: nn.Module | None = None, segmenter: nn.Module | None = None) -> None:
-        super().__init__()
-        self.denoiser = denoiser if denoiser is not None else nn.Identity()
-        if segmenter is None:
-            segmenter = ColorThresholdSegmenter()
-        self.segmenter = segmenter
-        guard_stage(self.denoiser, "denoiser")  # issue 14: a NaN out of a stage raises, naming the stage
-        guard_stage(self.segmenter, "segmenter")
-
-    def forward(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
-        if not all_finite(image):
-            raise ValueError("input images contain NaN or infinite values; expected finite values in [0, 1]")
-        den = self.denoiser(image)
-        ref = self.denoiser(reference) if reference is not None else None
-        return self.segmenter(den, reference=ref)
 
 
 class FFKSMModule(L.LightningModule):
@@ -413,7 +388,7 @@ class FFKSMModule(L.LightningModule):
 
     def training_progress(self, step: int) -> float:
         """Share of the training budget spent, in [0, 1]: steps against ``decay_steps`` or, when the trainer
-        has a time limit, time against it, whichever is further (:func:`selfmodel.schedule.budget_progress`).
+        has a time limit, time against it, whichever is further (:func:`selfmodel.training.schedule.budget_progress`).
         The learning rate decays exponentially from ``lr`` to ``lr_final`` over it, so a time-boxed run ends at
         its low rate however fast the machine is."""
         return budget_progress(self._trainer, step, self.hparams.decay_steps)

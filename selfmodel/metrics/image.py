@@ -13,7 +13,7 @@ import torch.nn.functional as F
 from kornia.morphology import dilation
 from torchmetrics.functional.image import peak_signal_noise_ratio, structural_similarity_index_measure
 
-from selfmodel.checks import check_pair
+from selfmodel.base.checks import check_pair
 from selfmodel.metrics.mask import mask_f1, mask_iou
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from selfmodel.config_values import ConfigError, resolved_tree, value_at
+from selfmodel.config.values import ConfigError, resolved_tree, value_at
 from selfmodel.tasks.runners import run_configured_tasks
 from selfmodel.tasks.settings import configured_task_configs
 from selfmodel.tasks.trajectory import check_reachable, spiral, straight_reach

@@ -2,7 +2,7 @@
 report (default into SWEEP_DIR/report/).
 
 The arguments are Hydra overrides of ``conf/report.yaml``; a bad directory or argument ends with one line on
-stderr and exit code 2 (:mod:`selfmodel.commands`).
+stderr and exit code 2 (:mod:`selfmodel.base.commands`).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from omegaconf import DictConfig
 from rich.console import Console
 from rich.table import Table
 
-from selfmodel.commands import run_command
+from selfmodel.base.commands import run_command
 from selfmodel.report.gather import gather
 from selfmodel.report.html import write_report
 from selfmodel.report.tables import main_table, status_counts

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from selfmodel.atomic import atomic_write_bytes, atomic_write_text
+from selfmodel.base.atomic import atomic_write_bytes, atomic_write_text
 from selfmodel.report import figures as F
 from selfmodel.report import tables as T
 

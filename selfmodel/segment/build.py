@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from hydra.utils import instantiate
 
-from selfmodel.guards import guard_stage
+from selfmodel.base.finite import guard_stage
 from selfmodel.segment.learned import check_against_checkpoint
 from selfmodel.segment.module import SegmenterModule
 

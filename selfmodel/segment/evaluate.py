@@ -23,9 +23,9 @@ from hydra.utils import instantiate
 from torch import nn
 from torch.utils.data import DataLoader, Subset
 
-from selfmodel.atomic import atomic_write_text
+from selfmodel.base.atomic import atomic_write_text
+from selfmodel.base.finite import guard_stage
 from selfmodel.data.dataset import CompositedDataset
-from selfmodel.guards import guard_stage
 from selfmodel.segment.color import ColorThresholdSegmenter
 from selfmodel.segment.inference import AtThreads, InferenceSegmenter
 from selfmodel.segment.net import SegmenterNet

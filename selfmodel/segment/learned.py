@@ -16,9 +16,9 @@ import torch
 from omegaconf import DictConfig
 from torch import nn
 
-from selfmodel.atomic import atomic_write
-from selfmodel.checkpoints import CHECKPOINT_KEY, hparam_mismatch_message
+from selfmodel.base.atomic import atomic_write
 from selfmodel.segment.net import NET_KEYS, OPTIONAL_NET_KEYS, SegmenterNet, logits_to_mask, net_kwargs
+from selfmodel.training.checkpoints import CHECKPOINT_KEY, hparam_mismatch_message
 
 # ``segment.ckpt_path=default``: the segmenter shipped with the package (trained by
 # ``python train.py model=segmenter``, then ``python -m selfmodel.segment.learned export RUN/checkpoints/last.ckpt``).

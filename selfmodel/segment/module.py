@@ -17,8 +17,8 @@ import torch
 import torch.nn.functional as F
 from torchmetrics.classification import BinaryF1Score, BinaryJaccardIndex
 
-from selfmodel.schedule import adam_with_budget_decay, budget_progress
 from selfmodel.segment.net import NET_KEYS, OPTIONAL_NET_KEYS, SegmenterNet, logits_to_mask, net_kwargs
+from selfmodel.training.schedule import adam_with_budget_decay, budget_progress
 
 
 def lovasz_hinge(margin: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -226,7 +226,7 @@ class SegmenterModule(L.LightningModule):
     def training_progress(self, step: int) -> float:
         """Share of the training budget spent, in [0, 1]: ``step`` against the decay steps or, when the
         trainer has a time limit, its training time against that limit, whichever is further (0 with
-        neither: a constant learning rate); see :func:`selfmodel.schedule.budget_progress`."""
+        neither: a constant learning rate); see :func:`selfmodel.training.schedule.budget_progress`."""
         return budget_progress(self._trainer, step, self._decay_steps())
 
     def net_config(self) -> dict:

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import torch
 
-from selfmodel.atomic import atomic_write_bytes
+from selfmodel.base.atomic import atomic_write_bytes
 
 BACKGROUND_COLOR = (0.0, 0.0, 1.0)  # blue
 ROBOT_COLOR = (1.0, 0.0, 0.0)  # red

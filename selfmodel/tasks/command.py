@@ -6,7 +6,7 @@
 The arguments are Hydra overrides of ``conf/task_command.yaml``, whose ``task`` group is ``conf/task/`` (keys as
 named there: ``spiral.radius=0.04``, ``recover.frames=[10,100]``); ``out_dir=`` (default: the checkpoint's run
 directory) and ``cache_dir=`` (default: the checkpoint's own render cache) too. A bad argument is one line and
-exit code 2 (:mod:`selfmodel.commands`).
+exit code 2 (:mod:`selfmodel.base.commands`).
 """
 
 from __future__ import annotations
@@ -15,11 +15,11 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from selfmodel.checkpoints import checkpoint_config, load_checkpoint
-from selfmodel.commands import run_command
+from selfmodel.base.commands import run_command
 from selfmodel.ffksm.build import build_ffksm
 from selfmodel.tasks.runners import datamodule_for, run_task
 from selfmodel.tasks.settings import TASKS
+from selfmodel.training.checkpoints import checkpoint_config, load_checkpoint
 
 
 def load_checkpoint_config(ckpt_path: str | Path) -> tuple[dict, DictConfig]:

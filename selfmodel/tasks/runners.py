@@ -14,8 +14,8 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from selfmodel.atomic import atomic_write_json
-from selfmodel.builders import build_datamodule
+from selfmodel.base.atomic import atomic_write_json
+from selfmodel.base.builders import build_datamodule
 from selfmodel.tasks.damage import detect_damage, recover
 from selfmodel.tasks.figures import damage_figure, trajectory_figure
 from selfmodel.tasks.settings import configured_task_configs

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields, replace
 
-from selfmodel.checks import check_in_range, check_names, check_range_pair, dataclass_settings
+from selfmodel.base.checks import check_in_range, check_names, check_range_pair, dataclass_settings
 
 ARM_COLOURS = ("black", "grey", "white", "printed", "band")
 PRIMITIVES = ("box", "sphere", "cylinder", "capsule", "ellipsoid")

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from selfmodel.data.backgrounds import (
+from selfmodel.background.clutter import FAMILIES
+from selfmodel.background.composited import (
     ImageFolderBackground,
     ProceduralBackground,
     SamplePhotoBackground,
@@ -15,7 +16,6 @@ from selfmodel.data.backgrounds import (
     composite,
     write_sample_photos,
 )
-from selfmodel.data.clutter import FAMILIES
 
 
 def _gen(seed: int) -> torch.Generator:

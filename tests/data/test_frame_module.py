@@ -4,8 +4,7 @@ config check reading the shared settings (``**settings: Unpack[FrameSettings]``)
 import numpy as np
 import pytest
 
-from selfmodel.config_check import ConfigError, check_config
-from selfmodel.config_values import _parameters
+from selfmodel.config.values import _parameters
 from selfmodel.data.frame_module import (
     FileFrameModule,
     FrameSettings,
@@ -17,6 +16,7 @@ from selfmodel.data.frame_module import (
 from selfmodel.data.npz import NpzDataModule
 from selfmodel.data.recorded import RecordedDataModule
 from selfmodel.data.sim import SimDataModule
+from selfmodel.run.config_check import ConfigError, check_config
 from tests.helpers import TINY, compose_config
 
 

@@ -47,7 +47,7 @@ def test_data_module_reads_masks_angles_camera_and_split(tmp_path):
 
 
 def test_noise_applies_as_to_recorded_frames(tmp_path):
-    from selfmodel.corrupt import GaussianNoise
+    from selfmodel.corrupt.noise import GaussianNoise
 
     path = write_npz(tmp_path / "toy.npz", _toy())
     dm = NpzDataModule(str(path), noise=GaussianNoise(sigma=25), progress=False)

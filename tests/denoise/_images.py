@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from selfmodel.corrupt import gaussian_blur
+from selfmodel.corrupt.noise import gaussian_blur
 
 
 def robot_like(n: int, clutter: bool, seed: int = 0, size: int = 64) -> tuple[torch.Tensor, torch.Tensor]:

@@ -5,8 +5,8 @@ import torch
 from hydra.utils import get_class, instantiate
 from omegaconf import OmegaConf
 
-from selfmodel.checks import check_image
-from selfmodel.corrupt import GaussianBlur, GaussianNoise, NoCorruption, RandomCorruption, SaltAndPepper
+from selfmodel.base.checks import check_image
+from selfmodel.corrupt.noise import GaussianBlur, GaussianNoise, NoCorruption, RandomCorruption, SaltAndPepper
 from selfmodel.denoise import NLM, Identity, Median, Wiener, check_denoiser_name
 from selfmodel.denoise.auto import AUTO_NLM_SEARCH, AutoDenoiser
 from selfmodel.denoise.detect import GAUSS

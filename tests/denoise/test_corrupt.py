@@ -4,7 +4,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from selfmodel.corrupt import (
+from selfmodel.corrupt.noise import (
     CORRUPTIONS,
     GaussianBlur,
     GaussianNoise,

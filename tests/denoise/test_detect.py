@@ -3,8 +3,8 @@ import pytest
 import torch
 from hydra.utils import instantiate
 
-from selfmodel.corrupt import CORRUPTIONS, gaussian_blur, gaussian_noise, salt_and_pepper
-from selfmodel.data.backgrounds import ProceduralBackground
+from selfmodel.background.composited import ProceduralBackground
+from selfmodel.corrupt.noise import CORRUPTIONS, gaussian_blur, gaussian_noise, salt_and_pepper
 from selfmodel.denoise import Median
 from selfmodel.denoise.auto import AutoDenoiser
 from selfmodel.denoise.detect import detect_accuracy, detect_corruption

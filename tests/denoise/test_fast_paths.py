@@ -14,7 +14,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from selfmodel.corrupt import gaussian_noise, salt_and_pepper
+from selfmodel.corrupt.noise import gaussian_noise, salt_and_pepper
 from selfmodel.denoise.auto import AutoDenoiser
 from selfmodel.denoise.iftsvm.features import impulse_features, nlm_features, sure_map
 from selfmodel.denoise.iftsvm.guided_nlm import IFTSVMGuidedNLM

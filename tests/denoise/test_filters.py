@@ -6,7 +6,7 @@ import torch
 import torch.nn.functional as F
 from skimage.restoration import wiener as sk_wiener
 
-from selfmodel.corrupt import gaussian_blur, gaussian_kernel2d, gaussian_noise, salt_and_pepper
+from selfmodel.corrupt.noise import gaussian_blur, gaussian_kernel2d, gaussian_noise, salt_and_pepper
 from selfmodel.denoise import NLM, Median, Wiener, median_filter, wiener_deconvolve
 from selfmodel.denoise.estimate import (
     _REBLUR,

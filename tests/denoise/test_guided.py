@@ -9,7 +9,7 @@ import torch
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
-from selfmodel.corrupt import gaussian_noise, salt_and_pepper
+from selfmodel.corrupt.noise import gaussian_noise, salt_and_pepper
 from selfmodel.denoise.iftsvm.fit import fit_impulse_detector, fit_nlm_guide, save_nlm_guide
 from selfmodel.denoise.iftsvm.fit import main as fit_main
 from selfmodel.denoise.iftsvm.guided_nlm import IFTSVMGuidedNLM

@@ -15,9 +15,9 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from selfmodel.checks import check_image, check_in_range, check_nonnegative, check_odd
-from selfmodel.corrupt import default_kernel_size, gaussian_blur, gaussian_kernel1d
-from selfmodel.data.clutter import finish
+from selfmodel.background.clutter import finish
+from selfmodel.base.checks import check_image, check_in_range, check_nonnegative, check_odd
+from selfmodel.corrupt.noise import default_kernel_size, gaussian_blur, gaussian_kernel1d
 from selfmodel.denoise.auto import AutoDenoiser
 from selfmodel.denoise.estimate import _gradient_magnitude
 from selfmodel.denoise.iftsvm.features import box_filter, gradient_magnitude

@@ -2,7 +2,7 @@ import pytest
 import torch
 from hydra.utils import instantiate
 
-from selfmodel.corrupt import GaussianBlur, GaussianNoise, RandomCorruption
+from selfmodel.corrupt.noise import GaussianBlur, GaussianNoise, RandomCorruption
 from selfmodel.denoise.matched import MatchedDenoiser
 from tests.helpers import compose_config
 

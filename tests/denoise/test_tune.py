@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from selfmodel.corrupt import gaussian_noise, salt_and_pepper
+from selfmodel.corrupt.noise import gaussian_noise, salt_and_pepper
 from selfmodel.denoise import NLM, Median
 from selfmodel.denoise.auto import AutoDenoiser
 from selfmodel.denoise.tune.loss import morphology_loss, soft_colour_mask, tune_denoiser

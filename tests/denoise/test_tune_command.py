@@ -4,10 +4,10 @@ import pytest
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
+from selfmodel.base.errors import user_error
 from selfmodel.denoise import NLM, Wiener
 from selfmodel.denoise.tune.command import compose_config, main, run
 from selfmodel.denoise.tuned_file import read_tuned
-from selfmodel.errors import user_error
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
 TINY = ["data.resolution=32", "frames=6", "test_frames=4", "steps=3", "batch_size=3"]

@@ -1,19 +1,19 @@
 """The self-model segments each training frame once when the image set is fixed (data.fresh_each_epoch=false)."""
 
-from selfmodel.ffksm import module as ffksm_module
-from selfmodel.runner.train import train
+from selfmodel.pipeline import MaskPipeline
+from selfmodel.run.train import train
 from tests.helpers import TINY, compose_config
 
 
 def test_a_fixed_image_set_is_segmented_once_across_epochs_and_scoring(tmp_path, monkeypatch):
     seen = []
-    forward = ffksm_module.MaskPipeline.forward
+    forward = MaskPipeline.forward
 
     def counting(self, image, reference=None):
         seen.append(len(image))
         return forward(self, image, reference)
 
-    monkeypatch.setattr(ffksm_module.MaskPipeline, "forward", counting)
+    monkeypatch.setattr(MaskPipeline, "forward", counting)
     # 40 training poses, batches of 8, 10 steps: two epochs; no validation during training.
     cfg = compose_config(tmp_path, tmp_path / "cache", [
         *TINY, "data.fresh_each_epoch=false", "trainer.max_steps=10", "trainer.val_check_interval=1000"])

@@ -91,7 +91,7 @@ def test_collapse_guard_revives_a_dead_density(tiny_datamodule):
 
 def test_end_to_end_training_reaches_the_denoiser_parameters(tiny_datamodule):
     from selfmodel.denoise.median import Median
-    from selfmodel.ffksm.module import MaskPipeline
+    from selfmodel.pipeline import MaskPipeline
     from selfmodel.segment.color import ColorThresholdSegmenter
 
     dm = tiny_datamodule

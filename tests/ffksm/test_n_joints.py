@@ -13,7 +13,7 @@ from selfmodel.encoding import encoded_dim
 from selfmodel.ffksm.convention import candidate_conventions, check_convention, depth_mirror
 from selfmodel.ffksm.field import FFKSMField, rotate_into_virtual_frame, rotate_out_of_virtual_frame
 from selfmodel.ffksm.static import StaticParts, composite_static, constant_pixels
-from selfmodel.runner.train import train
+from selfmodel.run.train import train
 from sim import ArmSimulator
 from sim.robot import RobotOptions, check_virtual_frame
 from tests.helpers import TINY, compose_config

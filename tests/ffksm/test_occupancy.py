@@ -6,13 +6,13 @@ import pytest
 import torch
 from torch import nn
 
-from selfmodel.config_check import ConfigError, check_config
 from selfmodel.ffksm.evaluate import predicted_occupancy, reference_poses
 from selfmodel.ffksm.field import FFKSMField, rotate_into_virtual_frame, rotate_out_of_virtual_frame
 from selfmodel.ffksm.occupancy import OccupancyGrid, cell_centres, dilate_grid, occupancy_grid
 from selfmodel.ffksm.samplers import sample_pixels
 from selfmodel.ffksm.static import StaticParts
 from selfmodel.metrics.shape import voxel_grid
+from selfmodel.run.config_check import ConfigError, check_config
 from tests.helpers import TINY, compose_config, small_ffksm
 
 

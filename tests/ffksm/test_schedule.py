@@ -1,4 +1,4 @@
-"""The shared optimiser / budget schedule (selfmodel.schedule) and both LightningModules using it."""
+"""The shared optimiser / budget schedule (selfmodel.training.schedule) and both LightningModules using it."""
 
 from datetime import timedelta
 from types import SimpleNamespace
@@ -9,8 +9,8 @@ import torch
 from lightning.pytorch.callbacks import Callback, Timer
 
 from selfmodel.ffksm.module import FFKSMModule
-from selfmodel.schedule import adam_with_budget_decay, budget_progress, budget_timer
 from selfmodel.segment.module import SegmenterModule
+from selfmodel.training.schedule import adam_with_budget_decay, budget_progress, budget_timer
 
 
 def _timer(seconds: float | None, elapsed: float) -> Timer:

@@ -3,7 +3,7 @@ nearest-neighbour baseline's training masks from the self-model's memo when it h
 
 import torch
 
-from selfmodel.builders import build_datamodule
+from selfmodel.base.builders import build_datamodule
 from selfmodel.data import dataset as dataset_module
 from selfmodel.ffksm.build import build_ffksm
 from selfmodel.ffksm.evaluate import pipeline_masks, training_masks

@@ -9,9 +9,9 @@ import torch
 
 from hardware.record import main as record_main
 from hardware.recording import read_recording
-from selfmodel.builders import build_datamodule
+from selfmodel.base.builders import build_datamodule
 from selfmodel.model_kinds import model_kind
-from selfmodel.runner.train import train
+from selfmodel.run.train import train
 from sim import ArmSimulator
 from sim.robot import RobotOptions
 from tests.helpers import TINY, compose_config

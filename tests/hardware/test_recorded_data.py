@@ -3,8 +3,8 @@ import pytest
 import torch
 
 from hardware.recording import read_recording
-from selfmodel.corrupt import GaussianNoise
-from selfmodel.data.backgrounds import WhiteBackground
+from selfmodel.background.composited import WhiteBackground
+from selfmodel.corrupt.noise import GaussianNoise
 from selfmodel.data.recorded import RecordedDataModule, split_counts
 from selfmodel.segment.color import color_threshold_mask
 

@@ -8,16 +8,16 @@ from pathlib import Path
 import yaml
 
 NOISE = {
-    "none": {"_target_": "selfmodel.corrupt.NoCorruption"},
-    "blur": {"_target_": "selfmodel.corrupt.GaussianBlur", "sigma": 1.5, "kernel_size": None},
-    "sp": {"_target_": "selfmodel.corrupt.SaltAndPepper", "p": 0.1},
-    "gauss": {"_target_": "selfmodel.corrupt.GaussianNoise", "sigma": 25.0},
-    "random": {"_target_": "selfmodel.corrupt.RandomCorruption", "kinds": ["none", "blur", "sp", "gauss"]},
+    "none": {"_target_": "selfmodel.corrupt.noise.NoCorruption"},
+    "blur": {"_target_": "selfmodel.corrupt.noise.GaussianBlur", "sigma": 1.5, "kernel_size": None},
+    "sp": {"_target_": "selfmodel.corrupt.noise.SaltAndPepper", "p": 0.1},
+    "gauss": {"_target_": "selfmodel.corrupt.noise.GaussianNoise", "sigma": 25.0},
+    "random": {"_target_": "selfmodel.corrupt.noise.RandomCorruption", "kinds": ["none", "blur", "sp", "gauss"]},
 }
 BACKGROUND = {
-    "white": {"_target_": "selfmodel.data.backgrounds.WhiteBackground", "value": 1.0},
-    "clutter": {"_target_": "selfmodel.data.backgrounds.ProceduralBackground", "families": "mixed"},
-    "scene": {"_target_": "selfmodel.data.scenes.SceneBackground", "families": "mixed", "camera_jitter": "none"},
+    "white": {"_target_": "selfmodel.background.composited.WhiteBackground", "value": 1.0},
+    "clutter": {"_target_": "selfmodel.background.composited.ProceduralBackground", "families": "mixed"},
+    "scene": {"_target_": "selfmodel.background.scene.SceneBackground", "families": "mixed", "camera_jitter": "none"},
 }
 DENOISE = {"none": "selfmodel.denoise.Identity", "auto": "selfmodel.denoise.detect.AutoDenoiser",
            "median": "selfmodel.denoise.Median"}

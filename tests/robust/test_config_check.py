@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from selfmodel.config_check import ConfigError, check_config
+from selfmodel.run.config_check import ConfigError, check_config
 from tests.helpers import TINY, compose_config
 from tests.test_configs import COMBINATIONS
 

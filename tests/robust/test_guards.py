@@ -11,13 +11,13 @@ import torch
 from torch import nn
 from torch.utils.data import DataLoader, TensorDataset
 
-from selfmodel.callbacks import FiniteGuard
+from selfmodel.base.finite import NonFiniteError, check_finite, check_finite_state, guard_stage
 from selfmodel.data.cache import RenderSet
 from selfmodel.data.dataset import CompositedDataset
-from selfmodel.ffksm.module import MaskPipeline
-from selfmodel.guards import NonFiniteError, check_finite, check_finite_state, guard_stage
-from selfmodel.runner.evaluate import evaluate
-from selfmodel.runner.train import train
+from selfmodel.pipeline import MaskPipeline
+from selfmodel.run.evaluate import evaluate
+from selfmodel.run.train import train
+from selfmodel.training.callbacks import FiniteGuard
 from tests.helpers import TINY, compose_config
 
 

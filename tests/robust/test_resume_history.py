@@ -6,8 +6,8 @@ import csv
 import lightning as L
 import pytest
 
-from selfmodel.runner.train import train
-from selfmodel.training_history import MID_EPOCH_NOTE
+from selfmodel.run.train import train
+from selfmodel.training.history import MID_EPOCH_NOTE
 from tests.helpers import TINY, compose_config
 
 RealCheckpoint = L.pytorch.callbacks.ModelCheckpoint

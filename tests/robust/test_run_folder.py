@@ -12,11 +12,11 @@ from pathlib import Path
 
 import pytest
 
-from selfmodel import cli
-from selfmodel.config_check import ConfigError
-from selfmodel.run_folder import FolderInUseError, config_identity, folder_identity, strict_metrics, write_metrics
-from selfmodel.runner.evaluate import evaluate
-from selfmodel.runner.train import train
+from selfmodel.run import cli
+from selfmodel.run.config_check import ConfigError
+from selfmodel.run.evaluate import evaluate
+from selfmodel.run.folder import FolderInUseError, config_identity, folder_identity, strict_metrics, write_metrics
+from selfmodel.run.train import train
 from tests.helpers import TINY, compose_config
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from selfmodel.data.scene_families import SCENE_FAMILIES
-from selfmodel.data.scenes import SceneBackground
+from selfmodel.background.scene import SceneBackground
+from selfmodel.background.scene_families import SCENE_FAMILIES
 from sim.arm import ArmSimulator
 
 GOLDEN = Path(__file__).with_name("golden") / "scene_frames.npz"

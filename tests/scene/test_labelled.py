@@ -10,9 +10,9 @@ import cv2
 import numpy as np
 import pytest
 
+from selfmodel.background.scene_families import SCENE_FAMILIES
 from selfmodel.data.export_labelled import main as export_main
 from selfmodel.data.labelled import LabelledDataModule, read_labelled, write_labelled
-from selfmodel.data.scene_families import SCENE_FAMILIES
 from sim.arm import ArmSimulator
 from tests.helpers import compose_config
 
@@ -100,7 +100,7 @@ def test_export_then_evaluate_the_shipped_segmenter_per_family(tmp_path):
                          text=True, timeout=120)
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "nope" in bad.stderr
 
-    from selfmodel.runner.evaluate import evaluate
+    from selfmodel.run.evaluate import evaluate
 
     cfg = compose_config(tmp_path / "eval", tmp_path / "cache", [
         "model=segmenter", "ckpt_path=selfmodel/segment/weights/segmenter.ckpt", "data=labelled",

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 import torch
 
-from selfmodel.builders import build_datamodule
-from selfmodel.config_schema import RULES
-from selfmodel.data.backgrounds import ProceduralBackground
+from selfmodel.background.composited import ProceduralBackground
+from selfmodel.background.scene import CAMERA_JITTER, SceneBackground, _SceneWorker
+from selfmodel.base.builders import build_datamodule
+from selfmodel.config.schema import RULES
 from selfmodel.data.cache import CacheInvalidError, RenderSet, _read, check_renders
-from selfmodel.data.scenes import CAMERA_JITTER, SceneBackground, _SceneWorker
 from selfmodel.data.sim import SimDataModule
 from selfmodel.ffksm.build import build_ffksm
 from selfmodel.ffksm.evaluate import evaluate_ffksm

@@ -7,7 +7,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-from selfmodel.data.scenes import SceneBackground
+from selfmodel.background.scene import SceneBackground
 from selfmodel.data.sim import SimDataModule
 
 ALL_OFF = {
@@ -72,7 +72,7 @@ def test_two_rendering_workers_give_the_frames_of_one(tmp_path):
 
 
 def test_occluded_family_covers_a_tenth_to_two_fifths_of_the_arm(tmp_path):
-    from selfmodel.data.scenes import _SceneWorker
+    from selfmodel.background.scene import _SceneWorker
     from sim.arm import ArmSimulator
 
     bg = SceneBackground(families="occluded", **{**SMALL, "height": 64, "width": 64})
@@ -126,7 +126,7 @@ def test_background_scene_composes_with_the_segmenter_and_data_labelled_with_eva
 
 
 def test_a_mix_pastes_the_white_wall_render_onto_the_composite_background(tmp_path):
-    from selfmodel.data.backgrounds import ProceduralBackground
+    from selfmodel.background.composited import ProceduralBackground
 
     bg = SceneBackground(families="random", composite_share=0.5, composite=ProceduralBackground("blobs"), **SMALL)
     scene, white = _dm(tmp_path / "mix", bg, n=12), _dm(tmp_path / "white", None, n=12)
@@ -144,7 +144,7 @@ def test_a_mix_pastes_the_white_wall_render_onto_the_composite_background(tmp_pa
 
 
 def test_fresh_composites_are_pasted_per_sample_and_epoch_and_the_scenes_left_as_rendered(tmp_path):
-    from selfmodel.data.backgrounds import ProceduralBackground
+    from selfmodel.background.composited import ProceduralBackground
 
     kw = {"families": "random", "composite_share": 0.5, **SMALL}
     cached = SceneBackground(composite=ProceduralBackground("blobs"), **kw)

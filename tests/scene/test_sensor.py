@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from selfmodel.sensor import (
+from selfmodel.corrupt.sensor import (
     SensorParams,
     SensorRanges,
     apply_sensor,
@@ -23,9 +23,9 @@ from selfmodel.sensor import (
     vignetting,
     white_balance,
 )
-from selfmodel.sensor.buffer import motion_blur_hwc, vignetting_gain_hwc
-from selfmodel.sensor.camera import _BLACK, _DECODE_LUT
-from selfmodel.sensor.effects import disc_kernel, vignetting_field
+from selfmodel.corrupt.sensor.buffer import motion_blur_hwc, vignetting_gain_hwc
+from selfmodel.corrupt.sensor.camera import _BLACK, _DECODE_LUT
+from selfmodel.corrupt.sensor.effects import disc_kernel, vignetting_field
 
 
 def _photo(seed: int = 0, size: int = 64) -> torch.Tensor:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from selfmodel.data.backgrounds import ProceduralBackground, composite
+from selfmodel.background.composited import ProceduralBackground, composite
 from selfmodel.metrics.mask import mask_f1, mask_iou
 from selfmodel.segment.color import ColorThresholdSegmenter
 from tests.segment.synthetic import synthetic_arm

@@ -16,13 +16,13 @@ import pytest
 import torch
 from lightning.pytorch.loggers import CSVLogger
 
-from selfmodel.config_check import check_config
 from selfmodel.data.labelled import write_labelled
-from selfmodel.loggers import write_csv_row
+from selfmodel.run.config_check import check_config
 from selfmodel.segment.build import build_segmenter
 from selfmodel.segment.learned import DEFAULT_CHECKPOINT, SEGMENTER_SETTINGS, segmenter_from_checkpoint
 from selfmodel.segment.module import SegmenterModule
-from selfmodel.training_data import TrainingData
+from selfmodel.training.lightning_data import TrainingData
+from selfmodel.training.loggers import write_csv_row
 from tests.helpers import compose_config
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -146,7 +146,7 @@ def test_another_target_for_the_segmenter_is_refused(tmp_path):
 
 def test_evaluate_with_a_lightning_logger_writes_its_results(tmp_path):
     """A logger other than CSV (TensorBoard here) is built before scoring and given the final row."""
-    from selfmodel.runner.evaluate import evaluate
+    from selfmodel.run.evaluate import evaluate
 
     rng = np.random.default_rng(1)
     folder = write_labelled(tmp_path / "set", rng.integers(0, 256, (4, 24, 24, 3), dtype=np.uint8),

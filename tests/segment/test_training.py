@@ -7,7 +7,7 @@ import pytest
 import torch
 from torch.utils.data import DataLoader, Dataset
 
-from selfmodel.data.backgrounds import ProceduralBackground, composite
+from selfmodel.background.composited import ProceduralBackground, composite
 from selfmodel.metrics.mask import mask_iou
 from selfmodel.segment.color import ColorThresholdSegmenter
 from selfmodel.segment.evaluate import score_segmenters, table_rows, write_table

@@ -5,7 +5,7 @@ import json
 import pytest
 from omegaconf import OmegaConf
 
-from selfmodel.runner.train import train
+from selfmodel.run.train import train
 from selfmodel.tasks.settings import tasks_for_run
 from tests.helpers import TINY, compose_config
 

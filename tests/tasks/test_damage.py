@@ -3,7 +3,8 @@ import pytest
 import torch
 
 from selfmodel.data.sim import SimDataModule
-from selfmodel.ffksm.module import FFKSMModule, MaskPipeline
+from selfmodel.ffksm.module import FFKSMModule
+from selfmodel.pipeline import MaskPipeline
 from selfmodel.tasks.damage import (
     calibrate_threshold,
     detect_damage,

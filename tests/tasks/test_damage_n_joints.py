@@ -7,8 +7,8 @@ import math
 import pytest
 
 from selfmodel.data.sim import SimDataModule
-from selfmodel.ffksm.module import MaskPipeline
-from selfmodel.runner.train import train
+from selfmodel.pipeline import MaskPipeline
+from selfmodel.run.train import train
 from selfmodel.tasks.command import main
 from selfmodel.tasks.damage import detect_damage
 from tests.helpers import TINY, compose_config

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from selfmodel.runner.train import train
+from selfmodel.run.train import train
 from selfmodel.tasks.command import main
 from selfmodel.tasks.settings import task_config
 from tests.helpers import TINY, compose_config

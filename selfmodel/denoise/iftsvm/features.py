@@ -13,7 +13,7 @@ from __future__ import annotations
 import torch
 from kornia.filters import box_blur, filter2d, get_spatial_gradient_kernel2d
 
-from selfmodel.checks import check_odd
+from selfmodel.base.checks import check_odd
 from selfmodel.denoise.median import median_filter
 
 #: Names of the guided-NLM features, in channel order of :func:`nlm_features`.

@@ -19,9 +19,9 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig
 
-from selfmodel.checks import check_odd
-from selfmodel.commands import compose_command, positive_option, run_command
-from selfmodel.corrupt import gaussian_noise, salt_and_pepper
+from selfmodel.base.checks import check_odd
+from selfmodel.base.commands import compose_command, positive_option, run_command
+from selfmodel.corrupt.noise import gaussian_noise, salt_and_pepper
 from selfmodel.denoise.iftsvm.blend import blend_weight
 from selfmodel.denoise.iftsvm.features import IMPULSE_FEATURES, box_filter, flatten_features, impulse_features
 from selfmodel.denoise.iftsvm.guided_nlm import MODEL_NAME as NLM_MODEL

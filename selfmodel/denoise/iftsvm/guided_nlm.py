@@ -13,7 +13,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from selfmodel.checks import check_image, check_odd
+from selfmodel.base.checks import check_image, check_odd
 from selfmodel.denoise.estimate import estimate_noise_sigma
 from selfmodel.denoise.iftsvm.blend import blend_weight
 from selfmodel.denoise.iftsvm.features import flatten_features, nlm_features, sure_map

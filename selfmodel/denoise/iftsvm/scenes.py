@@ -11,7 +11,7 @@ import math
 
 import torch
 
-from selfmodel.data.backgrounds import ProceduralBackground, composite
+from selfmodel.background.composited import ProceduralBackground, composite
 from sim.arm import ArmSimulator
 
 

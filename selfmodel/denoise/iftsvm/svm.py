@@ -20,7 +20,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from selfmodel.atomic import atomic_write_bytes
+from selfmodel.base.atomic import atomic_write_bytes
 
 MODEL_ID = "iftsvm-v1"
 #: Where ``python -m selfmodel.denoise.iftsvm.fit`` ships the fitted guided filters (``weights="default"``).

@@ -15,7 +15,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from selfmodel.checks import check_image
+from selfmodel.base.checks import check_image
 from selfmodel.denoise.iftsvm.blend import blend_weight
 from selfmodel.denoise.iftsvm.features import flatten_features, impulse_features
 from selfmodel.denoise.iftsvm.svm import IFTSVM, read_fitted

@@ -26,9 +26,9 @@ from rich.console import Console
 from rich.table import Table
 from torch import nn
 
-from selfmodel.builders import build_datamodule
-from selfmodel.commands import compose_command, positive_option, run_command
-from selfmodel.config_values import check_values
+from selfmodel.base.builders import build_datamodule
+from selfmodel.base.commands import compose_command, positive_option, run_command
+from selfmodel.config.values import check_values
 from selfmodel.denoise.tune.loss import tune_denoiser
 from selfmodel.denoise.tuned_file import save_tuned
 from selfmodel.metrics.image import mask_scores, psnr
