@@ -175,14 +175,15 @@ def main() -> None:
         nn_mse = float(mask_mse(train_masks[nearest_pose_indices(train_q, q)].float(), gt).mean())
     batch = int(dm.eval_batch_size)
     ecfg = cfg.model.evaluation
+    grid_cfg = cfg.model.module.occupancy.scoring
 
     # Every path renders every batch in turn (interleaved), so a change of load hits all of them alike.
     paths: list[dict] = []
     if args.full:
         paths.append({"name": "every pixel, every sample", "kw": {"coarse_to_fine": False}})
-    paths.append({"name": "coarse to fine (before)", "kw": {"coarse_to_fine": True}})
-    settings = args.grids or [f"{ecfg.occupancy_resolution},{ecfg.occupancy_threshold},{ecfg.occupancy_dilation}"]
-    q_ref = reference_poses(q, int(ecfg.occupancy_poses))
+    paths.append({"name": "coarse to fine", "kw": {"coarse_to_fine": True}})
+    settings = args.grids or [f"{grid_cfg.resolution},{grid_cfg.threshold},{grid_cfg.dilation}"]
+    q_ref = reference_poses(q, int(grid_cfg.poses))
     for spec in settings:
         res, thr, dil = spec.split(",")
         counter.points = 0
@@ -202,7 +203,7 @@ def main() -> None:
             path["points"] += counter.points
         if i // batch % 10 == 0:
             print(f"{i + batch} poses: " + ", ".join(f"{p['seconds']:.0f} s" for p in paths), flush=True)
-    ref = torch.cat(next(p for p in paths if p["name"] == "coarse to fine (before)")["preds"])
+    ref = torch.cat(next(p for p in paths if p["name"] == "coarse to fine")["preds"])
 
     threads = torch.get_num_threads()
     load = os.getloadavg()[0]

@@ -1,4 +1,4 @@
-"""Issue 16's target on FFKSM-format data: make npz sets of FFKSM-like arms drawn white on black with the base
+"""The self-model on FFKSM-format data: make npz sets of FFKSM-like arms drawn white on black with the base
 in the mask, train ``python train.py data=npz data.path=FILE`` with the defaults on each, print a table.
 
     python bench/robots_npz.py make OUT_DIR [--frames 10000]      # writes OUT_DIR/{arm,urdf_arm}.npz

@@ -11,7 +11,7 @@ Times what ``python evaluate.py model=segmenter ckpt_path=CKPT data=labelled dat
   path before) against its inference form (:mod:`selfmodel.segment.inference`) at each ``--chunks``, taking
   turns batch by batch in this process, so a change of the machine's load hits them alike; with the largest
   logit difference and the number of pixels whose mask flips;
-- the scores: torchmetrics' IoU and F1 (as before: over the folder, then again over each family's frames)
+- the scores: torchmetrics' IoU and F1 (over the folder, then again over each family's frames)
   against per-frame confusion counts summed per family (:mod:`selfmodel.segment.scores`), on the same masks;
 - the whole command as a user runs it, in this checkout and, with ``--baseline``, in another one (e.g. main
   before the change), alternating, ``--repeats`` times each; then the largest difference between the

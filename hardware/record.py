@@ -98,7 +98,7 @@ def estimate_seconds(
 
 @dataclass
 class RecordSummary:
-    start: int  # frames already in the recording before this session
+    start: int  # frames already in the recording when this run started
     recorded: int  # frames added by this session
     total: int
     elapsed_s: float

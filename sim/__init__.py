@@ -26,7 +26,8 @@ from sim.arm import (  # noqa: E402
 )
 from sim.camera import CameraSpec  # noqa: E402
 from sim.camera_file import load_camera, save_camera  # noqa: E402
-from sim.variants import VARIANTS, source_fingerprint, variant_xml  # noqa: E402
+from sim.damage import VARIANTS  # noqa: E402
+from sim.robot import robot_xml, source_fingerprint  # noqa: E402
 
 __all__ = [
     "DEFAULT_CAMERA",
@@ -39,8 +40,8 @@ __all__ = [
     "RenderOutput",
     "check_joint_angles",
     "load_camera",
+    "robot_xml",
     "sample_valid_poses",
     "save_camera",
     "source_fingerprint",
-    "variant_xml",
 ]

@@ -20,11 +20,11 @@ import mujoco
 import numpy as np
 
 from sim.camera import CameraSpec
+from sim.damage import check_variant
 from sim.geometry import max_local_extent
 from sim.render_gl import OffscreenRenderer
 from sim.robot import EE_SITE, RobotOptions, camera_name, joint_table, robot_spec
 from sim.robot_geometry import InsideTest, geom_corners_world, surface_samples
-from sim.variants import check_variant
 
 JOINT_LIMITS = np.array([[-math.pi / 2, math.pi / 2]] * 4, dtype=np.float64)
 JOINT_LIMITS.setflags(write=False)
@@ -108,7 +108,7 @@ class ArmSimulator:
     """The arm of one damage variant seen by one camera.
 
     Args:
-        variant: ``intact`` | ``short_link`` | ``bent_link`` | ``no_end_effector`` (see ``sim.variants``;
+        variant: ``intact`` | ``short_link`` | ``bent_link`` | ``no_end_effector`` (see :mod:`sim.damage`;
             it replaces ``robot.variant``).
         resolution: image side in pixels (square images).
         camera: the camera; defaults to FFKSM's (1, 0, 0) looking at the origin, fovy 42 degrees.

@@ -16,8 +16,7 @@
   Camera "main" at (1, 0, 0) looks at the origin with world +z up in the image (image right = world +y),
   vertical field of view 42° (focal 130.25 px at 100x100).
 
-  sim/variants.py edits this tree by the names below (link2, link2_geom, link2_servo, end_effector,
-  ee_geom, ee_tip); keep them when editing.
+  Damage variants (sim/damage.py) edit it like any robot file; ee_tip is the end-effector.
 -->
 <mujoco model="ffksm_arm">
   <compiler angle="radian"/>

@@ -41,7 +41,7 @@ import mujoco
 import numpy as np
 import torch
 
-# FFKSM's camera, written exactly as the simulator computed it before (focal length from the vertical FOV).
+# FFKSM's camera (focal length from the vertical field of view).
 FFKSM_FOVY_DEG = 42.0
 FFKSM_SIZE = 100
 FFKSM_FOCAL = (FFKSM_SIZE / 2.0) / math.tan(math.radians(FFKSM_FOVY_DEG) / 2.0)

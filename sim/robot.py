@@ -32,17 +32,16 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from sim.damage import apply_variant, check_variant, find_link
 from sim.robot_files import robot_file_text
-from sim.variants import check_variant, variant_xml
 
+ARM_XML = Path(__file__).with_name("arm.xml")
 CAMERA_NAME = "selfmodel_main"
 EE_SITE = "selfmodel_ee"
 LINK_RGBA = (0.06, 0.06, 0.06, 1.0)
 BASE_RGBA = (1.0, 1.0, 1.0, 1.0)
 DEFAULT_GEOM_RGBA = (0.5, 0.5, 0.5, 1.0)  # MuJoCo's default: a geom with it shows its material's colour
 _MOVING = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
-SHORT_LINK_FACTOR = 0.6
-BEND_ANGLE_RAD = math.radians(30.0)
 
 
 @dataclass(frozen=True)
@@ -51,8 +50,8 @@ class RobotOptions:
 
     Attributes:
         path: a URDF (``.urdf``) or MJCF (``.xml``) file; None: the project's 4-DOF arm (``sim/arm.xml``).
-        variant: ``intact`` | ``short_link`` | ``bent_link`` | ``no_end_effector`` (see ``sim.variants`` for
-            the project's arm; on a file robot they shorten, bend or remove ``variant_link``).
+        variant: ``intact`` | ``short_link`` | ``bent_link`` | ``no_end_effector`` (see :mod:`sim.damage`;
+            they shorten, bend or remove ``variant_link``).
         variant_link: the link (body) a damage variant alters on a file robot; None: ``short_link`` alters
             the second-last moving link with geometry, the others the last.
         joints: names of the moving joints that form ``q``, in this order; None: every moving joint, in
@@ -195,7 +194,8 @@ def robot_spec(options: RobotOptions | None = None) -> mujoco.MjSpec:
     """
     options = options or RobotOptions()
     if options.is_default_arm:
-        spec = mujoco.MjSpec.from_string(variant_xml(options.variant))
+        spec = mujoco.MjSpec.from_file(str(ARM_XML))
+        apply_variant(spec, options.variant, options.variant_link)
         if options.mask_base:
             black = next(m for m in spec.materials if m.name == "black")
             for geom in spec.geoms:
@@ -205,13 +205,34 @@ def robot_spec(options: RobotOptions | None = None) -> mujoco.MjSpec:
     spec = mujoco.MjSpec.from_string(robot_file_text(options.path, options.package_dirs))
     _choose_rendered_geoms(spec)
     _center_on_shoulder(spec)
-    _apply_file_variant(spec, options)
+    apply_variant(spec, options.variant, options.variant_link)
     _dress(spec, options)
     return spec
 
 
 def camera_name(options: RobotOptions | None) -> str:
     return "main" if options is None or options.is_default_arm else CAMERA_NAME
+
+
+def robot_xml(options: RobotOptions | None = None) -> str:
+    """The MJCF text of the robot ``options`` describes (what the scenes embed): ``sim/arm.xml`` itself for
+    the intact project's arm, else :func:`robot_spec`'s MJCF."""
+    options = options or RobotOptions()
+    if options.is_default_arm and options.variant == "intact" and not options.mask_base:
+        return ARM_XML.read_text()
+    return robot_spec(options).to_xml()
+
+
+def source_fingerprint() -> str:
+    """A short hash of everything that decides what the simulator renders: arm.xml and every sim/*.py.
+
+    Render caches keyed on it are invalidated by any change to the model, the variants or the renderer.
+    """
+    digest = hashlib.sha256()
+    for path in [ARM_XML, *sorted(ARM_XML.parent.glob("*.py"))]:
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
 
 
 def _body_depths(model: mujoco.MjModel) -> np.ndarray:
@@ -276,102 +297,6 @@ def _center_on_shoulder(spec: mujoco.MjSpec) -> None:
         el.pos = np.asarray(el.pos) - c
 
 
-def _find_body(spec: mujoco.MjSpec, name: str, key: str = "data.variant_link"):
-    body = next((b for b in spec.bodies if b.name == name), None)
-    if body is None:
-        names = [b.name for b in spec.bodies if b.name and b.name != "world"]
-        raise ValueError(f"{key}: no link {name!r} in the robot; it has {', '.join(names)}")
-    return body
-
-
-def _moving_bodies_with_geoms(spec: mujoco.MjSpec) -> list[str]:
-    model = spec.compile()
-    depth = _body_depths(model)
-    has_geom = np.zeros(model.nbody, dtype=bool)
-    has_geom[model.geom_bodyid[model.geom_group <= 2]] = True
-    cand = [b for b in range(1, model.nbody) if model.body_weldid[b] != 0 and has_geom[b]]
-    cand.sort(key=lambda b: (depth[b], b))
-    return [model.body(b).name for b in cand]
-
-
-def _apply_file_variant(spec: mujoco.MjSpec, options: RobotOptions) -> None:
-    if options.variant == "intact":
-        return
-    if options.variant_link is not None:
-        body = _find_body(spec, options.variant_link)
-    else:
-        chain = _moving_bodies_with_geoms(spec)
-        if not chain:
-            raise ValueError("data.variant: the robot has no moving link with geometry to damage")
-        pick = chain[-2] if options.variant == "short_link" and len(chain) > 1 else chain[-1]
-        body = _find_body(spec, pick)
-    {"short_link": _shorten, "bent_link": _bend, "no_end_effector": _remove}[options.variant](spec, body)
-
-
-def _shorten(spec: mujoco.MjSpec, body) -> None:
-    """The link and everything it carries move in by ``SHORT_LINK_FACTOR`` about its origin; its own
-    geometry is scaled by the same factor."""
-    f = SHORT_LINK_FACTOR
-    for child in body.bodies:
-        child.pos = np.asarray(child.pos) * f
-    for site in body.sites:
-        site.pos = np.asarray(site.pos) * f
-    for geom in body.geoms:
-        geom.pos = np.asarray(geom.pos) * f
-        if geom.type == mujoco.mjtGeom.mjGEOM_MESH:
-            mesh = next(m for m in spec.meshes if m.name == geom.meshname)
-            scaled = spec.add_mesh(name=f"{mesh.name}_short_{geom.name or id(geom)}", file=mesh.file)
-            scaled.scale = np.asarray(mesh.scale) * f
-            scaled.refpos, scaled.refquat = mesh.refpos, mesh.refquat
-            geom.meshname = scaled.name
-        else:
-            geom.size = np.asarray(geom.size) * f
-
-
-def _rotation_quat(axis: np.ndarray, angle: float) -> np.ndarray:
-    axis = np.asarray(axis, dtype=np.float64)
-    axis = axis / np.linalg.norm(axis)
-    return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * axis])
-
-
-def _bend(spec: mujoco.MjSpec, body) -> None:
-    """Everything the link carries turns by ``BEND_ANGLE_RAD`` about the link's joint axis at its origin
-    (when nothing it carries has geometry, its own geometry turns)."""
-    joint = next(iter(body.joints), None)
-    axis = np.asarray(joint.axis, dtype=np.float64) if joint is not None else np.array([0.0, 1.0, 0.0])
-    if np.linalg.norm(axis) < 1e-12:
-        axis = np.array([0.0, 1.0, 0.0])
-    quat = _rotation_quat(axis, BEND_ANGLE_RAD)
-    rot = np.zeros(9)
-    mujoco.mju_quat2Mat(rot, quat)
-    rot = rot.reshape(3, 3)
-    carry_geometry = any(_has_geometry(child) for child in body.bodies)
-    items = list(body.bodies) if carry_geometry else [*body.geoms, *body.bodies]
-    for el in [*items, *body.sites]:
-        el.pos = rot @ np.asarray(el.pos)
-        out = np.zeros(4)
-        mujoco.mju_mulQuat(out, quat, np.asarray(el.quat, dtype=np.float64))
-        el.quat = out
-
-
-def _has_geometry(body) -> bool:
-    return bool(body.geoms) or any(_has_geometry(child) for child in body.bodies)
-
-
-def _remove(spec: mujoco.MjSpec, body) -> None:
-    """The link's geometry and that of everything it carries is gone; its joints stay (``q`` keeps its
-    length) and a tiny inertia keeps MuJoCo's joint check happy."""
-    stack = [body]
-    while stack:
-        b = stack.pop()
-        for geom in list(b.geoms):
-            spec.delete(geom)
-        if b.joints:
-            b.mass, b.inertia, b.explicitinertial = 1e-6, [1e-9, 1e-9, 1e-9], True
-            b.fullinertia = [np.nan] * 6  # MuJoCo's "unset"
-        stack.extend(b.bodies)
-
-
 def _dress(spec: mujoco.MjSpec, options: RobotOptions) -> None:
     """The project's look and the parts the simulator needs (camera, floor, end-effector site)."""
     for light in list(spec.lights):
@@ -420,7 +345,7 @@ def _aabb_bottom(model: mujoco.MjModel, data: mujoco.MjData, g: int) -> float:
 
 def _add_ee_site(spec: mujoco.MjSpec, model: mujoco.MjModel, options: RobotOptions) -> None:
     if options.ee_body is not None:
-        body = _find_body(spec, options.ee_body, key="data.ee_body")
+        body = find_link(spec, options.ee_body, key="data.ee_body")
     elif any(s.name == "ee_tip" for s in spec.sites):
         site = next(s for s in spec.sites if s.name == "ee_tip")
         body = site.parent
@@ -431,7 +356,7 @@ def _add_ee_site(spec: mujoco.MjSpec, model: mujoco.MjModel, options: RobotOptio
         moving = [b for b in range(1, model.nbody) if model.body_weldid[b] != 0]
         if not moving:
             raise ValueError(f"data.robot={options.path}: no link moves (the robot has no moving joint)")
-        body = _find_body(spec, model.body(max(moving, key=lambda b: (depth[b], b))).name)
+        body = find_link(spec, model.body(max(moving, key=lambda b: (depth[b], b))).name)
     body.add_site(name=EE_SITE, pos=_tip_in_body(model, body.name), group=4)
 
 

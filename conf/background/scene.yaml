@@ -60,7 +60,7 @@ sensor:                  # selfmodel.corrupt.sensor.SensorRanges, applied at the
   read_noise: [0.0, 0.0005]        # Gaussian read-noise variance
   jpeg_quality: [40, 95]           # 1-100; [0, 0]: no JPEG
   enabled: [exposure, gamma, white_balance, vignetting, defocus, motion, noise, jpeg]   # []: every effect off
-# Training on a mix: this share of frames (drawn per frame) is today's white-wall render pasted onto
+# Training on a mix: this share of frames (drawn per frame) is the white-wall render pasted onto
 # `composite` instead of a scene, e.g. background.composite_share=0.5 (0: scenes only).
 # The shipped segmenter: composite_share=0.75 with composite_fresh=true (docs/segmenter.md).
 composite_share: 0.0

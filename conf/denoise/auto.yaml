@@ -1,10 +1,10 @@
 # Detect each image's corruption (type and level) and route it: blur -> Wiener, sp -> the filter of the group
-# denoise/sp (conf/denoise/sp/: switching_median, the IFT-SVM switching median, or median: denoise/sp=median),
+# denoise/sp (conf/denoise/sp/: median_iftsvm, the IFT-SVM switching median, or median: denoise/sp=median),
 # gauss -> NLM.
 # tuned_path (top level): a file from `python -m selfmodel.denoise.tune denoise=auto noise=random`; each filter
 # node also takes its own tuned_path (a file from tuning that filter alone).
 defaults:
-  - sp: switching_median
+  - sp: median_iftsvm
   - _self_
 
 _target_: selfmodel.denoise.auto.AutoDenoiser

@@ -36,7 +36,7 @@ module:
   focus_region: mask       # mask: focus rays on the dilated mask | edge: on the band within focus_dilation px of its edge
   warmup_steps: 200
   warmup_crop: 0.5
-  lr: 6.0e-3               # 3e-3 before empty-space skipping; 6e-3 is ahead at every step of a 2,400-step run
+  lr: 6.0e-3               # ahead of 3e-3 at every step of a 2,400-step run (with empty-space skipping)
   lr_final: 1.0e-4
   decay_steps: ${trainer.max_steps}
   collapse_patience: 50
@@ -49,12 +49,13 @@ module:
   prepare_frames: 512
   convention_frames: 256   # frames of the joint-convention check (virtual_frame_prior=auto, data without kinematics)
   seed: ${seed}
-  # Empty-space skipping in training (selfmodel/ffksm/occupancy.py, docs/architecture.md "Time to accuracy"):
-  # from step `start` (null: the end of the warm-up) an occupancy grid of the field, remade every `every` steps
-  # at the `poses` most recent training poses, lets each step evaluate the field only at samples in cells
-  # where it may be dense (a sample's share alpha * sigmoid(vis) >= threshold at a cell centre, dilated by
-  # `dilation` cells) (keep_robot_rays: also at every sample of the rays whose target is robot). Same error per
-  # step, 2-4x fewer field points per step (docs/architecture.md).
+  # Empty-space skipping (selfmodel/ffksm/occupancy.py, docs/architecture.md): an occupancy grid of the field
+  # lets a render evaluate the field only at samples in cells where it may be dense (a sample's share
+  # alpha * sigmoid(vis) >= threshold at a cell centre for some reference pose, dilated by `dilation` cells).
+  # In training: from step `start` (null: the end of the warm-up) the grid is remade every `every` steps at the
+  # `poses` most recent training poses (keep_robot_rays: also every sample of the rays whose target is robot);
+  # the same error per step with 2-4x fewer field points. Scoring: one grid of the trained field at
+  # `scoring.poses` test poses. enabled false: every sample.
   occupancy:
     enabled: true
     start: 50
@@ -64,18 +65,15 @@ module:
     threshold: 1.0e-3
     dilation: 1
     keep_robot_rays: false
+    scoring:
+      enabled: true
+      poses: 128
+      resolution: 32
+      threshold: 1.0e-4
+      dilation: 1
 evaluation:
   n_3d_poses: 50           # test poses scored in 3-D (voxel grid + surface points)
   voxel_resolution: 48
   density_threshold: 0.5   # alpha = 1 - exp(-relu(sigma)) above this is occupied
   n_surface_points: 2000
   n_picture_poses: 8
-  # Empty-space skipping when scoring (selfmodel/ffksm/occupancy.py, docs/architecture.md "Scoring speed"): an
-  # occupancy grid of the trained field in its own frame, made once at occupancy_poses test poses; the field is
-  # evaluated only at samples in occupied cells. act(sigma) >= occupancy_threshold at a cell centre for any
-  # reference pose marks the cell, then occupancy_dilation cells around it. false: every sample (as before).
-  occupancy: true
-  occupancy_resolution: 32
-  occupancy_poses: 128
-  occupancy_threshold: 1.0e-4
-  occupancy_dilation: 1

@@ -4,7 +4,7 @@
 # corruption at random levels; the checkpoint then serves `segment=learned segment.ckpt_path=PATH`.
 # Global package, because it also sets what the model trains on (clutter, random corruptions, motion cue).
 # Held-out testing: `python evaluate.py model=segmenter ckpt_path=PATH background=images background.dir=DIR`.
-# The shipped model (selfmodel/segment/weights/segmenter.ckpt, session 8) is these defaults trained on a mix of
+# The shipped model (selfmodel/segment/weights/segmenter.ckpt) is these defaults trained on a mix of
 # 3-D scenes and composites: `python train.py model=segmenter background=scene background.composite_share=0.75
 # background.composite_fresh=true data.n_train=8000 data.n_val=100 data.n_test=100` (docs/segmenter.md).
 defaults:
@@ -34,7 +34,7 @@ model:
     pe_bands: 4            # L frequency bands of gamma(x, y); 0 turns the positional encoding off
     motion_cue: ${model.motion_cue}
     motion_input: diff     # diff: |image - reference| | both: the reference frame itself
-    width: 12              # channels at full resolution (x2 per level); 8 was saturated (docs/segmenter.md)
+    width: 12              # channels at full resolution (x2 per level); 8 saturates (docs/segmenter.md)
     depth: 3               # 2x downsamplings
     input_norm: none       # per-image input normalisation in the network: none | image (mean/std of the frame)
                            # | channel (per colour channel: also white balance); stored with the checkpoint

@@ -39,8 +39,8 @@ from selfmodel.background.scene_families import SCENE_FAMILIES, check_families
 from selfmodel.corrupt.sensor import SensorRanges, apply_sensor, area_downsample, sample_sensor
 from selfmodel.data.cache import RenderSet
 from selfmodel.data.seeding import sample_seed
+from sim.robot import robot_xml
 from sim.scene import SceneRanges, SceneRenderer, pixel_flow, sample_camera, sample_scene, spread_flow
-from sim.variants import variant_xml
 
 SCENE_STREAM = 7
 CAMERA_STREAM = 8  # the one camera of camera_jitter='fixed'
@@ -98,7 +98,7 @@ class SceneBackground:
         texture_seed: seeds the procedural textures (None: 1 + seed_offset, so other scenes get other walls).
         coverage_tries: redraws of an ``occluded`` scene until its front objects cover the wanted share.
         workers: rendering processes (1: in this process).
-        composite_share: share of the frames (drawn per frame) that are instead today's white-wall render
+        composite_share: share of the frames (drawn per frame) that are instead the white-wall render
             pasted onto ``composite`` (a background object, e.g. procedural clutter): training on a mix of
             scenes and composites. Those frames are made once, like the scenes; ``noise=`` still applies.
         composite: the background of the composited frames (required when ``composite_share > 0``).
@@ -349,7 +349,7 @@ class _SceneWorker:
         self.timings: dict[str, float] | None = None  # CPU seconds per stage, when set to a dict
         self._cameras: dict[int, tuple | None] = {}  # the recording's camera per seed (background.recording_camera)
         self.renderer = SceneRenderer(
-            variant_xml(simulator.variant), simulator.camera, background.width, background.height, bank,
+            robot_xml(simulator.robot), simulator.camera, background.width, background.height, bank,
             background.texture_size, background.shadow_size, mask_size=simulator.resolution,
         )
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from omegaconf.errors import OmegaConfBaseException
 
-# a bad value, a missing file, a folder that cannot be written or a path of the wrong kind (issue 14)
+# a bad value, a missing file, a folder that cannot be written or a path of the wrong kind
 USER_ERRORS = (ValueError, FileNotFoundError, PermissionError, NotADirectoryError, IsADirectoryError,
                OmegaConfBaseException)
 

@@ -12,7 +12,7 @@ score of NaN images against clean ones can even look perfect. Three guards make 
   or parameter (after the step), with one line naming the step and the likely cause; it raises before any
   checkpoint of that step is written, so ``last.ckpt`` keeps the last finite weights, and the runner writes no
   ``metrics.json``;
-- :func:`check_finite_state` refuses a checkpoint whose weights are not finite (one written before this guard).
+- :func:`check_finite_state` refuses a checkpoint whose weights are not finite (one saved without these guards).
 
 Every error here is a ``ValueError`` subclass, so the entry points report it as one line with exit code 2.
 """

@@ -1,5 +1,6 @@
-"""The ranges of the user-facing config values: one table, keyed by the full dotted key (``fnmatch`` patterns,
-``*`` crossing dots), read by :mod:`selfmodel.config.values`.
+"""The ranges of the user-facing config values, each said once: in the table :data:`RULES`, keyed by the full
+dotted key (``fnmatch`` patterns, ``*`` crossing dots), or, for a settings dataclass, on its fields
+(:func:`setting`), where the dataclass itself and the config check (:mod:`selfmodel.config.values`) both read it.
 
 Types come for free from the constructors' type hints (``config_values`` reads them for every ``_target_``
 node, so a new option is type-checked without an entry here); this table adds what a type hint cannot say:
@@ -11,7 +12,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 Check = Callable[[object], bool]
 
@@ -97,6 +99,40 @@ def _max_time(v: object) -> bool:
     return len(parts) == 4 and all(p.isdigit() for p in parts)
 
 
+def setting(default: Any, rule: Rule) -> Any:
+    """A dataclass field with its default and its :class:`Rule` (read by :func:`check_settings` and the config
+    check).
+
+    Example:
+        >>> from dataclasses import dataclass
+        >>> @dataclass
+        ... class Grid:
+        ...     resolution: int = setting(32, Int(2))
+        ...     def __post_init__(self):
+        ...         check_settings(self, "model.grid")
+        >>> Grid(1)
+        Traceback (most recent call last):
+        ...
+        ValueError: model.grid.resolution must be an integer >= 2, got 1
+    """
+    return field(default=default, metadata={"rule": rule})
+
+
+def field_rule(cls: type, name: str) -> Rule | None:
+    """The :class:`Rule` of the dataclass field ``name`` of ``cls`` (None: none, or no such field)."""
+    return next((f.metadata.get("rule") for f in fields(cls) if f.name == name), None)
+
+
+def check_settings(obj: Any, key: str) -> None:
+    """Every field of the dataclass instance ``obj`` that has a rule obeys it; else one ValueError naming
+    ``key.<field>``, what is allowed and what was given."""
+    for f in fields(obj):
+        rule = f.metadata.get("rule")
+        value = getattr(obj, f.name)
+        if rule is not None and not rule.ok(value):
+            raise ValueError(f"{key}.{f.name} must be {rule.allowed}, got {value!r}")
+
+
 POSITIVE = Num(0, lo_open=True)
 FRACTION = Num(0, 1)
 
@@ -165,14 +201,6 @@ RULES: dict[str, Rule] = {
     "model.module.static_threshold": Num(0, 1, null=True),
     "model.module.prepare_frames": Int(1),
     "model.module.convention_frames": Int(1),
-    "model.module.occupancy.enabled": Bool(),
-    "model.module.occupancy.start": Int(0, null=True),
-    "model.module.occupancy.every": Int(1),
-    "model.module.occupancy.poses": Int(1),
-    "model.module.occupancy.resolution": Int(2),
-    "model.module.occupancy.threshold": Num(0, 1, hi_open=True),
-    "model.module.occupancy.dilation": Int(0),
-    "model.module.occupancy.keep_robot_rays": Bool(),
     "model.module.renderer.num_samples": Int(2),
     "model.module.renderer.workspace_radius": Num(0, lo_open=True, null=True),
     "model.module.renderer.mode": Choice("ffksm", "nerf"),
@@ -202,11 +230,6 @@ RULES: dict[str, Rule] = {
     "model.evaluation.net_batch": Int(1, null=True),
     "model.evaluation.num_threads": Rule("an integer >= 1, all or null",
                                          lambda v: v is None or v == "all" or (_is_int(v) and v >= 1)),
-    "model.evaluation.occupancy": Bool(),
-    "model.evaluation.occupancy_resolution": Int(1),
-    "model.evaluation.occupancy_poses": Int(1),
-    "model.evaluation.occupancy_threshold": Num(0),
-    "model.evaluation.occupancy_dilation": Int(0),
     # corruptions (noise=, and the segmenter's grid)
     "noise.p": FRACTION,
     "noise.sigma": Num(0),

@@ -21,6 +21,7 @@ config's ``_target_`` entries and imported by name, so every layer's command may
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import inspect
 import re
@@ -36,7 +37,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import InterpolationResolutionError, MissingMandatoryValue, OmegaConfBaseException
 
-from selfmodel.config.schema import RULES
+from selfmodel.config.schema import RULES, field_rule
 
 
 class ConfigError(ValueError):
@@ -71,7 +72,8 @@ NESTED: dict[tuple[str, str], tuple[tuple[str, ...], bool]] = {
     ("selfmodel.ffksm.module.FFKSMModule", "field"): (("selfmodel.ffksm.field.FFKSMField",), True),
     ("selfmodel.ffksm.module.FFKSMModule", "renderer"): (("selfmodel.ffksm.render.SilhouetteRenderer",
                                                           "selfmodel.ffksm.samplers.SphereSampler"), False),
-    ("selfmodel.ffksm.module.FFKSMModule", "occupancy"): (("selfmodel.ffksm.occupancy.TrainingOccupancy",), True),
+    ("selfmodel.ffksm.module.FFKSMModule", "occupancy"): (("selfmodel.ffksm.occupancy.Occupancy",), True),
+    ("selfmodel.ffksm.occupancy.Occupancy", "scoring"): (("selfmodel.ffksm.occupancy.ScoringOccupancy",), True),
 }
 #: parameters the code passes itself (not config keys)
 INJECTED = {"self", "background", "noise", "camera", "pipeline", "logger", "callbacks", "default_root_dir"}
@@ -249,6 +251,11 @@ def _check_node(key: str, node: dict, target_paths: str | tuple[str, ...], stric
             continue
         if isinstance(value, dict) and "_target_" in value:
             continue  # a node of its own, checked on its own
+        rule = next((r for r in (field_rule(t, name) for t in targets if dataclasses.is_dataclass(t)) if r), None)
+        if rule is not None:  # a settings dataclass says its own range (selfmodel.config.schema.setting)
+            if not rule.ok(value):
+                raise ConfigError(f"{full} must be {rule.allowed}, got {value!r}")
+            continue
         hint = params[name].annotation
         if hint is inspect.Parameter.empty or any(fnmatchcase(full, p) for p in RULES):
             continue  # a rule of the schema, where there is one, decides (it may allow more, e.g. "auto")

@@ -54,7 +54,7 @@ class SimDataModule(FrameDataModule):
     """Frames of the simulated arm (the project's 4-DOF arm, or any robot file with ``robot``).
 
     Args:
-        variant: robot variant (``intact`` or a damaged one, see ``sim.variants``).
+        variant: robot variant (``intact`` or a damaged one, see :mod:`sim.damage`).
         resolution: square image side in pixels.
         n_train, n_val, n_test: valid poses per split (FFKSM: 8,000 / 2,000 / 2,000).
         cache_dir: where clean renders are cached (None: no cache).

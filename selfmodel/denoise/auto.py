@@ -66,7 +66,7 @@ class AutoDenoiser(nn.Module):
         super().__init__()
         if sp is not None and not isinstance(sp, nn.Module):  # e.g. the former string choice denoise.sp=median
             raise ValueError(
-                f"denoise.sp must be a filter config; pick one with denoise/sp=switching_median|median, got {sp!r}"
+                f"denoise.sp must be a filter config; pick one with denoise/sp=median_iftsvm|median, got {sp!r}"
             )
         self.wiener = wiener if wiener is not None else Wiener()
         self.sp_filter = sp if sp is not None else IFTSVMSwitchingMedian()

@@ -11,5 +11,5 @@ from selfmodel.denoise.base import Identity
 
 def build_denoiser(cfg, datamodule, trained: dict | None = None) -> nn.Module:
     """``cfg.denoise`` instantiated; :class:`Identity` when the node is absent or names no ``_target_``. Its
-    output is checked to be finite on every call (a NaN raises, naming the denoiser stage; issue 14)."""
+    output is checked to be finite on every call (a NaN raises, naming the denoiser stage)."""
     return guard_stage(instantiate_optional(cfg.get("denoise")) or Identity(), "denoiser")

@@ -79,8 +79,8 @@ def save_tuned(
     atomic_write_bytes(path, buf.getvalue())
 
 
-#: Files written before the package was reorganised: old class path -> (class path now, {old submodule prefix:
-#: new one}). ``denoise=auto``'s salt-and-pepper filter was the attribute ``median``, now ``sp_filter``.
+#: Tuned files that name a filter by an older class path: that path -> (the class path, {submodule prefix in the
+#: file: the module's}); ``denoise=auto``'s salt-and-pepper filter appears there as ``median`` (``sp_filter``).
 RENAMED: dict[str, tuple[str, dict[str, str]]] = {
     "selfmodel.denoise.detect.AutoDenoiser": ("selfmodel.denoise.auto.AutoDenoiser", {"median": "sp_filter"}),
 }
@@ -92,7 +92,7 @@ def _renamed(name: str, prefixes: dict[str, str]) -> str:
 
 
 def upgrade_payload(payload: dict) -> dict:
-    """``payload`` with :data:`RENAMED` classes and parameter/submodule names moved to today's."""
+    """``payload`` with :data:`RENAMED` classes and parameter/submodule names moved to the current ones."""
     if payload["class"] not in RENAMED:
         return payload
     cls, prefixes = RENAMED[payload["class"]]

@@ -2,7 +2,7 @@
 
 Why: FFKSM's virtual frame rotates query points by two joints (a yaw, then a pitch through the origin), which
 only helps when the data's joints turn that way, with those signs and in that order; with another convention
-the field must undo the wrong rotation and ends as a haze averaged over rotations (issue 16: 1.84x the nearest
+the field must undo the wrong rotation and ends as a haze averaged over rotations (1.84x the nearest
 neighbour on FFKSM's own robot). A data file carries no kinematics, so the convention is checked on the data.
 
 The check needs no training. Whatever is rigid in the frame the two joints carry (the link after them, the

@@ -12,11 +12,13 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from omegaconf import OmegaConf
 from rich.progress import track
 
+from selfmodel.base.checks import dataclass_settings
 from selfmodel.ffksm import figures
 from selfmodel.ffksm.module import FFKSMModule
-from selfmodel.ffksm.occupancy import OccupancyGrid
+from selfmodel.ffksm.occupancy import OccupancyGrid, ScoringOccupancy
 from selfmodel.ffksm.render import alpha_from_density
 from selfmodel.metrics.mask import mask_f1, mask_iou, mask_mse
 from selfmodel.metrics.shape import chamfer_l2, links_occupancy, voxel_grid, voxel_iou
@@ -67,7 +69,7 @@ def reference_poses(q: torch.Tensor, n: int) -> torch.Tensor:
         [0.0, 4.0, 9.0]
     """
     if n < 1:
-        raise ValueError(f"model.evaluation.occupancy_poses must be >= 1, got {n}")
+        raise ValueError(f"model.module.occupancy.scoring.poses must be >= 1, got {n}")
     if len(q) <= n:
         return q
     return q[torch.linspace(0, len(q) - 1, n).round().long()]
@@ -138,6 +140,17 @@ def evaluate_morphology(
     return out, examples
 
 
+def scoring_occupancy(cfg, module: FFKSMModule) -> ScoringOccupancy:
+    """The scoring grid's settings: the run's ``model.module.occupancy.scoring`` (also when the model comes from
+    a checkpoint, whose own settings were for its training run), else the module's."""
+    node = OmegaConf.select(cfg, "model.module.occupancy.scoring")
+    if node is None:
+        return module.occupancy.scoring
+    given = dataclass_settings(ScoringOccupancy, OmegaConf.to_container(node, resolve=True),
+                               "model.module.occupancy.scoring", "a scoring occupancy setting")
+    return ScoringOccupancy(**given)
+
+
 def evaluate_ffksm(module: FFKSMModule, datamodule, out_dir: Path, cfg) -> dict:
     """All test metrics of the self-model, pictures into ``out_dir``; returns flat ``test/...`` keys (the
     downstream tasks follow, run by the model kind: ``selfmodel.model_kinds``)."""
@@ -147,13 +160,10 @@ def evaluate_ffksm(module: FFKSMModule, datamodule, out_dir: Path, cfg) -> dict:
     train_q, train_masks, train_gt = training_masks(module, datamodule)
     q, gt, ee = datamodule.split_truth("test", mask="body")  # the clean truth: no test image is made
     occupancy = None
-    if ecfg.get("occupancy", False):  # empty-space skipping (selfmodel.ffksm.occupancy)
-        occupancy = module.occupancy_grid(
-            reference_poses(q, int(ecfg.get("occupancy_poses", 128))),
-            int(ecfg.get("occupancy_resolution", 32)),
-            float(ecfg.get("occupancy_threshold", 1e-4)),
-            int(ecfg.get("occupancy_dilation", 1)),
-        )
+    grid = scoring_occupancy(cfg, module)
+    if grid.enabled:  # empty-space skipping (selfmodel.ffksm.occupancy)
+        occupancy = module.occupancy_grid(reference_poses(q, grid.poses), grid.resolution, grid.threshold,
+                                          grid.dilation)
     step = int(getattr(datamodule, "eval_batch_size", 32))
     preds = [
         module.render_images(q[s : s + step], occupancy=occupancy)

@@ -246,7 +246,7 @@ class FFKSMField(nn.Module):
         return f"virtual frame: joint {a} about {ax[0]}, then joint {b} about {ax[1]}"
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003
-        # Checkpoints from before N joints lack the virtual-frame buffers: they had this field's fixed layout.
+        # A checkpoint without the virtual-frame buffers holds FFKSM's fixed layout (joints 0 and 1 rotate the points).
         for name in ("vf_axes", "vf_joints", "vf_on", "vf_decided"):
             state_dict.setdefault(prefix + name, getattr(self, name).clone())
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)

@@ -12,7 +12,7 @@ from selfmodel.ffksm.convention import check_convention
 from selfmodel.ffksm.field import FFKSMField
 from selfmodel.ffksm.images import render_silhouettes
 from selfmodel.ffksm.memo import MaskMemo
-from selfmodel.ffksm.occupancy import OccupancyGrid, TrainingOccupancy, occupancy_grid
+from selfmodel.ffksm.occupancy import Occupancy, OccupancyGrid, occupancy_grid
 from selfmodel.ffksm.render import SilhouetteRenderer
 from selfmodel.ffksm.samplers import SphereSampler, sample_pixels
 from selfmodel.ffksm.static import composite_static, constant_pixels
@@ -48,7 +48,7 @@ class FFKSMModule(L.LightningModule):
         prepare_frames: training frames read before training for the static parts and, with
             ``field.virtual_frame_prior=auto`` on data without kinematics, the joint-convention check
             (``selfmodel.ffksm.convention``, on the first ``convention_frames``).
-        occupancy: empty-space skipping in training, :class:`~selfmodel.ffksm.occupancy.TrainingOccupancy`
+        occupancy: empty-space skipping in training, :class:`~selfmodel.ffksm.occupancy.Occupancy`
             fields (``start`` None: ``warmup_steps``); None: off.
         render_chunk_points: samples per field call when rendering whole images (scoring, validation,
             grids). 100,000 keeps each temporary (samples x width floats) under glibc's 32 MB mmap threshold:
@@ -91,9 +91,8 @@ class FFKSMModule(L.LightningModule):
         if rays_per_image < 1:
             raise ValueError(f"model.rays_per_image must be >= 1, got {rays_per_image}")
         self.save_hyperparameters(ignore=["pipeline"])
-        occ = TrainingOccupancy(**dataclass_settings(TrainingOccupancy, occupancy, "model.module.occupancy",
-                                                     "an occupancy setting"))
-        self.train_occupancy = occ if occ.start is not None else replace(occ, start=warmup_steps)
+        occ = Occupancy(**dataclass_settings(Occupancy, occupancy, "model.module.occupancy", "an occupancy setting"))
+        self.occupancy = occ if occ.start is not None else replace(occ, start=warmup_steps)
         self.cam = CameraSpec() if camera is None else camera_from_mapping(camera, "model.module.camera")
         self.field = FFKSMField(**(field or {}))
         composite = dict(renderer or {})
@@ -319,7 +318,7 @@ class FFKSMModule(L.LightningModule):
         )
         target = torch.gather(masks.flatten(1), 1, idx)
         grid = self._training_grid(q, self.global_step)
-        keep_rays = target > 0.5 if grid is not None and self.train_occupancy.keep_robot_rays else None
+        keep_rays = target > 0.5 if grid is not None and self.occupancy.keep_robot_rays else None
         pred = self.render_rays(q, idx, jitter=True, occupancy=grid, keep_rays=keep_rays)
         loss = (weights * (pred - target) ** 2).mean()
         self._guard_collapse(pred.detach(), target, q, idx)
@@ -331,7 +330,7 @@ class FFKSMModule(L.LightningModule):
         """The occupancy grid training step ``step`` (poses ``q``) skips empty space with
         (``model.module.occupancy``), or None: remade every ``every`` steps from ``start`` on, at the ``poses``
         most recent training poses."""
-        cfg = self.train_occupancy
+        cfg = self.occupancy
         if not cfg.enabled:
             return None
         recent = q.detach() if self._recent_q is None else torch.cat([q.detach(), self._recent_q])

@@ -1,4 +1,4 @@
-"""Empty-space skipping for scoring: an occupancy grid of the trained field, in the field's own frame.
+"""Empty-space skipping: an occupancy grid of the field, in the field's own frame, for scoring and in training.
 
 Most of a full render's (ray, sample) points lie where the trained field has no density: the workspace sphere
 is much larger than the arm. With the virtual-frame prior the field's frame is the one two joints carry, so the
@@ -18,7 +18,7 @@ the grid is in the world frame (the union of every pose's body there), which sti
 sphere, less of it. The grid is made from the field, not from the data, so it follows what the field renders
 (floaters included) and scores are unchanged up to that bound.
 
-**In training** (:class:`TrainingOccupancy`, ``model.module.occupancy``) the grid is remade every ``every`` steps
+**In training** (:class:`Occupancy`, ``model.module.occupancy``) the grid is remade every ``every`` steps
 from the field as it is then, at the most recent training poses, as instant-NGP keeps its grid up to date. A
 skipped sample has zero density and no gradient, which is safe where the target is 0 (it adds less than the
 threshold, and if the field grows there the next grid keeps the cell and the loss pushes it down). With
@@ -28,13 +28,14 @@ found can grow; it measured no better per step at 1.6x the cost, so the config l
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 import torch.nn.functional as F
 from torch import nn
 
+from selfmodel.base.checks import dataclass_settings
+from selfmodel.config.schema import Bool, Int, Num, check_settings, setting
 from selfmodel.ffksm.render import density
 
 
@@ -66,42 +67,51 @@ def dilate_grid(occupied: torch.Tensor, cells: int) -> torch.Tensor:
 
 
 @dataclass(frozen=True)
-class TrainingOccupancy:
-    """How training skips empty space (``model.module.occupancy``; see the module docstring).
+class ScoringOccupancy:
+    """How scoring skips empty space (``model.module.occupancy.scoring``): one grid of the trained field, made
+    once at ``poses`` test poses spread through the split (:func:`occupancy_grid`'s ``resolution``,
+    ``threshold``, ``dilation``). ``enabled`` false: every sample is evaluated."""
+
+    enabled: bool = setting(True, Bool())
+    poses: int = setting(128, Int(1))
+    resolution: int = setting(32, Int(1))
+    threshold: float = setting(1e-4, Num(0))
+    dilation: int = setting(1, Int(0))
+
+    def __post_init__(self) -> None:
+        check_settings(self, "model.module.occupancy.scoring")
+
+
+@dataclass(frozen=True)
+class Occupancy:
+    """How the self-model skips empty space (``model.module.occupancy``; see the module docstring).
 
     Attributes:
-        enabled: skip samples in empty cells after ``start`` steps (false: every sample, as FFKSM).
+        enabled: in training, skip samples in empty cells after ``start`` steps (false: every sample, as FFKSM).
         start: first step that skips (None: the end of the warm-up, set by the module).
         every: steps between two grids of the field.
         poses: the grid is the union over this many most recent training poses.
         resolution, threshold, dilation: as :func:`occupancy_grid`.
         keep_robot_rays: keep every sample of rays whose target is robot.
+        scoring: the grid scoring uses (:class:`ScoringOccupancy`; a mapping of its fields).
     """
 
-    enabled: bool = False
-    start: int | None = None
-    every: int = 50
-    poses: int = 64
-    resolution: int = 24
-    threshold: float = 1e-3
-    dilation: int = 1
-    keep_robot_rays: bool = True
+    enabled: bool = setting(False, Bool())
+    start: int | None = setting(None, Int(0, null=True))
+    every: int = setting(50, Int(1))
+    poses: int = setting(64, Int(1))
+    resolution: int = setting(24, Int(2))
+    threshold: float = setting(1e-3, Num(0, 1, hi_open=True))
+    dilation: int = setting(1, Int(0))
+    keep_robot_rays: bool = setting(True, Bool())
+    scoring: ScoringOccupancy = field(default_factory=ScoringOccupancy)
 
     def __post_init__(self) -> None:
-        key = "model.module.occupancy"
-        if not isinstance(self.enabled, bool):
-            raise ValueError(f"{key}.enabled must be true or false, got {self.enabled!r}")
-        if not isinstance(self.keep_robot_rays, bool):
-            raise ValueError(f"{key}.keep_robot_rays must be true or false, got {self.keep_robot_rays!r}")
-        for name, lo in (("start", 0), ("every", 1), ("poses", 1), ("resolution", 2), ("dilation", 0)):
-            value = getattr(self, name)
-            if name == "start" and value is None:
-                continue
-            if isinstance(value, bool) or not isinstance(value, int) or value < lo:
-                raise ValueError(f"{key}.{name} must be an integer >= {lo}, got {value!r}")
-        t = self.threshold
-        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or not 0 <= t < 1:
-            raise ValueError(f"{key}.threshold must be a number in [0, 1), got {t!r}")
+        check_settings(self, "model.module.occupancy")
+        if not isinstance(self.scoring, ScoringOccupancy):
+            given = dataclass_settings(ScoringOccupancy, self.scoring, "model.module.occupancy.scoring",
+                                       "a scoring occupancy setting")
+            object.__setattr__(self, "scoring", ScoringOccupancy(**given))
 
 
 class OccupancyGrid(nn.Module):

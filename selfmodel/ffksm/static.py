@@ -58,6 +58,6 @@ class StaticParts(nn.Module):
         key = prefix + "pixels"
         if key in state_dict:  # its size is the camera's pixel count, unknown until loaded
             self.pixels = torch.zeros_like(state_dict[key])
-        else:  # a checkpoint from before static parts: none known
+        else:  # a checkpoint without static parts: none known
             state_dict[key] = torch.zeros(0, dtype=torch.bool)
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)

@@ -7,7 +7,7 @@ entry here (its build and evaluate functions live in its own package).
 Why dotted paths: the registry is a plugin table. Each kind names its functions as ``"package.module:function"``
 and :func:`resolve` imports that module (``importlib``) the first time the function is asked for, once, so a
 command imports the kind it runs and no other: ``evaluate.py model=segmenter`` does not import the self-model's
-package and its figures (issue 17, docs/segmenter.md "Scoring speed"), ``train.py`` (FFKSM) not the
+package and its figures (docs/segmenter.md), ``train.py`` (FFKSM) not the
 segmenter's. The kinds' packages are below this module (entry points -> runner -> model kinds -> parts), so
 this is not an import hidden in a function to dodge a cycle: nothing here is imported for its side effects,
 and a path that names no function fails the registry's test (``tests/test_model_kinds.py``).

@@ -17,8 +17,8 @@ from selfmodel.tasks.runners import run_configured_tasks
 from selfmodel.tasks.settings import configured_task_configs
 from selfmodel.tasks.trajectory import check_reachable, spiral, straight_reach
 from sim.arm import ArmSimulator
+from sim.damage import VARIANTS
 from sim.robot import options_from_config
-from sim.variants import VARIANTS
 
 
 def arm_reach(data: dict) -> float:

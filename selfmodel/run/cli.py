@@ -92,7 +92,7 @@ def run_entry(run: Callable[[DictConfig], dict], cfg: DictConfig, in_sweep: bool
     except Exception as err:  # noqa: BLE001 - sorted below into user errors, sweep records and real bugs
         cause = user_error(err)
         if in_sweep:
-            record_failure(out_dir, str(cause or err))  # issue 14: the sweep's exit code counts it
+            record_failure(out_dir, str(cause or err))  # the sweep's exit code counts it
             theirs = holds_results(out_dir) and not same_run(cfg, out_dir)
             if isinstance(cause, FolderInUseError) or theirs:  # that folder holds another run's results: leave it
                 print(f"error: {cause or err} (the sweep goes on)", file=sys.stderr)

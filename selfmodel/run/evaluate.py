@@ -1,5 +1,5 @@
 """``evaluate``: score a trained checkpoint, or a training-free model such as a denoiser, on the test split and
-write ``metrics.json``, without importing Lightning (issue 17: a third of the command's start-up).
+write ``metrics.json``, without importing Lightning (a third of the command's start-up).
 
 A kind whose model scores without its training module (:attr:`selfmodel.model_kinds.ModelKind.scorer`, the
 segmenter's network) is built from the checkpoint before any data is made, so a checkpoint that does not fit the

@@ -142,7 +142,6 @@ def write_run_config(cfg: DictConfig, out_dir: Path) -> dict:
     """Write ``config_resolved.yaml`` and Hydra's ``.hydra/`` record of the run; return the resolved config.
 
     Called once the run is built (config checked, folder claimed), so a failing run never rewrites them.
-    (Named as before; it now also writes Hydra's record.)
     Hydra's record goes where Hydra would have put it had ``hydra.output_subdir`` not been null (``.hydra``).
     """
     out_dir = Path(out_dir)

@@ -28,7 +28,7 @@ def build_segmenter(cfg, datamodule, trained: dict | None = None) -> SegmenterMo
         check_against_checkpoint(cfg, trained)  # the same one-line refusals as scoring's
         module.load_state_dict(trained["state_dict"])
     elif train_denoise_fraction(cfg) > 0:
-        denoiser = guard_stage(training_denoiser(cfg), "denoiser")  # issue 14
+        denoiser = guard_stage(training_denoiser(cfg), "denoiser")
         module.set_input_denoiser(denoiser, train_denoise_fraction(cfg))
     return module
 

@@ -84,7 +84,7 @@ def score_segmenter_groups(
     """
     if not segmenters:
         raise ValueError("score_segmenters needs at least one segmenter")
-    guard_stage(denoiser, "denoiser")  # issue 14: a NaN out of a stage raises, naming the stage
+    guard_stage(denoiser, "denoiser")  # a NaN out of a stage raises, naming the stage
     for s in segmenters.values():
         guard_stage(s, "segmenter")
         s.eval()

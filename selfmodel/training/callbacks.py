@@ -6,7 +6,7 @@
   :mod:`selfmodel.base.finite`);
 - :func:`build_callbacks` instantiates the ``callbacks`` group.
 
-Only training imports this module (and Lightning): ``evaluate.py`` scores without either (issue 17).
+Only training imports this module (and Lightning): ``evaluate.py`` scores without either.
 """
 
 from __future__ import annotations

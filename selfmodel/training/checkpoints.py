@@ -36,7 +36,7 @@ def load_checkpoint(path: str | Path, kind: str) -> dict:
         raise ValueError(f"checkpoint {path} was not written by this project (no '{CHECKPOINT_KEY}' entry)")
     if meta["kind"] != kind:
         raise ValueError(f"checkpoint {path} holds a '{meta['kind']}' model, but model={kind} was asked for")
-    check_finite_state(ckpt.get("state_dict", {}), f"checkpoint {path}")  # issue 14: no NaN model is scored
+    check_finite_state(ckpt.get("state_dict", {}), f"checkpoint {path}")  # no NaN model is scored
     return ckpt
 
 

@@ -1,7 +1,7 @@
 """A project data module as the ``LightningDataModule`` that ``Trainer.fit`` takes.
 
 The data modules (:mod:`selfmodel.data`) are plain classes, so scoring (``evaluate.py``) needs no Lightning
-(issue 17: importing it is a third of the command's start-up). Training wraps one in :class:`TrainingData`:
+(importing it is a third of the command's start-up). Training wraps one in :class:`TrainingData`:
 the loaders and hooks Lightning calls go to the wrapped module, and so does any other attribute, so a
 LightningModule's hook sees ``self.trainer.datamodule`` as the project's module (``static_in_mask``,
 ``virtual_frame()``, ...).

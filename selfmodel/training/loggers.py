@@ -3,7 +3,7 @@
 Training hands Lightning the instantiated loggers (:func:`build_loggers`). A scoring run logs one row, its final
 metrics (:func:`evaluation_loggers`): a CSV logger's row is written here, in Lightning's ``CSVLogger`` layout and
 format (``save_dir/name/version/metrics.csv``, sorted columns, ``step`` 0), so ``evaluate.py`` with the default
-``logger=csv`` imports no Lightning (issue 17); any other logger is instantiated and given the row.
+``logger=csv`` imports no Lightning; any other logger is instantiated and given the row.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The robot inside lit, cluttered 3-D scenes (issue 15): seeded scene specs, their MJCF, and the renderer.
+"""The robot inside lit, cluttered 3-D scenes: seeded scene specs, their MJCF, and the renderer.
 
 - :mod:`sim.scene.ranges`: the documented ranges a scene is drawn from (:class:`SceneRanges`);
 - :mod:`sim.scene.spec`: what one scene is (:class:`SceneSpec`);

@@ -16,7 +16,7 @@ light parameters, texture pixels):
 Slots not used by a sample sit in geom group :data:`HIDDEN_GROUP`, which is never drawn. Every scene part is
 static (a geom of a body welded to the world, after the robot's, nearest parts first: see :func:`scene_xml`)
 and collides with nothing, so it never enters the robot mask or a collision check.
-The robot comes in as MJCF text (e.g. ``sim.variants.variant_xml``): any robot file works, and its camera
+The robot comes in as MJCF text (e.g. ``sim.robot.robot_xml``): any robot file works, and its camera
 ``main`` (added if missing) is the one rendered.
 """
 
@@ -121,7 +121,7 @@ def _sub(parent: ET.Element, tag: str, **attrs) -> ET.Element:
 
 
 def scene_xml(robot_xml: str, texture_size: int = 256, shadow_size: int = 512, width: int = 640,
-              height: int = 480, front_to_back: bool = True) -> str:
+              height: int = 480) -> str:
     """The robot's MJCF with every scene slot added (see the module docstring).
 
     Args:
@@ -129,8 +129,6 @@ def scene_xml(robot_xml: str, texture_size: int = 256, shadow_size: int = 512, w
         texture_size: side in pixels of each backdrop's and the table's texture.
         shadow_size: shadow-map side in pixels (0: no shadows can be drawn).
         width, height: the largest image the renderer may draw (the offscreen buffer).
-        front_to_back: the scene parts after the robot, nearest first (cheaper to draw, the same image);
-            False: the planes first (the order of earlier versions, for tests that compare the two).
     """
     root = ET.fromstring(robot_xml)
     if root.tag != "mujoco":
@@ -192,7 +190,6 @@ def scene_xml(robot_xml: str, texture_size: int = 256, shadow_size: int = 512, w
     # table, the backdrops, the far wall. MuJoCo draws opaque geoms in geom order, so the robot and the
     # clutter fill the depth buffer before the planes behind them, whose hidden fragments then fail the depth
     # test before they are shaded (the same image: the nearest fragment wins in any order).
-    # ``front_to_back=False`` keeps the planes first, in the world body (the order before this change).
     planes_xml = [{"name": "scene_sky", "material": "scene_sky_mat", "size": "20 20 5", "class": "scene_backdrop"}]
     planes_xml += [{"name": name, "material": f"{name}_mat", "size": "1 1 0.1",
                     "class": "scene_table" if name == "scene_table" else "scene_backdrop"} for name in planes]
@@ -200,9 +197,7 @@ def scene_xml(robot_xml: str, texture_size: int = 256, shadow_size: int = 512, w
                     "class": "scene_clutter"} for shape in PRIMITIVES for name in slots[shape]]
     clutter_xml += [{"name": name, "type": "mesh", "mesh": f"scene_mesh_{mesh}", "material": f"{name}_mat",
                      "class": "scene_clutter"} for mesh in MESHES for name in slots[mesh]]
-    holder, parts = world, planes_xml + clutter_xml
-    if front_to_back:
-        holder, parts = _sub(world, "body", name="scene_parts"), clutter_xml + planes_xml[::-1]
+    holder, parts = _sub(world, "body", name="scene_parts"), clutter_xml + planes_xml[::-1]
     for attrs in parts:
         _sub(holder, "geom", pos="0 0 -10", **attrs)
     for k in range(MAX_LIGHTS):

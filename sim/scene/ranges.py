@@ -38,7 +38,7 @@ class SceneRanges:
 
     Counts are ``(low, high)`` integers (``(0, 0)``: off), other ranges ``(low, high)`` uniform.
     ``arm_colours`` empty leaves the robot file's own materials; ``lights = (0, 0)`` keeps the robot file's
-    headlight alone (today's white-wall lighting); the camera jitter values are standard deviations.
+    headlight alone (the white-wall lighting); the camera jitter values are standard deviations.
     """
 
     backdrops: tuple[int, int] = (1, 3)

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import cv2
 import mujoco
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from sim.camera import CameraSpec
 from sim.scene.mjcf import HIDDEN_GROUP, MESHES, VISIBLE_GROUP, scene_xml, slot_names
@@ -54,16 +55,6 @@ def _quat_from_matrix(mat: np.ndarray) -> np.ndarray:
     return quat
 
 
-def rotation_from_rotvec(rotvec: np.ndarray) -> np.ndarray:
-    """(3, 3) rotation of ``rotvec`` (axis x angle, radians), Rodrigues' formula."""
-    angle = float(np.linalg.norm(rotvec))
-    if angle < 1e-12:
-        return np.eye(3)
-    k = np.asarray(rotvec, float) / angle
-    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + math.sin(angle) * kx + (1 - math.cos(angle)) * kx @ kx
-
-
 def _plane_quat(normal: np.ndarray, spin: float) -> np.ndarray:
     z = normal / np.linalg.norm(normal)
     helper = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
@@ -86,15 +77,13 @@ class SceneRenderer:
     """A robot (MJCF text) in re-dressable scenes, seen by ``camera`` at ``width`` x ``height`` pixels.
 
     Args:
-        robot_xml: the robot's MJCF (e.g. ``sim.variants.variant_xml(variant)``).
+        robot_xml: the robot's MJCF (e.g. ``sim.robot.robot_xml(options)``).
         camera: the nominal camera (its vertical field of view spans ``height``).
         width, height: sensor size in pixels (640 x 480 by default); ``height`` x ``height`` is drawn.
         mask_size: side of the segmentation pass (the data's resolution).
         textures: the bank backdrops and the table index into: (h, w, 3) uint8 RGB images.
         texture_size: side of each plane's texture in pixels.
         shadow_size: shadow-map side in pixels.
-        front_to_back: the scene parts drawn after the robot, nearest first (the same image, cheaper; False:
-            the order of earlier versions, see :func:`sim.scene.mjcf.scene_xml`).
     """
 
     def __init__(
@@ -107,7 +96,6 @@ class SceneRenderer:
         texture_size: int = 256,
         shadow_size: int = 512,
         mask_size: int = 100,
-        front_to_back: bool = True,
     ) -> None:
         if width < 1 or height < 1 or width < height:
             raise ValueError(f"scene render size must be width >= height >= 1, got {width}x{height}")
@@ -121,7 +109,7 @@ class SceneRenderer:
                 raise ValueError(f"scene texture {k} must be an (h, w, 3) uint8 image, got shape {t.shape}")
         self.texture_size = int(texture_size)
         self.model = mujoco.MjModel.from_xml_string(
-            scene_xml(robot_xml, texture_size, shadow_size, self.side, self.side, front_to_back)
+            scene_xml(robot_xml, texture_size, shadow_size, self.side, self.side)
         )
         self.data = mujoco.MjData(self.model)
         self._index_model()
@@ -280,7 +268,7 @@ class SceneRenderer:
             m.geom_matid[self.static_parts] = self._mat["scene_base"]
             m.geom_rgba[self.static_parts] = a.base_rgba
         c = self.camera
-        rot = rotation_from_rotvec(spec.camera_rotvec) @ c.gl_rotation()
+        rot = Rotation.from_rotvec(np.asarray(spec.camera_rotvec, dtype=np.float64)).as_matrix() @ c.gl_rotation()
         m.cam_pos[self._cam] = np.asarray(c.position, float) + spec.camera_shift
         m.cam_quat[self._cam] = _quat_from_matrix(rot)
         m.cam_fovy[self._cam] = c.fovy_deg + spec.fov_delta_deg
@@ -436,4 +424,4 @@ class SceneRenderer:
             pass
 
 
-__all__ = ["SceneRender", "SceneRenderer", "rotation_from_rotvec"]
+__all__ = ["SceneRender", "SceneRenderer"]

@@ -99,5 +99,5 @@ def test_fine_textures_are_less_often_noise_but_noise_on_them_is():
 
 def test_the_former_string_choice_of_the_sp_filter_is_refused_with_the_new_override(tmp_path):
     node = compose_config(tmp_path, tmp_path, ["denoise=auto", "denoise.sp=median"]).denoise
-    with pytest.raises(Exception, match=r"pick one with denoise/sp=switching_median\|median, got 'median'"):
+    with pytest.raises(Exception, match=r"pick one with denoise/sp=median_iftsvm\|median, got 'median'"):
         instantiate(node)

@@ -81,7 +81,7 @@ def test_reference_poses_spread_through_the_scored_poses():
     q = torch.arange(20.0)[:, None]
     assert reference_poses(q, 5)[:, 0].tolist() == [0.0, 5.0, 10.0, 14.0, 19.0]
     assert torch.equal(reference_poses(q, 50), q)
-    with pytest.raises(ValueError, match="occupancy_poses"):
+    with pytest.raises(ValueError, match="occupancy.scoring.poses"):
         reference_poses(q, 0)
 
 
@@ -143,11 +143,13 @@ def test_skipped_render_of_a_trained_field_equals_the_full_render(tiny_datamodul
 
 
 @pytest.mark.parametrize("override,message", [
-    ("model.evaluation.occupancy=2", r"^model.evaluation.occupancy must be true or false"),
-    ("model.evaluation.occupancy_resolution=0", r"^model.evaluation.occupancy_resolution must be an integer >= 1"),
-    ("model.evaluation.occupancy_poses=0", r"^model.evaluation.occupancy_poses must be an integer >= 1"),
-    ("model.evaluation.occupancy_threshold=-1", r"^model.evaluation.occupancy_threshold must be a number >= 0"),
-    ("model.evaluation.occupancy_dilation=-1", r"^model.evaluation.occupancy_dilation must be an integer >= 0"),
+    ("model.module.occupancy.scoring.enabled=2", r"^model.module.occupancy.scoring.enabled must be true or false"),
+    ("model.module.occupancy.scoring.resolution=0",
+     r"^model.module.occupancy.scoring.resolution must be an integer >= 1"),
+    ("model.module.occupancy.scoring.poses=0", r"^model.module.occupancy.scoring.poses must be an integer >= 1"),
+    ("model.module.occupancy.scoring.threshold=-1", r"^model.module.occupancy.scoring.threshold must be a number >= 0"),
+    ("model.module.occupancy.scoring.dilation=-1", r"^model.module.occupancy.scoring.dilation must be an integer >= 0"),
+    ("+model.module.occupancy.scoring.size=3", r"^model.module.occupancy.scoring.size is not a setting"),
 ])
 def test_bad_occupancy_settings_are_refused_in_one_line(tmp_path, override, message):
     cfg = compose_config(tmp_path / "run", tmp_path / "cache", [*TINY, override])

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from selfmodel.ffksm.field import FFKSMField
-from selfmodel.ffksm.occupancy import OccupancyGrid, TrainingOccupancy
+from selfmodel.ffksm.occupancy import Occupancy, OccupancyGrid
 from selfmodel.ffksm.samplers import sample_pixels
 from tests.helpers import small_ffksm
 
@@ -51,7 +51,7 @@ def test_an_empty_grid_skips_every_sample_except_on_robot_rays(tiny_datamodule):
 def test_training_remakes_the_grid_every_few_steps_at_recent_poses(tiny_datamodule):
     dm = tiny_datamodule
     m = small_ffksm(dm, warmup_steps=2, occupancy=dict(enabled=True, every=3, poses=6, resolution=8))
-    assert m.train_occupancy.start == 2  # null start: the end of the warm-up
+    assert m.occupancy.start == 2  # null start: the end of the warm-up
     m.log = lambda *args, **kwargs: None  # no trainer here
     made, real = [], m.occupancy_grid
 
@@ -94,9 +94,9 @@ def test_a_training_step_with_skipping_trains_and_evaluates_fewer_points(tiny_da
 @pytest.mark.parametrize("values,message", [
     (dict(every=0), r"^model.module.occupancy.every must be an integer >= 1, got 0$"),
     (dict(enabled="yes"), r"^model.module.occupancy.enabled must be true or false"),
-    (dict(threshold=1.0), r"^model.module.occupancy.threshold must be a number in \[0, 1\)"),
+    (dict(threshold=1.0), r"^model.module.occupancy.threshold must be in \[0, 1\)"),
     (dict(resolution=1), r"^model.module.occupancy.resolution must be an integer >= 2"),
 ])
 def test_bad_training_occupancy_settings_raise_one_line(values, message):
     with pytest.raises(ValueError, match=message):
-        TrainingOccupancy(**values)
+        Occupancy(**values)

@@ -3,8 +3,8 @@ import pytest
 
 import sim  # noqa: F401  (sets MUJOCO_GL before anything imports mujoco)
 from sim import ArmSimulator
+from sim.robot import robot_xml
 from sim.scene import SceneRenderer
-from sim.variants import variant_xml
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +21,7 @@ def textures() -> list[np.ndarray]:
 
 @pytest.fixture(scope="module")
 def renderer(arm32, textures) -> SceneRenderer:
-    r = SceneRenderer(variant_xml("intact"), arm32.camera, 80, 64, textures, texture_size=16, shadow_size=256,
+    r = SceneRenderer(robot_xml(), arm32.camera, 80, 64, textures, texture_size=16, shadow_size=256,
                       mask_size=64)
     yield r
     r.close()

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from sim.arm import ArmSimulator
+from sim.robot import robot_xml
 from sim.scene import SceneRanges, SceneRenderer, SceneSpec, kelvin_to_rgb, sample_scene
 from sim.scene.spec import Clutter
-from sim.variants import variant_xml
 
 Q0 = np.zeros(4)
 
@@ -21,7 +21,7 @@ def _box(pos, size) -> Clutter:
 
 def test_visible_mask_is_the_segmentation_render_without_an_occluder(arm32):
     arm64 = ArmSimulator(resolution=64)
-    r = SceneRenderer(variant_xml("intact"), arm64.camera, 64, 64, [], mask_size=64)
+    r = SceneRenderer(robot_xml(), arm64.camera, 64, 64, [], mask_size=64)
     out = r.render(Q0, SceneSpec())
     truth = arm64.render(Q0).robot_mask
     assert truth.sum() > 50
@@ -59,7 +59,7 @@ def test_an_occluder_behind_the_arm_changes_nothing(renderer):
 
 
 def test_every_effect_off_is_the_white_wall_render(arm32):
-    r = SceneRenderer(variant_xml("intact"), arm32.camera, 32, 32, [], mask_size=32)
+    r = SceneRenderer(robot_xml(), arm32.camera, 32, 32, [], mask_size=32)
     rng = np.random.default_rng(0)
     for q in arm32.sample_valid_poses(4, 5):
         frame = r.scene_frame(arm32.surface_points(q, 50, 0), 0.27)
@@ -132,33 +132,20 @@ def test_bad_ranges_fail_naming_the_key(key, value, match):
         SceneRanges.from_config({key: value})
 
 
-def _names(renderer: SceneRenderer, ids: np.ndarray) -> np.ndarray:
-    return np.array([renderer.model.geom(int(i)).name if i >= 0 else "" for i in ids.ravel()]).reshape(ids.shape)
-
-
-def test_drawing_the_scene_front_to_back_changes_no_pixel(arm32, textures):
-    """The scene parts after the robot, nearest first (cheaper: hidden fragments fail the depth test before
-    they are shaded) give the same image, ids and depth as the planes-first order of earlier versions."""
-    make = lambda mask, order: SceneRenderer(variant_xml("intact"), arm32.camera, 80, 64, textures,  # noqa: E731
-                                             texture_size=16, shadow_size=256, mask_size=mask, front_to_back=order)
-    pairs = [(make(mask, True), make(mask, False)) for mask in (64, 32)]
-    new = pairs[0][0]
-    assert int(new.moving_parts.max()) < int(np.flatnonzero(new.scene_geoms).min())  # the robot is drawn first
+def test_the_robot_is_drawn_before_the_scene_parts(arm32, textures):
+    """The scene parts come after the robot's geoms (cheaper: their hidden fragments fail the depth test before
+    they are shaded), nearest first, and every kind of part is seen in some frame."""
+    renderer = SceneRenderer(robot_xml(), arm32.camera, 80, 64, textures, texture_size=16,
+                             shadow_size=256, mask_size=32)
+    assert int(renderer.moving_parts.max()) < int(np.flatnonzero(renderer.scene_geoms).min())
     ranges = SceneRanges(clutter_behind=(3, 6), clutter_front=(1, 3), lights=(1, 3), backdrops=(1, 3)).checked()
     shown = set()
     for q in arm32.sample_valid_poses(3, 2):
         q = q.astype(np.float64)
-        frame = new.scene_frame(arm32.surface_points(q, 64, 0), 0.27)
+        frame = renderer.scene_frame(arm32.surface_points(q, 64, 0), 0.27)
         for seed in range(3):
-            spec = sample_scene(np.random.default_rng(seed), ranges, frame, 3, len(new.moving_parts))
-            for fast, old in pairs:
-                a, b = fast.render(q, spec), old.render(q, spec)
-                assert np.array_equal(a.rgb, b.rgb)
-                names = _names(fast, a.geom_id)
-                assert np.array_equal(names, _names(old, b.geom_id))
-                assert np.array_equal(a.depth, b.depth) and np.array_equal(a.robot, b.robot)
-                shown |= set(np.unique(names).tolist())
+            spec = sample_scene(np.random.default_rng(seed), ranges, frame, 3, len(renderer.moving_parts))
+            ids = renderer.render(q, spec).geom_id
+            shown |= {renderer.model.geom(int(i)).name for i in np.unique(ids) if i >= 0}
     assert {"scene_table", "scene_backdrop_0"} <= shown and any(n.startswith("scene_box") for n in shown), shown
-    for pair in pairs:
-        for r in pair:
-            r.close()
+    renderer.close()

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from sim import DEFAULT_CAMERA, ArmSimulator, CameraSpec
-from sim.variants import ARM_XML
+from sim.robot import ARM_XML
 
 
 def _ffksm_rays_before(n: int) -> tuple[np.ndarray, np.ndarray]:

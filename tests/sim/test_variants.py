@@ -1,10 +1,11 @@
 import math
-import xml.etree.ElementTree as ET
 
+import mujoco
 import numpy as np
 import pytest
 
-from sim import VARIANTS, WORKSPACE_RADIUS, ArmSimulator, source_fingerprint, variant_xml
+from sim import VARIANTS, WORKSPACE_RADIUS, ArmSimulator, source_fingerprint
+from sim.robot import RobotOptions, robot_xml
 
 REST = np.zeros(4)
 BENT = math.radians(30)
@@ -28,12 +29,14 @@ def test_unknown_variant_lists_allowed():
 
 
 def test_variants_are_edits_of_one_source():
-    intact = ET.fromstring(variant_xml("intact"))
+    """Every variant is the project's arm with one link edited: the same joints and camera, other geometry."""
+    intact = mujoco.MjModel.from_xml_string(robot_xml())
     for v in VARIANTS[1:]:
-        root = ET.fromstring(variant_xml(v))
-        # Same joints and camera; only link geometry differs.
-        assert [j.get("name") for j in root.iter("joint")] == [j.get("name") for j in intact.iter("joint")]
-        assert root.find(".//camera").attrib == intact.find(".//camera").attrib
+        model = mujoco.MjModel.from_xml_string(robot_xml(RobotOptions(variant=v)))
+        assert [model.joint(j).name for j in range(model.njnt)] == [intact.joint(j).name for j in range(intact.njnt)]
+        np.testing.assert_allclose(model.cam_pos, intact.cam_pos)
+        np.testing.assert_allclose(model.cam_quat, intact.cam_quat, atol=1e-9)
+        assert model.ngeom != intact.ngeom or not np.allclose(model.geom_size, intact.geom_size), v
 
 
 def test_source_fingerprint_is_stable():

@@ -1,4 +1,3 @@
-# denoise=auto's salt-and-pepper filter with denoise/sp=median: the plain 3x3 median (as denoise=median).
-_target_: selfmodel.denoise.median.Median
-kernel_size: 3
-tuned_path: null
+# denoise=auto's salt-and-pepper filter with denoise/sp=median: denoise=median's plain 3x3 median.
+defaults:
+  - /denoise/median@_here_

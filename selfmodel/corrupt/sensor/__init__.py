@@ -1,4 +1,4 @@
-"""A real camera's optics and sensor, applied to rendered frames (issue 15).
+"""A real camera's optics and sensor, applied to rendered frames.
 
 - :mod:`selfmodel.corrupt.sensor.effects`: each effect as a pure function on (B, C, H, W) images plus an ``nn.Module``
   (exposure, white balance, vignetting, defocus, motion blur, Poisson–Gaussian noise, tone curve, JPEG, crop,

@@ -104,7 +104,7 @@ def run(argv: list[str]) -> dict:
 
 def run_config(cfg: DictConfig, opts: dict, choices: dict[str, str], overrides: list[str]) -> dict:
     """Tune as the composed config says (see :func:`run`)."""
-    # issue 14: every value checked, by its full key, before any work (the command's own keys are known)
+    # every value checked, by its full key, before any work (the command's own keys are known)
     check_values(cfg, extra_top_level={*OPTIONS, "out"})
     name, noise = choices.get("denoise", "none"), choices.get("noise", "none")
     if name == "none":
