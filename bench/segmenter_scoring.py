@@ -12,7 +12,7 @@ Times what ``python evaluate.py model=segmenter ckpt_path=CKPT data=labelled dat
   turns batch by batch in this process, so a change of the machine's load hits them alike; with the largest
   logit difference and the number of pixels whose mask flips;
 - the scores: torchmetrics' IoU and F1 (over the folder, then again over each family's frames)
-  against per-frame confusion counts summed per family (:mod:`selfmodel.segment.scores`), on the same masks;
+  against per-frame confusion counts summed per family (:mod:`selfmodel.metrics.mask`), on the same masks;
 - the whole command as a user runs it, in this checkout and, with ``--baseline``, in another one (e.g. main
   before the change), alternating, ``--repeats`` times each; then the largest difference between the
   ``test/...`` metrics the two wrote, and how many of ``segmentation.csv`` and the picture grids are the same
@@ -43,10 +43,10 @@ from rich.table import Table  # noqa: E402
 from torchmetrics.classification import BinaryF1Score, BinaryJaccardIndex  # noqa: E402
 
 from selfmodel.data.labelled import LabelledDataModule, read_labelled  # noqa: E402
+from selfmodel.metrics.mask import confusion_counts, iou_f1  # noqa: E402
 from selfmodel.segment.inference import InferenceSegmenterNet  # noqa: E402
 from selfmodel.segment.learned import load_segmenter_net  # noqa: E402
 from selfmodel.segment.net import logits_to_mask  # noqa: E402
-from selfmodel.segment.scores import confusion_counts, iou_f1  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -2,8 +2,9 @@
 
 :func:`score_segmenters` runs several segmenters over one dataloader (after an optional denoiser);
 :func:`score_segmenter_groups` also scores groups of its frames (a labelled folder's families) in the same pass,
-from per-frame confusion counts (:mod:`selfmodel.segment.scores`). The learned segmenter is scored in its
-inference form (:func:`scoring_segmenter`, :mod:`selfmodel.segment.inference`).
+from per-frame confusion counts (:mod:`selfmodel.metrics.mask`; a set with no arm anywhere and none found
+scores 1). The learned segmenter is scored in its inference form (:func:`scoring_segmenter`,
+:mod:`selfmodel.segment.inference`).
 :func:`evaluate_segmenter` is what ``train.py`` / ``evaluate.py model=segmenter`` call: it scores the learned
 segmenter and FFKSM's colour threshold on the configured test data and on a grid of held-out
 (background x corruption) conditions, and writes a Table-I-like table (CSV + markdown) and picture grids.
@@ -26,10 +27,10 @@ from torch.utils.data import DataLoader, Subset
 from selfmodel.base.atomic import atomic_write_text
 from selfmodel.base.finite import guard_stage
 from selfmodel.data.dataset import CompositedDataset
+from selfmodel.metrics.mask import confusion_counts, iou_f1
 from selfmodel.segment.color import ColorThresholdSegmenter
 from selfmodel.segment.inference import AtThreads, InferenceSegmenter
 from selfmodel.segment.net import SegmenterNet
-from selfmodel.segment.scores import confusion_counts, iou_f1
 from selfmodel.segment.visualize import save_segmentation_grid
 
 

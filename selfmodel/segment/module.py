@@ -15,8 +15,8 @@ from __future__ import annotations
 import lightning as L
 import torch
 import torch.nn.functional as F
-from torchmetrics.classification import BinaryF1Score, BinaryJaccardIndex
 
+from selfmodel.metrics.mask import confusion_counts, iou_f1
 from selfmodel.segment.net import NET_KEYS, OPTIONAL_NET_KEYS, SegmenterNet, logits_to_mask, net_kwargs
 from selfmodel.training.schedule import adam_with_budget_decay, budget_progress
 
@@ -121,7 +121,7 @@ class SegmenterModule(L.LightningModule):
             raise ValueError(f"decay_steps must be >= 1 or null, got {decay_steps}")
         self.save_hyperparameters()
         self.net = SegmenterNet(**net_kwargs(self.hparams))
-        self.val_iou, self.val_f1 = BinaryJaccardIndex(), BinaryF1Score()
+        self._val_counts: list[torch.Tensor] = []  # per-frame tp, fp, fn of the validation epoch
         self._input_denoiser: torch.nn.Module | None = None
         self._denoise_fraction = 1.0
 
@@ -204,14 +204,19 @@ class SegmenterModule(L.LightningModule):
         batch = self.prepare_batch(batch)
         logits = self.net(batch["image"], self._reference(batch))
         loss = self._loss(logits, batch["mask"])
-        pred = logits_to_mask(logits).flatten()
-        target = batch["mask"].flatten().long()
-        self.val_iou.update(pred, target)
-        self.val_f1.update(pred, target)
-        n = batch["image"].shape[0]
-        self.log("val/loss", loss, batch_size=n)
-        self.log("val/iou", self.val_iou, prog_bar=True, batch_size=n)
-        self.log("val/f1", self.val_f1, batch_size=n)
+        pred = logits_to_mask(logits)
+        self._val_counts.append(confusion_counts(pred.reshape(len(pred), -1), batch["mask"].reshape(len(pred), -1)))
+        self.log("val/loss", loss, batch_size=batch["image"].shape[0])
+
+    def on_validation_epoch_start(self) -> None:
+        self._val_counts = []
+
+    def on_validation_epoch_end(self) -> None:
+        if not self._val_counts:
+            return
+        iou, f1 = iou_f1(torch.cat(self._val_counts))
+        self.log("val/iou", iou, prog_bar=True)
+        self.log("val/f1", f1)
 
     def configure_optimizers(self):
         hp = self.hparams

@@ -10,8 +10,8 @@ from torch.utils.data import DataLoader, Subset
 from torchmetrics.classification import BinaryF1Score, BinaryJaccardIndex
 
 from selfmodel.data.labelled import LabelledDataModule, write_labelled
+from selfmodel.metrics.mask import confusion_counts, iou_f1
 from selfmodel.segment.evaluate import evaluate_segmenter, score_segmenter_groups, score_segmenters
-from selfmodel.segment.scores import confusion_counts, iou_f1
 from tests.segment.synthetic import synthetic_arm
 
 
@@ -26,8 +26,8 @@ def test_counts_and_scores_known_answer():
     assert counts.tolist() == [[2, 1, 1], [0, 0, 1]]
     iou, f1 = iou_f1(counts)  # tp 2, fp 1, fn 2
     assert iou == pytest.approx(2 / 5) and f1 == pytest.approx(4 / 7)
-    assert iou_f1(counts[1]) == (0.0, 0.0)
-    assert iou_f1(torch.zeros(1, 3, dtype=torch.long)) == (0.0, 0.0)  # nothing anywhere: 0, as torchmetrics
+    assert iou_f1(counts[1]) == (0.0, 0.0)  # an arm missed entirely
+    assert iou_f1(torch.zeros(1, 3, dtype=torch.long)) == (1.0, 1.0)  # no arm and none found: perfect
     with pytest.raises(ValueError, match="must be"):
         confusion_counts(pred, target[:, :, :1])
 
@@ -38,7 +38,8 @@ def test_the_same_numbers_as_torchmetrics_to_the_bit(seed):
     pred = (torch.rand(40, 1, 30, 30, generator=g) < 0.3).float()
     target = (torch.rand(40, 1, 30, 30, generator=g) < 0.1).float()
     counts = torch.cat([confusion_counts(pred[i : i + 7], target[i : i + 7]) for i in range(0, 40, 7)])
-    iou, f1 = BinaryJaccardIndex(validate_args=False), BinaryF1Score(validate_args=False)
+    iou = BinaryJaccardIndex(validate_args=False, zero_division=1.0)
+    f1 = BinaryF1Score(validate_args=False, zero_division=1.0)
     for i in range(0, 40, 7):
         iou.update(pred[i : i + 7].flatten(), target[i : i + 7].flatten().long())
         f1.update(pred[i : i + 7].flatten(), target[i : i + 7].flatten().long())
