@@ -204,6 +204,7 @@ class FakeDynamixelBus:
         self.drop_replies: dict[int | None, int] = {}  # ID (None: any): how many next status packets are lost
         self.errors_by_id: dict[int, list[int]] = {}  # ID: [error number, how many next status packets]
         self.vanished = False
+        self.vanish_at: int | None = None  # packet count after which the port disappears
         self.packets: list[p.Packet] = []
         self.packet_times: list[float] = []
         self._lock = threading.Lock()
@@ -276,8 +277,13 @@ class FakeDynamixelBus:
         with self._lock:
             self.servos[dxl_id].dead = True
 
-    def vanish(self) -> None:
-        """The port disappears, as when the U2D2 is unplugged: the pty's master side closes."""
+    def vanish(self, after_packets: int = 0) -> None:
+        """The port disappears, as when the U2D2 is unplugged: the pty's master side closes, now or once
+        ``after_packets`` more instruction packets were served."""
+        if after_packets > 0:
+            with self._lock:
+                self.vanish_at = len(self.packets) + after_packets
+            return
         self._stop.set()
         self._thread.join(timeout=2.0)
         with self._lock:
@@ -322,6 +328,11 @@ class FakeDynamixelBus:
                     reply = b"" if self.silent else self._handle(packet)
                 if reply:
                     os.write(self._master, reply)
+                if self.vanish_at is not None and len(self.packets) >= self.vanish_at:
+                    with self._lock:
+                        self.vanished = True
+                    os.close(self._master)
+                    return
 
     @staticmethod
     def _take(counts: dict, key: object) -> bool:
