@@ -20,7 +20,8 @@ from hardware.config import DEFAULT_LIMITS, TICKS_PER_REV, ArmConfig
 
 
 def measure_offsets(config: ArmConfig, samples: int = 5) -> list[int]:
-    """Offsets (ticks) that make the arm's current pose read as q = 0, averaged over ``samples`` reads."""
+    """Offsets (ticks) that make the arm's current pose read as q = 0, averaged over ``samples`` measurements
+    (each of two agreeing reads: a glitch is read again, never averaged in)."""
     if samples < 1:
         raise ValueError(f"samples = {samples}; must be >= 1")
     n = config.n_joints
@@ -29,7 +30,7 @@ def measure_offsets(config: ArmConfig, samples: int = 5) -> list[int]:
                               rest=(0.0,) * n)
     with DynamixelBus(raw, check=False) as bus:
         bus.disable_torque()
-        q = np.mean([bus.read_positions() for _ in range(samples)], axis=0)
+        q = np.mean([bus.measure(None) for _ in range(samples)], axis=0)
     return [int(round(v * TICKS_PER_REV / (2 * math.pi))) for v in q]
 
 

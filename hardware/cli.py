@@ -7,9 +7,10 @@ arm, camera and recording settings of ``xl330.yaml``) with Hydra's override gram
 API is used instead of ``@hydra.main`` so that a command writes no output folder or log file next to a
 recording.
 
-A user or hardware error (a bad value, a missing serial port or camera, a silent bus, a servo fault, a joint
-that would not settle) ends the command with one line on stderr, ``error: ...``, and exit code 2, no
-traceback; torque is already off by then. A bug still shows its traceback.
+A user or hardware error (a bad value, a missing serial port or camera, a silent or dead servo, a lost port, a
+servo fault, a joint that would not settle or follow) ends the command with one line on stderr, ``error:
+...``, and exit code 2, no traceback; torque-off was tried on every servo by then, and the line names any servo
+it did not reach. A bug still shows its traceback.
 """
 
 from __future__ import annotations
@@ -31,7 +32,10 @@ ALIASES = {"--sim": "source=sim"}
 
 
 class StoppedError(RuntimeError):
-    """A command stopped on purpose, e.g. a recording at a servo fault; the message says why and what next."""
+    """A command stopped on purpose, e.g. a recording at a servo fault; the message says why, what next, and
+    what torque-off did (``torque_reported``)."""
+
+    torque_reported = False
 
 
 HARDWARE_ERRORS = (BusError, StoppedError, ConnectionError, TimeoutError, EOFError, OSError)
@@ -84,7 +88,10 @@ def run_command(
         print("interrupted (torque is off); run the same command again to resume a recording", file=sys.stderr)
         sys.exit(130)
     except Exception as err:  # noqa: BLE001 - sorted into user/hardware errors and bugs below
-        line = error_line(err)  # the project's one error style (selfmodel.commands) for Hydra and user errors
+        if isinstance(err, (BusError, StoppedError)):  # its own message, not one of the errors it was raised from
+            line = one_line(err)
+        else:
+            line = error_line(err)  # the project's one error style (selfmodel.commands) for Hydra and user errors
         if line is None and isinstance(err, HARDWARE_ERRORS):
             line = one_line(err)
         if line is None:

@@ -21,6 +21,7 @@ import numpy as np
 TICKS_PER_REV = 4096
 CENTER_TICK = 2048
 MAX_TICK = 4095
+RAD_PER_TICK = 2 * math.pi / TICKS_PER_REV
 BAUDRATES = (9600, 57600, 115200, 1_000_000, 2_000_000, 3_000_000, 4_000_000)
 DEFAULT_LIMITS = ((-math.pi / 2, math.pi / 2),) * 4
 PER_SERVO_KEYS = ("joint_names", "offsets", "directions", "limits", "rest")  # one entry per servo of arm.ids
@@ -48,6 +49,8 @@ class ArmConfig:
     max_velocity: float | tuple[float, ...] = 1.5  # rad/s, one for all joints or one per joint (~86 deg/s)
     max_acceleration: float | tuple[float, ...] = 6.0  # rad/s^2, one for all joints or one per joint
     command_period: float = 0.02  # s between interpolated goals on the wire
+    following_error: float = 0.3  # rad a joint may be from the goal on the wire; farther, and not catching up: stop
+    read_tolerance: float = 0.05  # rad two position reads of a resting joint agree within (plus its speed limit × dt)
 
     def __post_init__(self) -> None:
         n = len(self.ids)
@@ -81,6 +84,16 @@ class ArmConfig:
         self._check_per_joint("max_acceleration", MAX_ACCELERATION, "rad/s^2", "")
         if not 0.001 <= self.command_period <= 0.5:
             raise ValueError(f"arm.command_period = {self.command_period} s; allowed: [0.001, 0.5]")
+        if not 0 < self.read_tolerance <= 0.5:
+            raise ValueError(f"arm.read_tolerance = {self.read_tolerance} rad; allowed: (0, 0.5]")
+        step = float(self.velocity_limits.max()) * self.command_period  # the largest change of one goal
+        if not 1.5 * step <= self.following_error <= math.pi:
+            raise ValueError(
+                f"arm.following_error = {self.following_error} rad; allowed: [{1.5 * step:.4g}, pi]: at least 1.5 "
+                f"goal steps (arm.max_velocity {step / self.command_period:g} rad/s × arm.command_period "
+                f"{self.command_period} s = {step:.4g} rad), or a joint that follows would count as stalled; raise "
+                "it or lower arm.max_velocity or arm.command_period"
+            )
         for j, (lo, hi) in enumerate(self.limits):
             if not lo < hi:
                 raise ValueError(f"arm.limits[{j}] ({self.joint_names[j]}) = [{lo}, {hi}]; need low < high (radians)")
@@ -179,6 +192,9 @@ class ArmConfig:
                 kw[key] = _numbers(key, value, float)
             elif value is not None:
                 kw[key] = _number(key, value, float)
+        for key in ("following_error", "read_tolerance"):
+            if key in kw:
+                kw[key] = _number(key, kw[key], float)
         return cls(**kw)
 
 

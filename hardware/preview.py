@@ -153,20 +153,17 @@ def run(cfg: DictConfig) -> list[PreviewRow]:
     poses = [rest] + [pose_for_index(int(cfg.record.seed), i, bus.limits, pose_ok) for i in range(int(pv.poses) - 1)]
     crop = bool(cfg.camera.get("crop", True)) and not sim
     rows: list[PreviewRow] = []
-    with bus, camera:
+    with bus, camera:  # torque off when the block ends, either way (on a failure the bus names what it missed)
         bus.enable_torque()
-        try:
-            for goal in [*poses, rest]:
-                bus.move_to(goal, is_valid, via=rest, max_velocity=float(pv.max_velocity))
-                q = bus.wait_until_settled()
-                if len(rows) == len(poses):
-                    break  # back at rest
-                rows.append(preview_row(camera.read_full(), q, simulator, calib, resolution, crop,
-                                        float(pv.mask_threshold), segmenter, int(pv.points)))
-                print(f"pose {len(rows)}: q = {np.round(q, 3).tolist()} rad, "
-                      f"silhouette on the colour mask {rows[-1].on_mask:.0%}")
-        finally:
-            bus.disable_torque()
+        for goal in [*poses, rest]:
+            bus.move_to(goal, is_valid, via=rest, max_velocity=float(pv.max_velocity))
+            q = bus.wait_until_settled()
+            if len(rows) == len(poses):
+                break  # back at rest
+            rows.append(preview_row(camera.read_full(), q, simulator, calib, resolution, crop,
+                                    float(pv.mask_threshold), segmenter, int(pv.points)))
+            print(f"pose {len(rows)}: q = {np.round(q, 3).tolist()} rad, "
+                  f"silhouette on the colour mask {rows[-1].on_mask:.0%}")
     ok, png = cv2.imencode(".png", contact_sheet(rows))
     atomic_write_bytes(out, png.tobytes())
     print(f"{out}: contact sheet of {len(rows)} poses (image + silhouette, colour mask, learned mask)")

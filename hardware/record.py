@@ -11,10 +11,14 @@ Any number of servos: one entry per servo in ``arm.ids`` and the other per-servo
 URDF/MJCF as ``robot=PATH`` for the collision check and ``--sim`` (its moving joints are the servos, in order);
 ``record.base_in_mask`` goes into the manifest, so that ``data=recorded`` knows whether the masks hold the base.
 
-A servo fault stops the recording at once with one line naming the servo, the fault and what to do; a frame
-whose joints did not settle is never recorded unless ``record.allow_unsettled=true``. Every frame recorded
-before stays as it is. Settings: ``conf/hardware/record.yaml`` (+ ``xl330.yaml``), Hydra overrides such as
-``arm.port=/dev/ttyUSB1 camera.source=1 record.seed=3``.
+The angles stored with a frame are measured, never a single read taken on trust: two reads in a row within
+``arm.settle_tol`` of the goal (:meth:`~hardware.servo.ServoBus.wait_until_settled`), again after
+``record.settle_delay``. A servo fault, a bus failure (a dead servo, corrupt replies, a lost port) or a joint
+that stops following its goal stops the recording at once with one line naming the servo, its joint, what to
+do and whether torque-off reached every servo; a frame whose joints did not settle is never recorded unless
+``record.allow_unsettled=true``. Every frame recorded before stays as it is. Settings:
+``conf/hardware/record.yaml`` (+ ``xl330.yaml``), Hydra overrides such as ``arm.port=/dev/ttyUSB1
+camera.source=1 record.seed=3``.
 """
 
 from __future__ import annotations
@@ -33,9 +37,10 @@ from hardware.bus import DynamixelBus
 from hardware.camera import open_camera
 from hardware.cli import StoppedError, as_dict, run_command
 from hardware.config import ArmConfig
+from hardware.faults import BusError, TorqueOffError, describe
 from hardware.motion import move_duration, path_is_valid, plan
 from hardware.recording import RecordingWriter
-from hardware.servo import ServoBus, ServoFaultError, SettleTimeoutError
+from hardware.servo import ServoBus, SettleTimeoutError
 from hardware.sim_arm import SimArmBus
 from sim.arm import ArmSimulator
 from sim.robot import RobotOptions, robot_spec
@@ -96,6 +101,34 @@ def estimate_seconds(
     return motion, n_frames * (motion + per_frame_s)
 
 
+def settled_angles(bus: ServoBus, settle_delay: float, allow_unsettled: bool) -> tuple[np.ndarray, bool]:
+    """(angles to record (n,) rad, whether the joints settled) once a move has ended.
+
+    Settled: two reads in a row within ``arm.settle_tol`` of the goal, and again after ``settle_delay`` s (on
+    the bus's clock). Not settled within ``arm.settle_timeout``: :class:`SettleTimeoutError`, or with
+    ``allow_unsettled`` two agreeing reads within ``arm.following_error`` of the goal.
+    """
+    try:
+        q = bus.wait_until_settled()
+        if settle_delay > 0:
+            bus._sleep(settle_delay)
+            q = bus.wait_until_settled()
+        return q, True
+    except SettleTimeoutError:
+        if not allow_unsettled:
+            raise
+        return bus.measure(bus.goal, confirm=True), False
+
+
+def torque_off(bus: ServoBus) -> TorqueOffError | None:
+    """Torque off on every servo; the servos it did not reach, or None."""
+    try:
+        bus.disable_torque()
+    except TorqueOffError as off:
+        return off
+    return None
+
+
 @dataclass
 class RecordSummary:
     start: int  # frames already in the recording before this session
@@ -127,9 +160,11 @@ def record(
     """Record frames ``len(writer) .. n_frames - 1``; torque is off when this returns or raises.
 
     ``settle_delay`` (s, on the bus's clock) lets vibrations die down after settling; ``min_frame_interval``
-    (s, wall clock) paces the recording, e.g. to keep the servos cool. A servo fault or (unless
-    ``allow_unsettled``) a settle timeout raises :class:`~hardware.cli.StoppedError` naming the frame;
-    nothing is written for that frame and every earlier one is kept.
+    (s, wall clock) paces the recording, e.g. to keep the servos cool. Any failure of the bus (a servo fault,
+    a silent or dead servo, a lost port, a joint that does not follow) or, unless ``allow_unsettled``, a
+    settle timeout raises :class:`~hardware.cli.StoppedError` naming the frame and what torque-off did
+    (``torque_reported``); nothing is written for that frame and every earlier one is kept. Any other
+    exception is raised as it is once torque is off (as a StoppedError when torque-off missed a servo).
     """
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
@@ -142,7 +177,6 @@ def record(
     t0 = time.monotonic()
     columns = (TextColumn("[bold]recording"), BarColumn(), MofNCompleteColumn(),
                TextColumn("{task.fields[fps]:.1f} frames/s"), TimeRemainingColumn())
-    completed = False
     i = start
     try:
         bus.enable_torque()
@@ -152,16 +186,8 @@ def record(
                 tick = time.monotonic()
                 goal = pose_for_index(seed, i, bus.limits, pose_ok)
                 bus.move_to(goal, is_valid, via=rest)
-                try:
-                    q = bus.wait_until_settled()
-                except SettleTimeoutError:
-                    if not allow_unsettled:
-                        raise
-                    unsettled += 1
-                    q = bus.read_positions()
-                if settle_delay > 0:
-                    bus._sleep(settle_delay)
-                    q = bus.read_positions()
+                q, settled = settled_angles(bus, settle_delay, allow_unsettled)
+                unsettled += not settled
                 frame = camera.read()
                 writer.append(q, goal, frame, max(time.time(), writer.last_timestamp + 1e-6))
                 errors.append(float(np.abs(q - goal).max()))
@@ -177,20 +203,22 @@ def record(
             bus.wait_until_settled()
         except SettleTimeoutError:
             warnings.warn("arm did not reach the rest pose before torque off", stacklevel=2)
-        completed = True
-    except (ServoFaultError, SettleTimeoutError) as err:
-        hint = "" if isinstance(err, ServoFaultError) else (
+    except BaseException as err:
+        off = torque_off(bus)
+        hardware = isinstance(err, (BusError, SettleTimeoutError))
+        if off is None and not hardware:
+            raise  # not the arm's doing (the camera, Ctrl-C, a bug), and torque is off
+        hint = "" if not isinstance(err, SettleTimeoutError) else (
             "; check for an obstruction, or set record.allow_unsettled=true to record such frames anyway"
         )
-        raise StoppedError(
-            f"recording {writer.path} stopped at frame {i} ({len(writer)} frames kept, torque off): {err}{hint}"
-        ) from err
-    finally:
-        try:
-            bus.disable_torque()
-        except Exception:
-            if completed:
-                raise  # otherwise the recording's own error is the one to see
+        kept = f"{len(writer)} frames kept" + (", torque off" if off is None else "")
+        stopped = StoppedError(
+            f"recording {writer.path} stopped at frame {i} ({kept}): {describe(err)}{hint}"
+            + ("" if off is None else f"; {off}")
+        )
+        stopped.torque_reported = True
+        raise stopped from err
+    bus.disable_torque()  # a recording that ran through: a servo torque-off does not reach is an error
     return RecordSummary(
         start=start, recorded=len(writer) - start, total=len(writer), elapsed_s=time.monotonic() - t0,
         unsettled=unsettled, max_error=max(errors, default=0.0),

@@ -9,7 +9,8 @@ A recording is a folder::
 
 Frame i is written atomically (temporary file, fsync, rename) *before* row i is appended and fsynced, so a
 row never exists without its frame. A killed recorder leaves at most a truncated last line and an orphan
-frame or temporary file; :class:`RecordingWriter` repairs both when it resumes. :func:`read_recording`
+frame or temporary file; :class:`RecordingWriter` repairs both when it resumes, and refuses to append a row that
+the reader would refuse. :func:`read_recording`
 refuses anything else with a one-line error naming the file: besides a damaged table or a missing frame, a
 measured or commanded angle outside the manifest's ``arm.limits`` (by more than :data:`ANGLE_TOLERANCE`; the
 simulated arm's ±π/2 for a manifest without them, i.e. not written by ``hardware.record``) and a
@@ -232,9 +233,9 @@ def _parse_rows(file: Path, n_joints: int) -> tuple[np.ndarray, bool]:
     return np.asarray(rows, np.float64).reshape(-1, len(expected)), False
 
 
-def _check_values(path: Path, manifest: dict[str, Any], rows: np.ndarray, n: int) -> None:
-    """Angles inside the manifest's arm.limits (within ANGLE_TOLERANCE), timestamps strictly increasing."""
-    file = path / JOINTS
+def angle_limits(path: Path, manifest: dict[str, Any], n: int) -> np.ndarray:
+    """(n, 2) rad that every stored angle must lie in (give or take ANGLE_TOLERANCE): the manifest's arm.limits,
+    or the simulated arm's joint range for a manifest without them."""
     limits = (manifest.get("arm") or {}).get("limits")
     if limits is None:  # not made by hardware.record: the simulated arm's joint range
         limits = [[-SIM_JOINT_LIMIT, SIM_JOINT_LIMIT]] * n
@@ -246,16 +247,27 @@ def _check_values(path: Path, manifest: dict[str, Any], rows: np.ndarray, n: int
         raise ValueError(
             f"{path / MANIFEST} has arm.limits {limits!r}; need {n} [low, high] pairs in radians to check the angles"
         )
+    return lim
+
+
+def _outside(where: str, manifest: dict[str, Any], lim: np.ndarray, name: str, q: np.ndarray) -> None:
+    """ValueError naming ``where`` (a file and line, or a row) for the first of ``q`` (N, n) outside ``lim``."""
+    outside = (q < lim[:, 0] - ANGLE_TOLERANCE) | (q > lim[:, 1] + ANGLE_TOLERANCE)
+    if outside.any():
+        i, j = (int(v) for v in np.argwhere(outside)[0])
+        raise ValueError(
+            f"{where.format(line=i + 2)}: {name} angle of joint {j} ({manifest['joint_names'][j]}) = {q[i, j]:.4f} "
+            f"rad is outside arm.limits [{lim[j, 0]:.4f}, {lim[j, 1]:.4f}] of {MANIFEST} (tolerance "
+            f"{ANGLE_TOLERANCE} rad): wrong calibration or a corrupt table"
+        )
+
+
+def _check_values(path: Path, manifest: dict[str, Any], rows: np.ndarray, n: int) -> None:
+    """Angles inside the manifest's arm.limits (within ANGLE_TOLERANCE), timestamps strictly increasing."""
+    file = path / JOINTS
+    lim = angle_limits(path, manifest, n)
     for name, cols in (("measured", slice(1, 1 + n)), ("commanded", slice(1 + n, 1 + 2 * n))):
-        q = rows[:, cols]
-        outside = (q < lim[:, 0] - ANGLE_TOLERANCE) | (q > lim[:, 1] + ANGLE_TOLERANCE)
-        if outside.any():
-            i, j = (int(v) for v in np.argwhere(outside)[0])
-            raise ValueError(
-                f"{file} line {i + 2}: {name} angle of joint {j} ({manifest['joint_names'][j]}) = {q[i, j]:.4f} rad "
-                f"is outside arm.limits [{lim[j, 0]:.4f}, {lim[j, 1]:.4f}] of {MANIFEST} (tolerance "
-                f"{ANGLE_TOLERANCE} rad): wrong calibration or a corrupt table"
-            )
+        _outside(f"{file} line {{line}}", manifest, lim, name, rows[:, cols])
     ts = rows[:, -1]
     back = np.flatnonzero(np.diff(ts) <= 0)
     if len(back):
@@ -328,6 +340,7 @@ class RecordingWriter:
             self.manifest = {**_plain(new), "sessions": []}
             atomic_write_bytes(self.path / JOINTS, (",".join(csv_header(self.n_joints)) + "\n").encode())
             self._count = 0
+        self._limits = angle_limits(self.path, self.manifest, self.n_joints)
         session["start_index"] = self._count
         self.manifest["sessions"] = [*self.manifest.get("sessions", []), session]
         atomic_write_json(self.path / MANIFEST, self.manifest)
@@ -357,7 +370,8 @@ class RecordingWriter:
         return self._count
 
     def append(self, q: np.ndarray, goal: np.ndarray, frame: np.ndarray, timestamp: float) -> int:
-        """Write the next frame, then its row; return its index."""
+        """Write the next frame, then its row; return its index. A row :func:`read_recording` would refuse (an
+        angle outside the limits, a timestamp that does not increase) is refused here, and nothing written."""
         q, goal = np.asarray(q, np.float64), np.asarray(goal, np.float64)
         if q.shape != (self.n_joints,) or goal.shape != (self.n_joints,):
             raise ValueError(f"q and goal must have shape ({self.n_joints},), got {q.shape} and {goal.shape}")
@@ -366,6 +380,9 @@ class RecordingWriter:
                 f"frame must be ({self.resolution}, {self.resolution}, 3) uint8, "
                 f"got {frame.shape} {frame.dtype}"
             )
+        for name, values in (("measured", q), ("commanded", goal)):
+            _outside(f"refusing row {self._count} of {self.path / JOINTS}", self.manifest, self._limits, name,
+                     values[None])
         if not float(f"{timestamp:.6f}") > self.last_timestamp:  # as stored: microseconds
             raise ValueError(
                 f"timestamp {timestamp:.6f} is not after the last row's {self.last_timestamp:.6f} "

@@ -1,10 +1,21 @@
-"""The servo-bus interface the recorder and the preview use, its errors, and limited, fault-checked motion.
+"""The servo-bus interface the recorder and the preview use, and limited, fault-checked motion.
 
-Safety rules every implementation follows: a goal outside the configured limits is refused before anything
-is sent; moves go through :meth:`ServoBus.move_to`, which interpolates them within ``arm.max_velocity`` and
-``arm.max_acceleration`` along a collision-free path and polls for faults; a servo that shut itself down
-raises :class:`ServoFaultError` (which servo, which fault, what to do); a joint that does not reach its goal
-raises :class:`SettleTimeoutError` after the hardware errors were read. Implementations:
+Safety rules every implementation follows:
+
+- every goal on the wire lies on a checked path: torque goes on holding the joints where two agreeing reads
+  put them (:meth:`ServoBus.enable_torque`, refused with torque off when a joint is outside ``arm.limits``),
+  and every later goal is inside the limits and at most one speed-limited step from the goal before it
+  (:meth:`ServoBus.write_goals`); moves go through :meth:`ServoBus.move_to`, which interpolates them within
+  ``arm.max_velocity`` and ``arm.max_acceleration`` along a collision-free path;
+- a position read is used only once plausible (:meth:`ServoBus.measure`, the rules of
+  :mod:`hardware.readings`): a glitch is read again, one that persists is a named fault;
+- no goal is sent farther than ``arm.following_error`` from where the joint was last measured: a joint that
+  falls that far behind is waited for, sending nothing, and stops the move (:class:`FollowingError`) once it no
+  longer moves towards its goal (a silent stall);
+- a servo that shut itself down raises :class:`ServoFaultError`, a joint that does not reach its goal raises
+  :class:`SettleTimeoutError`, both after the hardware errors were read.
+
+The errors themselves (which servo, which joint, what to do) are :mod:`hardware.faults`'. Implementations:
 :class:`hardware.bus.DynamixelBus` (the real XL330 arm) and :class:`hardware.sim_arm.SimArmBus` (MuJoCo).
 """
 
@@ -16,41 +27,23 @@ from collections.abc import Callable
 
 import numpy as np
 
-from hardware import protocol as p
-from hardware.config import ArmConfig, check_within_limits
+from hardware.config import RAD_PER_TICK, ArmConfig, check_within_limits
+from hardware.faults import (
+    BusError,
+    BusTimeoutError,
+    FollowingError,
+    ImplausibleReadError,
+    OutOfLimitsError,
+    ServoError,
+    ServoFaultError,
+    one_or_all,
+)
 from hardware.motion import interpolate, plan
+from hardware.readings import PositionReads
 
-FOLLOWING_ERROR = 0.3  # rad behind the goal sent 0.25 s earlier: reason to read the hardware error status
-FAULT_ADVICE = {
-    p.HW_OVERLOAD: "free the joint (a jam, a cable, a collision) and lower arm.max_acceleration or the load",
-    p.HW_OVERHEATING: "let the servo cool down and pace the recording (record.min_frame_interval)",
-    p.HW_INPUT_VOLTAGE: "check the 5 V supply and its cable (3.7-6 V at the servo)",
-    p.HW_ELECTRICAL_SHOCK: "check the wiring and the supply for a short",
-    p.HW_ENCODER: "check the servo (an encoder error that returns after a reboot means a broken servo)",
-}
-
-
-
-class BusError(RuntimeError):
-    """The bus answered, but wrongly (corrupt packets after every retry, or a servo reported an error)."""
-
-
-class BusTimeoutError(BusError, TimeoutError):
-    """No answer: the servo is unpowered, unplugged, or has another ID or baud rate."""
-
-
-class ServoFaultError(BusError):
-    """A servo shut itself down (Hardware Error Status != 0): which one, why, and what to do."""
-
-    def __init__(self, dxl_id: int, joint: str, status: int) -> None:
-        self.dxl_id, self.joint, self.status = dxl_id, joint, status
-        advice = "; ".join(text for bit, text in FAULT_ADVICE.items() if status & bit) or "check the servo"
-        super().__init__(
-            f"servo ID {dxl_id} ({joint}) shut down: {p.describe_hardware_error(status)} (Hardware Error Status "
-            f"0x{status:02x}, address 70); its torque is off. What to do: {advice}; then power-cycle the arm or "
-            f"reboot the servo (python -m hardware.reboot ids=[{dxl_id}]) and run the same command again "
-            "(a recording resumes where it stopped)"
-        )
+__all__ = ["BusError", "BusTimeoutError", "ServoBus", "ServoFaultError", "SettleTimeoutError"]
+FAULT_POLL_S = 0.25  # a moving arm's positions (and so its faults) are read at least this often
+MIN_PROGRESS_TICKS = 2  # a lagging joint that moves less than this towards its goal between two reads stalled
 
 
 class SettleTimeoutError(TimeoutError):
@@ -71,32 +64,115 @@ class ServoBus(ABC):
 
     @property
     def goal(self) -> np.ndarray | None:
-        """The last goal sent, (n,) radians, or None."""
+        """The goal held: the last one sent while torque is on, (n,) radians, or None (torque off)."""
         return None if self._goal is None else self._goal.copy()
 
     @abstractmethod
-    def enable_torque(self) -> None: ...
+    def _torque_on(self) -> None:
+        """Torque on, every servo (its goal is already the hold pose)."""
 
     @abstractmethod
-    def disable_torque(self) -> None: ...
+    def _torque_off(self) -> None:
+        """Torque off, every servo."""
 
     @abstractmethod
     def read_positions(self) -> np.ndarray:
-        """Measured joint angles, (n,) float64 radians."""
+        """One raw read of the joint angles, (n,) float64 radians: use :meth:`measure` for a checked one."""
 
     @abstractmethod
     def _send_goals(self, q: np.ndarray) -> None:
         """Send already-checked goals (n,) radians to all joints at once."""
 
     def check_faults(self) -> None:  # noqa: B027 - a bus without fault reporting has nothing to check
-        """Raise :class:`ServoFaultError` if a servo reports a hardware error (nothing to check here)."""
+        """Raise :class:`ServoFaultError` (:class:`~hardware.faults.MultiServoError` for several) if a servo
+        reports a hardware error (nothing to check here)."""
+
+    def enable_torque(self) -> None:
+        """Torque on, holding where the joints are: Goal Position is first set to the measured pose (two
+        agreeing reads), so neither an old goal left in the register nor a glitched read can make the arm jump.
+
+        Raises :class:`~hardware.faults.OutOfLimitsError` (torque stays off, nothing sent) when a joint is
+        outside ``arm.limits``.
+        """
+        self._goal = None  # torque is off: an old goal says nothing about where the joints are now
+        hold = self.hold_pose()
+        self._send_goals(hold)
+        self._goal = hold
+        self._torque_on()
+
+    def disable_torque(self) -> None:
+        """Torque off on every servo; afterwards no goal is held."""
+        try:
+            self._torque_off()
+        finally:
+            self._goal = None
+
+    def hold_pose(self) -> np.ndarray:
+        """Where the joints are, (n,) rad, as a goal: two agreeing reads, inside ``arm.limits`` (half a tick of
+        quantisation allowed, and clipped away), else :class:`~hardware.faults.OutOfLimitsError` for each joint
+        outside."""
+        cfg = self.config
+        q = self.measure(None)
+        slack = RAD_PER_TICK / 2
+        outside = np.flatnonzero((q < self.limits[:, 0] - slack) | (q > self.limits[:, 1] + slack))
+        if len(outside):
+            raise one_or_all([OutOfLimitsError(cfg.ids[j], cfg.joint_names[j], int(j), float(q[j]),
+                                               tuple(self.limits[j])) for j in outside])
+        return np.clip(q, self.limits[:, 0], self.limits[:, 1])
+
+    def measure(
+        self, reference: np.ndarray | None = None, tolerance: float | None = None, confirm: bool = False,
+    ) -> np.ndarray:
+        """Joint angles (n,) rad from reads that are plausible (:mod:`hardware.readings`).
+
+        ``reference``: the goal the joints hold (None: torque off, then every value needs two agreeing reads, as
+        with ``confirm``); ``tolerance``: how far from it a read may be (default ``arm.following_error +
+        arm.read_tolerance``). A joint without a usable value is read again, at most ``arm.retries + 2`` reads in
+        all; then the hardware errors are read (a fault comes first) and each such joint is named: one whose reads
+        agree but lie too far from its goal as :class:`~hardware.faults.FollowingError`, one whose reads do not
+        agree as :class:`~hardware.faults.ImplausibleReadError` (:class:`~hardware.faults.MultiServoError` for several).
+        """
+        cfg = self.config
+        limit = cfg.following_error + cfg.read_tolerance if tolerance is None else tolerance
+        reads = PositionReads(reference, limit, cfg.read_tolerance, cfg.velocity_limits, confirm)
+        for _ in range(cfg.retries + 2):
+            reads.add(self.read_positions(), self._now())
+            if reads.done:
+                return reads.value
+        self.check_faults()
+        verdict = reads.verdict()
+        errors: list[ServoError] = []
+        for j in range(self.n_joints):
+            dxl_id, joint = cfg.ids[j], cfg.joint_names[j]
+            if j in verdict.elsewhere and reference is not None:
+                errors.append(FollowingError(dxl_id, joint, float(verdict.position[j]), float(reference[j]),
+                                             cfg.following_error))
+            elif j in verdict.implausible:
+                goal = None if reference is None else float(reference[j])
+                errors.append(ImplausibleReadError(dxl_id, joint, reads.history(j), goal, cfg.read_tolerance))
+        raise one_or_all(errors)
 
     def write_goals(self, q: np.ndarray) -> None:
-        """Command all joints at once; ValueError (and nothing sent) if any goal is outside the limits.
+        """Command all joints at once: one step of a checked path.
 
-        This is one step: :meth:`move_to` is the way to go somewhere within the speed limits.
+        ValueError, and nothing sent, if a goal is outside the limits, if torque is off (no goal held: there is
+        no path to step along; :meth:`enable_torque` starts one) or if a joint's goal is more than its
+        ``arm.max_velocity × arm.command_period`` from the goal before. :meth:`move_to` is the way to go
+        somewhere.
         """
-        q = check_within_limits(q, self.limits, self.config.joint_names)
+        cfg = self.config
+        q = check_within_limits(q, self.limits, cfg.joint_names)
+        if self._goal is None:
+            raise ValueError("no goal is held (torque is off): enable_torque() first, then move_to()")
+        step = cfg.velocity_limits * cfg.command_period
+        jump = np.flatnonzero(np.abs(q - self._goal) > step * (1 + 1e-9) + 1e-12)
+        if len(jump):
+            j = int(jump[0])
+            raise ValueError(
+                f"goal for joint {j} ({cfg.joint_names[j]}) = {q[j]:.4f} rad is {abs(q[j] - self._goal[j]):.4f} rad "
+                f"from the goal before ({self._goal[j]:.4f}), more than one step of {step[j]:.4f} rad "
+                "(arm.max_velocity × arm.command_period); use move_to()"
+            )
         self._send_goals(q)
         self._goal = q.copy()
 
@@ -107,18 +183,25 @@ class ServoBus(ABC):
         via: np.ndarray | None = None,
         max_velocity: float | None = None,
     ) -> int:
-        """Go to ``q`` (n,) rad along a collision-free path (:func:`hardware.motion.plan`), one interpolated
-        goal every ``config.command_period`` s within every joint's ``arm.max_velocity`` /
-        ``arm.max_acceleration`` (``max_velocity``, one value for all joints, may only lower the speed).
-        Every waypoint is checked against the limits before the first one is sent; faults are polled about
-        every 0.25 s. Returns the number of goals sent.
+        """Go to ``q`` (n,) rad along a collision-free path (:func:`hardware.motion.plan`) from the goal held, one
+        interpolated goal every ``config.command_period`` s (never sooner) within every joint's
+        ``arm.max_velocity`` / ``arm.max_acceleration`` (``max_velocity``, one value for all joints, may only
+        lower the speed). Every waypoint is checked against the limits before the first one is sent.
+
+        The joints are measured before the first goal, at least every 0.25 s, and whenever the next goal would
+        be more than ``arm.following_error`` from the last measurement; then the move waits, sending nothing,
+        until every joint is within that distance of it, and stops with :class:`~hardware.faults.FollowingError`
+        (after reading the hardware errors) for a joint that no longer moves towards it. Returns the number of
+        goals sent.
         """
         cfg = self.config
         q = check_within_limits(q, self.limits, cfg.joint_names)
+        if self._goal is None:
+            raise ValueError("move_to() with torque off: enable_torque() first (it holds the joints where they are)")
         v = cfg.velocity_limits
         if max_velocity is not None:
             v = np.minimum(float(max_velocity), v)
-        start = self._goal if self._goal is not None else self.read_positions()
+        start = self._goal.copy()
         waypoints = plan(start, q, is_valid, via)
         goals, prev = [], start
         for w in waypoints:
@@ -127,21 +210,49 @@ class ServoBus(ABC):
         steps = np.concatenate(goals)
         for row in steps:
             check_within_limits(row, self.limits, cfg.joint_names)
-        poll_every = max(1, round(0.25 / cfg.command_period))
-        deadline = self._now()
-        for k, row in enumerate(steps):
-            self.write_goals(row)
-            deadline += cfg.command_period
-            if (k + 1) % poll_every == 0:
-                # a shut-down servo reports itself here (alert bit: ServoFaultError); one that lags far
-                # behind its goals is asked for its hardware error, in case the bus does not set the bit
-                lag = np.abs(self.read_positions() - steps[max(0, k - poll_every)])
-                if lag.max() > FOLLOWING_ERROR:
-                    self.check_faults()
-            wait = deadline - self._now()
+        poll_every = max(1, round(FAULT_POLL_S / cfg.command_period))
+        measured, since = self._catch_up(steps[0]), 0
+        next_time = self._now()
+        for row in steps:
+            if since >= poll_every or np.any(np.abs(row - measured) > cfg.following_error):
+                measured, since = self._catch_up(row), 0
+            wait = next_time - self._now()
             if wait > 0:
                 self._sleep(wait)
+            self.write_goals(row)
+            next_time = self._now() + cfg.command_period
+            since += 1
         return len(steps)
+
+    def _catch_up(self, row: np.ndarray) -> np.ndarray:
+        """The measured angles once every joint is within ``arm.following_error`` of ``row``, the next goal:
+        while one is farther, measure again every ``poll_interval`` (nothing sent; two agreeing reads each, so a
+        glitch cannot fake a stall) as long as it moves towards ``row``; :class:`~hardware.faults.FollowingError`
+        for joints that stopped, or that are still that far after ``settle_timeout``."""
+        cfg = self.config
+        limit = cfg.following_error
+        q = self.measure(self._goal)
+        if not np.any(np.abs(row - q) > limit):
+            return q
+        q, t = self.measure(self._goal, confirm=True), self._now()
+        t0 = t
+        while True:
+            still = np.abs(row - q) > limit
+            if not still.any():
+                return q
+            self._sleep(cfg.poll_interval)
+            prev, t_prev = q, t
+            q, t = self.measure(self._goal, confirm=True), self._now()
+            progress = (q - prev) * np.sign(row - prev)
+            need = np.maximum(MIN_PROGRESS_TICKS * RAD_PER_TICK, 0.1 * cfg.velocity_limits * (t - t_prev))
+            still = np.abs(row - q) > limit
+            stuck = still & (progress < need)
+            if not stuck.any() and t - t0 > cfg.settle_timeout:
+                stuck = still
+            if stuck.any():
+                self.check_faults()
+                raise one_or_all([FollowingError(cfg.ids[j], cfg.joint_names[j], float(q[j]), float(row[j]), limit)
+                                  for j in np.flatnonzero(stuck)])
 
     def _now(self) -> float:
         return time.monotonic()
@@ -150,21 +261,27 @@ class ServoBus(ABC):
         time.sleep(seconds)
 
     def wait_until_settled(self, tol: float | None = None, timeout: float | None = None) -> np.ndarray:
-        """Poll until every joint is within ``tol`` rad of its goal; return the measured angles (n,).
+        """Poll until every joint is within ``tol`` rad of its goal in two reads in a row; return the second
+        (n,) rad.
 
         After ``timeout`` seconds (defaults from the config) the servos' hardware errors are read: a fault
         raises :class:`ServoFaultError`, otherwise :class:`SettleTimeoutError` names the joints still off.
         """
         if self._goal is None:
-            raise ValueError("wait_until_settled called before any write_goals")
+            raise ValueError("wait_until_settled called with no goal held (torque off)")
         tol = self.config.settle_tol if tol is None else tol
         timeout = self.config.settle_timeout if timeout is None else timeout
         deadline = self._now() + timeout
+        settled_before = False
         while True:
-            q = self.read_positions()
+            q = self.measure(self._goal)
             err = np.abs(q - self._goal)
-            if np.all(err <= tol):
+            settled = bool(np.all(err <= tol))
+            if settled and settled_before:
                 return q
+            settled_before = settled
+            if settled:
+                continue  # confirm with the next read at once
             if self._now() >= deadline:
                 self.check_faults()
                 off = ", ".join(

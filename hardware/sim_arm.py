@@ -1,10 +1,11 @@
 """A simulated arm behind the :class:`~hardware.bus.ServoBus` interface, rendered with MuJoCo.
 
 :class:`SimArmBus` behaves like the real arm as far as the recorder can tell: goals outside the limits are
-refused, joints move towards their goals at a finite speed only while torque is on, and measured positions are
-quantised to the servos' 4096 ticks per revolution through the same calibration as the real bus. Time is
-virtual (each poll advances it by ``config.poll_interval``), so a simulated recording runs as fast as MuJoCo
-renders. :meth:`SimArmBus.render` draws the measured pose with ``sim.arm.ArmSimulator``.
+refused, torque goes on holding the measured pose, joints move towards their goals at a finite speed only while
+torque is on, and measured positions are quantised to the servos' 4096 ticks per revolution through the same
+calibration as the real bus. Time is virtual (each poll advances it by ``config.poll_interval``), so a
+simulated recording runs as fast as MuJoCo renders. :meth:`SimArmBus.render` draws the measured pose with
+``sim.arm.ArmSimulator``.
 """
 
 from __future__ import annotations
@@ -67,11 +68,11 @@ class SimArmBus(ServoBus):
             step = self.speed * dt
             self._q = np.where(np.abs(delta) <= step, self._target, self._q + step * np.sign(delta))
 
-    def enable_torque(self) -> None:
+    def _torque_on(self) -> None:
         self._advance()
         self.torque_on = True
 
-    def disable_torque(self) -> None:
+    def _torque_off(self) -> None:
         self._advance()
         self.torque_on = False
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from hardware import protocol as p
-from hardware.bus import ADDR_OPERATING_MODE, BusError, BusTimeoutError, DynamixelBus
+from hardware.bus import ADDR_OPERATING_MODE, BusError, DynamixelBus
 from hardware.config import ArmConfig
 from hardware.fake_bus import FakeDynamixelBus
 from hardware.record import record
@@ -29,7 +29,7 @@ def test_sync_write_then_sync_read_returns_the_goals(fake, arm_config):
     goals = np.array([0.5, -1.2, 1.4, -0.3])
     with DynamixelBus(arm_config) as bus:
         bus.enable_torque()
-        bus.write_goals(goals)
+        bus.move_to(goals)
         q = bus.wait_until_settled(tol=2 * math.pi / 4096, timeout=1.0)
         np.testing.assert_allclose(q, goals, atol=2 * math.pi / 4096)  # within one tick
         np.testing.assert_allclose(bus.read_positions(), q)
@@ -44,13 +44,15 @@ def test_calibration_offsets_and_directions(fake):
     assert cfg.to_ticks(goals)[1] == 2048 - round(0.3 * 4096 / (2 * math.pi))
     with DynamixelBus(cfg) as bus:
         bus.enable_torque()
-        bus.write_goals(goals)
+        bus.move_to(goals)
         q = bus.wait_until_settled(tol=2 * math.pi / 4096)
         np.testing.assert_allclose(q, goals, atol=2 * math.pi / 4096)
 
 
-def test_goal_outside_limits_is_refused_before_anything_is_sent(fake, arm_config):
+def test_goal_outside_limits_or_off_the_path_is_refused_before_anything_is_sent(fake, arm_config):
     with DynamixelBus(arm_config) as bus:
+        with pytest.raises(ValueError, match="no goal is held"):
+            bus.write_goals(np.zeros(4))  # torque off: no path to step along
         bus.enable_torque()
         sent = len(fake.packets)
         with pytest.raises(ValueError, match=r"joint 2 \(elbow\) = 1\.6000 rad .* \[-1\.5708, 1\.5708\]"):
@@ -59,8 +61,14 @@ def test_goal_outside_limits_is_refused_before_anything_is_sent(fake, arm_config
             bus.write_goals(np.array([np.nan, 0.0, 0.0, 0.0]))
         with pytest.raises(ValueError, match="shape"):
             bus.write_goals(np.zeros(3))
+        with pytest.raises(ValueError, match=r"joint 1 \(shoulder\) = 0\.5000 rad is 0\.5000 rad from the goal before"):
+            bus.write_goals(np.array([0.0, 0.5, 0.0, 0.0]))  # inside the limits, but a jump
         assert len(fake.packets) == sent
-        assert bus.goal is None
+        np.testing.assert_array_equal(bus.goal, 0.0)  # still holding where torque went on
+        step = arm_config.max_velocity * arm_config.command_period
+        bus.write_goals(np.array([0.0, step, 0.0, 0.0]))  # one step along a path
+        bus.read_positions()  # a round trip: the fake has seen the sync write before it answers
+        assert fake.servo(2).get(116, 4) == arm_config.to_ticks(np.array([0.0, step, 0.0, 0.0]))[1]
 
 
 def test_limits_that_leave_the_tick_range_are_refused():
@@ -72,14 +80,16 @@ def test_silent_bus_times_out_in_bounded_time(fake, arm_config):
     with DynamixelBus(arm_config) as bus:
         fake.silent = True
         t0 = time.monotonic()
-        with pytest.raises(BusTimeoutError, match="no reply .* after 3 attempts"):
+        with pytest.raises(BusError, match=r"servos ID 1 \(base_yaw\), ID 2 \(shoulder\), ID 3 \(elbow\), ID 4 "
+                                           r"\(wrist\): no reply to sync read present position after 3 attempts"):
             bus.read_positions()
         assert time.monotonic() - t0 < 2.0
         fake.silent = False
     fake.silent = True
     t0 = time.monotonic()
-    with pytest.raises(TimeoutError, match="ping ID 1"):
-        DynamixelBus(arm_config)
+    with pytest.raises(BusError, match=r"servo ID 1 \(base_yaw\): no reply to ping after 3 attempts.*torque off "
+                                       r"failed on ID 1 \(base_yaw\) \(no reply\), ID 2"):
+        DynamixelBus(arm_config)  # torque-off is tried on every servo, in bounded time too
     assert time.monotonic() - t0 < 2.0
 
 
@@ -92,7 +102,8 @@ def test_corrupted_reply_is_retried(fake, arm_config):
         assert sync_reads() - before == 2
         np.testing.assert_allclose(q, 0.0, atol=1e-12)
         fake.corrupt_next(100)
-        with pytest.raises(BusError, match="failed after 3 attempts"):
+        with pytest.raises(BusError, match=r"servos ID 1 .* ID 4 \(wrist\): every reply to sync read present "
+                                           r"position was corrupt .* in 3 attempts"):
             bus.read_positions()
         fake.corrupt_next(0)
 

@@ -47,7 +47,7 @@ def test_sim_camera_shows_the_arm_where_the_bus_says():
     cam = SimCamera(bus)
     a = cam.read()
     bus.enable_torque()
-    bus.write_goals(np.array([0.0, 1.2, -1.0, 0.5]))
+    bus.move_to(np.array([0.0, 1.2, -1.0, 0.5]))
     bus.wait_until_settled()
     b = cam.read()
     assert a.shape == b.shape == (32, 32, 3) and a.dtype == np.uint8

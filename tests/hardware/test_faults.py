@@ -70,14 +70,24 @@ def test_unsettled_frame_is_not_recorded_unless_asked(fake, arm_config, tmp_path
 
     cfg = dataclasses.replace(arm_config, settle_timeout=0.2)
     bus = DynamixelBus(cfg)
-    fake.servo(4).speed = 0.0  # the wrist is stuck: no fault, it just does not move
+    fake.servo(4).droop = 40  # the wrist stops 0.06 rad short of every goal: no fault, it just does not get there
     with pytest.raises(StoppedError, match=r"stopped at frame 0 \(0 frames kept.*joint 3 \(wrist\).*allow_unsettled"), \
             _writer(tmp_path, cfg) as w:
         record(bus, ConstantCamera(), w, 3, seed=1, progress=False)
     assert fake.torque() == [False] * 4
-    with _writer(tmp_path, cfg) as w:
+    with _writer(tmp_path, cfg) as w, pytest.warns(UserWarning, match="rest pose"):
         summary = record(bus, ConstantCamera(), w, 2, seed=1, progress=False, allow_unsettled=True)
     assert summary.recorded == 2 and summary.unsettled >= 2
+    bus.close()
+
+
+def test_stuck_joint_stops_the_recording_even_with_unsettled_frames_allowed(fake, arm_config, tmp_path):
+    bus = DynamixelBus(arm_config)
+    fake.servo(4).speed = 0.0  # the wrist does not move at all, and says nothing
+    with pytest.raises(StoppedError, match=r"stopped at frame 0 \(0 frames kept, torque off\): servo ID 4 \(wrist\) "
+                                           r"does not follow its goal"), _writer(tmp_path, arm_config) as w:
+        record(bus, ConstantCamera(), w, 2, seed=1, progress=False, allow_unsettled=True)
+    assert fake.torque() == [False] * 4
     bus.close()
 
 

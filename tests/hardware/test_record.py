@@ -86,14 +86,17 @@ def test_pose_sequence_is_valid_and_within_limits():
 
 def test_sim_arm_moves_at_finite_speed_and_only_with_torque():
     bus = SimArmBus(ArmConfig(), resolution=32, speed=2.0)
-    bus.write_goals(np.array([1.0, 0.0, 0.0, 0.0]))
+    bus._send_goals(np.array([1.0, 0.0, 0.0, 0.0]))  # the simulated servos themselves, below the checked path
     bus._sleep(1.0)
     assert bus.read_positions()[0] == 0.0  # torque off: nothing moves
-    bus.enable_torque()
+    bus._torque_on()
     bus._sleep(0.25)
     assert abs(bus.read_positions()[0] - 0.5) < 2e-3
-    q = bus.wait_until_settled(tol=2e-3)
-    assert abs(q[0] - 1.0) < 2e-3 and bus._now() == pytest.approx(1.5, abs=0.02)
+    bus._sleep(0.5)
+    assert abs(bus.read_positions()[0] - 1.0) < 2e-3
+    bus.disable_torque()
+    bus.enable_torque()  # holds the measured pose
+    np.testing.assert_allclose(bus.goal, [1.0, 0.0, 0.0, 0.0], atol=2e-3)
     with pytest.raises(ValueError, match="joint 1"):
         bus.write_goals(np.array([0.0, 2.0, 0.0, 0.0]))
 

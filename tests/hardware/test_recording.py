@@ -101,3 +101,16 @@ def test_resume_refuses_other_settings_and_foreign_folders(tmp_path):
     writer = RecordingWriter(tmp_path / "r", MANIFEST_BASE)
     with writer as w, pytest.raises(ValueError, match="frame must be"):
         w.append(np.zeros(4), np.zeros(4), np.zeros((9, 8, 3), np.uint8), 0.0)
+
+
+def test_writer_refuses_a_row_the_reader_would_refuse(tmp_path):
+    path = tmp_path / "r"
+    _write(path, 2)
+    frame = np.zeros((8, 8, 3), np.uint8)
+    with RecordingWriter(path, MANIFEST_BASE) as w:
+        with pytest.raises(ValueError, match=r"measured angle of joint 0 \(a\) = 3\.2400 rad is outside arm\.limits"):
+            w.append(np.array([3.24, 0.0, 0.0, 0.0]), np.zeros(4), frame, 5000.0)
+        with pytest.raises(ValueError, match=r"commanded angle of joint 3 \(d\)"):
+            w.append(np.zeros(4), np.array([0.0, 0.0, 0.0, -1.7]), frame, 5000.0)
+        assert len(w) == 2
+    assert len(read_recording(path)) == 2 and not (path / "frames" / frame_name(2)).exists()
