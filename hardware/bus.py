@@ -401,9 +401,10 @@ class DynamixelBus(ServoBus):
     def sync_read(self, address: int, size: int, what: str) -> dict[int, int]:
         """``size`` bytes at ``address`` of every servo by Sync Read: {ID: unsigned value}.
 
-        A servo whose reply was missing, corrupt or carried an error number is read again (only those), up to
-        ``arm.retries`` times; then every servo still without a value is reported (:meth:`_failure`), together
-        with every servo whose reply carried the alert bit (:class:`ServoFaultError`).
+        A servo whose reply was missing, corrupt or carried an error number is read again, alone (a silent servo
+        may keep the servos after it in the Sync Read from answering), up to ``arm.retries`` times; then every
+        servo still without a value is reported (:meth:`_failure`), together with every servo whose reply carried
+        the alert bit (:class:`ServoFaultError`).
         """
         sdk = self._sdk
         ids = list(self.config.ids)
@@ -414,12 +415,17 @@ class DynamixelBus(ServoBus):
         for attempt in range(self.config.retries + 1):
             if attempt:
                 self._before_retry(what)
-            self._port.is_using = False
-            sent, replies = self._serial(what, lambda ask=pending: self._sync_read_once(address, size, ask))
+            sent: dict[int, int] = {}
+            replies: dict[int, Any] = {}
+            for group in [pending] if attempt == 0 else [[i] for i in pending]:
+                self._port.is_using = False
+                result, got = self._serial(what, lambda ask=group: self._sync_read_once(address, size, ask))
+                sent.update(dict.fromkeys(group, result))
+                replies.update(got)
             for dxl_id in pending:
                 reply = replies.get(dxl_id)
-                if sent != sdk.COMM_SUCCESS:
-                    outcomes[dxl_id].append((sent, 0))
+                if sent[dxl_id] != sdk.COMM_SUCCESS:
+                    outcomes[dxl_id].append((sent[dxl_id], 0))
                 elif reply is None:
                     outcomes[dxl_id].append((sdk.COMM_RX_TIMEOUT, 0))
                 elif reply == CORRUPT:

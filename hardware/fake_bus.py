@@ -21,7 +21,9 @@ Faults, each as the wire shows it (the packets themselves stay valid Protocol 2.
   (:meth:`~FakeDynamixelBus.drop_next`: executed, but the status packet never comes), bad CRCs
   (:meth:`~FakeDynamixelBus.corrupt_next` for the whole bus, :meth:`~FakeDynamixelBus.corrupt` for one servo),
   an error number in the status packet (:meth:`~FakeDynamixelBus.error_next`: the instruction is refused, as
-  a servo does), a silent bus (:attr:`~FakeDynamixelBus.silent`);
+  a servo does), a silent bus (:attr:`~FakeDynamixelBus.silent`); with
+  :attr:`~FakeDynamixelBus.sync_read_waits`, the servos after a dead one in a Sync Read stay silent too, as
+  servos that wait for the status packet before theirs;
 - a vanished port (:meth:`~FakeDynamixelBus.vanish`: the pty's master side closes, as when a U2D2 is
   unplugged; the serial layer then raises ``termios.error`` or ``SerialException``).
 """
@@ -205,6 +207,7 @@ class FakeDynamixelBus:
         self.errors_by_id: dict[int, list[int]] = {}  # ID: [error number, how many next status packets]
         self.vanished = False
         self.vanish_at: int | None = None  # packet count after which the port disappears
+        self.sync_read_waits = False  # True: in a Sync Read, the servos after a silent one stay silent too
         self.packets: list[p.Packet] = []
         self.packet_times: list[float] = []
         self._lock = threading.Lock()
@@ -397,10 +400,13 @@ class FakeDynamixelBus:
             address, length = prm[0] | prm[1] << 8, prm[2] | prm[3] << 8
             out = []
             for i in prm[4:]:
-                if i in targets:
-                    refused = self._refusal(i)
-                    err, data = (refused, b"") if refused else self.servos[i].read(address, length)
-                    out.append(self._status(i, err, data))
+                if i not in targets:
+                    if self.sync_read_waits and i in self.servos:
+                        break  # each servo answers after the one before it, which never does
+                    continue
+                refused = self._refusal(i)
+                err, data = (refused, b"") if refused else self.servos[i].read(address, length)
+                out.append(self._status(i, err, data))
             return b"".join(out)
         if pkt.instruction == p.INST_SYNC_WRITE and pkt.id == p.BROADCAST_ID and len(prm) >= 4:
             address, length = prm[0] | prm[1] << 8, prm[2] | prm[3] << 8

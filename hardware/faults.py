@@ -228,13 +228,16 @@ class TorqueOffError(BusError):
 
     def __init__(self, unreachable: Mapping[int, str], names: Mapping[int, str], before: str | None = None) -> None:
         self.unreachable, self.names = dict(unreachable), dict(names)
-        failed = ", ".join(f"{servo_name(i, names[i])} ({why})" for i, why in self.unreachable.items())
+        by_reason: dict[str, list[str]] = {}
+        for i, why in self.unreachable.items():
+            by_reason.setdefault(why, []).append(servo_name(i, names[i]))
+        failed = "; ".join(f"{', '.join(who)} ({why})" for why, who in by_reason.items())
         done = [servo_name(i, names[i]) for i in names if i not in self.unreachable]
-        off = f"; it is off on {', '.join(done)}" if done else ""
-        self.torque_reported = before is not None
+        which = f"{failed}; it is off on {', '.join(done)}" if done else f"every servo: {failed}"
+        self.torque_reported = True  # it is the report
         super().__init__(
-            ("" if before is None else f"{before}; ") + f"torque off failed on {failed}{off}: those servos may still "
-            "hold their goal with torque on: power the arm down now (support it first)"
+            ("" if before is None else f"{before}; ") + f"torque off failed on {which}: a servo not reached may "
+            "still hold its goal with torque on: power the arm down now (support the arm first)"
         )
 
 

@@ -88,7 +88,7 @@ def test_silent_bus_times_out_in_bounded_time(fake, arm_config):
     fake.silent = True
     t0 = time.monotonic()
     with pytest.raises(BusError, match=r"servo ID 1 \(base_yaw\): no reply to ping after 3 attempts.*torque off "
-                                       r"failed on ID 1 \(base_yaw\) \(no reply\), ID 2"):
+                                       r"failed on every servo: ID 1 \(base_yaw\), ID 2"):
         DynamixelBus(arm_config)  # torque-off is tried on every servo, in bounded time too
     assert time.monotonic() - t0 < 2.0
 

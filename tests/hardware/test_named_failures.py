@@ -64,6 +64,18 @@ def test_dead_servo_mid_recording_is_named_and_the_others_are_turned_off(fake, a
     assert [t for i, t in zip((1, 2, 3, 4), fake.torque(), strict=True) if i != dead] == [False] * 3
 
 
+def test_dead_servo_that_silences_the_servos_after_it_in_a_sync_read_is_the_only_one_named(fake, arm_config):
+    fake.sync_read_waits = True
+    with pytest.raises(BusError) as info, DynamixelBus(arm_config) as bus:
+        bus.enable_torque()
+        fake.kill(2)  # ID 3 and ID 4 answer a Sync Read only after ID 2
+        bus.read_positions()
+    message = str(info.value)
+    assert message.startswith("servo ID 2 (shoulder): no reply to sync read present position after 3 attempts")
+    assert "ID 3 (elbow)" not in message.split("; torque off")[0] and "ID 4" not in message.split("; torque off")[0]
+    assert "torque off failed on ID 2 (shoulder) (no reply)" in message
+
+
 @pytest.mark.parametrize("dead", [2, 4])
 def test_dead_servo_at_connect_is_named_with_what_to_do(fake, arm_config, dead):
     fake.kill(dead)
