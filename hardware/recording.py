@@ -9,9 +9,9 @@ A recording is a folder::
 
 Frame i is written atomically (temporary file, fsync, rename) *before* row i is appended and fsynced, so a
 row never exists without its frame. A killed recorder leaves at most a truncated last line and an orphan
-frame or temporary file; :class:`RecordingWriter` repairs both when it resumes, and refuses to append a row that
-the reader would refuse. :func:`read_recording`
-refuses anything else with a one-line error naming the file: besides a damaged table or a missing frame, a
+frame or temporary file; :class:`RecordingWriter` repairs both when it resumes (and never appends a row the
+reader would refuse). :func:`read_recording` refuses anything else with a one-line error naming the file:
+besides a damaged table or a missing frame, a
 measured or commanded angle outside the manifest's ``arm.limits`` (by more than :data:`ANGLE_TOLERANCE`; the
 simulated arm's ±π/2 for a manifest without them, i.e. not written by ``hardware.record``) and a
 timestamp that does not increase. :meth:`Recording.load_frames` warns, with counts, about near-uniform
@@ -30,6 +30,7 @@ import json
 import math
 import os
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -250,15 +251,17 @@ def angle_limits(path: Path, manifest: dict[str, Any], n: int) -> np.ndarray:
     return lim
 
 
-def _outside(where: str, manifest: dict[str, Any], lim: np.ndarray, name: str, q: np.ndarray) -> None:
-    """ValueError naming ``where`` (a file and line, or a row) for the first of ``q`` (N, n) outside ``lim``."""
+def _outside(
+    where: Callable[[int], str], manifest: dict[str, Any], lim: np.ndarray, name: str, q: np.ndarray, cause: str,
+) -> None:
+    """ValueError for the first angle of ``q`` (N, n) outside ``lim``: ``where(i)`` names its row i (a file and
+    line, or a row to append), ``cause`` the likely reason."""
     outside = (q < lim[:, 0] - ANGLE_TOLERANCE) | (q > lim[:, 1] + ANGLE_TOLERANCE)
     if outside.any():
         i, j = (int(v) for v in np.argwhere(outside)[0])
         raise ValueError(
-            f"{where.format(line=i + 2)}: {name} angle of joint {j} ({manifest['joint_names'][j]}) = {q[i, j]:.4f} "
-            f"rad is outside arm.limits [{lim[j, 0]:.4f}, {lim[j, 1]:.4f}] of {MANIFEST} (tolerance "
-            f"{ANGLE_TOLERANCE} rad): wrong calibration or a corrupt table"
+            f"{where(i)}: {name} angle of joint {j} ({manifest['joint_names'][j]}) = {q[i, j]:.4f} rad is outside "
+            f"arm.limits [{lim[j, 0]:.4f}, {lim[j, 1]:.4f}] of {MANIFEST} (tolerance {ANGLE_TOLERANCE} rad): {cause}"
         )
 
 
@@ -267,7 +270,8 @@ def _check_values(path: Path, manifest: dict[str, Any], rows: np.ndarray, n: int
     file = path / JOINTS
     lim = angle_limits(path, manifest, n)
     for name, cols in (("measured", slice(1, 1 + n)), ("commanded", slice(1 + n, 1 + 2 * n))):
-        _outside(f"{file} line {{line}}", manifest, lim, name, rows[:, cols])
+        _outside(lambda i: f"{file} line {i + 2}", manifest, lim, name, rows[:, cols],
+                 "wrong calibration or a corrupt table")
     ts = rows[:, -1]
     back = np.flatnonzero(np.diff(ts) <= 0)
     if len(back):
@@ -381,8 +385,8 @@ class RecordingWriter:
                 f"got {frame.shape} {frame.dtype}"
             )
         for name, values in (("measured", q), ("commanded", goal)):
-            _outside(f"refusing row {self._count} of {self.path / JOINTS}", self.manifest, self._limits, name,
-                     values[None])
+            _outside(lambda _: f"refusing row {self._count} of {self.path / JOINTS}", self.manifest, self._limits,
+                     name, values[None], "wrong calibration or a bad measurement; nothing was written")
         if not float(f"{timestamp:.6f}") > self.last_timestamp:  # as stored: microseconds
             raise ValueError(
                 f"timestamp {timestamp:.6f} is not after the last row's {self.last_timestamp:.6f} "
