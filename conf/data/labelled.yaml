@@ -1,4 +1,4 @@
-# A labelled image folder (held-out or hand-labelled frames; docs/scenes.md, DESIGN.md §8):
+# A labelled image folder (held-out or hand-labelled frames; docs/scenes.md):
 #   python evaluate.py model=segmenter ckpt_path=PATH data=labelled data.path=DIR
 # DIR/frames/NNNNNN.png (RGB), DIR/masks/NNNNNN.png (255 = arm, 0 = not), DIR/joints.csv (index,q0..qN),
 # optional DIR/families.csv (index,family): scored per family. Every frame is in the test split.

@@ -1,6 +1,6 @@
 """Labelled image folders: the format of every held-out or hand-labelled set (``data=labelled data.path=DIR``).
 
-Layout (DESIGN.md §8)::
+Layout::
 
     DIR/frames/NNNNNN.png   RGB frames (any size, all the same)
     DIR/masks/NNNNNN.png    uint8, 255 = the arm's visible moving links, 0 = anything else

@@ -43,8 +43,8 @@ class Convention:
     def override(self) -> str:
         """The config overrides that set it."""
         ax = [[int(v) for v in a] for a in self.axes]
-        return (f"model.module.field.virtual_frame_prior=true model.module.field.virtual_frame_joints="
-                f"[{self.joints[0]},{self.joints[1]}] 'model.module.field.virtual_frame_axes={ax}'")
+        return (f"model.module.field.virtual_frame_prior=true +model.module.field.virtual_frame_joints="
+                f"[{self.joints[0]},{self.joints[1]}] '+model.module.field.virtual_frame_axes={ax}'")
 
 
 def candidate_conventions(n_joints: int) -> list[Convention]:
