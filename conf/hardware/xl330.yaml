@@ -19,7 +19,7 @@ arm:
   model_number: 1200          # XL330-M288; null skips the check
   retries: 3                  # extra tries per failed packet
   settle_tol: 0.02            # rad (about 13 ticks)
-  following_error: 0.3         # rad a joint may be from the goal on the wire; a joint stuck this far behind stops the move
+  following_error: 0.3        # rad a joint may be from the goal on the wire; a joint stuck this far behind stops the move
   read_tolerance: 0.05        # rad two position reads of a resting joint agree within (plus its speed limit x dt)
   settle_timeout: 3.0         # s
   poll_interval: 0.01         # s
