@@ -35,7 +35,8 @@ from rich.table import Table
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's code, not an installed copy
 
 import sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
-from selfmodel.background.scene import SceneBackground, _SceneWorker, procedural_textures, start_workers
+from selfmodel.background.scene import SceneBackground, procedural_textures
+from selfmodel.background.scene_worker import SceneWorker, start_workers
 from selfmodel.data.sim import SimDataModule
 from sim.arm import ArmSimulator
 
@@ -77,7 +78,7 @@ def stages(resolution: int, n: int = 40) -> tuple[dict[str, float], float]:
     a whole frame."""
     bg = SceneBackground(families="mixed", workers=1)
     arm = ArmSimulator(resolution=resolution)
-    worker = _SceneWorker(bg, arm)
+    worker = SceneWorker(bg, arm)
     q = arm.sample_valid_poses(n + 1, 0)
     worker.frame(0, q, "train", 0)
     worker.timings = {}
@@ -96,10 +97,11 @@ def stages(resolution: int, n: int = 40) -> tuple[dict[str, float], float]:
 _FRAME_LOOP = """
 import json, sys, time
 import sim
-from selfmodel.background.scene import SceneBackground, _SceneWorker
+from selfmodel.background.scene import SceneBackground
+from selfmodel.background.scene_worker import SceneWorker
 from sim.arm import ArmSimulator
 n, resolution, offset = (int(a) for a in sys.argv[1:4])
-worker = _SceneWorker(SceneBackground(families="mixed", workers=1), ArmSimulator(resolution=resolution))
+worker = SceneWorker(SceneBackground(families="mixed", workers=1), ArmSimulator(resolution=resolution))
 q = ArmSimulator(resolution=resolution).sample_valid_poses(offset + n + 1, 0)
 worker.frame(offset, q, "train", 0)
 cpu, wall = time.process_time(), time.perf_counter()

@@ -13,6 +13,7 @@ height: 480
 workers: 2                # rendering processes
 texture_size: 256         # side of each wall's texture, pixels
 textures_per_family: 8    # procedural textures per clutter family
+recording_frames: 0       # > 0: each family's frames as recordings of this many frames (recordings.csv)
 # Settings of background.scene / background.sensor (conf/background/scene.yaml) for every family, added with a
 # plus: +sensor.enabled=[] (no camera model), +scene.clutter_front=[0,0]; a family's own settings win, except
 # parts switched off ([0,0] counts, arm_colours=[], sensor.enabled); unknown keys fail naming the allowed ones.

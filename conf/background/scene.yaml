@@ -20,6 +20,12 @@ workers: 2               # rendering processes (1: in the main process)
 # few mm off its calibration); none: the configured camera in every frame (a calibrated bench: what the
 # self-model renders with). Default: the model's model.scene_camera (per_frame for model=segmenter), else none.
 camera_jitter: ${oc.select:model.scene_camera,none}
+# Recordings (docs/scenes.md): 0, every frame its own scene; N, the frames of a split come in recordings of N
+# consecutive frames, one scene, one camera and one arm look each, while the arm moves (what a real robot records)
+recording_frames: 0
+recording_drift:                 # how a recording's camera settings drift over it
+  exposure_ev: 0.3               # peak to peak, stops
+  white_balance: 0.06            # peak to peak, relative red and blue gains
 scene:                   # sim.scene.SceneRanges
   backdrops: [1, 3]                # textured planes behind the arm (0-3)
   backdrop_distance: [0.35, 0.9]   # m behind the arm's reach

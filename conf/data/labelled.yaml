@@ -10,6 +10,8 @@ batch_size: 32
 eval_batch_size: 32
 num_workers: 0
 motion_cue: false
+recording_cue: false   # add each frame's background plate from its recording (model.recording_cue)
+plate_window: 24       # frames a background plate is taken from
 progress: true
 # false: the frames are scored as they are (background= is never applied to them); true: the configured noise=
 # corrupts them first (model=segmenter's default is noise=random)

@@ -16,5 +16,7 @@ eval_batch_size: 32
 num_workers: 0
 val_subset: 64
 motion_cue: false
+recording_cue: false   # add each frame's background plate from its recording (model.recording_cue)
+plate_window: 24       # frames a background plate is taken from
 progress: true
 fresh_each_epoch: true

@@ -13,6 +13,8 @@ eval_batch_size: 32
 num_workers: 0
 val_subset: 64         # validation during training on the first 64 val poses
 motion_cue: false
+recording_cue: false   # add each frame's background plate from its recording (model.recording_cue)
+plate_window: 24       # frames a background plate is taken from
 progress: true
 # true: each training epoch draws new backgrounds and corruptions; false: one fixed corrupted image per pose
 # (FFKSM's and the paper's datasets), made once and kept in memory, so the pipeline's masks can be kept too

@@ -15,6 +15,7 @@ defaults:
 num_threads: 1             # the network on one core; the data worker (data.num_workers) on the other
 data:
   motion_cue: ${model.motion_cue}
+  recording_cue: ${model.recording_cue}
   batch_size: 16
   num_workers: 1           # backgrounds and corruptions made on a second core while the network trains on one
 trainer:
@@ -24,6 +25,8 @@ trainer:
 model:
   kind: segmenter
   motion_cue: false        # also feed a frame of the same scene with the arm elsewhere (data.reference)
+  recording_cue: false     # also feed each frame's background plate from its recording and a prior silhouette
+                           # (model=segmenter_recording; docs/segmenter.md)
   scene_camera: per_frame  # background=scene: a camera jittered per frame (background.camera_jitter), so the
                            # network learns no one camera's pose prior (the self-model's scenes: none)
   train_denoise: false     # share of training samples fed after model.evaluation.denoise (the pipeline's
@@ -34,6 +37,8 @@ model:
     pe_bands: 4            # L frequency bands of gamma(x, y); 0 turns the positional encoding off
     motion_cue: ${model.motion_cue}
     motion_input: diff     # diff: |image - reference| | both: the reference frame itself
+    recording_cue: ${model.recording_cue}
+    prior_share: 0.5       # with the recording cue: share of training frames given a perturbed prior silhouette
     width: 12              # channels at full resolution (x2 per level); 8 saturates (docs/segmenter.md)
     depth: 3               # 2x downsamplings
     input_norm: none       # per-image input normalisation in the network: none | image (mean/std of the frame)

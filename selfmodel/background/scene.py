@@ -19,31 +19,35 @@ from __future__ import annotations
 import contextlib
 import functools
 import hashlib
-import os
-import sys
-import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
-from multiprocessing import get_all_start_methods, get_context, get_start_method, set_start_method
-from multiprocessing.context import BaseContext
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
 from selfmodel.background.clutter import FAMILIES as TEXTURE_FAMILIES
 from selfmodel.background.composited import SAMPLE_PHOTOS, ImageFolderBackground, sample_photo
+from selfmodel.background.recording import RecordingDrift, recording_ids
 from selfmodel.background.scene_families import SCENE_FAMILIES, check_families
-from selfmodel.corrupt.sensor import SensorRanges, apply_sensor, area_downsample, sample_sensor
+from selfmodel.background.scene_worker import (
+    SceneWorker,
+    entry_point_hidden,
+    init_worker,
+    render_chunk,
+    standard_start_method,
+    worker_context,
+)
+from selfmodel.base.checks import dataclass_settings
+from selfmodel.corrupt.sensor import SensorRanges
 from selfmodel.data.cache import RenderSet
 from selfmodel.data.seeding import sample_seed
-from sim.robot import robot_xml
-from sim.scene import SceneRanges, SceneRenderer, pixel_flow, sample_camera, sample_scene, spread_flow
+from sim.scene import SceneRanges, sample_camera
 
 SCENE_STREAM = 7
 CAMERA_STREAM = 8  # the one camera of camera_jitter='fixed'
+RECORDING_STREAM = 9  # a recording's scene (background.recording_frames)
 CAMERA_JITTER = ("per_frame", "fixed", "none")
 TEXTURE_SOURCES = ("procedural", "photos", "dir")
 _MIX = 0x9E3779B97F4A7C15
@@ -112,6 +116,11 @@ class SceneBackground:
             configured camera in every frame: a calibrated bench, what a self-model renders with);
             :meth:`recording_camera`. ``fixed`` takes no composite share: composited frames are white-wall
             renders from the configured camera.
+        recording_frames: 0: every frame its own scene; N >= 1: the frames of a split come in recordings of N
+            consecutive frames, each one scene, one camera and one arm look while the arm moves
+            (:mod:`selfmodel.background.recording`); no composite share.
+        recording_drift: how a recording's exposure and white balance drift over it
+            (:class:`~selfmodel.background.recording.RecordingDrift`: ``exposure_ev``, ``white_balance``).
     """
 
     name = "scene"
@@ -137,6 +146,8 @@ class SceneBackground:
         composite=None,
         composite_fresh: bool = False,
         camera_jitter: str = "per_frame",
+        recording_frames: int = 0,
+        recording_drift: dict | None = None,
     ) -> None:
         self.families = check_families(list(families) if not isinstance(families, str) else families)
         if isinstance(width, bool) or int(width) != width or isinstance(height, bool) or int(height) != height:
@@ -177,6 +188,14 @@ class SceneBackground:
             raise ValueError("background.camera_jitter=fixed cannot go with background.composite_share > 0: the "
                              "composited frames are rendered from the configured camera (use none or per_frame)")
         self.camera_jitter = camera_jitter
+        if isinstance(recording_frames, bool) or int(recording_frames) != recording_frames or recording_frames < 0:
+            raise ValueError(f"background.recording_frames must be an integer >= 0, got {recording_frames!r}")
+        if recording_frames and self.composite is not None:
+            raise ValueError("background.recording_frames > 0 cannot go with background.composite_share > 0: a "
+                             "recording is one scene")
+        self.recording_frames = int(recording_frames)
+        self.drift = RecordingDrift(**dataclass_settings(RecordingDrift, recording_drift, "background.recording_drift",
+                                                         "a recording drift setting"))
         # Validate every family's ranges now: a bad key fails before anything renders.
         self._presets = {f: self._preset(f, None) for f in self.families}
         self._bank: list[np.ndarray] | None = None
@@ -226,6 +245,8 @@ class SceneBackground:
             "seed_offset": self.seed_offset, "texture_seed": self.texture_seed, "coverage_tries": self.coverage_tries,
             "composite_share": self.composite_share,
             "camera_jitter": self.camera_jitter,
+            "recording_frames": self.recording_frames,
+            "recording_drift": [self.drift.exposure_ev, self.drift.white_balance] if self.recording_frames else None,
             "composite": None if self.composite is None else {
                 "type": type(self.composite).__name__,
                 **{k: v for k, v in vars(self.composite).items() if isinstance(v, (int, float, str, list, tuple))},
@@ -265,6 +286,11 @@ class SceneBackground:
         base = sample_seed(seed, split, index, stream=SCENE_STREAM)
         return np.random.default_rng((base + self.seed_offset * _MIX) % 2**63)
 
+    def recording_rng(self, seed: int, split: str, recording: int) -> np.random.Generator:
+        """The generator of recording ``recording`` of ``split`` (its scene, camera settings and events)."""
+        base = sample_seed(seed, split, recording, stream=RECORDING_STREAM)
+        return np.random.default_rng((base + self.seed_offset * _MIX) % 2**63)
+
     def recording_camera(self, seed: int) -> tuple[np.ndarray, np.ndarray, float] | None:
         """The camera jitter (shift, rotation vector, field-of-view change) every frame shares, or None where
         each frame draws its own (``per_frame``). ``none``: zero, the configured camera. ``fixed``: one draw of
@@ -280,6 +306,9 @@ class SceneBackground:
     def family_of(self, seed: int, split: str, index: int) -> str:
         """The family frame ``index`` of ``split`` is drawn from (its first draws, no rendering):
         ``composite`` for a composited frame."""
+        if self.recording_frames:
+            rng = self.recording_rng(seed, split, index // self.recording_frames)
+            return self.families[int(rng.integers(len(self.families)))]
         rng = self.frame_rng(seed, split, index)
         family = self.families[int(rng.integers(len(self.families)))]
         return "composite" if self.composite is not None and rng.uniform() < self.composite_share else family
@@ -309,7 +338,7 @@ class SceneBackground:
             task = bar.add_task(f"rendering {split} scenes", total=n)
             if self.workers == 1 or n < 2 * self.workers:
                 threads = torch.get_num_threads()  # the worker renders on one thread; the caller's count stays
-                worker = _SceneWorker(self, simulator)
+                worker = SceneWorker(self, simulator)
                 try:
                     for c in chunks:
                         results[int(c[0])] = worker.render(c, q, split, seed)
@@ -319,223 +348,21 @@ class SceneBackground:
                     torch.set_num_threads(threads)
             else:
                 with ProcessPoolExecutor(self.workers, mp_context=worker_context(),
-                                         initializer=_init_worker, initargs=(self, simulator)) as pool:
+                                         initializer=init_worker, initargs=(self, simulator)) as pool:
                     # The workers are launched as the chunks are submitted. A composite background whose class
                     # lives in the entry point needs it run again in every worker.
                     hide = type(self.composite).__module__ != "__main__"
-                    with _standard_start_method(), _entry_point_hidden() if hide else contextlib.nullcontext():
-                        futures = {int(c[0]): pool.submit(_render_chunk, c, q, split, seed) for c in chunks}
+                    with standard_start_method(), entry_point_hidden() if hide else contextlib.nullcontext():
+                        futures = {int(c[0]): pool.submit(render_chunk, c, q, split, seed) for c in chunks}
                     for start, fut in futures.items():
                         results[start] = fut.result()
                         bar.advance(task, len(results[start][0]))
         parts = [results[k] for k in sorted(results)]
         rgb, robot, geom, body = (np.concatenate([p[j] for p in parts]) for j in range(4))
         ee = np.stack([simulator.end_effector(qi) for qi in q]).astype(np.float32)
+        recording = recording_ids(n, self.recording_frames) if self.recording_frames else None
         return RenderSet(q=q.astype(np.float32), rgb=rgb, robot_mask=robot, geometry_mask=geom, ee=ee,
-                         body_mask=body)
-
-
-class _SceneWorker:
-    """The renderer, texture bank and family presets of one process."""
-
-    def __init__(self, background: SceneBackground, simulator) -> None:
-        torch.set_num_threads(1)
-        cv2.setNumThreads(1)
-        self.bg, self.sim = background, simulator
-        bank, groups = background.bank()
-        self.presets = {f: background._preset(f, groups) for f in background.families}
-        self.resolution = simulator.resolution
-        self.reach = float(simulator.workspace[1])
-        self.timings: dict[str, float] | None = None  # CPU seconds per stage, when set to a dict
-        self._cameras: dict[int, tuple | None] = {}  # the recording's camera per seed (background.recording_camera)
-        self.renderer = SceneRenderer(
-            robot_xml(simulator.robot), simulator.camera, background.width, background.height, bank,
-            background.texture_size, background.shadow_size, mask_size=simulator.resolution,
-        )
-
-    def _tick(self, stage: str, since: float) -> float:
-        """Add the CPU time since ``since`` to ``stage`` (when :attr:`timings` is on) and restart the clock."""
-        now = time.process_time()
-        if self.timings is not None:
-            self.timings[stage] = self.timings.get(stage, 0.0) + now - since
-        return now
-
-    def frame(
-        self, i: int, q_all: np.ndarray, split: str, seed: int
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Frame ``i`` of ``split``: its RGB (res, res, 3) uint8, the arm's visible moving parts, the robot and
-        base (what a composited background must not cover) and the arm's whole silhouette (occluders ignored),
-        each (res, res) bool."""
-        bg, r = self.bg, self.renderer
-        t = time.process_time()
-        if seed not in self._cameras:
-            self._cameras[seed] = bg.recording_camera(seed)
-        camera = self._cameras[seed]
-        rng = bg.frame_rng(seed, split, i)
-        fam = self.presets[bg.families[int(rng.integers(len(bg.families)))]]
-        if bg.composite is not None and rng.uniform() < bg.composite_share:
-            out = self._composited(q_all[i], rng)
-            self._tick("composited frame", t)
-            return out
-        q = q_all[i].astype(np.float64)
-        points = self.sim.surface_points(q_all[i], 128, rng)
-        frame = r.scene_frame(points, self.reach)
-        t = self._tick("scene draw", t)
-        body = None  # the links alone at the accepted scene's camera (an occluded family's redraws make it)
-        for _ in range(bg.coverage_tries if fam.coverage else 1):
-            spec = sample_scene(rng, fam.scene, frame, len(fam.textures), len(r.moving_parts))
-            if camera is not None:
-                spec.camera_shift, spec.camera_rotvec, spec.fov_delta_deg = camera
-            for b in [*spec.backdrops, *([spec.table] if spec.table is not None else [])]:
-                b.texture = fam.textures[b.texture]
-            t = self._tick("scene draw", t)
-            if fam.coverage is None:
-                break
-            # Redraws need the segmentation pass only; the accepted scene is lit once, below.
-            visible = int(r.visible_robot(q, spec).sum())
-            body = r.robot_only_mask()
-            covered = 1.0 - visible / max(int(body.sum()), 1)
-            t = self._tick("occlusion check", t)
-            if fam.coverage[0] <= covered <= fam.coverage[1]:
-                break
-        out = r.render(q, spec)
-        t = self._tick("render (dress, lit + ids)", t)
-        if body is None:  # what the self-model is scored against: the body, whatever covers it
-            body = r.robot_only_mask()
-        t = self._tick("body mask", t)
-        params = sample_sensor(rng, fam.sensor)
-        flow = None
-        if params.motion > 0:
-            # The exposure spans the move towards the previous pose of the split, centred on this pose.
-            q_prev = q_all[i - 1].astype(np.float64)
-            q2 = q + 0.5 * params.motion * (q_prev - q)
-            half = pixel_flow(r.model, r.data, out.geom_id, out.depth, r.is_movable, r.camera_pose(), q, q2)
-            s = r.side
-            scale = s / out.geom_id.shape[0]
-            flow = cv2.resize(2.0 * half, (s, s), interpolation=cv2.INTER_NEAREST) * scale
-            robot_big = cv2.resize(out.robot.astype(np.uint8), (s, s), interpolation=cv2.INTER_NEAREST) > 0
-            flow = spread_flow(flow, robot_big)
-            t = self._tick("motion flow", t)
-        noise_gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
-        rgb = apply_sensor(out.rgb, params, flow, (bg.width, bg.height), noise_gen)
-        t = self._tick("sensor effects", t)
-        rgb = area_downsample(rgb[None], self.resolution)[0]
-        geometry = (out.geom_id >= 0) & ~r.scene_geoms[np.maximum(out.geom_id, 0)]
-        self._tick("downsample", t)
-        return rgb, out.robot, geometry, body
-
-    def _composited(
-        self, q: np.ndarray, rng: np.random.Generator
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Today's white-wall render of ``q`` pasted onto the composite background."""
-        out = self.sim.render(q)
-        g = torch.Generator().manual_seed(int(rng.integers(2**62)))
-        h, w = out.rgb.shape[:2]
-        back = self.bg.composite.sample(g, h, w).float().clamp(0, 1)
-        back = (back.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
-        rgb = np.where(out.geometry_mask[..., None], out.rgb, back)
-        return rgb, out.robot_mask, out.geometry_mask, out.robot_mask
-
-    def render(self, idx: np.ndarray, q_all: np.ndarray, split: str, seed: int) -> tuple[np.ndarray, ...]:
-        """The frames ``idx`` of ``split`` stacked: RGB, visible masks, geometry masks, body masks."""
-        frames = [self.frame(int(i), q_all, split, seed) for i in idx]
-        return tuple(np.stack([f[j] for f in frames]) for j in range(4))
-
-    def close(self) -> None:
-        self.renderer.close()
-
-
-_WORKER: _SceneWorker | None = None
-# What the rendering workers need, imported once by the fork server they are forked from.
-_PRELOAD = ["sim", "selfmodel.background.scene"]
-
-
-@contextlib.contextmanager
-def _entry_point_hidden():
-    """While workers are launched, hide the caller's entry point from multiprocessing, which otherwise makes
-    every worker run it again (``train.py``: torch, Lightning, Hydra; seconds a worker, for every split). The
-    workers need nothing from it: their tasks and everything they unpickle live in importable modules."""
-    main = sys.modules.get("__main__")
-    saved = {k: main.__dict__[k] for k in ("__file__", "__spec__") if main is not None and k in main.__dict__}
-    try:
-        main.__dict__.pop("__file__", None)
-        if "__spec__" in saved:
-            main.__spec__ = None  # multiprocessing reads it, and runs a module given by name again
-        yield
-    finally:
-        if main is not None:
-            main.__dict__.update(saved)
-
-
-@contextlib.contextmanager
-def _standard_start_method():
-    """While workers are launched, a start method every new Python process knows. A process whose global
-    method is a library's own (joblib's ``loky`` in a Hydra joblib sweep job) would hand that name to the
-    fork server, which cannot find it and dies (BrokenPipeError in the job); the platform's default is
-    used for the launch and the caller's restored after it."""
-    method = get_start_method(allow_none=True)
-    foreign = method is not None and method not in get_all_start_methods()
-    if foreign:
-        set_start_method(None, force=True)
-    try:
-        yield
-    finally:
-        if foreign:
-            set_start_method(method, force=True)
-
-
-def worker_context() -> BaseContext:
-    """How rendering workers start: forked from a fork server that has imported the renderer's modules once
-    (``spawn`` re-imports torch, MuJoCo and the caller's entry point in every worker, 4 s and more each, and
-    again for every split); ``spawn`` where there is no fork server. Either way a worker opens its own OpenGL
-    context after it starts, and its frames are the same (each frame comes from its own seed)."""
-    if "forkserver" not in get_all_start_methods():
-        return get_context("spawn")
-    ctx = get_context("forkserver")
-    ctx.set_forkserver_preload(_PRELOAD)
-    return ctx
-
-
-def _init_worker(background: SceneBackground, simulator) -> None:
-    global _WORKER
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    _WORKER = _SceneWorker(background, simulator)
-
-
-def start_workers(background: SceneBackground, simulator, workers: int) -> float:
-    """Seconds until ``workers`` rendering processes are ready (started as :meth:`SceneBackground.render_split`
-    starts them, each with its renderer built), measured by holding each one in a barrier until all have
-    started; ``bench/scene_render.py`` reports it apart from the frames."""
-    ctx = worker_context()
-    t = time.perf_counter()
-    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_probe,
-                             initargs=(background, simulator, ctx.Barrier(workers))) as pool:
-        with _standard_start_method(), _entry_point_hidden():
-            futures = [pool.submit(_probe, k) for k in range(workers)]
-        pids = {f.result() for f in futures}
-    if len(pids) != workers:
-        raise RuntimeError(f"{workers} rendering workers expected, {len(pids)} answered")
-    return time.perf_counter() - t
-
-
-_BARRIER = None
-
-
-def _init_probe(background: SceneBackground, simulator, barrier) -> None:
-    global _BARRIER
-    _BARRIER = barrier
-    _init_worker(background, simulator)
-
-
-def _probe(_: int) -> int:
-    _BARRIER.wait(timeout=600)  # every worker holds one task: each has started
-    return os.getpid()
-
-
-def _render_chunk(idx: np.ndarray, q_all: np.ndarray, split: str, seed: int):
-    if _WORKER is None:
-        raise RuntimeError("scene worker used before its initializer ran")
-    return _WORKER.render(idx, q_all, split, seed)
+                         body_mask=body, recording=recording)
 
 
 def occlusion(robot: np.ndarray, robot_alone: np.ndarray) -> float:

@@ -12,6 +12,10 @@ each a few overrides on top of them:
 - ``foliage``: leaves on the walls, green and brown clutter;
 - ``lab``: lab benches on the walls, boxes, bottles and cylinders.
 
+Two more families change over a recording (``background.recording_frames``; a single frame of them is a plain
+scene): ``distractor`` (a large object moves through the room, behind or in front of the arm) and
+``light_change`` (the lights switch to another intensity at one frame).
+
 ``textures`` names the procedural texture family (``selfmodel.background.clutter.FAMILIES``) a family's walls use
 when the texture bank is procedural.
 """
@@ -44,8 +48,12 @@ SCENE_FAMILIES: dict[str, dict] = {
     "foliage": {"scene": {"clutter_shapes": ["sphere", "ellipsoid", "capsule", "rock"]}, "sensor": {},
                 "textures": "foliage"},
     "lab": {"scene": {"clutter_shapes": ["box", "cylinder", "bottle", "ring"]}, "sensor": {}, "textures": "lab"},
+    "distractor": {"scene": {"clutter_behind": [2, 6], "clutter_front": [1, 2]}, "sensor": {}},
+    "light_change": {"scene": {"lights": [1, 2]}, "sensor": {}},
 }
 HARD_FAMILIES = ("dark", "shadow", "occluded", "glare", "low_light", "motion", "foliage", "lab")
+#: the families that change over a recording
+RECORDING_FAMILIES = ("distractor", "light_change")
 
 
 def check_families(families: str | list[str] | tuple[str, ...]) -> list[str]:
@@ -64,4 +72,4 @@ def check_families(families: str | list[str] | tuple[str, ...]) -> list[str]:
     return names
 
 
-__all__ = ["HARD_FAMILIES", "SCENE_FAMILIES", "check_families"]
+__all__ = ["HARD_FAMILIES", "RECORDING_FAMILIES", "SCENE_FAMILIES", "check_families"]

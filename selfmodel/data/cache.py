@@ -40,6 +40,9 @@ class RenderSet:
         body_mask: (N, H, W) bool or None: the movable links' whole silhouette where something may cover them
             (a scene's objects in front, its table), so that ``robot_mask`` holds only their visible pixels;
             None where the two are the same (:meth:`body`).
+        recording: (N,) int32 or None: which recording each frame belongs to (frames of one recording share
+            one scene and camera and are consecutive in time; :mod:`selfmodel.background.recording`); None:
+            every frame on its own.
     """
 
     q: np.ndarray
@@ -48,6 +51,7 @@ class RenderSet:
     geometry_mask: np.ndarray
     ee: np.ndarray
     body_mask: np.ndarray | None = None
+    recording: np.ndarray | None = None
 
     def body(self) -> np.ndarray:
         """(N, H, W) bool: the movable links' whole silhouette (``body_mask``, else ``robot_mask``)."""
@@ -60,7 +64,8 @@ class RenderSet:
         """A content hash of every array (BLAKE2b over shapes, dtypes and bytes)."""
         h = hashlib.blake2b(digest_size=16)
         arrays = [self.q, self.rgb, self.robot_mask, self.geometry_mask, self.ee]
-        for a in arrays + ([] if self.body_mask is None else [self.body_mask]):
+        optional = [a for a in (self.body_mask, self.recording) if a is not None]
+        for a in arrays + optional:
             a = np.ascontiguousarray(a)
             h.update(f"{a.dtype.str}{a.shape}".encode())
             h.update(a.data)
@@ -77,6 +82,7 @@ class RenderSet:
             geometry_mask=np.packbits(self.geometry_mask, axis=-1),
             ee=self.ee,
             **({} if self.body_mask is None else {"body_mask": np.packbits(self.body_mask, axis=-1)}),
+            **({} if self.recording is None else {"recording": self.recording}),
             width=np.array(self.rgb.shape[2]),
             spec_key=np.array(key),
             digest=np.array(self.digest()),
@@ -103,6 +109,7 @@ def _read(path: Path) -> tuple[RenderSet, str | None, str | None]:
             geometry_mask=np.unpackbits(z["geometry_mask"], axis=-1, count=w).astype(bool),
             ee=z["ee"],
             body_mask=np.unpackbits(z["body_mask"], axis=-1, count=w).astype(bool) if "body_mask" in z.files else None,
+            recording=z["recording"] if "recording" in z.files else None,
         )
         key = str(z["spec_key"]) if "spec_key" in z.files else None
         digest = str(z["digest"]) if "digest" in z.files else None
@@ -131,6 +138,11 @@ def check_renders(renders: RenderSet, spec: dict) -> None:
             raise CacheInvalidError(f"its {name} has shape {m.shape}, expected {renders.rgb.shape[:3]}")
     if spec.get("scene") is not None and renders.body_mask is None:
         raise CacheInvalidError("it holds scene frames without the links' body masks (an older version's file)")
+    if renders.recording is not None and renders.recording.shape != (n,):
+        raise CacheInvalidError(f"its recording ids have shape {renders.recording.shape}, expected ({n},)")
+    scene = spec.get("scene")
+    if isinstance(scene, dict) and scene.get("recording_frames") and renders.recording is None:
+        raise CacheInvalidError("it holds scene frames without their recording ids")
     if renders.ee.shape != (n, 3):
         raise CacheInvalidError(f"its end-effector positions have shape {renders.ee.shape}, expected ({n}, 3)")
     if not (np.isfinite(renders.q).all() and np.isfinite(renders.ee).all()):

@@ -21,7 +21,7 @@ from selfmodel.data.seeding import sample_generator
 
 # Index of each corruption in selfmodel.corrupt.noise.CORRUPTIONS (kept here so data does not import the filters).
 CORRUPTION_CODES = {"none": 0, "blur": 1, "sp": 2, "gauss": 3}
-BACKGROUND_STREAM, NOISE_STREAM, REFERENCE_STREAM, REFERENCE_NOISE_STREAM = 0, 1, 2, 3
+BACKGROUND_STREAM, NOISE_STREAM, REFERENCE_STREAM, REFERENCE_NOISE_STREAM, PLATE_STREAM = 0, 1, 2, 3, 4
 
 
 class EpochSampler(Sampler):
@@ -60,6 +60,10 @@ class CompositedDataset(Dataset):
         paste: (N,) bool, the frames ``background`` is pasted behind (None: every frame); the others keep their
             rendered background (a scene). With a motion cue a reference frame follows its own entry.
         motion_cue: also return ``reference``, the same scene with the arm in another pose.
+        plates: the recording cue: one or more versions of every frame's background plate
+            (:mod:`selfmodel.background.plate`), each ``(plate (N, H, W, 3) uint8, support (N, H, W) uint8)``;
+            a sample returns ``plate`` (3, H, W) and ``plate_support`` (1, H, W) in [0, 1] of one version, drawn
+            per sample and epoch in training (``random_plate``), the first otherwise.
         fresh_each_epoch: False: every epoch returns epoch 0's sample, made once and then kept in this object
             (about 0.3 MB per sample at 100 px; with ``num_workers > 0`` each worker keeps its own copy for
             one epoch, so keeping pays off only in the main process, the default).
@@ -75,6 +79,8 @@ class CompositedDataset(Dataset):
         motion_cue: bool = False,
         fresh_each_epoch: bool = True,
         paste: np.ndarray | None = None,
+        plates: list[tuple[np.ndarray, np.ndarray]] | None = None,
+        random_plate: bool = False,
     ) -> None:
         if paste is not None and len(paste) != len(renders):
             raise ValueError(f"paste has {len(paste)} entries for {len(renders)} frames")
@@ -82,6 +88,10 @@ class CompositedDataset(Dataset):
         self.renders, self.split, self.seed = renders, split, seed
         self.background, self.noise, self.motion_cue = background, noise, motion_cue
         self.fresh_each_epoch = fresh_each_epoch
+        for plate, support in plates or []:
+            if plate.shape != renders.rgb.shape or support.shape != renders.rgb.shape[:3]:
+                raise ValueError(f"plates {plate.shape} / {support.shape} must match the frames {renders.rgb.shape}")
+        self.plates, self.random_plate = list(plates or []), random_plate
         self._kept: dict[int, dict] = {}
 
     def __len__(self) -> int:
@@ -133,6 +143,11 @@ class CompositedDataset(Dataset):
         }
         if self.renders.body_mask is not None:  # scenes: the links' whole silhouette beside their visible pixels
             sample["body"] = torch.from_numpy(self.renders.body_mask[i])[None].float()
+        if self.plates:
+            v = int(torch.randint(len(self.plates), (1,), generator=gen(PLATE_STREAM))) if self.random_plate else 0
+            plate, support = self.plates[v]
+            sample["plate"] = torch.from_numpy(np.ascontiguousarray(plate[i])).permute(2, 0, 1).float() / 255.0
+            sample["plate_support"] = torch.from_numpy(support[i])[None].float() / 255.0
         if self.motion_cue:
             n = len(self.renders)
             j = (i + 1 + int(torch.randint(0, max(n - 1, 1), (1,), generator=gen(REFERENCE_STREAM)))) % n

@@ -3,6 +3,8 @@
     python -m selfmodel.data.export_labelled out=DIR                        # the 8 hard families x 50 frames
     python -m selfmodel.data.export_labelled out=DIR families=[dark,motion] per_family=20 textures=photos
     python -m selfmodel.data.export_labelled out=DIR +sensor.enabled=[] +scene.clutter_front=[0,0]   # ablations
+    python -m selfmodel.data.export_labelled out=DIR per_family=120 recording_frames=60 \
+        '+scene.arm_colours=[black]'                                          # 2 one-scene recordings per family
 
 The options are Hydra overrides of ``conf/export_labelled.yaml``, as for every command of the project. Every
 family gets its own poses (valid poses of the simulated arm, drawn from ``seed`` and the family) and its own
@@ -13,7 +15,9 @@ and ``background.sensor`` (conf/background/scene.yaml; unset keys keep their def
 camera model or without clutter, to measure what each part costs a segmenter; a family's own settings still win
 over them, except parts switched off (a ``[0,0]`` count, ``arm_colours=[]``, ``sensor.enabled``). The folder
 holds ``frames/``, ``masks/`` (the visible arm), ``joints.csv`` and ``families.csv`` (see
-:mod:`selfmodel.data.labelled`), written atomically.
+:mod:`selfmodel.data.labelled`), written atomically. With ``recording_frames=N`` each family's frames come as
+recordings of N frames (one scene, camera and arm look each, the arm moving; ``background.recording_frames``),
+listed in ``recordings.csv``.
 """
 
 from __future__ import annotations
@@ -35,25 +39,28 @@ def export(
     out: str, families: list[str], per_family: int, seed: int = 0, resolution: int = 100, textures: str = "photos",
     texture_dir: str | None = None, seed_offset: int = 1000, width: int = 640, height: int = 480, workers: int = 2,
     texture_size: int = 256, textures_per_family: int = 8, progress: bool = True, scene: dict | None = None,
-    sensor: dict | None = None,
+    sensor: dict | None = None, recording_frames: int = 0,
 ) -> None:
     """Render ``per_family`` frames of each family and write them as a labelled folder at ``out``."""
     if per_family < 1:
         raise ValueError(f"per_family must be >= 1, got {per_family}")
     sim = ArmSimulator(resolution=resolution)
-    frames, masks, qs, names = [], [], [], []
+    frames, masks, qs, names, recordings = [], [], [], [], []
     for k, fam in enumerate(families):
         bg = SceneBackground(families=[fam], textures=textures, dir=texture_dir, seed_offset=seed_offset + k,
                              texture_seed=1 + seed_offset, width=width, height=height, workers=workers,
                              texture_size=texture_size, textures_per_family=textures_per_family,
-                             scene=scene, sensor=sensor)
+                             scene=scene, sensor=sensor, recording_frames=recording_frames)
         q = sim.sample_valid_poses(per_family, rng=sample_seed(seed, "test", k, stream=98))
         r = bg.render_split(sim, q, "test", seed, progress=progress)
         frames.append(r.rgb)
         masks.append(r.robot_mask)
         qs.append(r.q)
         names += [fam] * len(q)
-    write_labelled(out, np.concatenate(frames), np.concatenate(masks), np.concatenate(qs), names)
+        if recording_frames:
+            recordings += [f"{fam}_{int(rid)}" for rid in r.recording]
+    write_labelled(out, np.concatenate(frames), np.concatenate(masks), np.concatenate(qs), names,
+                   recordings if recording_frames else None)
     sim.close()
 
 
@@ -73,6 +80,8 @@ def export_from_config(cfg: DictConfig, choices: dict) -> int:
         raise ValueError(f"textures must be one of {', '.join(TEXTURE_SOURCES)}, got {cfg.textures!r}")
     counts = {key: positive_option(cfg, key, int) for key in ("per_family", "resolution", "width", "height",
                                                                "workers", "texture_size", "textures_per_family")}
+    if cfg.get("recording_frames"):
+        counts["recording_frames"] = positive_option(cfg, "recording_frames", int)
     parts = {}
     for key, ranges in (("scene", SceneRanges), ("sensor", SensorRanges)):
         node = cfg.get(key)

@@ -28,11 +28,13 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
+from selfmodel.background.plate import recording_plates
 from selfmodel.data.cache import RenderSet
 from selfmodel.data.dataset import CompositedDataset, EpochSampler
 from selfmodel.data.seeding import sample_seed
 
 SPLIT_NAMES = ("train", "val", "test")
+PLATE_EXCLUSION_PX = 2  # the arm's pixels, dilated by this, are left out of the training plates
 
 
 class FrameSettings(TypedDict, total=False):
@@ -44,7 +46,9 @@ class FrameSettings(TypedDict, total=False):
     uses the first ``val_subset`` val frames (all at the end). motion_cue: add a ``reference`` frame to every
     sample. progress: show a progress bar while frames are made. fresh_each_epoch: True: every training epoch
     draws new backgrounds and corruptions; False: a fixed set of frames (each corrupted once, as in FFKSM's and
-    the paper's datasets), made once and kept in memory.
+    the paper's datasets), made once and kept in memory. recording_cue: add every frame's background plate
+    (``plate``, ``plate_support``: :mod:`selfmodel.background.plate`) from the other frames of its recording
+    (frames without a recording get an empty plate, support 0); plate_window: the frames a plate is taken from.
     """
 
     seed: int
@@ -57,6 +61,8 @@ class FrameSettings(TypedDict, total=False):
     motion_cue: bool
     progress: bool
     fresh_each_epoch: bool
+    recording_cue: bool
+    plate_window: int
 
 
 def check_count(name: str, value: int, minimum: int) -> int:
@@ -132,8 +138,11 @@ class FrameDataModule:
         motion_cue: bool = False,
         progress: bool = True,
         fresh_each_epoch: bool = True,
+        recording_cue: bool = False,
+        plate_window: int = 24,
     ) -> None:
         check_count("resolution", resolution, 8)
+        check_count("plate_window", plate_window, 1)
         for split, value in (counts or {}).items():
             check_count(f"n_{split}", value, 1)
         check_count("batch_size", batch_size, 1)
@@ -143,7 +152,9 @@ class FrameDataModule:
         self.batch_size, self.eval_batch_size, self.num_workers = batch_size, eval_batch_size, num_workers
         self.val_subset, self.motion_cue, self.progress = val_subset, motion_cue, progress
         self.fresh_each_epoch = fresh_each_epoch
+        self.recording_cue, self.plate_window = bool(recording_cue), int(plate_window)
         self._datasets: dict[str, CompositedDataset] = {}
+        self._plates: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
         self.renders: dict[str, RenderSet] = {}
 
     @property
@@ -171,10 +182,42 @@ class FrameDataModule:
             motion_cue=motion_cue,
             fresh_each_epoch=self.fresh_each_epoch,
             paste=self._paste(split),
+            plates=self.plates(split) if self.recording_cue else None,
+            random_plate=split == "train",
         )
         if not self.fresh_each_epoch:
             self._datasets[key] = ds
         return ds
+
+    def recordings(self, split: str) -> np.ndarray | None:
+        """(N,) recording id of every frame of ``split`` (frames of one recording in time order), or None."""
+        self.setup()
+        return self.renders[split].recording
+
+    def plates(self, split: str) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The split's background plates for the recording cue, two versions: taken where the arm is not (its
+        visible pixels dilated by :data:`PLATE_EXCLUSION_PX`: a good first pass) and over every pixel (arm
+        included: no first pass); uint8 ``(plate (N, H, W, 3), support (N, H, W))``. Made once per split."""
+        if split in self._plates:
+            return self._plates[split]
+        r = self.renders[split]
+        n, h, w = r.rgb.shape[:3]
+        if r.recording is None:
+            empty = (np.zeros_like(r.rgb), np.zeros((n, h, w), np.uint8))
+            self._plates[split] = [empty]
+            return self._plates[split]
+        frames = torch.from_numpy(np.ascontiguousarray(r.rgb)).permute(0, 3, 1, 2).float() / 255.0
+        ids = torch.from_numpy(np.ascontiguousarray(r.recording)).long()
+        arm = torch.from_numpy(np.ascontiguousarray(r.robot_mask))[:, None].float()
+        k = 2 * PLATE_EXCLUSION_PX + 1
+        exclude = torch.nn.functional.max_pool2d(arm, k, stride=1, padding=PLATE_EXCLUSION_PX) > 0.5
+        out = []
+        for mask in (exclude, None):
+            plate, support = recording_plates(frames, ids, mask, self.plate_window)
+            out.append(((plate.permute(0, 2, 3, 1) * 255).round().to(torch.uint8).numpy(),
+                        (support[:, 0] * 255).round().to(torch.uint8).numpy()))
+        self._plates[split] = out
+        return out
 
     def _pasted_background(self):
         """What the dataset pastes behind the arm: the background, or for scenes (whose backgrounds are in the

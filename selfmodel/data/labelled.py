@@ -6,6 +6,8 @@ Layout::
     DIR/masks/NNNNNN.png    uint8, 255 = the arm's visible moving links, 0 = anything else
     DIR/joints.csv          index,q0,...,qN   (radians; one row per frame, the index names the files)
     DIR/families.csv        optional: index,family   (the condition each frame belongs to)
+    DIR/recordings.csv      optional: index,recording   (frames of one recording share its id: one scene, one
+                            camera; in index order they are in time order)
 
 :func:`read_labelled` checks everything before anything is scored and fails with one line naming the file
 (a missing frame or mask, a mask of another size than its frame, mask values other than 0 and 255, a bad row).
@@ -42,13 +44,15 @@ INDEX_DIGITS = 6
 @dataclass
 class LabelledSet:
     """A read folder: frames (N, H, W, 3) uint8, masks (N, H, W) bool, q (N, DOF) float32, the file indices
-    (N,), and the family of every frame (None without ``families.csv``)."""
+    (N,), the family of every frame (None without ``families.csv``) and the recording of every frame as
+    (N,) int32 ids numbered in order of first appearance (None without ``recordings.csv``)."""
 
     frames: np.ndarray
     masks: np.ndarray
     q: np.ndarray
     indices: np.ndarray
     families: list[str] | None
+    recordings: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.indices)
@@ -99,24 +103,41 @@ def _read_joints(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return np.array(idx, np.int64), np.array(q, np.float32)
 
 
-def _read_families(path: Path, indices: np.ndarray) -> list[str] | None:
+def _read_labels(path: Path, indices: np.ndarray, column: str) -> list[str] | None:
+    """The ``column`` of every frame of ``indices`` from ``path`` (``index,<column>``), None without the file;
+    a frame it does not list, an index joints.csv does not list or one listed twice fails naming the file."""
     if not path.exists():
         return None
     rows = _read_csv(path, "index")
-    if [h.strip() for h in rows[0]] != ["index", "family"]:
-        raise ValueError(f"{path}: the header must be index,family")
+    if [h.strip() for h in rows[0]] != ["index", column]:
+        raise ValueError(f"{path}: the header must be index,{column}")
     found: dict[int, str] = {}
     for line, row in enumerate(rows[1:], start=2):
         if len(row) != 2 or not row[1].strip():
-            raise ValueError(f"{path} line {line}: index,family expected, got {','.join(row)}")
+            raise ValueError(f"{path} line {line}: index,{column} expected, got {','.join(row)}")
         try:
-            found[int(row[0])] = row[1].strip()
+            i = int(row[0])
         except ValueError:
             raise ValueError(f"{path} line {line}: the index must be an integer, got {row[0]!r}") from None
+        if i in found:
+            raise ValueError(f"{path} line {line}: index {i} is listed twice")
+        found[i] = row[1].strip()
     missing = [int(i) for i in indices if int(i) not in found]
     if missing:
-        raise ValueError(f"{path}: frame {missing[0]} (listed in joints.csv) has no family")
+        raise ValueError(f"{path}: frame {missing[0]} (listed in joints.csv) has no {column}")
+    known = {int(i) for i in indices}
+    unknown = sorted(i for i in found if i not in known)
+    if unknown:
+        raise ValueError(f"{path}: index {unknown[0]} is not a frame of joints.csv")
     return [found[int(i)] for i in indices]
+
+
+def _read_recordings(path: Path, indices: np.ndarray) -> np.ndarray | None:
+    names = _read_labels(path, indices, "recording")
+    if names is None:
+        return None
+    ids = {name: k for k, name in enumerate(dict.fromkeys(names))}
+    return np.array([ids[name] for name in names], np.int32)
 
 
 def _read_rgb(path: Path) -> np.ndarray:
@@ -175,7 +196,8 @@ def read_labelled(path: str | os.PathLike, threads: int | None = None) -> Labell
     if not root.is_dir():
         raise FileNotFoundError(f"data.path {root} is not a folder (a labelled folder: frames/, masks/, joints.csv)")
     indices, q = _read_joints(root / "joints.csv")
-    families = _read_families(root / "families.csv", indices)
+    families = _read_labels(root / "families.csv", indices, "family")
+    recordings = _read_recordings(root / "recordings.csv", indices)
     n_threads = threads or min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
     pool = ThreadPoolExecutor(max_workers=max(1, n_threads))
     try:
@@ -193,25 +215,26 @@ def read_labelled(path: str | os.PathLike, threads: int | None = None) -> Labell
             masks.append(mask)
     finally:
         pool.shutdown(wait=True, cancel_futures=True)  # a bad frame stops the reading of those after it
-    return LabelledSet(np.stack(frames), np.stack(masks), q, indices, families)
+    return LabelledSet(np.stack(frames), np.stack(masks), q, indices, families, recordings)
 
 
 def write_labelled(
     path: str | os.PathLike, frames: np.ndarray, masks: np.ndarray, q: np.ndarray,
-    families: list[str] | None = None,
+    families: list[str] | None = None, recordings: list | np.ndarray | None = None,
 ) -> Path:
     """Write a labelled folder at ``path`` (which must not exist yet); atomic: a temporary folder beside it
     is renamed when everything is written.
 
     Args:
-        frames: (N, H, W, 3) uint8 RGB; masks: (N, H, W) bool; q: (N, DOF) radians; families: N names or None.
+        frames: (N, H, W, 3) uint8 RGB; masks: (N, H, W) bool; q: (N, DOF) radians; families: N names or None;
+        recordings: N recording ids (frames of one recording in time order) or None.
     """
     out = Path(path).expanduser()
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise ValueError(f"{out} already exists and is not empty: choose a new folder (nothing is overwritten)")
     n = len(frames)
-    if not (len(masks) == len(q) == n) or (families is not None and len(families) != n):
-        raise ValueError("write_labelled: frames, masks, q (and families) must have one entry per frame")
+    if not (len(masks) == len(q) == n) or any(x is not None and len(x) != n for x in (families, recordings)):
+        raise ValueError("write_labelled: frames, masks, q (and families, recordings) must have one entry per frame")
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
@@ -228,6 +251,9 @@ def write_labelled(
         (tmp / "joints.csv").write_text(buf.getvalue())
         if families is not None:
             (tmp / "families.csv").write_text("index,family\n" + "".join(f"{k},{f}\n" for k, f in enumerate(families)))
+        if recordings is not None:
+            (tmp / "recordings.csv").write_text(
+                "index,recording\n" + "".join(f"{k},{r}\n" for k, r in enumerate(recordings)))
         if out.exists():
             out.rmdir()
         os.replace(tmp, out)
@@ -269,7 +295,7 @@ class LabelledDataModule(SimDataModule):
     def __init__(
         self, path: str, resolution: int = 100, seed: int = 0, background=None, noise=None, batch_size: int = 32,
         eval_batch_size: int = 32, num_workers: int = 0, motion_cue: bool = False, progress: bool = True,
-        apply_noise: bool = False,
+        apply_noise: bool = False, recording_cue: bool = False, plate_window: int = 24,
     ) -> None:
         super().__init__(variant="intact", resolution=resolution, n_train=1, n_val=1, n_test=1, seed=seed,
                          cache_dir=None, background=None, noise=noise if apply_noise else None,
@@ -285,6 +311,9 @@ class LabelledDataModule(SimDataModule):
         self.labelled = read_labelled(self.path)  # checked now: a bad folder fails before anything is scored
         self.counts = {"train": 0, "val": 0, "test": len(self.labelled)}
         self.families = self.labelled.families
+        # recording_cue and plate_window are accepted (one data config for training and scoring) and unused: a
+        # recording segmenter makes its plates from its own first pass, never from the folder's masks.
+        del recording_cue, plate_window
         self.set_name = f"labelled:{self.path.name}"  # how scorers name the whole set
 
     @property
@@ -306,7 +335,7 @@ class LabelledDataModule(SimDataModule):
         n = len(frames)
         self.renders["test"] = RenderSet(
             q=self.labelled.q, rgb=frames, robot_mask=masks, geometry_mask=masks,
-            ee=np.full((n, 3), np.nan, np.float32),
+            ee=np.full((n, 3), np.nan, np.float32), recording=self.labelled.recordings,
         )
 
     def dataset(self, split: str, motion_cue: bool | None = None):

@@ -24,6 +24,8 @@ def build_segmenter(cfg, datamodule, trained: dict | None = None) -> SegmenterMo
         raise ValueError(f"model.module must build a SegmenterModule, got {type(module).__name__}")
     if module.uses_reference and not getattr(datamodule, "motion_cue", False):
         raise ValueError("model.motion_cue needs reference frames: set data.motion_cue=true")
+    if trained is None and module.hparams.get("recording_cue") and not getattr(datamodule, "recording_cue", False):
+        raise ValueError("model.recording_cue needs the recordings' background plates: set data.recording_cue=true")
     if trained is not None:
         check_against_checkpoint(cfg, trained)  # the same one-line refusals as scoring's
         module.load_state_dict(trained["state_dict"])

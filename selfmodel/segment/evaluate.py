@@ -19,6 +19,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from hydra.utils import instantiate
 from torch import nn
@@ -31,6 +32,7 @@ from selfmodel.metrics.mask import confusion_counts, iou_f1
 from selfmodel.segment.color import ColorThresholdSegmenter
 from selfmodel.segment.inference import AtThreads, InferenceSegmenter
 from selfmodel.segment.net import SegmenterNet
+from selfmodel.segment.recording import RecordingSegmenter
 from selfmodel.segment.visualize import save_segmentation_grid
 
 
@@ -109,6 +111,10 @@ def score_segmenter_groups(
         count += n
         masks = {}
         for name, seg in segmenters.items():
+            if isinstance(seg, PrecomputedMasks):
+                masks[name] = seg.lookup(index)
+                counts[name].append(confusion_counts(masks[name], target))
+                continue
             if _uses_reference(seg) and reference is None:
                 raise ValueError(
                     f"segmenter {name!r} uses the motion cue: the data needs data.motion_cue=true"
@@ -141,6 +147,52 @@ def score_segmenter_groups(
         }
         by_group[group] = (_scores(per_frame, members, int(members.sum())), pics)
     return whole, pictures, by_group
+
+
+class PrecomputedMasks(nn.Module):
+    """A segmenter whose masks were made before the scoring pass (a recording's, which need the whole
+    recording): :meth:`lookup` gives the masks of frame indices (the loader's ``index``)."""
+
+    def __init__(self, masks: torch.Tensor) -> None:
+        super().__init__()
+        self.masks = masks
+
+    def lookup(self, index: torch.Tensor) -> torch.Tensor:
+        return self.masks[index.long()]
+
+
+@torch.no_grad()
+def recording_masks(
+    segmenter: RecordingSegmenter, loader, recording: np.ndarray | None, denoiser: nn.Module | None = None,
+    rounds: dict[int, torch.Tensor] | None = None,
+) -> torch.Tensor:
+    """Masks (N, 1, H, W) of every frame of ``loader`` (its batches' ``index`` 0..N-1), each recording
+    (``recording``: (N,) ids, frames in time order) segmented as a whole by ``segmenter``, after ``denoiser``;
+    frames without a recording (``recording`` None) alone. ``rounds``: filled with every pass's masks."""
+    images = torch.cat([batch["image"] for batch in loader])
+    if denoiser is not None:
+        images = torch.cat([denoiser(images[i : i + 64]).clamp(0, 1) for i in range(0, len(images), 64)])
+    if recording is None:
+        return torch.cat([segmenter(images[i : i + 64]) for i in range(0, len(images), 64)])
+    ids = torch.as_tensor(np.asarray(recording)).long()
+    out = torch.zeros(len(images), 1, *images.shape[2:])
+    passes: list[list[torch.Tensor]] = [[] for _ in range(segmenter.passes)]
+    order: list[torch.Tensor] = []
+    for r in torch.unique(ids).tolist():
+        idx = torch.nonzero(ids == r).flatten()
+        kept: list[torch.Tensor] = []
+        out[idx] = segmenter.segment_recording(images[idx], rounds=kept)
+        order.append(idx)
+        for k, m in enumerate(kept):
+            passes[k].append(m)
+    if rounds is not None:
+        where = torch.cat(order)
+        for k, ms in enumerate(passes):
+            if ms:
+                full = torch.zeros_like(out)
+                full[where] = torch.cat(ms)
+                rounds[k] = full
+    return out
 
 
 def _scores(per_frame: Mapping[str, torch.Tensor], rows, n: int) -> dict[str, dict[str, float]]:
@@ -208,6 +260,17 @@ def scoring_segmenter(model: nn.Module, evaluation: Mapping[str, Any] | None = N
     return scorer if threads is None else AtThreads(scorer, threads)
 
 
+def recording_settings(evaluation: Mapping[str, Any] | None) -> dict[str, int]:
+    """The recording segmenter's settings from ``model.evaluation.recording`` (passes, window, stride,
+    exclusion_px; absent keys: :class:`RecordingSegmenter`'s defaults)."""
+    node = dict((evaluation or {}).get("recording") or {})
+    allowed = ("passes", "window", "stride", "exclusion_px")
+    unknown = sorted(set(node) - set(allowed))
+    if unknown:
+        raise ValueError(f"model.evaluation.recording.{unknown[0]} is not a setting; allowed: {', '.join(allowed)}")
+    return node
+
+
 def usable_cpus() -> int:
     """The CPUs this process may run on (its affinity where the platform has one)."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
@@ -245,8 +308,20 @@ def evaluate_segmenter(
     threshold = 0.35
     if cfg is not None and cfg.get("segment") is not None and "threshold" in cfg.segment:
         threshold = float(cfg.segment.threshold)
-    segmenters = {"learned": scoring_segmenter(model, ev), "color": ColorThresholdSegmenter(threshold)}
     max_batches = ev.get("max_batches")
+    net = getattr(model, "net", None)
+    per_pass: dict[int, torch.Tensor] = {}
+    if isinstance(net, SegmenterNet) and net.motion == "plate":
+        # The recording cue: every recording of the test split segmented as a whole, then scored frame by frame.
+        recorder = RecordingSegmenter(net, **recording_settings(ev))
+        masks = recording_masks(recorder, datamodule.test_dataloader(), datamodule.recordings("test"), denoiser,
+                                per_pass)
+        learned: nn.Module = PrecomputedMasks(masks)
+    else:
+        learned = scoring_segmenter(model, ev)
+    segmenters = {"learned": learned, "color": ColorThresholdSegmenter(threshold)}
+    for k, m in per_pass.items():
+        segmenters[f"pass{k + 1}"] = PrecomputedMasks(m)
 
     results: dict[tuple[str, str], dict] = {}
     key = (
@@ -269,6 +344,8 @@ def evaluate_segmenter(
         "test/color_iou": scores["color"]["iou"],
         "test/color_f1": scores["color"]["f1"],
     }
+    for k in per_pass:
+        metrics[f"test/pass{k + 1}_iou"] = scores[f"pass{k + 1}"]["iou"]
     for fam, (s, pics) in by_family.items():
         results[(f"family:{fam}", key[1])] = s
         for seg_name, prefix in (("learned", ""), ("color", "color_")):

@@ -29,7 +29,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from selfmodel.encoding import pixel_coordinate_encoding
-from selfmodel.segment.net import SegmenterNet, logits_to_mask, motion_features, normalise_input
+from selfmodel.segment.net import SegmenterNet, cue_channels, logits_to_mask, normalise_input
 
 
 def fold_batchnorm(
@@ -167,15 +167,12 @@ class InferenceSegmenterNet(nn.Module):
             self._pe_terms[key] = term.contiguous(memory_format=torch.channels_last)
         return self._pe_terms[key]
 
-    def _logits(self, image: torch.Tensor, reference: torch.Tensor | None) -> torch.Tensor:
+    def _logits(
+        self, image: torch.Tensor, reference: torch.Tensor | None, prior: torch.Tensor | None = None
+    ) -> torch.Tensor:
         image = normalise_input(image, self.input_norm)  # the network's own input normalisation (net.py)
-        if reference is not None and self.motion != "none":
-            reference = normalise_input(reference, self.input_norm)
-        x = image
-        if self.motion != "none":
-            if reference is None:
-                raise ValueError(f"this segmenter uses the motion cue ({self.motion!r}): pass a reference frame")
-            x = torch.cat([image, motion_features(image, reference, self.motion)], dim=1)
+        cue = cue_channels(image, reference, prior, self.motion, self.input_norm)
+        x = image if cue is None else torch.cat([image, cue], dim=1)
         x = x.contiguous(memory_format=torch.channels_last)
         first = self.down[0][0]
         x = first.conv(x, self.first_frame_weight, None)
@@ -196,20 +193,21 @@ class InferenceSegmenterNet(nn.Module):
         return F.conv2d(x, self.head_weight, self.head_bias)
 
     @torch.no_grad()
-    def forward(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
-        """Logits (B, 2, H, W) for image (B, 3, H, W) in [0, 1] (and its reference, with a motion cue)."""
+    def forward(
+        self, image: torch.Tensor, reference: torch.Tensor | None = None, prior: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Logits (B, 2, H, W) for image (B, 3, H, W) in [0, 1] (and its reference, with a motion cue; its
+        plate and support (B, 4, H, W) and optionally a prior (B, 1, H, W), with the recording cue)."""
         if image.ndim != 4 or image.shape[1] != 3:
             raise ValueError(f"expected an image of shape (B, 3, H, W), got {tuple(image.shape)}")
-        if reference is not None and reference.shape != image.shape:
+        if reference is not None and self.motion in ("diff", "both") and reference.shape != image.shape:
             raise ValueError(f"reference {tuple(reference.shape)} must match image {tuple(image.shape)}")
         n = image.shape[0]
         step = n if self.chunk is None else self.chunk
         if n <= step:
-            return self._logits(image, reference)
-        parts = [
-            self._logits(image[i : i + step], None if reference is None else reference[i : i + step])
-            for i in range(0, n, step)
-        ]
+            return self._logits(image, reference, prior)
+        cut = lambda x, i: None if x is None else x[i : i + step]  # noqa: E731
+        parts = [self._logits(image[i : i + step], cut(reference, i), cut(prior, i)) for i in range(0, n, step)]
         return torch.cat(parts)
 
 
@@ -234,12 +232,15 @@ class InferenceSegmenter(nn.Module):
 
     @property
     def uses_reference(self) -> bool:
-        return self.net.motion != "none"
+        return self.net.motion in ("diff", "both")  # a reference frame (the recording cue makes its own plate)
 
     @torch.no_grad()
-    def forward(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
-        """Mask (B, 1, H, W) for image (B, 3, H, W) in [0, 1]; ``reference`` is required with a motion cue."""
-        return logits_to_mask(self.net(image, reference))
+    def forward(
+        self, image: torch.Tensor, reference: torch.Tensor | None = None, prior: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Mask (B, 1, H, W) for image (B, 3, H, W) in [0, 1]; ``reference`` is required with a cue (the
+        recording cue's plate and support; ``prior``: its optional prior silhouette)."""
+        return logits_to_mask(self.net(image, reference, prior))
 
 
 @contextmanager

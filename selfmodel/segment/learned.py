@@ -28,7 +28,7 @@ DEFAULT_CHECKPOINT = Path(__file__).with_name("weights") / "segmenter.ckpt"
 # the two equal), so that evaluate.py refuses an unknown key without importing the training module.
 SEGMENTER_TARGET = "selfmodel.segment.module.SegmenterModule"
 SEGMENTER_SETTINGS = (*NET_KEYS, *OPTIONAL_NET_KEYS, "lr", "lr_final", "decay_steps", "robot_weight",
-                      "dice_weight", "lovasz_weight", "weight_decay")
+                      "dice_weight", "lovasz_weight", "weight_decay", "prior_share")
 
 
 def resolve_checkpoint(ckpt_path: str | os.PathLike) -> Path:
@@ -112,7 +112,7 @@ class TrainedSegmenter(nn.Module):
 
     @property
     def uses_reference(self) -> bool:
-        return self.net.motion != "none"
+        return self.net.motion in ("diff", "both")  # a reference frame (the recording cue makes its own plate)
 
     def train(self, mode: bool = True) -> TrainedSegmenter:
         # inference only: keep BatchNorm on its running statistics even inside a training loop

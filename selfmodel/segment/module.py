@@ -18,6 +18,7 @@ import torch.nn.functional as F
 
 from selfmodel.metrics.mask import confusion_counts, iou_f1
 from selfmodel.segment.net import NET_KEYS, OPTIONAL_NET_KEYS, SegmenterNet, logits_to_mask, net_kwargs
+from selfmodel.segment.prior import perturbed_prior
 from selfmodel.training.schedule import adam_with_budget_decay, budget_progress
 
 
@@ -89,6 +90,10 @@ class SegmenterModule(L.LightningModule):
         lovasz_weight: weight of the Lovász hinge of the robot class (0: off), a surrogate of 1 - IoU.
         input_norm: per-image input normalisation inside the network ("none", "image", "channel":
             :func:`~selfmodel.segment.net.normalise_input`), stored with the checkpoint.
+        recording_cue: feed each frame's background plate from its recording (the batches need ``plate`` and
+            ``plate_support``: ``data.recording_cue=true``) and, in a ``prior_share`` of the training samples,
+            a prior silhouette (:func:`~selfmodel.segment.prior.perturbed_prior` of the frame's body mask).
+        prior_share: share of training samples given a prior (the rest: none); validation gives none.
     """
 
     def __init__(
@@ -106,6 +111,8 @@ class SegmenterModule(L.LightningModule):
         weight_decay: float = 0.0,
         input_norm: str = "none",
         lovasz_weight: float = 0.0,
+        recording_cue: bool = False,
+        prior_share: float = 0.5,
     ) -> None:
         super().__init__()
         if lr <= 0 or lr_final <= 0:
@@ -119,6 +126,10 @@ class SegmenterModule(L.LightningModule):
             raise ValueError(f"model.module.motion_input must be 'diff' or 'both', got {motion_input!r}")
         if decay_steps is not None and decay_steps < 1:
             raise ValueError(f"decay_steps must be >= 1 or null, got {decay_steps}")
+        if recording_cue and motion_cue:
+            raise ValueError("model.module.recording_cue and model.module.motion_cue cannot both be on")
+        if not 0.0 <= float(prior_share) <= 1.0:
+            raise ValueError(f"model.module.prior_share must be in [0, 1], got {prior_share!r}")
         self.save_hyperparameters()
         self.net = SegmenterNet(**net_kwargs(self.hparams))
         self._val_counts: list[torch.Tensor] = []  # per-frame tp, fp, fn of the validation epoch
@@ -170,7 +181,7 @@ class SegmenterModule(L.LightningModule):
 
     @property
     def uses_reference(self) -> bool:
-        return self.net.motion != "none"
+        return self.net.motion in ("diff", "both")  # a reference frame (the recording cue makes its own plate)
 
     def logits(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
         """(B, 2, H, W) logits."""
@@ -181,6 +192,11 @@ class SegmenterModule(L.LightningModule):
         return logits_to_mask(self.net(image, reference))
 
     def _reference(self, batch: dict) -> torch.Tensor | None:
+        if self.hparams.get("recording_cue", False):
+            if "plate" not in batch:
+                raise ValueError("model.module.recording_cue is set but the batches have no 'plate': set "
+                                 "data.recording_cue=true")
+            return torch.cat([batch["plate"], batch["plate_support"]], dim=1)
         if not self.uses_reference:
             return None
         if "reference" not in batch:
@@ -195,10 +211,23 @@ class SegmenterModule(L.LightningModule):
 
     def training_step(self, batch: dict, batch_idx: int) -> torch.Tensor:
         batch = self.prepare_batch(batch, self._denoise_fraction)
-        logits = self.net(batch["image"], self._reference(batch))
+        logits = self.net(batch["image"], self._reference(batch), self._training_prior(batch))
         loss = self._loss(logits, batch["mask"])
         self.log("train/loss", loss, prog_bar=True, batch_size=batch["image"].shape[0])
         return loss
+
+    def _training_prior(self, batch: dict) -> torch.Tensor | None:
+        """With the recording cue: a perturbed body silhouette for a ``prior_share`` of the samples (zeros and
+        "no prior" for the others), drawn from the step (the same after a resume); else None."""
+        share = float(self.hparams.get("prior_share", 0.5))
+        if not self.hparams.get("recording_cue", False) or share <= 0:
+            return None
+        body = batch.get("body", batch["mask"])
+        g = torch.Generator().manual_seed(int(self.global_step) * 7919 + 17)
+        prior = perturbed_prior(body, g)
+        given = (torch.rand(len(body), generator=g) < share).to(prior.dtype)[:, None, None, None]
+        # the network reads "no prior" from its flag channel: a frame without one gets zeros and the flag 0
+        return torch.cat([prior * given, given.expand_as(prior)], dim=1)
 
     def validation_step(self, batch: dict, batch_idx: int) -> None:
         batch = self.prepare_batch(batch)

@@ -4,7 +4,11 @@ Input channels, concatenated in this order:
 - the RGB image, (B, 3, H, W) in [0, 1];
 - gamma(x, y) of normalised pixel coordinates (``pe_bands`` = L >= 1: 2 (1 + 2L) channels; L = 0: off);
 - optionally a motion cue from a reference frame of the same static scene with the arm elsewhere:
-  ``motion="diff"`` adds |image - reference| (3 channels), ``motion="both"`` adds the reference itself.
+  ``motion="diff"`` adds |image - reference| (3 channels), ``motion="both"`` adds the reference itself;
+- or the recording cue (``motion="plate"``): the frame's background plate from the other frames of its
+  recording (:mod:`selfmodel.background.plate`), |image - plate| and the plate's support (7 channels), and a
+  prior silhouette of the arm with a flag saying whether there is one (2 channels: the self-model's prediction
+  for the frame's joint angles, or zeros).
 
 The robot's links are ~3 px wide, so the first level stays at full resolution and the deepest level is
 1/8 of it (a ~100 px receptive field at 100x100 that sees the white base and the whole arm).
@@ -21,18 +25,22 @@ from torch import nn
 
 from selfmodel.encoding import pixel_coordinate_encoding
 
-MOTION_MODES = ("none", "diff", "both")
+MOTION_MODES = ("none", "diff", "both", "plate")
+PLATE_CHANNELS = 7  # plate, |image - plate|, support
+PRIOR_CHANNELS = 2  # prior silhouette, prior present
 NORM_MODES = ("none", "image", "channel")
 # the settings of ``model.module`` (and a checkpoint's hyper-parameters) that define the network
 NET_KEYS = ("pe_bands", "motion_cue", "motion_input", "width", "depth")
-# added later: checkpoints written before it hold none (their networks had no input normalisation)
-OPTIONAL_NET_KEYS = {"input_norm": "none"}
+# keys a checkpoint may lack (its network then has the default: no input normalisation, no recording cue)
+OPTIONAL_NET_KEYS = {"input_norm": "none", "recording_cue": False}
 
 
 def net_kwargs(hparams) -> dict:
     """SegmenterNet keyword arguments from a segmenter's settings (``model.module``, a checkpoint's
     ``hyper_parameters``)."""
     motion = hparams["motion_input"] if hparams["motion_cue"] else "none"
+    if hparams.get("recording_cue", False):
+        motion = "plate"
     return {
         "pe_bands": hparams["pe_bands"],
         "motion": motion,
@@ -96,6 +104,47 @@ def motion_features(image: torch.Tensor, reference: torch.Tensor, mode: str) -> 
     raise ValueError(f"motion mode must be 'diff' or 'both' here, got {mode!r}")
 
 
+def plate_features(image: torch.Tensor, plate: torch.Tensor, prior: torch.Tensor | None) -> torch.Tensor:
+    """The recording cue's channels (B, 9, H, W): plate, |image - plate|, support, prior, prior present.
+
+    Args:
+        image: (B, 3, H, W) in [0, 1].
+        plate: (B, 4, H, W): the background plate (3 channels) and its support (1), in [0, 1]; an all-zero
+            plate with support 0 says "no recording".
+        prior: None (no prior), (B, 1, H, W) in [0, 1] (a prior silhouette of the arm for every frame) or
+            (B, 2, H, W) (the silhouette and, per pixel, 1 where the frame has one, 0 where not).
+    """
+    b, _, h, w = image.shape
+    if plate.shape != (b, 4, h, w):
+        raise ValueError(f"the plate must be (B, 4, H, W) = ({b}, 4, {h}, {w}), got {tuple(plate.shape)}")
+    if prior is None:
+        prior = image.new_zeros(b, 2, h, w)
+    elif prior.shape == (b, 1, h, w):
+        prior = torch.cat([prior, torch.ones_like(prior)], dim=1)
+    elif prior.shape != (b, 2, h, w):
+        raise ValueError(f"the prior must be (B, 1, H, W) or (B, 2, H, W) with B, H, W = {b}, {h}, {w}, "
+                         f"got {tuple(prior.shape)}")
+    rgb = plate[:, :3]
+    return torch.cat([rgb, (image - rgb).abs(), plate[:, 3:], prior.to(image.dtype)], dim=1)
+
+
+def cue_channels(
+    image: torch.Tensor, reference: torch.Tensor | None, prior: torch.Tensor | None, motion: str, input_norm: str
+) -> torch.Tensor | None:
+    """The channels a cue adds after the image and its encoding (None for ``motion="none"``): the motion cue's
+    (:func:`motion_features` of the normalised reference) or the recording cue's (:func:`plate_features`).
+    ``image`` is the network's input as normalised (:func:`normalise_input`)."""
+    if motion == "none":
+        return None
+    if reference is None:
+        what = "its recording's plate" if motion == "plate" else "a reference frame"
+        raise ValueError(f"this segmenter uses the {'recording' if motion == 'plate' else 'motion'} cue "
+                         f"({motion!r}): pass {what}")
+    if motion == "plate":
+        return plate_features(image, reference, prior)
+    return motion_features(image, normalise_input(reference, input_norm), motion)
+
+
 def _conv(cin: int, cout: int, dilation: int = 1) -> list[nn.Module]:
     return [
         nn.Conv2d(cin, cout, 3, padding=dilation, dilation=dilation, bias=False),
@@ -141,7 +190,8 @@ class SegmenterNet(nn.Module):
         self.motion = motion
         self.input_norm = input_norm
         self.pe_channels = 0 if pe_bands == 0 else 2 * (1 + 2 * pe_bands)
-        self.in_channels = 3 + self.pe_channels + (3 if motion != "none" else 0)
+        extra = {"none": 0, "diff": 3, "both": 3, "plate": PLATE_CHANNELS + PRIOR_CHANNELS}[motion]
+        self.in_channels = 3 + self.pe_channels + extra
         widths = [width * 2**k for k in range(depth + 1)]
         self.down = nn.ModuleList([_block(self.in_channels, widths[0])])
         for k in range(1, depth + 1):
@@ -161,28 +211,29 @@ class SegmenterNet(nn.Module):
             self._pe_cache[key] = pixel_coordinate_encoding(height, width, self.pe_bands)
         return self._pe_cache[key].to(device=device, dtype=dtype)
 
-    def inputs(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
-        """The concatenated input tensor (B, in_channels, H, W)."""
+    def inputs(
+        self, image: torch.Tensor, reference: torch.Tensor | None = None, prior: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """The concatenated input tensor (B, in_channels, H, W); ``reference``: the motion cue's frame, or the
+        recording cue's plate and support (B, 4, H, W); ``prior``: the recording cue's prior silhouette."""
         if image.ndim != 4 or image.shape[1] != 3:
             raise ValueError(f"expected an image of shape (B, 3, H, W), got {tuple(image.shape)}")
         b, _, h, w = image.shape
         image = normalise_input(image, self.input_norm)
-        if reference is not None and self.motion != "none":
-            reference = normalise_input(reference, self.input_norm)
         parts = [image]
         if self.pe_channels:
             parts.append(self.encoding(h, w, image.device, image.dtype).expand(b, -1, -1, -1))
-        if self.motion != "none":
-            if reference is None:
-                raise ValueError(
-                    f"this segmenter uses the motion cue ({self.motion!r}): pass a reference frame"
-                )
-            parts.append(motion_features(image, reference, self.motion))
+        cue = cue_channels(image, reference, prior, self.motion, self.input_norm)
+        if cue is not None:
+            parts.append(cue)
         return torch.cat(parts, dim=1)
 
-    def forward(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
-        """Logits (B, 2, H, W) for image (B, 3, H, W) in [0, 1] and, with a motion cue, its reference."""
-        x = self.inputs(image, reference).contiguous(memory_format=torch.channels_last)
+    def forward(
+        self, image: torch.Tensor, reference: torch.Tensor | None = None, prior: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Logits (B, 2, H, W) for image (B, 3, H, W) in [0, 1] and, with a motion cue, its reference (with the
+        recording cue: its plate and support, and optionally a prior silhouette)."""
+        x = self.inputs(image, reference, prior).contiguous(memory_format=torch.channels_last)
         skips = []
         for k, block in enumerate(self.down):
             if k > 0:

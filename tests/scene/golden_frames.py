@@ -17,12 +17,12 @@ from pathlib import Path
 import numpy as np
 
 from selfmodel.background.scene import SceneBackground
-from selfmodel.background.scene_families import SCENE_FAMILIES
+from selfmodel.background.scene_families import RECORDING_FAMILIES, SCENE_FAMILIES
 from sim.arm import ArmSimulator
 
 GOLDEN = Path(__file__).with_name("golden") / "scene_frames.npz"
 RESOLUTION = 48
-FAMILIES = tuple(SCENE_FAMILIES)
+FAMILIES = tuple(f for f in SCENE_FAMILIES if f not in RECORDING_FAMILIES)  # one frame: a plain scene
 SETTINGS = {"width": 128, "height": 96, "texture_size": 16, "textures_per_family": 1, "shadow_size": 256,
             "workers": 1, "camera_jitter": "per_frame"}
 POSES = np.array([[0.0, 0.0, 0.0, 0.0], [0.6, -0.4, 0.3, 0.2], [-0.8, 0.5, -0.6, 0.4], [1.2, 0.2, 0.7, -0.5],

@@ -11,7 +11,8 @@ import pytest
 import torch
 
 from selfmodel.background.composited import ProceduralBackground
-from selfmodel.background.scene import CAMERA_JITTER, SceneBackground, _SceneWorker
+from selfmodel.background.scene import CAMERA_JITTER, SceneBackground
+from selfmodel.background.scene_worker import SceneWorker
 from selfmodel.base.builders import build_datamodule
 from selfmodel.config.schema import RULES
 from selfmodel.data.cache import CacheInvalidError, RenderSet, _read, check_renders
@@ -39,7 +40,7 @@ def sim64():
 
 
 def _masks(bg: SceneBackground, sim, q: np.ndarray, split: str, seed: int = 0) -> list[np.ndarray]:
-    worker = _SceneWorker(bg, sim)
+    worker = SceneWorker(bg, sim)
     try:
         return [worker.frame(i, q, split, seed)[1] for i in range(len(q))]
     finally:

@@ -72,12 +72,12 @@ def test_two_rendering_workers_give_the_frames_of_one(tmp_path):
 
 
 def test_occluded_family_covers_a_tenth_to_two_fifths_of_the_arm(tmp_path):
-    from selfmodel.background.scene import _SceneWorker
+    from selfmodel.background.scene_worker import SceneWorker
     from sim.arm import ArmSimulator
 
     bg = SceneBackground(families="occluded", **{**SMALL, "height": 64, "width": 64})
     sim = ArmSimulator(resolution=64)
-    worker = _SceneWorker(bg, sim)
+    worker = SceneWorker(bg, sim)
     q = sim.sample_valid_poses(8, 3)
     covered = []
     for i in range(len(q)):
@@ -94,7 +94,7 @@ def test_scene_config_loads_and_bad_values_fail_naming_the_key():
     cfg = OmegaConf.load("conf/background/scene.yaml")
     kwargs = {k: v for k, v in OmegaConf.to_container(cfg, resolve=True).items() if k != "_target_"}
     bg = SceneBackground(**kwargs)
-    assert bg.families[0] == "random" and len(bg.families) == 9
+    assert bg.families[0] == "random" and len(bg.families) == 11
     with pytest.raises(ValueError, match=r"^background\.scene\.bogus is not a scene setting"):
         SceneBackground(scene={"bogus": 1})
     with pytest.raises(ValueError, match=r"^background\.scene\.table must be true or false"):

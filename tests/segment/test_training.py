@@ -220,13 +220,14 @@ def test_the_shipped_segmenter_fits_its_config_and_another_width_is_named(tmp_pa
 
     from selfmodel.segment.build import build_segmenter
     from selfmodel.segment.learned import DEFAULT_CHECKPOINT
+    from selfmodel.segment.net import OPTIONAL_NET_KEYS
     from tests.helpers import compose_config
 
     trained = torch.load(DEFAULT_CHECKPOINT, map_location="cpu", weights_only=False)
     data = SimpleNamespace(motion_cue=False)
     cfg = compose_config(tmp_path, tmp_path, ["model=segmenter", f"ckpt_path={DEFAULT_CHECKPOINT}"])
     module = build_segmenter(cfg, data, trained=trained)
-    written = {"input_norm": "none", **trained["hyper_parameters"]}  # the key came after the shipped model
+    written = {**OPTIONAL_NET_KEYS, **trained["hyper_parameters"]}  # keys a checkpoint may lack: their defaults
     assert module.net_config() == {k: written[k] for k in module.net_config()}
     cfg = compose_config(tmp_path, tmp_path, ["model=segmenter", "model.module.width=8"])
     with pytest.raises(ValueError, match=r"width=12 in the checkpoint, 8 in the config\): add model.module.width=12$"):

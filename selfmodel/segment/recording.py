@@ -1,0 +1,96 @@
+"""Segmenting a whole recording: the recording-cue network run in passes, each pass's masks making the next
+pass's background plate cleaner, and the self-model's prediction as an optional prior.
+
+A single frame of a cluttered room is ambiguous (a dark cable looks like a link); a recording is not: the room
+stays while the arm moves. :class:`RecordingSegmenter` segments the frames of one recording (in time order):
+
+1. pass 1: each frame with the plain background plate of its recording (:func:`~selfmodel.background.plate.
+   background_plate` over every pixel: the arm is in it where it stays, near the shoulder);
+2. pass k > 1: the plate again, leaving out the pixels the previous pass called arm (dilated by
+   ``exclusion_px``), and the frame segmented against that cleaner plate;
+3. with ``prior`` (the self-model's silhouettes for the frames' joint angles, e.g. after fitting it to the
+   first masks): every pass also reads the prior.
+
+The network is a :class:`~selfmodel.segment.net.SegmenterNet` trained with the recording cue
+(``model=segmenter_recording``), in inference form. A single frame (no recording) gets an empty plate with
+support 0 and falls back on the frame alone.
+
+Example:
+    >>> from selfmodel.segment.net import SegmenterNet
+    >>> seg = RecordingSegmenter(SegmenterNet(pe_bands=2, width=4, motion="plate").eval(), passes=2)
+    >>> seg.segment_recording(torch.rand(6, 3, 16, 16)).shape
+    torch.Size([6, 1, 16, 16])
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from selfmodel.background.plate import background_plate
+from selfmodel.segment.inference import InferenceSegmenterNet
+from selfmodel.segment.net import SegmenterNet, logits_to_mask
+
+
+class RecordingSegmenter(nn.Module):
+    """A recording-cue network as a segmenter of recordings (see the module docstring).
+
+    Args:
+        net: a trained :class:`SegmenterNet` with ``motion="plate"``.
+        passes: segmentation passes (>= 1).
+        window: frames each background plate is taken from; stride: frames in a row that share one plate.
+        exclusion_px: a pass's masks are dilated by this before they are left out of the next plate.
+        chunk: frames per network call.
+    """
+
+    def __init__(self, net: SegmenterNet, passes: int = 2, window: int = 24, stride: int = 4,
+                 exclusion_px: int = 3, chunk: int | None = 16) -> None:
+        super().__init__()
+        if net.motion != "plate":
+            raise ValueError(f"a recording segmenter needs a network trained with the recording cue, this one has "
+                             f"motion={net.motion!r}")
+        for name, value, lo in (("passes", passes, 1), ("window", window, 1), ("stride", stride, 1),
+                                ("exclusion_px", exclusion_px, 0)):
+            if isinstance(value, bool) or int(value) != value or value < lo:
+                raise ValueError(f"segment.{name} must be an integer >= {lo}, got {value!r}")
+        self.net = InferenceSegmenterNet(net.eval(), chunk)
+        self.passes, self.window, self.stride, self.exclusion_px = int(passes), int(window), int(stride), int(
+            exclusion_px)
+
+    uses_reference = False  # a frame alone is segmented without a plate; recordings go through segment_recording
+    segments_recordings = True
+
+    @torch.no_grad()
+    def forward(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
+        """Masks (B, 1, H, W) of single frames (B, 3, H, W): no recording, an empty plate."""
+        b, _, h, w = image.shape
+        return logits_to_mask(self.net(image, image.new_zeros(b, 4, h, w)))
+
+    @torch.no_grad()
+    def segment_recording(
+        self, images: torch.Tensor, prior: torch.Tensor | None = None, rounds: list | None = None
+    ) -> torch.Tensor:
+        """Masks (N, 1, H, W) in {0, 1} of the frames ``images`` (N, 3, H, W) of one recording, in time order.
+
+        Args:
+            prior: (N, 1, H, W) in [0, 1], a prior silhouette per frame, or None.
+            rounds: if given, every pass's masks are appended to it (the last is the result).
+        """
+        if images.ndim != 4 or images.shape[1] != 3:
+            raise ValueError(f"a recording must be (N, 3, H, W), got {tuple(images.shape)}")
+        if len(images) < 2:
+            return self(images)
+        exclude = None
+        masks = None
+        for _ in range(self.passes):
+            plate, support = background_plate(images, exclude, self.window, self.stride)
+            masks = logits_to_mask(self.net(images, torch.cat([plate, support], dim=1), prior))
+            if rounds is not None:
+                rounds.append(masks)
+            k = self.exclusion_px
+            exclude = (F.max_pool2d(masks, 2 * k + 1, stride=1, padding=k) > 0.5) if k else masks > 0.5
+        return masks
+
+
+__all__ = ["RecordingSegmenter"]
