@@ -38,6 +38,24 @@ class MaskPipeline(nn.Module):
         guard_stage(self.denoiser, "denoiser")  # a NaN out of a stage raises, naming the stage
         guard_stage(self.segmenter, "segmenter")
 
+    @property
+    def segments_recordings(self) -> bool:
+        """Whether the segmenter segments whole recordings (:meth:`segment_recording`) better than frames."""
+        return bool(getattr(self.segmenter, "segments_recordings", False))
+
+    @torch.no_grad()
+    def segment_recording(self, images: torch.Tensor, prior: torch.Tensor | None = None,
+                          rounds: list | None = None, chunk: int = 64) -> torch.Tensor:
+        """Masks (N, 1, H, W) of the frames (N, 3, H, W) of one recording, in time order: each frame through the
+        denoiser, then the recording through the segmenter's ``segment_recording`` (a segmenter of frames:
+        frame by frame). ``prior`` (N, 1, H, W): the self-model's silhouettes; ``rounds``: every pass's masks."""
+        if not all_finite(images):
+            raise ValueError("input images contain NaN or infinite values; expected finite values in [0, 1]")
+        den = torch.cat([self.denoiser(images[i : i + chunk]) for i in range(0, len(images), chunk)])
+        if self.segments_recordings:
+            return self.segmenter.segment_recording(den.clamp(0, 1), prior=prior, rounds=rounds)
+        return torch.cat([self.segmenter(den[i : i + chunk]) for i in range(0, len(den), chunk)])
+
     def forward(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
         if not all_finite(image):
             raise ValueError("input images contain NaN or infinite values; expected finite values in [0, 1]")

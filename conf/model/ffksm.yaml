@@ -1,5 +1,7 @@
 # The FFKSM self-model, sized for a CPU (FFKSM itself: width 128, 64 samples; see experiment=paper).
 kind: ffksm
+# data=labelled: a recording's frames split into train / val / test (its masks score the self-model, never train it)
+labelled_fractions: [0.8, 0.1, 0.1]
 module:
   _target_: selfmodel.ffksm.module.FFKSMModule
   field:
@@ -42,6 +44,9 @@ module:
   collapse_patience: 50
   eval_coarse_to_fine: true
   train_pipeline: false
+  # With a segmenter of recordings (segment=recording) and training frames in recordings: at these shares of the
+  # budget the recordings are segmented again with the self-model's silhouettes as prior (docs/segmenter.md)
+  recording_rounds: [0.4, 0.7]
   # where the data's masks hold a part that never moves (a robot file's base with data.mask_base, FFKSM's npz
   # images): pixels robot in >= this share of the first prepare_frames training masks are predicted directly, so
   # the field learns only what moves; null: never

@@ -78,7 +78,7 @@ def background_plate(
     for start in range(0, n, int(stride)):
         block = slice(start, min(start + int(stride), n))
         idx = _window((block.start + block.stop - 1) / 2, n, k)
-        median, kept = _masked_median(levels[idx], None if exclude is None else exclude[idx].bool())
+        median, kept = _masked_median(levels[idx], None if exclude is None else ~exclude[idx].bool())
         plates[block] = median.float() / 255.0
         support[block] = kept.float() / len(idx)
     return plates, support

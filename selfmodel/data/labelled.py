@@ -34,6 +34,7 @@ import numpy as np
 from torch.utils.data import DataLoader, Subset
 
 from selfmodel.data.cache import RenderSet
+from selfmodel.data.frame_module import SPLIT_NAMES, permuted_splits, split_counts
 from selfmodel.data.sim import SimDataModule
 from sim.arm import WORKSPACE_RADIUS
 from sim.camera import CameraSpec
@@ -277,17 +278,28 @@ def _resize(frames: np.ndarray, masks: np.ndarray, resolution: int) -> tuple[np.
     return f, m >= 0.5
 
 
+LABELLED_SPLIT_STREAM = 96  # the permutation that splits a folder into train / val / test (``fractions``)
+
+
 class LabelledDataModule(SimDataModule):
-    """A labelled folder as a test split (``data=labelled data.path=DIR``): every frame, in index order.
+    """A labelled folder as data (``data=labelled data.path=DIR``).
+
+    Without ``fractions`` every frame is in the test split, in index order: a held-out set that
+    ``evaluate.py model=segmenter`` scores per family (asking for a training or validation split fails). With
+    ``fractions`` (train, val, test shares; ``model=ffksm`` sets [0.8, 0.1, 0.1]) the frames are split by a
+    permutation drawn from the seed, each split in index order: a recording of one scene, frames and joint
+    angles, trains a self-model (``python train.py pipeline=ours data=labelled data.path=REC``). The folder's
+    masks are the truth the self-model is scored against, never what it learns from: it learns from the
+    pipeline's masks of the frames.
 
     Frames that are not square are centre-cropped, then resized to ``resolution`` (area interpolation when
     shrinking; the masks by the same area average, >= 0.5 is arm). The frames keep their own backgrounds
-    (``background=`` is not applied) and are scored as they are unless ``apply_noise`` adds the configured
+    (``background=`` is not applied) and are served as they are unless ``apply_noise`` adds the configured
     ``noise=`` (``model=segmenter`` sets ``noise=random``, which would otherwise corrupt them); without noise the
-    frames are served from memory in this process (``num_workers`` is for the corruption: a worker only adds
-    the copies between processes, ~7 % of scoring a 2,000-frame folder). ``families``
-    (from ``families.csv``) lets scorers report each condition on its own (:meth:`family_loaders`). The
-    folder is a held-out set: asking for a training or validation split fails.
+    frames are served from memory in this process (``num_workers`` is for the corruption). ``families`` (from
+    ``families.csv``, of the test split's frames) lets scorers report each condition on its own
+    (:meth:`family_loaders`); ``recordings.csv`` gives every split's frames their recording
+    (:meth:`recordings`).
     """
 
     supports_grid = False  # composited backgrounds need white-wall renders, not labelled photographs
@@ -296,29 +308,50 @@ class LabelledDataModule(SimDataModule):
         self, path: str, resolution: int = 100, seed: int = 0, background=None, noise=None, batch_size: int = 32,
         eval_batch_size: int = 32, num_workers: int = 0, motion_cue: bool = False, progress: bool = True,
         apply_noise: bool = False, recording_cue: bool = False, plate_window: int = 24,
+        fractions: tuple[float, float, float] | None = None, fresh_each_epoch: bool = True,
     ) -> None:
         super().__init__(variant="intact", resolution=resolution, n_train=1, n_val=1, n_test=1, seed=seed,
                          cache_dir=None, background=None, noise=noise if apply_noise else None,
                          batch_size=batch_size,
                          eval_batch_size=eval_batch_size, num_workers=num_workers if apply_noise else 0,
-                         val_subset=None,
-                         motion_cue=False, progress=progress, fresh_each_epoch=True)
+                         val_subset=None if fractions is None else 64,
+                         motion_cue=False, progress=progress, fresh_each_epoch=fresh_each_epoch)
         if motion_cue:
             raise ValueError("data=labelled has no reference frames: data.motion_cue must be false")
         if path is None or str(path) in ("", "???"):
             raise ValueError("data.path is not set: pass data.path=DIR (frames/, masks/, joints.csv)")
-        self.path = Path(path)
-        self.labelled = read_labelled(self.path)  # checked now: a bad folder fails before anything is scored
-        self.counts = {"train": 0, "val": 0, "test": len(self.labelled)}
-        self.families = self.labelled.families
         # recording_cue and plate_window are accepted (one data config for training and scoring) and unused: a
         # recording segmenter makes its plates from its own first pass, never from the folder's masks.
         del recording_cue, plate_window
+        self.path = Path(path)
+        self.labelled = read_labelled(self.path)  # checked now: a bad folder fails before anything is scored
+        n = len(self.labelled)
+        if fractions is None:
+            self.split_indices = {"train": np.zeros(0, np.int64), "val": np.zeros(0, np.int64),
+                                  "test": np.arange(n)}
+        else:
+            shares = tuple(float(f) for f in fractions)
+            train, val, test = split_counts(n, (n, 0, 0), shares)
+            if abs(sum(shares) - 1.0) < 1e-6:
+                train = n - val - test  # every frame in a split: the rounding goes to training
+            counts = dict(zip(SPLIT_NAMES, (train, val, test), strict=True))
+            self.split_indices = permuted_splits(n, counts, seed, LABELLED_SPLIT_STREAM)
+        self.counts = {k: len(v) for k, v in self.split_indices.items()}
+        fam = self.labelled.families
+        self.families = None if fam is None else [fam[int(i)] for i in self.split_indices["test"]]
         self.set_name = f"labelled:{self.path.name}"  # how scorers name the whole set
 
     @property
     def simulator(self):
         raise AttributeError("a labelled folder has no simulator")
+
+    @property
+    def n_joints(self) -> int:
+        return int(self.labelled.q.shape[1])
+
+    @property
+    def static_in_mask(self) -> bool:
+        return False
 
     @property
     def camera(self):
@@ -329,19 +362,20 @@ class LabelledDataModule(SimDataModule):
         return float(WORKSPACE_RADIUS)
 
     def setup(self, stage: str | None = None) -> None:
-        if "test" in self.renders:
+        if self.renders:
             return
         frames, masks = _resize(self.labelled.frames, self.labelled.masks, self.resolution)
-        n = len(frames)
-        self.renders["test"] = RenderSet(
-            q=self.labelled.q, rgb=frames, robot_mask=masks, geometry_mask=masks,
-            ee=np.full((n, 3), np.nan, np.float32), recording=self.labelled.recordings,
-        )
+        ids = self.labelled.recordings
+        for split, idx in self.split_indices.items():
+            self.renders[split] = RenderSet(
+                q=self.labelled.q[idx], rgb=frames[idx], robot_mask=masks[idx], geometry_mask=masks[idx],
+                ee=np.full((len(idx), 3), np.nan, np.float32), recording=None if ids is None else ids[idx],
+            )
 
     def dataset(self, split: str, motion_cue: bool | None = None):
-        if split != "test":
-            raise ValueError(f"data=labelled is a held-out test set ({self.path}): it has no {split} split; "
-                             "score on it with evaluate.py")
+        if self.counts.get(split, 0) == 0:
+            raise ValueError(f"data=labelled ({self.path}) has no {split} frames: it is a held-out test set "
+                             "(score on it with evaluate.py), or set data.fractions=[train,val,test]")
         return super().dataset(split, motion_cue)
 
     def family_loaders(self) -> dict[str, DataLoader]:
@@ -356,5 +390,5 @@ class LabelledDataModule(SimDataModule):
         return out
 
 
-__all__ = ["LabelledDataModule", "LabelledSet", "read_labelled", "read_mask", "write_labelled"]
+__all__ = ["LABELLED_SPLIT_STREAM", "LabelledDataModule", "LabelledSet", "read_labelled", "read_mask", "write_labelled"]
 

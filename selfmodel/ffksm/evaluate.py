@@ -187,6 +187,7 @@ def evaluate_ffksm(module: FFKSMModule, datamodule, out_dir: Path, cfg) -> dict:
         # How good the masks the self-model learned from were (1.0 on a white background without noise).
         "test/train_mask_iou": float(mask_iou(train_masks.float(), train_gt.float())),
         "test/robot_pixel_frac": float(gt.mean()),
+        **{f"train/round{k}_mask_iou": v for k, v in enumerate(getattr(module, "round_ious", [])) if v is not None},
         "test/n_poses": len(q),
     }
     if datamodule.has_occlusion("test"):

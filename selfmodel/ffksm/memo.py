@@ -18,6 +18,7 @@ class MaskMemo:
 
     def __init__(self) -> None:
         self._masks: dict[int, torch.Tensor] = {}
+        self._any_epoch: set[int] = set()  # frames put by :meth:`put`: their masks serve every epoch
 
     def __len__(self) -> int:
         return len(self._masks)
@@ -27,6 +28,14 @@ class MaskMemo:
 
     def clear(self) -> None:
         self._masks.clear()
+        self._any_epoch.clear()
+
+    def put(self, index: int, mask: torch.Tensor) -> None:
+        """Keep ``mask`` (1, H, W), binary, as frame ``index``'s (a mask made outside training: a recording's,
+        segmented as a whole before the first step); it then serves every epoch (the arm's pose is the
+        frame's, whatever corruption that epoch draws)."""
+        self._masks[int(index)] = mask.detach().bool().cpu().clone()
+        self._any_epoch.add(int(index))
 
     def first(self, n: int) -> torch.Tensor | None:
         """The masks (n, 1, H, W) bool of frames 0 .. n-1 when the memo holds every one of them, else None."""
@@ -45,7 +54,8 @@ class MaskMemo:
             return pipeline(image, ref)
         index = [int(i) for i in batch["index"]]
         epoch = [int(e) for e in batch["epoch"]]
-        todo = [k for k, (i, e) in enumerate(zip(index, epoch, strict=True)) if e != 0 or i not in self._masks]
+        todo = [k for k, (i, e) in enumerate(zip(index, epoch, strict=True))
+                if i not in self._masks or (e != 0 and i not in self._any_epoch)]
         if len(todo) == len(index):
             made = pipeline(image, ref)
             self._keep(index, epoch, range(len(index)), made)

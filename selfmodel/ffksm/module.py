@@ -13,6 +13,7 @@ from selfmodel.ffksm.field import FFKSMField
 from selfmodel.ffksm.images import render_silhouettes
 from selfmodel.ffksm.memo import MaskMemo
 from selfmodel.ffksm.occupancy import Occupancy, OccupancyGrid, occupancy_grid
+from selfmodel.ffksm.recording_loop import RecordingRounds, segment_training_recordings, uses_recordings
 from selfmodel.ffksm.render import SilhouetteRenderer
 from selfmodel.ffksm.samplers import SphereSampler, sample_pixels
 from selfmodel.ffksm.static import composite_static, constant_pixels
@@ -50,6 +51,9 @@ class FFKSMModule(L.LightningModule):
             (``selfmodel.ffksm.convention``, on the first ``convention_frames``).
         occupancy: empty-space skipping in training, :class:`~selfmodel.ffksm.occupancy.Occupancy`
             fields (``start`` None: ``warmup_steps``); None: off.
+        recording_rounds: shares of the training budget at which the training recordings are segmented again
+            with this self-model's silhouettes as the segmenter's prior (:mod:`selfmodel.ffksm.recording_loop`;
+            only with a pipeline that segments recordings and data that has them).
         render_chunk_points: samples per field call when rendering whole images (scoring, validation,
             grids). 100,000 keeps each temporary (samples x width floats) under glibc's 32 MB mmap threshold:
             larger ones are mapped and unmapped per call, and their page faults cost as much system time as
@@ -82,6 +86,7 @@ class FFKSMModule(L.LightningModule):
         prepare_frames: int = 512,
         convention_frames: int = 256,
         occupancy: dict | None = None,
+        recording_rounds: list[float] | None = None,
     ) -> None:
         super().__init__()
         if not 0.0 <= focus_fraction <= 1.0:
@@ -93,6 +98,8 @@ class FFKSMModule(L.LightningModule):
         self.save_hyperparameters(ignore=["pipeline"])
         occ = Occupancy(**dataclass_settings(Occupancy, occupancy, "model.module.occupancy", "an occupancy setting"))
         self.occupancy = occ if occ.start is not None else replace(occ, start=warmup_steps)
+        self.rounds = RecordingRounds(recording_rounds)
+        self.round_ious: list[float | None] = []  # the training masks' IoU per round of the recording loop
         self.cam = CameraSpec() if camera is None else camera_from_mapping(camera, "model.module.camera")
         self.field = FFKSMField(**(field or {}))
         composite = dict(renderer or {})
@@ -235,7 +242,23 @@ class FFKSMModule(L.LightningModule):
     def on_fit_start(self) -> None:
         self.train_masks.clear()  # its masks are by index: a new fit may be on other frames
         if self._trainer is not None and getattr(self.trainer, "datamodule", None) is not None:
-            self.prepare_from_data(self.trainer.datamodule)
+            datamodule = self.trainer.datamodule
+            if uses_recordings(self, datamodule):  # the masks of whole recordings, before prepare reads them
+                self._resegment(datamodule, with_prior=False)
+            self.prepare_from_data(datamodule)
+
+    def on_train_batch_start(self, batch, batch_idx: int) -> None:
+        datamodule = getattr(self.trainer, "datamodule", None) if self._trainer is not None else None
+        if (self.rounds.at and datamodule is not None and uses_recordings(self, datamodule)
+                and self.rounds.due(self.training_progress(self.global_step))):
+            self._resegment(datamodule, with_prior=True)
+
+    def _resegment(self, datamodule, with_prior: bool) -> None:
+        iou = segment_training_recordings(self, datamodule, with_prior)
+        self.round_ious.append(iou)
+        said = "" if iou is None else f": mask IoU {iou:.3f} against the data's masks"
+        how = "with the self-model's silhouettes as prior" if with_prior else "from the images alone"
+        print(f"recordings segmented, round {len(self.round_ious) - 1} ({how}){said}")
 
     @torch.no_grad()
     def prepare_from_data(self, datamodule) -> None:

@@ -30,7 +30,11 @@ from torch import nn
 
 from selfmodel.background.plate import background_plate
 from selfmodel.segment.inference import InferenceSegmenterNet
+from selfmodel.segment.learned import DEFAULT_CHECKPOINT, load_segmenter_net
 from selfmodel.segment.net import SegmenterNet, logits_to_mask
+
+#: the shipped recording-cue segmenter (``segment=recording``'s ``ckpt_path: default``)
+DEFAULT_RECORDING_CHECKPOINT = DEFAULT_CHECKPOINT.with_name("segmenter_recording.ckpt")
 
 
 class RecordingSegmenter(nn.Module):
@@ -93,4 +97,12 @@ class RecordingSegmenter(nn.Module):
         return masks
 
 
-__all__ = ["RecordingSegmenter"]
+def recording_segmenter(ckpt_path: str = "default", passes: int = 2, window: int = 24, stride: int = 4,
+                        exclusion_px: int = 3) -> RecordingSegmenter:
+    """``segment=recording``: the recording-cue network of ``ckpt_path`` (``default``: the shipped one, trained
+    by ``python train.py model=segmenter_recording``) as a :class:`RecordingSegmenter`."""
+    path = DEFAULT_RECORDING_CHECKPOINT if str(ckpt_path) == "default" else ckpt_path
+    return RecordingSegmenter(load_segmenter_net(path), passes, window, stride, exclusion_px)
+
+
+__all__ = ["DEFAULT_RECORDING_CHECKPOINT", "RecordingSegmenter", "recording_segmenter"]

@@ -1,0 +1,9 @@
+# The segmenter of recordings: each recording segmented as a whole, in passes against its background plate
+# (selfmodel/segment/recording.py), with the self-model's silhouettes as prior in the self-model's loop
+# (model.module.recording_rounds). Frames without a recording are segmented alone.
+_target_: selfmodel.segment.recording.recording_segmenter
+ckpt_path: default   # "default": the shipped one (python train.py model=segmenter_recording); or your checkpoint
+passes: 2            # segmentation passes; each pass's masks clean the next pass's plate
+window: 24           # frames a background plate is taken from
+stride: 4            # frames in a row that share one plate
+exclusion_px: 3      # a pass's masks, dilated by this, are left out of the next pass's plate
