@@ -3,6 +3,7 @@
     .venv/bin/python bench/scene_render.py                 # 200 frames, 1 and 2 rendering processes
     .venv/bin/python bench/scene_render.py --frames 400 --workers 2
     .venv/bin/python bench/scene_render.py --baseline DIR  # also: this code against DIR's, taking turns
+    .venv/bin/python bench/scene_render.py --recording-frames 60   # recordings of 60 frames (one scene each)
 
 ``--baseline DIR`` (another checkout of the project, e.g. ``git worktree add /tmp/base main``) renders the
 same frames in one process with DIR's code and with this code, in turns (``--rounds`` each), so both see the
@@ -54,11 +55,11 @@ def startup(bg: SceneBackground, simulator, workers: int) -> tuple[float, float]
     return start_workers(bg, simulator, workers), start_workers(bg, simulator, workers)
 
 
-def run(frames: int, workers: int, resolution: int) -> tuple[float, float, float, float, str, str]:
+def run(frames: int, workers: int, resolution: int, recording: int = 0) -> tuple[float, float, float, float, str, str]:
     """Seconds to make the texture bank, to start the workers the first time and again (measured apart, as
     ``render_split`` starts them), to render ``frames`` (its own worker start-up included); load average
     before and after."""
-    bg = SceneBackground(families="mixed", workers=workers)
+    bg = SceneBackground(families="mixed", workers=workers, recording_frames=recording)
     dm = SimDataModule(resolution=resolution, n_train=frames, n_val=1, n_test=1, cache_dir=None, background=bg,
                        progress=False)
     q = dm.poses("train")
@@ -73,10 +74,10 @@ def run(frames: int, workers: int, resolution: int) -> tuple[float, float, float
     return bank, first, again, time.perf_counter() - t, before, _load()
 
 
-def stages(resolution: int, n: int = 40) -> tuple[dict[str, float], float]:
+def stages(resolution: int, n: int = 40, recording: int = 0) -> tuple[dict[str, float], float]:
     """CPU milliseconds per frame of each stage in this process (after a warm-up frame), and the wall ms of
     a whole frame."""
-    bg = SceneBackground(families="mixed", workers=1)
+    bg = SceneBackground(families="mixed", workers=1, recording_frames=recording)
     arm = ArmSimulator(resolution=resolution)
     worker = SceneWorker(bg, arm)
     q = arm.sample_valid_poses(n + 1, 0)
@@ -156,6 +157,8 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=200)
     parser.add_argument("--workers", type=int, nargs="*", default=[1, 2])
     parser.add_argument("--resolution", type=int, default=100)
+    parser.add_argument("--recording-frames", type=int, default=0,
+                        help="frames per recording (background.recording_frames; 0: a scene per frame)")
     parser.add_argument("--baseline", type=Path, default=None, help="another checkout to time against")
     parser.add_argument("--rounds", type=int, default=4, help="turns of each code with --baseline")
     parser.add_argument("--ab-frames", type=int, default=60, help="frames a turn with --baseline")
@@ -173,14 +176,14 @@ def main() -> None:
                 "load after"):
         table.add_column(col, justify="right")
     for w in args.workers:
-        bank, first, again, seconds, before, after = run(args.frames, w, args.resolution)
+        bank, first, again, seconds, before, after = run(args.frames, w, args.resolution, args.recording_frames)
         steady = args.frames / max(seconds - again, 1e-9)  # the frames' pool starts from the running server
         table.add_row(str(w), str(args.frames), f"{bank:.1f}", f"{first:.1f}", f"{again:.1f}", f"{seconds:.1f}",
                       f"{args.frames / seconds:.1f}", f"{steady:.1f}", f"{(bank + first + 8000 / steady) / 60:.1f}",
                       before, after)
     console.print(table)
     before = _load()
-    per_stage, wall = stages(args.resolution)
+    per_stage, wall = stages(args.resolution, recording=args.recording_frames)
     st = Table(title=f"one process, CPU ms per frame by stage (mixed families; load {before} -> {_load()}; "
                      f"wall {wall:.1f} ms per frame)")
     st.add_column("stage")

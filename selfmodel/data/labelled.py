@@ -58,6 +58,14 @@ class LabelledSet:
     def __len__(self) -> int:
         return len(self.indices)
 
+    def subset(self, rows: np.ndarray) -> LabelledSet:
+        """The frames at positions ``rows`` (e.g. one recording's), in that order."""
+        rows = np.asarray(rows)
+        families = None if self.families is None else [self.families[int(i)] for i in rows]
+        recordings = None if self.recordings is None else self.recordings[rows]
+        return LabelledSet(self.frames[rows], self.masks[rows], self.q[rows], self.indices[rows], families,
+                           recordings)
+
 
 def _name(index: int) -> str:
     return f"{index:0{INDEX_DIGITS}d}.png"
@@ -309,6 +317,7 @@ class LabelledDataModule(SimDataModule):
         eval_batch_size: int = 32, num_workers: int = 0, motion_cue: bool = False, progress: bool = True,
         apply_noise: bool = False, recording_cue: bool = False, plate_window: int = 24,
         fractions: tuple[float, float, float] | None = None, fresh_each_epoch: bool = True,
+        labelled: LabelledSet | None = None,
     ) -> None:
         super().__init__(variant="intact", resolution=resolution, n_train=1, n_val=1, n_test=1, seed=seed,
                          cache_dir=None, background=None, noise=noise if apply_noise else None,
@@ -318,13 +327,14 @@ class LabelledDataModule(SimDataModule):
                          motion_cue=False, progress=progress, fresh_each_epoch=fresh_each_epoch)
         if motion_cue:
             raise ValueError("data=labelled has no reference frames: data.motion_cue must be false")
-        if path is None or str(path) in ("", "???"):
+        if labelled is None and (path is None or str(path) in ("", "???")):
             raise ValueError("data.path is not set: pass data.path=DIR (frames/, masks/, joints.csv)")
         # recording_cue and plate_window are accepted (one data config for training and scoring) and unused: a
         # recording segmenter makes its plates from its own first pass, never from the folder's masks.
         del recording_cue, plate_window
-        self.path = Path(path)
-        self.labelled = read_labelled(self.path)  # checked now: a bad folder fails before anything is scored
+        self.path = Path(path) if path is not None else Path("frames")
+        # checked now: a bad folder fails before anything is scored
+        self.labelled = labelled if labelled is not None else read_labelled(self.path)
         n = len(self.labelled)
         if fractions is None:
             self.split_indices = {"train": np.zeros(0, np.int64), "val": np.zeros(0, np.int64),
@@ -340,6 +350,13 @@ class LabelledDataModule(SimDataModule):
         fam = self.labelled.families
         self.families = None if fam is None else [fam[int(i)] for i in self.split_indices["test"]]
         self.set_name = f"labelled:{self.path.name}"  # how scorers name the whole set
+
+    @classmethod
+    def from_set(cls, labelled: LabelledSet, **kwargs) -> LabelledDataModule:
+        """A data module over frames already read (``labelled``: a folder's, or a subset of one); ``noise`` in
+        ``kwargs`` corrupts them (``apply_noise``)."""
+        kwargs.setdefault("progress", False)
+        return cls(path=None, labelled=labelled, apply_noise=kwargs.get("noise") is not None, **kwargs)
 
     @property
     def simulator(self):
