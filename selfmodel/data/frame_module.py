@@ -35,6 +35,26 @@ from selfmodel.data.seeding import sample_seed
 
 SPLIT_NAMES = ("train", "val", "test")
 PLATE_EXCLUSION_PX = 2  # the arm's pixels, dilated by this, are left out of the training plates
+PLATE_MASK_STREAM = 11  # the rough first passes of the training plates
+
+
+def first_pass_like(arm: torch.Tensor, seed: int) -> torch.Tensor:
+    """What a rough first segmentation pass calls arm, made from the true arm (N, 1, H, W) in {0, 1}: a fifth of
+    it missed in blocks, dilated by 1 to 4 px, and a false blob in every frame; (N, 1, H, W) bool. The plates
+    left out where it says arm teach the segmenter the plates its own first pass makes."""
+    g = torch.Generator().manual_seed(seed % 2**63)
+    n, _, h, w = arm.shape
+    keep = torch.nn.functional.interpolate((torch.rand(n, 1, (h + 3) // 4, (w + 3) // 4, generator=g) > 0.2).float(),
+                                           size=(h, w), mode="nearest")
+    out = torch.empty(n, 1, h, w, dtype=torch.bool)
+    yy, xx = torch.meshgrid(torch.arange(h), torch.arange(w), indexing="ij")
+    for k in range(n):
+        d = int(torch.randint(1, 5, (1,), generator=g))
+        grown = torch.nn.functional.max_pool2d((arm[k : k + 1] * keep[k : k + 1]), 2 * d + 1, stride=1, padding=d)
+        cy, cx = torch.rand(2, generator=g) * torch.tensor([h, w])
+        blob = ((yy - cy) ** 2 + (xx - cx) ** 2 < float(torch.rand(1, generator=g)) * 30 + 4)[None, None]
+        out[k] = (grown > 0.5) | blob
+    return out
 
 
 class FrameSettings(TypedDict, total=False):
@@ -195,9 +215,10 @@ class FrameDataModule:
         return self.renders[split].recording
 
     def plates(self, split: str) -> list[tuple[np.ndarray, np.ndarray]]:
-        """The split's background plates for the recording cue, two versions: taken where the arm is not (its
-        visible pixels dilated by :data:`PLATE_EXCLUSION_PX`: a good first pass) and over every pixel (arm
-        included: no first pass); uint8 ``(plate (N, H, W, 3), support (N, H, W))``. Made once per split."""
+        """The split's background plates for the recording cue, three versions: taken where the arm is not (its
+        visible pixels dilated by :data:`PLATE_EXCLUSION_PX`: a good first pass), where a rough first pass says
+        it is not (:func:`first_pass_like`) and over every pixel (arm included: no first pass); uint8
+        ``(plate (N, H, W, 3), support (N, H, W))``. Made once per split."""
         if split in self._plates:
             return self._plates[split]
         r = self.renders[split]
@@ -212,7 +233,7 @@ class FrameDataModule:
         k = 2 * PLATE_EXCLUSION_PX + 1
         exclude = torch.nn.functional.max_pool2d(arm, k, stride=1, padding=PLATE_EXCLUSION_PX) > 0.5
         out = []
-        for mask in (exclude, None):
+        for mask in (exclude, first_pass_like(arm, sample_seed(self.seed, split, 0, stream=PLATE_MASK_STREAM)), None):
             plate, support = recording_plates(frames, ids, mask, self.plate_window)
             out.append(((plate.permute(0, 2, 3, 1) * 255).round().to(torch.uint8).numpy(),
                         (support[:, 0] * 255).round().to(torch.uint8).numpy()))

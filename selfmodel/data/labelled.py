@@ -317,7 +317,8 @@ class LabelledDataModule(SimDataModule):
         eval_batch_size: int = 32, num_workers: int = 0, motion_cue: bool = False, progress: bool = True,
         apply_noise: bool = False, recording_cue: bool = False, plate_window: int = 24,
         fractions: tuple[float, float, float] | None = None, fresh_each_epoch: bool = True,
-        labelled: LabelledSet | None = None,
+        labelled: LabelledSet | None = None, n_train: int | None = None, n_val: int | None = None,
+        n_test: int | None = None,
     ) -> None:
         super().__init__(variant="intact", resolution=resolution, n_train=1, n_val=1, n_test=1, seed=seed,
                          cache_dir=None, background=None, noise=noise if apply_noise else None,
@@ -331,7 +332,8 @@ class LabelledDataModule(SimDataModule):
             raise ValueError("data.path is not set: pass data.path=DIR (frames/, masks/, joints.csv)")
         # recording_cue and plate_window are accepted (one data config for training and scoring) and unused: a
         # recording segmenter makes its plates from its own first pass, never from the folder's masks.
-        del recording_cue, plate_window
+        # n_train, n_val and n_test likewise: a folder holds the frames it holds (data.fractions splits them).
+        del recording_cue, plate_window, n_train, n_val, n_test
         self.path = Path(path) if path is not None else Path("frames")
         # checked now: a bad folder fails before anything is scored
         self.labelled = labelled if labelled is not None else read_labelled(self.path)
