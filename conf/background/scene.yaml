@@ -23,6 +23,7 @@ camera_jitter: ${oc.select:model.scene_camera,none}
 # Recordings (docs/scenes.md): 0, every frame its own scene; N, the frames of a split come in recordings of N
 # consecutive frames, one scene, one camera and one arm look each, while the arm moves (what a real robot records)
 recording_frames: 0
+shared_scene: false              # true: recording k of every split in one scene (a long recording split in time)
 recording_drift:                 # how a recording's camera settings drift over it
   exposure_ev: 0.3               # peak to peak, stops
   white_balance: 0.06            # peak to peak, relative red and blue gains

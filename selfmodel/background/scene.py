@@ -121,6 +121,8 @@ class SceneBackground:
             (:mod:`selfmodel.background.recording`); no composite share.
         recording_drift: how a recording's exposure and white balance drift over it
             (:class:`~selfmodel.background.recording.RecordingDrift`: ``exposure_ev``, ``white_balance``).
+        shared_scene: recording k of every split is in the same scene (the training split's): a long recording
+            whose held-out frames are the validation and test splits (the self-model of one recording).
     """
 
     name = "scene"
@@ -148,6 +150,7 @@ class SceneBackground:
         camera_jitter: str = "per_frame",
         recording_frames: int = 0,
         recording_drift: dict | None = None,
+        shared_scene: bool = False,
     ) -> None:
         self.families = check_families(list(families) if not isinstance(families, str) else families)
         if isinstance(width, bool) or int(width) != width or isinstance(height, bool) or int(height) != height:
@@ -194,6 +197,9 @@ class SceneBackground:
             raise ValueError("background.recording_frames > 0 cannot go with background.composite_share > 0: a "
                              "recording is one scene")
         self.recording_frames = int(recording_frames)
+        if not isinstance(shared_scene, bool):
+            raise ValueError(f"background.shared_scene must be true or false, got {shared_scene!r}")
+        self.shared_scene = shared_scene
         self.drift = RecordingDrift(**dataclass_settings(RecordingDrift, recording_drift, "background.recording_drift",
                                                          "a recording drift setting"))
         # Validate every family's ranges now: a bad key fails before anything renders.
@@ -246,6 +252,7 @@ class SceneBackground:
             "composite_share": self.composite_share,
             "camera_jitter": self.camera_jitter,
             "recording_frames": self.recording_frames,
+            "shared_scene": self.shared_scene,
             "recording_drift": [self.drift.exposure_ev, self.drift.white_balance] if self.recording_frames else None,
             "composite": None if self.composite is None else {
                 "type": type(self.composite).__name__,
@@ -288,7 +295,7 @@ class SceneBackground:
 
     def recording_rng(self, seed: int, split: str, recording: int) -> np.random.Generator:
         """The generator of recording ``recording`` of ``split`` (its scene, camera settings and events)."""
-        base = sample_seed(seed, split, recording, stream=RECORDING_STREAM)
+        base = sample_seed(seed, "train" if self.shared_scene else split, recording, stream=RECORDING_STREAM)
         return np.random.default_rng((base + self.seed_offset * _MIX) % 2**63)
 
     def recording_camera(self, seed: int) -> tuple[np.ndarray, np.ndarray, float] | None:

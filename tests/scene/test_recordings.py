@@ -148,3 +148,19 @@ def test_recordings_csv_is_read_checked_and_split(tmp_path):
     held_out = LabelledDataModule(str(_folder(tmp_path / "x")), resolution=16, progress=False)
     with pytest.raises(ValueError, match="has no train frames"):
         held_out.dataset("train")
+
+
+def test_a_shared_scene_holds_every_split_in_one_room(tmp_path):
+    kw = dict(families="random", recording_frames=100, **SMALL, **STILL)
+    shared = _dm(tmp_path / "s", SceneBackground(shared_scene=True, **kw)).renders
+    apart = _dm(tmp_path / "a", SceneBackground(**kw)).renders
+    for renders, same in ((shared, True), (apart, False)):
+        both = RenderSet(q=np.concatenate([renders["train"].q[:1], renders["test"].q[:1]]),
+                         rgb=np.concatenate([renders["train"].rgb[:1], renders["test"].rgb[:1]]),
+                         robot_mask=np.concatenate([renders["train"].robot_mask[:1], renders["test"].robot_mask[:1]]),
+                         geometry_mask=np.concatenate([renders["train"].geometry_mask[:1],
+                                                       renders["test"].geometry_mask[:1]]),
+                         ee=np.zeros((2, 3), np.float32),
+                         body_mask=np.concatenate([renders["train"].body()[:1], renders["test"].body()[:1]]))
+        out = _outside_the_arm(both, 0, 1)
+        assert np.array_equal(both.rgb[0][out], both.rgb[1][out]) == same
