@@ -349,9 +349,15 @@ class FileFrameModule(FrameDataModule, ABC):
             return
         self.split_indices = permuted_splits(self.frame_count(), self.counts, self.seed, self.split_stream)
         q, rgb, robot = self.read_frames()
+        recording = self.recording_ids()
         for split, idx in self.split_indices.items():
             self.renders[split] = RenderSet(
                 q=q[idx], rgb=rgb[idx], robot_mask=robot[idx],
                 geometry_mask=robot[idx],  # what a new background must not cover: the robot itself
                 ee=np.full((len(idx), 3), np.nan, np.float32),  # no end-effector position in a file
+                recording=None if recording is None else recording[idx],
             )
+
+    def recording_ids(self) -> np.ndarray | None:
+        """(N,) the recording of every frame of the file, in its order (None: the frames are not a recording)."""
+        return None

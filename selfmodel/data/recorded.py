@@ -149,6 +149,10 @@ class RecordedDataModule(FileFrameModule):
     def frame_count(self) -> int:
         return len(self.recording)
 
+    def recording_ids(self) -> np.ndarray:
+        """One recording: every frame of one room from one camera, in time order."""
+        return np.zeros(len(self.recording), np.int32)
+
     def read_frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The recorded angles, frames and their colour-threshold masks (the dark links)."""
         rgb = self._frames()

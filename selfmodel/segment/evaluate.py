@@ -31,8 +31,9 @@ from selfmodel.data.dataset import CompositedDataset
 from selfmodel.metrics.mask import confusion_counts, iou_f1
 from selfmodel.segment.color import ColorThresholdSegmenter
 from selfmodel.segment.inference import AtThreads, InferenceSegmenter
+from selfmodel.segment.learned import DEFAULT_CHECKPOINT, TrainedSegmenter, load_segmenter_net
 from selfmodel.segment.net import SegmenterNet
-from selfmodel.segment.recording import RecordingSegmenter
+from selfmodel.segment.recording import RecordingSegmenter, plate_threshold
 from selfmodel.segment.visualize import save_segmentation_grid
 
 
@@ -164,11 +165,12 @@ class PrecomputedMasks(nn.Module):
 @torch.no_grad()
 def recording_masks(
     segmenter: RecordingSegmenter, loader, recording: np.ndarray | None, denoiser: nn.Module | None = None,
-    rounds: dict[int, torch.Tensor] | None = None,
+    rounds: dict[int | str, torch.Tensor] | None = None,
 ) -> torch.Tensor:
     """Masks (N, 1, H, W) of every frame of ``loader`` (its batches' ``index`` 0..N-1), each recording
     (``recording``: (N,) ids, frames in time order) segmented as a whole by ``segmenter``, after ``denoiser``;
-    frames without a recording (``recording`` None) alone. ``rounds``: filled with every pass's masks."""
+    frames without a recording (``recording`` None) alone. ``rounds``: filled with every pass's masks (keys 0,
+    1, ...) and the plain plate's threshold baseline (``plate_threshold``)."""
     images = torch.cat([batch["image"] for batch in loader])
     if denoiser is not None:
         images = torch.cat([denoiser(images[i : i + 64]).clamp(0, 1) for i in range(0, len(images), 64)])
@@ -176,22 +178,17 @@ def recording_masks(
         return torch.cat([segmenter(images[i : i + 64]) for i in range(0, len(images), 64)])
     ids = torch.as_tensor(np.asarray(recording)).long()
     out = torch.zeros(len(images), 1, *images.shape[2:])
-    passes: list[list[torch.Tensor]] = [[] for _ in range(segmenter.passes)]
-    order: list[torch.Tensor] = []
+    extra = {k: torch.zeros_like(out) for k in [*range(segmenter.passes), "plate_threshold"]}
     for r in torch.unique(ids).tolist():
         idx = torch.nonzero(ids == r).flatten()
         kept: list[torch.Tensor] = []
         out[idx] = segmenter.segment_recording(images[idx], rounds=kept)
-        order.append(idx)
         for k, m in enumerate(kept):
-            passes[k].append(m)
+            extra[k][idx] = m
+        extra["plate_threshold"][idx] = plate_threshold(images[idx], window=segmenter.window,
+                                                        stride=segmenter.stride)
     if rounds is not None:
-        where = torch.cat(order)
-        for k, ms in enumerate(passes):
-            if ms:
-                full = torch.zeros_like(out)
-                full[where] = torch.cat(ms)
-                rounds[k] = full
+        rounds.update(extra)
     return out
 
 
@@ -310,18 +307,23 @@ def evaluate_segmenter(
         threshold = float(cfg.segment.threshold)
     max_batches = ev.get("max_batches")
     net = getattr(model, "net", None)
-    per_pass: dict[int, torch.Tensor] = {}
+    per_pass: dict[int | str, torch.Tensor] = {}
+    single = None
     if isinstance(net, SegmenterNet) and net.motion == "plate":
         # The recording cue: every recording of the test split segmented as a whole, then scored frame by frame.
         recorder = RecordingSegmenter(net, **recording_settings(ev))
         masks = recording_masks(recorder, datamodule.test_dataloader(), datamodule.recordings("test"), denoiser,
                                 per_pass)
         learned: nn.Module = PrecomputedMasks(masks)
+        # beside it: the shipped single-frame segmenter on the same frames
+        single = scoring_segmenter(TrainedSegmenter(load_segmenter_net(DEFAULT_CHECKPOINT)), ev)
     else:
         learned = scoring_segmenter(model, ev)
     segmenters = {"learned": learned, "color": ColorThresholdSegmenter(threshold)}
+    if single is not None:
+        segmenters["single_frame"] = single
     for k, m in per_pass.items():
-        segmenters[f"pass{k + 1}"] = PrecomputedMasks(m)
+        segmenters[f"pass{k + 1}" if isinstance(k, int) else k] = PrecomputedMasks(m)
 
     results: dict[tuple[str, str], dict] = {}
     key = (
@@ -344,11 +346,14 @@ def evaluate_segmenter(
         "test/color_iou": scores["color"]["iou"],
         "test/color_f1": scores["color"]["f1"],
     }
-    for k in per_pass:
-        metrics[f"test/pass{k + 1}_iou"] = scores[f"pass{k + 1}"]["iou"]
+    for name in segmenters:
+        if name not in ("learned", "color"):
+            metrics[f"test/{name}_iou"] = scores[name]["iou"]
+            metrics[f"test/{name}_f1"] = scores[name]["f1"]
     for fam, (s, pics) in by_family.items():
         results[(f"family:{fam}", key[1])] = s
-        for seg_name, prefix in (("learned", ""), ("color", "color_")):
+        for seg_name in segmenters:
+            prefix = "" if seg_name == "learned" else f"{seg_name}_"
             metrics[f"test/{fam}/{prefix}iou"] = s[seg_name]["iou"]
             metrics[f"test/{fam}/{prefix}f1"] = s[seg_name]["f1"]
         save_segmentation_grid(out / f"segmentation_{fam}.png", pics["image"], pics["masks"], pics["target"])

@@ -97,6 +97,24 @@ class RecordingSegmenter(nn.Module):
         return masks
 
 
+@torch.no_grad()
+def plate_threshold(images: torch.Tensor, threshold: float = 0.12, window: int = 24, stride: int = 4) -> torch.Tensor:
+    """The baseline without learning: arm where a frame differs from its recording's plain background plate by
+    more than ``threshold`` (the largest channel difference, in [0, 1]); images (N, 3, H, W) of one recording in
+    time order -> masks (N, 1, H, W) in {0, 1}. The arm's shadow and reflection fire, the arm where it stays
+    (near the shoulder, in the plate) and a dark arm on dark clutter do not.
+
+    Example:
+        >>> frames = torch.ones(4, 3, 8, 8); frames[1, :, 2, 2] = 0.0
+        >>> int(plate_threshold(frames, window=3)[1].sum())
+        1
+    """
+    if len(images) < 2:
+        return torch.zeros(len(images), 1, *images.shape[2:])
+    plate, _ = background_plate(images, None, window, stride)
+    return ((images - plate).abs().amax(dim=1, keepdim=True) > threshold).float()
+
+
 def recording_segmenter(ckpt_path: str = "default", passes: int = 2, window: int = 24, stride: int = 4,
                         exclusion_px: int = 3) -> RecordingSegmenter:
     """``segment=recording``: the recording-cue network of ``ckpt_path`` (``default``: the shipped one, trained
@@ -105,4 +123,4 @@ def recording_segmenter(ckpt_path: str = "default", passes: int = 2, window: int
     return RecordingSegmenter(load_segmenter_net(path), passes, window, stride, exclusion_px)
 
 
-__all__ = ["DEFAULT_RECORDING_CHECKPOINT", "RecordingSegmenter", "recording_segmenter"]
+__all__ = ["DEFAULT_RECORDING_CHECKPOINT", "RecordingSegmenter", "plate_threshold", "recording_segmenter"]
