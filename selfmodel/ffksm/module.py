@@ -363,6 +363,10 @@ class FFKSMModule(L.LightningModule):
         if self._train_grid is None or (step - cfg.start) % cfg.every == 0:
             self._train_grid = self.occupancy_grid(self._recent_q, cfg.resolution, cfg.threshold, cfg.dilation)
             self.log("train/occupied_cells", self._train_grid.fraction, batch_size=len(q))
+        # A field dense nowhere (collapsed, or not grown yet) gives an empty grid; without keep_robot_rays it would
+        # skip every sample, robot rays too, so that nothing could ever grow: then every sample is evaluated.
+        if self._train_grid.fraction == 0 and not cfg.keep_robot_rays:
+            return None
         return self._train_grid
 
     def _guard_collapse(

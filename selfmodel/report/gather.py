@@ -38,7 +38,7 @@ OPTION_OF_CLASS: dict[str, dict[str, str]] = {
     "background": {"WhiteBackground": "white", "ProceduralBackground": "clutter",
                    "ImageFolderBackground": "images", "SamplePhotoBackground": "photos", "SceneBackground": "scene"},
     "denoise": option_of_class(),  # the one registry of denoiser names (selfmodel.denoise.registry)
-    "segment": {"ColorThresholdSegmenter": "color", "LearnedSegmenter": "learned"},
+    "segment": {"ColorThresholdSegmenter": "color", "LearnedSegmenter": "learned", "recording_segmenter": "recording"},
     "data": {"SimDataModule": "sim", "RecordedDataModule": "recorded", "NpzDataModule": "npz",
              "LabelledDataModule": "labelled"},
 }

@@ -100,3 +100,17 @@ def test_a_training_step_with_skipping_trains_and_evaluates_fewer_points(tiny_da
 def test_bad_training_occupancy_settings_raise_one_line(values, message):
     with pytest.raises(ValueError, match=message):
         Occupancy(**values)
+
+
+def test_an_empty_grid_without_robot_rays_still_trains(tiny_datamodule):
+    """A field dense nowhere gives an empty grid; skipping every sample would leave the loss without a gradient
+    (and the field unable to grow): then the step evaluates every sample."""
+    dm = tiny_datamodule
+    m = small_ffksm(dm, warmup_steps=0, occupancy=dict(enabled=True, start=0, every=1, poses=8, resolution=8,
+                                                       threshold=0.9, keep_robot_rays=False))
+    m.log = lambda *args, **kwargs: None
+    batch = next(iter(dm.train_dataloader()))
+    loss = m.training_step(batch, 0)
+    assert loss.requires_grad
+    loss.backward()
+    assert m.field.head[-1].weight.grad.abs().sum() > 0
