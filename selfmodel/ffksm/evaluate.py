@@ -1,5 +1,12 @@
 """Score a trained self-model on the test poses: mask MSE beside the NN and random baselines, 3-D morphology,
-the end-effector, and pictures. Always against the simulator's clean ground truth, whatever the pipeline saw.
+the end-effector, and pictures.
+
+Two scoring protocols. The first (``test/mask_mse`` and the baselines beside it) is against the simulator's clean
+ground truth, whatever the pipeline saw. The second (``test/mask_mse_vs_pipeline``, ``test/nn_mask_mse_vs_pipeline``,
+``test/random_mask_mse_vs_pipeline``) is against the masks the job's own pipeline makes from the corrupted test
+images, as a study without ground truth would score: it charges a model for disagreeing with its own noisy masks.
+Every pose's errors go to ``test_per_pose.csv`` and a few example frames to ``test_examples.npz``
+(:mod:`selfmodel.ffksm.per_pose`), for the report's intervals and mask grids.
 
 The truth is the links' whole silhouette: what a self-model predicts is its body, so an object standing in
 front of the arm in a scene (``background=scene``) changes the image the pipeline segments, not the answer.
@@ -19,6 +26,7 @@ from selfmodel.base.checks import dataclass_settings
 from selfmodel.ffksm import figures
 from selfmodel.ffksm.module import FFKSMModule
 from selfmodel.ffksm.occupancy import OccupancyGrid, ScoringOccupancy
+from selfmodel.ffksm.per_pose import write_examples, write_per_pose
 from selfmodel.ffksm.render import alpha_from_density
 from selfmodel.metrics.mask import mask_f1, mask_iou, mask_mse
 from selfmodel.metrics.shape import chamfer_l2, links_occupancy, voxel_grid, voxel_iou
@@ -42,6 +50,24 @@ def pipeline_masks(
         masks.append(module.masks_from_images(batch, training_split=training_split).bool())
         gts.append(batch["mask"].bool())
     return torch.cat(qs), torch.cat(masks), torch.cat(gts)
+
+
+@torch.no_grad()
+def test_pipeline_masks(module: FFKSMModule, loader, n_images: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+    """The masks the pipeline makes from the corrupted test images of ``loader`` (the second scoring
+    protocol's reference), and the first ``n_images`` of those images.
+
+    Returns:
+        masks (N, 1, H, W) bool, images (min(n_images, N), C, H, W) in [0, 1].
+    """
+    masks, images, kept = [], [], 0
+    for batch in loader:
+        masks.append(module.masks_from_images(batch).bool())
+        if kept < n_images:
+            images.append(batch["image"][: n_images - kept])
+            kept += len(images[-1])
+    first = torch.cat(images) if images else torch.zeros(0)
+    return torch.cat(masks), first
 
 
 def training_masks(module: FFKSMModule, datamodule) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -111,7 +137,8 @@ def evaluate_morphology(
     module: FFKSMModule, datamodule, q: torch.Tensor, ee: torch.Tensor, ecfg, occupancy: OccupancyGrid | None = None
 ) -> tuple[dict, list]:
     """3-D errors on the first ``n_3d_poses`` test poses (needs the simulator's ground truth); ``occupancy``:
-    the scoring grid (:func:`predicted_occupancy`)."""
+    the scoring grid (:func:`predicted_occupancy`). Returns the ``test/...`` means, up to two example bodies
+    and the per-pose values ({"chamfer_l2": [...], "point_mse": ..., "voxel_iou": ..., "ee_error_m": ...})."""
     sim = datamodule.simulator
     radius = float(datamodule.workspace_radius)
     grid = voxel_grid(radius, int(ecfg.voxel_resolution))
@@ -137,7 +164,8 @@ def evaluate_morphology(
     out = {f"test/{key}": float(np.mean(v)) for key, v in rows.items() if key != "empty"}
     out["test/empty_prediction_frac"] = float(np.mean(rows["empty"]))
     out["test/n_3d_poses"] = n
-    return out, examples
+    per_pose = {key: v for key, v in rows.items() if key != "empty"}
+    return out, examples, per_pose
 
 
 def scoring_occupancy(cfg, module: FFKSMModule) -> ScoringOccupancy:
@@ -173,32 +201,54 @@ def evaluate_ffksm(module: FFKSMModule, datamodule, out_dir: Path, cfg) -> dict:
     nn_idx = nearest_pose_indices(train_q, q)
     g = torch.Generator().manual_seed(int(cfg.seed))
     rand_idx = torch.randint(0, len(train_q), (len(q),), generator=g)
-    mse = mask_mse(pred, gt)
-    nn_mse = mask_mse(train_masks[nn_idx].float(), gt)
-    rand_mse = mask_mse(train_masks[rand_idx].float(), gt)
+    n_pic = int(ecfg.n_picture_poses)
+    # the second protocol's reference: the pipeline's masks of the corrupted test images
+    test_masks, images = test_pipeline_masks(module, datamodule.loader("test", batch_size=step), n_pic)
+    per_pose = {
+        "mask_mse": mask_mse(pred, gt),
+        "nn_mask_mse": mask_mse(train_masks[nn_idx].float(), gt),
+        "random_mask_mse": mask_mse(train_masks[rand_idx].float(), gt),
+        "mask_mse_vs_pipeline": mask_mse(pred, test_masks),
+        "nn_mask_mse_vs_pipeline": mask_mse(train_masks[nn_idx].float(), test_masks),
+        "random_mask_mse_vs_pipeline": mask_mse(train_masks[rand_idx].float(), test_masks),
+    }
+    mse, nn_mse, pipe_mse = per_pose["mask_mse"], per_pose["nn_mask_mse"], per_pose["mask_mse_vs_pipeline"]
     metrics = {
         "test/mask_mse": float(mse.mean()),
         "test/mask_mse_std": float(mse.std()),
         "test/nn_mask_mse": float(nn_mse.mean()),
-        "test/random_mask_mse": float(rand_mse.mean()),
+        "test/random_mask_mse": float(per_pose["random_mask_mse"].mean()),
         "test/mask_mse_ratio_nn": float(mse.mean() / nn_mse.mean().clamp_min(1e-12)),
+        "test/mask_mse_vs_pipeline": float(pipe_mse.mean()),
+        "test/nn_mask_mse_vs_pipeline": float(per_pose["nn_mask_mse_vs_pipeline"].mean()),
+        "test/random_mask_mse_vs_pipeline": float(per_pose["random_mask_mse_vs_pipeline"].mean()),
+        "test/mask_mse_ratio_nn_vs_pipeline": float(
+            pipe_mse.mean() / per_pose["nn_mask_mse_vs_pipeline"].mean().clamp_min(1e-12)),
         "test/iou": float(mask_iou(pred, gt)),
         "test/f1": float(mask_f1(pred, gt)),
         # How good the masks the self-model learned from were (1.0 on a white background without noise).
         "test/train_mask_iou": float(mask_iou(train_masks.float(), train_gt.float())),
+        # ... and the pipeline's masks of the test images, the second protocol's reference
+        "test/test_mask_iou": float(mask_iou(test_masks.float(), gt)),
         "test/robot_pixel_frac": float(gt.mean()),
         "test/n_poses": len(q),
     }
     if datamodule.has_occlusion("test"):
         visible = datamodule.split_truth("test", mask="visible")[1]
-        metrics["test/visible_mask_mse"] = float(mask_mse(pred, visible).mean())
+        per_pose["visible_mask_mse"] = mask_mse(pred, visible)
+        metrics["test/visible_mask_mse"] = float(per_pose["visible_mask_mse"].mean())
         metrics["test/visible_iou"] = float(mask_iou(pred, visible))
         metrics["test/visible_f1"] = float(mask_f1(pred, visible))
     examples = []
     if hasattr(datamodule, "simulator") and np.isfinite(ee.numpy()).all() and int(ecfg.n_3d_poses) > 0:
-        morph, examples = evaluate_morphology(module, datamodule, q, ee, ecfg, occupancy)
+        morph, examples, per_pose_3d = evaluate_morphology(module, datamodule, q, ee, ecfg, occupancy)
         metrics.update(morph)
-    n_pic = int(ecfg.n_picture_poses)
+        per_pose.update(per_pose_3d)
+    write_per_pose(out_dir, {k: torch.as_tensor(v).numpy() for k, v in per_pose.items()})
+    if len(images):
+        shown = len(images)
+        write_examples(out_dir, (images.permute(0, 2, 3, 1).clamp(0, 1) * 255).round().to(torch.uint8).numpy(),
+                       test_masks[:shown, 0].numpy(), gt[:shown, 0].bool().numpy(), pred[:shown, 0].numpy())
     figures.mask_grid(gt[:n_pic], pred[:n_pic], out_dir / "test_masks.png")
     if examples:
         figures.body_scatter(examples, out_dir / "test_body_3d.png")
