@@ -2,7 +2,9 @@
 
 blur → blind :class:`~selfmodel.denoise.wiener.Wiener` with the estimated σ; salt-and-pepper → the configured
 sp filter (``conf/denoise/sp/``: the IFT-SVM switching median by default, the plain median with
-``denoise/sp=median``); Gaussian noise → :class:`~selfmodel.denoise.nlm.NLM` with the estimated σ; none → x.
+``denoise/sp=median``); Gaussian noise → the configured Gaussian filter with the estimated σ (``conf/denoise/gauss/``:
+:class:`~selfmodel.denoise.nlm.NLM` with a 7 × 7 search window by default, the IFT-SVM-guided NLM with
+``denoise/gauss=nlm_iftsvm``, which ``pipeline=ours`` picks); none → x.
 """
 
 from __future__ import annotations
@@ -29,13 +31,14 @@ class AutoDenoiser(nn.Module):
     """``denoise=auto``: detect each image's corruption and route it to its filter with the estimated level.
 
     blur → ``wiener(x, sigma=estimated blur σ)``; sp → ``sp`` (default: the IFT-SVM switching median, 2.9–7.8 dB
-    above the plain median on the benchmark, boundary F1 as good or better); gauss → ``nlm(x, sigma=estimated
+    above the plain median on the benchmark, boundary F1 as good or better); gauss → ``gauss(x, sigma=estimated
     σ)``; none → x.
 
     Args:
-        wiener, nlm: the blur and Gaussian-noise filters (defaults: blind :class:`Wiener`, :class:`NLM` with a
-            ``AUTO_NLM_SEARCH`` = 7 search window). Any ``forward(x)`` module fits (e.g. guided NLM); one whose
-            ``forward`` takes a second argument gets the detector's (B,) level there.
+        wiener, gauss: the blur and Gaussian-noise filters (defaults: blind :class:`Wiener`, :class:`NLM` with a
+            ``AUTO_NLM_SEARCH`` = 7 search window). Any ``forward(x)`` module fits (e.g. the IFT-SVM-guided NLM,
+            ``conf/denoise/gauss/``); one whose ``forward`` takes a second argument gets the detector's (B,) level
+            there. The Gaussian filter is kept as ``self.nlm`` (its parameters' names in a tuned file).
         sp: the salt-and-pepper filter, kept as ``self.sp_filter`` (default: the shipped
             :class:`~selfmodel.denoise.iftsvm.switching_median.IFTSVMSwitchingMedian`; the config group
             ``conf/denoise/sp/`` picks it).
@@ -58,7 +61,7 @@ class AutoDenoiser(nn.Module):
         self,
         wiener: nn.Module | None = None,
         sp: nn.Module | None = None,
-        nlm: nn.Module | None = None,
+        gauss: nn.Module | None = None,
         detector: CorruptionDetector | None = None,
         pass_level: bool = True,
         tuned_path: str | None = None,
@@ -70,7 +73,11 @@ class AutoDenoiser(nn.Module):
             )
         self.wiener = wiener if wiener is not None else Wiener()
         self.sp_filter = sp if sp is not None else IFTSVMSwitchingMedian()
-        self.nlm = nlm if nlm is not None else NLM(search_size=AUTO_NLM_SEARCH)
+        if gauss is not None and not isinstance(gauss, nn.Module):
+            raise ValueError(
+                f"denoise.gauss must be a filter config; pick one with denoise/gauss=nlm|nlm_iftsvm, got {gauss!r}"
+            )
+        self.nlm = gauss if gauss is not None else NLM(search_size=AUTO_NLM_SEARCH)
         self.detector = detector if detector is not None else CorruptionDetector()
         self.identity = Identity()
         self.pass_level = bool(pass_level)

@@ -10,6 +10,7 @@ from selfmodel.corrupt.noise import GaussianBlur, GaussianNoise, NoCorruption, R
 from selfmodel.denoise import NLM, Identity, Median, Wiener, check_denoiser_name
 from selfmodel.denoise.auto import AUTO_NLM_SEARCH, AutoDenoiser
 from selfmodel.denoise.detect import GAUSS
+from selfmodel.denoise.iftsvm.guided_nlm import IFTSVMGuidedNLM
 from selfmodel.denoise.registry import DENOISERS, option_of_class
 from tests.helpers import compose_config
 
@@ -70,7 +71,7 @@ class _PlainFilter(torch.nn.Module):
 
 
 def test_auto_accepts_filters_without_a_level_argument():
-    auto = AutoDenoiser(nlm=_PlainFilter())
+    auto = AutoDenoiser(gauss=_PlainFilter())
     x = torch.full((1, 3, 32, 32), 0.5) + 0.1 * torch.randn(
         1, 3, 32, 32, generator=torch.Generator().manual_seed(0)
     )
@@ -87,16 +88,17 @@ def test_unknown_filter_name():
 
 def test_auto_routes_gaussian_noise_to_the_7x7_nlm_wherever_it_is_composed(tmp_path):
     # denoise=auto's NLM window (7x7, chosen on validation masks: bench/nlm_window.py) reaches every
-    # composition that runs the router; denoise=nlm keeps its 13x13
+    # composition that runs the router with its default Gaussian route; denoise=nlm keeps its 13x13
     routers = {
         "denoise=auto": compose_config(tmp_path, tmp_path, ["denoise=auto"]).denoise,
-        "pipeline=ours": compose_config(tmp_path, tmp_path, ["pipeline=ours"]).denoise,
+        "denoise/gauss=nlm": compose_config(tmp_path, tmp_path, ["denoise=auto", "denoise/gauss=nlm"]).denoise,
+        "pipeline=ours_nlm": compose_config(tmp_path, tmp_path, ["pipeline=ours_nlm"]).denoise,
         "model=segmenter": compose_config(tmp_path, tmp_path, ["model=segmenter"]).model.evaluation.denoise,
         "class default": None,
     }
     for where, node in routers.items():
         auto = AutoDenoiser() if node is None else instantiate(node)
-        assert auto.nlm.search_size == AUTO_NLM_SEARCH == 7, where
+        assert type(auto.nlm) is NLM and auto.nlm.search_size == AUTO_NLM_SEARCH == 7, where
     nlm_cfg = compose_config(tmp_path, tmp_path, ["denoise=nlm"]).denoise
     assert instantiate(nlm_cfg).search_size == 13
 
@@ -108,3 +110,22 @@ def test_auto_routes_gaussian_noise_to_the_7x7_nlm_wherever_it_is_composed(tmp_p
     assert int(det.kind[0]) == GAUSS
     assert torch.allclose(out, NLM(search_size=7)(y, det.level), atol=1e-6)
     assert not torch.allclose(out, NLM(search_size=13)(y, det.level), atol=1e-3)
+
+
+def test_pipeline_ours_routes_gaussian_noise_to_the_iftsvm_guided_nlm(tmp_path):
+    # the paper's method as written: NLM refined by the IFT-SVM, given the detector's sigma
+    for overrides in (["pipeline=ours"], ["denoise=auto", "denoise/gauss=nlm_iftsvm"]):
+        auto = instantiate(compose_config(tmp_path, tmp_path, overrides).denoise)
+        assert isinstance(auto.nlm, IFTSVMGuidedNLM), overrides
+    x = torch.rand(1, 3, 8, 8, generator=torch.Generator().manual_seed(1))
+    x = torch.nn.functional.interpolate(x, size=(48, 48), mode="bilinear", align_corners=False)
+    y = GaussianNoise(25.0)(x, torch.Generator().manual_seed(2))
+    with torch.no_grad():
+        out, det = auto.route(y)
+        assert int(det.kind[0]) == GAUSS
+        assert torch.allclose(out, IFTSVMGuidedNLM()(y, det.level), atol=1e-6)
+    assert not torch.allclose(out, NLM(search_size=7)(y, det.level), atol=1e-3)
+    no_filter = compose_config(tmp_path, tmp_path, ["pipeline=ours_no_denoise"])
+    assert isinstance(instantiate(no_filter.denoise), Identity) and no_filter.segment.ckpt_path == "default"
+    with pytest.raises(Exception, match=r"pick one with denoise/gauss=nlm\|nlm_iftsvm, got 'nlm'"):
+        instantiate(compose_config(tmp_path, tmp_path, ["denoise=auto", "denoise.gauss=nlm"]).denoise)

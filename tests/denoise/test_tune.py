@@ -50,9 +50,9 @@ def test_a_file_tuned_with_another_window_is_refused(tmp_path):
     with pytest.raises(ValueError, match=r"search_size 13 in the file, 7 here"):
         load_tuned(path, NLM(search_size=7))
     with pytest.raises(ValueError, match=r"search_size 13 in the file, 7 here"):
-        AutoDenoiser(nlm=NLM(search_size=7, tuned_path=str(path)))
+        AutoDenoiser(gauss=NLM(search_size=7, tuned_path=str(path)))
     routed = tmp_path / "auto.pt"
     save_tuned(routed, AutoDenoiser())
     load_tuned(routed, AutoDenoiser())
     with pytest.raises(ValueError, match=r"nlm.search_size 7 in the file, 13 here"):
-        load_tuned(routed, AutoDenoiser(nlm=NLM(search_size=13)))
+        load_tuned(routed, AutoDenoiser(gauss=NLM(search_size=13)))

@@ -52,12 +52,12 @@ def test_nlm_file_round_trips_through_auto(workdir):
     h = float(NLM(search_size=7, tuned_path=str(out)).h_factor.detach())
     assert h != pytest.approx(0.7, rel=1e-3)
     auto_node = compose_config(["denoise=auto"])[0].denoise
-    auto_cfg = OmegaConf.merge(auto_node, {"nlm": {"tuned_path": str(out)}})
+    auto_cfg = OmegaConf.merge(auto_node, {"gauss": {"tuned_path": str(out)}})
     auto = instantiate(auto_cfg)
     assert float(auto.nlm.h_factor.detach()) == pytest.approx(h)
     run(["denoise=nlm", "noise=gauss", "noise.sigma=30", *TINY, f"out={wide}", "lr=0.3"])
     with pytest.raises(Exception, match=r"search_size 13 in the file, 7 here"):
-        instantiate(OmegaConf.merge(auto_cfg, {"nlm": {"tuned_path": str(wide)}}))
+        instantiate(OmegaConf.merge(auto_cfg, {"gauss": {"tuned_path": str(wide)}}))
 
 
 def test_command_errors_are_one_line(workdir, capsys):

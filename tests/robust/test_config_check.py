@@ -29,8 +29,8 @@ REPRODUCTIONS = [
 # none of these is among the cases: other keys, other groups, other kinds of mistakes
 UNSEEN = [
     (["noise=sp", "+noise.pp=0.1"], r"^noise.pp is not a setting of SaltAndPepper \(noise\); allowed: p$"),
-    (["denoise=auto", "denoise.nlm.search_size=4"], r"^denoise.nlm.search_size must be an odd integer"),
-    (["denoise=auto", "+denoise.nlm.radius=2"], r"^denoise.nlm.radius is not a setting of NLM"),
+    (["denoise=auto", "denoise.gauss.search_size=4"], r"^denoise.gauss.search_size must be an odd integer"),
+    (["denoise=auto", "+denoise.gauss.radius=2"], r"^denoise.gauss.radius is not a setting of NLM"),
     (["+model.module.field.depth=3"], r"^model.module.field.depth is not a setting of FFKSMField"),
     (["model.module.renderer.mode=fancy"], r"^model.module.renderer.mode must be one of ffksm, nerf"),
     (["model.module.lr_final=-1"], r"^model.module.lr_final must be a number > 0"),

@@ -1,0 +1,9 @@
+# @package _global_
+# pipeline=ours without its filters: the learned segmenter on the corrupted image (the paper's "noise alone" for
+# its own method).
+defaults:
+  - override /denoise: none
+  - override /segment: learned
+segment:
+  ckpt_path: default
+pipeline_name: ours_no_denoise
