@@ -1,5 +1,6 @@
-"""``python -m selfmodel.report sweep_dir=DIR [out_dir=DIR]``: gather a sweep, print its main table, write the
-report (default into SWEEP_DIR/report/).
+"""``python -m selfmodel.report sweep_dir=DIR [out_dir=DIR] [figures_dir=DIR] [wandb=PROJECT]``: gather a sweep,
+print its main table and its claims, write the report (default into SWEEP_DIR/report/), and copy its figures into
+``figures_dir`` / log its tables to wandb when asked (:mod:`selfmodel.report.publish`).
 
 The arguments are Hydra overrides of ``conf/report.yaml``; a bad directory or argument ends with one line on
 stderr and exit code 2 (:mod:`selfmodel.base.commands`).
@@ -18,11 +19,14 @@ from rich.table import Table
 from selfmodel.base.commands import run_command
 from selfmodel.report.gather import gather
 from selfmodel.report.html import write_report
-from selfmodel.report.tables import main_table, status_counts
+from selfmodel.report.publish import copy_figures, log_to_wandb
+from selfmodel.report.study import study_tables
+from selfmodel.report.tables import status_counts
 
 # The main table's columns printed on the terminal (the report has them all).
-PRINTED = ("model", "data", "variant", "experiment", "pipeline", "background", "camera", "noise", "level", "n",
-           "mask_mse", "vs_clean", "nn_mse", "random_mse", "iou", "train_mask_iou", "chamfer_vs_clean")
+PRINTED = ("model", "data", "variant", "experiment", "pipeline", "background", "camera", "noise", "level", "seeds",
+           "mask_mse", "vs_clean", "vs_clean_lo", "vs_clean_hi", "vs_clean_pipeline", "ratio_nn", "train_mask_iou",
+           "chamfer_vs_clean")
 
 
 def rich_table(table: pd.DataFrame, title: str) -> Table:
@@ -34,7 +38,7 @@ def rich_table(table: pd.DataFrame, title: str) -> Table:
     return out
 
 
-USAGE = "python -m selfmodel.report sweep_dir=DIR [out_dir=DIR]  (docs/report.md)"
+USAGE = "python -m selfmodel.report sweep_dir=DIR [out_dir=DIR] [figures_dir=DIR] [wandb=PROJECT]  (docs/report.md)"
 
 
 def report_from_config(cfg: DictConfig, choices: dict | None = None) -> int:
@@ -48,14 +52,24 @@ def report_from_config(cfg: DictConfig, choices: dict | None = None) -> int:
     for _, row in df[df["status"] == "failed"].iterrows():
         console.print(f"  [red]failed[/red] {row['job']}: {row['error_type']}: {row['error']}", markup=True,
                       highlight=False)
-    table = main_table(df)
+    tables = study_tables(df)
+    table = tables.main
     if table.empty:
         console.print("no job wrote test/mask_mse; see the report for the other tables")
     else:
         shown = table[[c for c in PRINTED if c in table]]
-        console.print(rich_table(shown, "self-model: mask MSE per pipeline and corruption"))
-    path = write_report(df, out, sweep_dir)
+        console.print(rich_table(shown, "self-model: mask MSE per pipeline and corruption (95 % intervals)"))
+    if not tables.marks.empty:
+        console.print(rich_table(tables.marks, "claims: cells where each holds / fails / ties at 95 %"))
+    path = write_report(df, out, sweep_dir, tables)
     console.print(f"report: {path}  (per-job table: {path.parent / 'results.csv'})", highlight=False)
+    if cfg.get("figures_dir") is not None:
+        drawn = {f.stem: f.read_bytes() for f in sorted((path.parent / "figures").glob("*.png"))}
+        copied = copy_figures(drawn, cfg.figures_dir)
+        console.print(f"figures: {len(copied)} copied into {cfg.figures_dir} (study_<name>.png)", highlight=False)
+    if cfg.get("wandb") is not None:
+        run = log_to_wandb(tables, str(cfg.wandb), out)
+        console.print(f"wandb: the tables logged to project {cfg.wandb} ({run})", highlight=False)
     return 0
 
 

@@ -13,6 +13,7 @@ import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from selfmodel.report.intervals import cell_mean
 from selfmodel.report.tables import PIPELINE_ORDER, SOME_JOBS_AXES, ok_rows, sort_axes
 
 LEVEL_LABEL = {
@@ -71,9 +72,11 @@ def _lines(label: str, rows: pd.DataFrame, splits: tuple[str, ...]) -> list[tupl
 def mask_mse_figures(df: pd.DataFrame) -> dict[str, Figure]:
     """For each corruption type: test mask MSE against its level, one line per pipeline starting at the clean
     level 0 (noise=none), one panel per background, with the nearest-neighbour and random-mask baselines as
-    horizontal lines. Keys ``mask_mse_<corruption>``. Points average the jobs that share them (error bars:
-    their standard deviation); variants and scene cameras are lines of their own."""
+    horizontal lines. Keys ``mask_mse_<corruption>``. Points are the mean over the seeds of the jobs that share
+    them, error bars their 95 % interval (:mod:`selfmodel.report.intervals`); variants and scene cameras are
+    lines of their own."""
     rows = ok_rows(df, needs="test/mask_mse")
+    per_pose = df.attrs.get("per_pose", {})
     if rows.empty:
         return {}
     kinds = [k for k in ("blur", "sp", "gauss") if (rows["noise"] == k).any()]
@@ -91,10 +94,11 @@ def mask_mse_figures(df: pd.DataFrame) -> dict[str, Figure]:
             panel = rows[(rows["background"] == background) & rows["noise"].isin([kind, "none"])]
             for pipeline in _pipelines(panel):
                 for label, line in _lines(pipeline, panel[panel["pipeline"] == pipeline], splits):
-                    stats = line.groupby("level")["test/mask_mse"].agg(["mean", "std", "size"]).sort_index()
-                    err = stats["std"].where(stats["size"] > 1)
-                    ax.errorbar(stats.index.to_numpy(float), stats["mean"].to_numpy(),
-                                yerr=None if err.isna().all() else err.fillna(0).to_numpy(),
+                    levels = sorted(line["level"].dropna().unique())
+                    ivs = [cell_mean(line[line["level"] == v], "mask_mse", per_pose) for v in levels]
+                    est = np.array([iv.estimate for iv in ivs])
+                    err = np.array([[iv.estimate - iv.lo, iv.hi - iv.estimate] for iv in ivs]).T
+                    ax.errorbar(np.array(levels, float), est, yerr=None if np.isnan(err).all() else np.nan_to_num(err),
                                 marker="o", capsize=3, label=label)
             for key, name, style in (("test/nn_mask_mse", "NN", "--"),
                                      ("test/random_mask_mse", "random", ":")):
@@ -112,11 +116,13 @@ def mask_mse_figures(df: pd.DataFrame) -> dict[str, Figure]:
     return figures
 
 
-def _grouped_bars(ax, labels: list[str], series: dict[str, list[float]]) -> None:
+def _grouped_bars(ax, labels: list[str], series: dict[str, list[float]],
+                  errors: dict[str, np.ndarray] | None = None) -> None:
     x = np.arange(len(labels))
     width = 0.8 / max(len(series), 1)
     for i, (name, values) in enumerate(series.items()):
-        bars = ax.bar(x + (i - (len(series) - 1) / 2) * width, values, width, label=name)
+        err = None if errors is None else errors.get(name)
+        bars = ax.bar(x + (i - (len(series) - 1) / 2) * width, values, width, yerr=err, capsize=2, label=name)
         ax.bar_label(bars, fmt="%.3g", fontsize=7)
     ax.set_xticks(x, labels, rotation=20, ha="right", fontsize=8)
     ax.grid(alpha=0.3, axis="y")
@@ -144,12 +150,12 @@ def segmentation_figure(seg: pd.DataFrame) -> Figure | None:
 
 def task_figure(tasks: pd.DataFrame) -> Figure | None:
     """One panel per downstream-task metric (trajectory error, damage numbers), bars per pipeline grouped by
-    condition (``tasks`` from :func:`selfmodel.report.tables.task_table`)."""
+    condition, with their intervals over seeds (``tasks`` from :func:`selfmodel.report.tables.task_table`)."""
     axes_cols = {"model", "data", "variant", "experiment", "camera", "pipeline", "background", "noise", "level",
                  "n"}
     # bookkeeping the table shows but a bar chart need not (the same for every pipeline, or not a number)
     bookkeeping = ("_n_waypoints", "_floor_m", "_floor_max_m", "_valid_frac", "_threshold", "_variant")
-    metrics = [c for c in tasks.columns if c not in axes_cols and not c.endswith("_std")
+    metrics = [c for c in tasks.columns if c not in axes_cols and not c.endswith(("_std", "_lo", "_hi"))
                and not c.endswith(bookkeeping) and pd.api.types.is_numeric_dtype(tasks[c])]
     if tasks.empty or not metrics:
         return None
@@ -165,11 +171,17 @@ def task_figure(tasks: pd.DataFrame) -> Figure | None:
                      3.4 * ((len(metrics) + 2) // 3))
     axes = np.atleast_1d(fig.subplots((len(metrics) + 2) // 3, min(len(metrics), 3), squeeze=False).ravel())
     for ax, metric in zip(axes, metrics, strict=False):
-        series = {}
+        series, errors = {}, {}
         for pipeline in _pipelines(tasks):
-            sub = tasks[tasks["pipeline"] == pipeline].groupby("_cond")[metric].mean()
-            series[pipeline] = [float(sub.get(c, np.nan)) for c in conditions]
-        _grouped_bars(ax, conditions, series)
+            sub = tasks[tasks["pipeline"] == pipeline].groupby("_cond")
+            means = sub[metric].mean()
+            series[pipeline] = [float(means.get(c, np.nan)) for c in conditions]
+            if f"{metric}_lo" in tasks and tasks[f"{metric}_lo"].notna().any():  # over seeds (none with one)
+                lo, hi = sub[f"{metric}_lo"].mean(), sub[f"{metric}_hi"].mean()
+                down = [series[pipeline][i] - float(lo.get(c, np.nan)) for i, c in enumerate(conditions)]
+                up = [float(hi.get(c, np.nan)) - series[pipeline][i] for i, c in enumerate(conditions)]
+                errors[pipeline] = np.nan_to_num(np.array([down, up]), nan=0.0).clip(min=0)
+        _grouped_bars(ax, conditions, series, errors)
         ax.set_title(metric)
         ax.legend(fontsize=8)
     for ax in axes[len(metrics):]:

@@ -6,6 +6,10 @@ dates works too. A job's status is ``ok`` (``metrics.json``), ``failed`` (``erro
 the newer file wins, since a re-run of a sweep fills failed jobs in place) or ``missing`` (neither: still
 running, or killed).
 
+A job's per-pose test errors (``test_per_pose.csv``, :mod:`selfmodel.ffksm.per_pose`), which the report's intervals
+are bootstrapped from, are kept in ``df.attrs["per_pose"]`` ({job: {column: array}}) and the sweep folder in
+``df.attrs["sweep_dir"]`` (the report's mask grids read each job's ``test_examples.npz`` from there).
+
 Axes come from the job's command-line overrides first (``.hydra/overrides.yaml``), then from Hydra's record
 of the chosen config group options (``.hydra/hydra.yaml``), then from the config itself
 (``config_resolved.yaml``, else ``.hydra/config.yaml``): the ``_target_`` class names the option when nothing
@@ -24,6 +28,7 @@ import pandas as pd
 import yaml
 
 from selfmodel.denoise.registry import option_of_class
+from selfmodel.ffksm.per_pose import read_per_pose
 
 AXES: tuple[str, ...] = (
     "model", "data", "variant", "pipeline", "background", "camera", "noise", "level", "denoise", "segment", "seed",
@@ -257,4 +262,18 @@ def gather(sweep_dir: str | os.PathLike) -> pd.DataFrame:
     df = pd.DataFrame([read_job(job, root) for job in jobs])
     first = [c for c in (*INFO[:4], *AXES, *INFO[4:]) if c in df.columns]
     rest = sorted(c for c in df.columns if c not in first)
-    return df[first + rest].reset_index(drop=True)
+    df = df[first + rest].reset_index(drop=True)
+    per_pose = {}
+    for job, status in zip(df["job"], df["status"], strict=True):
+        columns = read_per_pose(job_folder(root, job)) if status == "ok" else None
+        if columns is not None:
+            per_pose[job] = columns
+    df.attrs["per_pose"] = per_pose
+    df.attrs["sweep_dir"] = str(root)
+    return df
+
+
+def job_folder(root: str | os.PathLike, job: str) -> Path:
+    """The folder of the job named ``job`` (its ``job`` column) in the sweep at ``root``."""
+    root = Path(root)
+    return root if _is_job_dir(root) and job == root.name else root / job

@@ -13,7 +13,9 @@ import pandas as pd
 
 from selfmodel.base.atomic import atomic_write_bytes, atomic_write_text
 from selfmodel.report import figures as F
+from selfmodel.report import paper_figures as P
 from selfmodel.report import tables as T
+from selfmodel.report.study import StudyTables, study_tables
 
 CSS = """
 body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 1200px; color: #222; }
@@ -26,12 +28,22 @@ table.t th { background: #f3f3f3; } table.t td:first-child, table.t th:first-chi
 """
 # What the main table's columns mean, shown under it.
 MAIN_NOTE = (
+    "Each value is the mean over the cell's seeds (seeds) of each seed's mean over its test poses; _lo and _hi "
+    "bound its 95 % interval (bootstrap over seeds and over test poses within each). "
     "mask_mse: test mask MSE of the self-model against the simulator's clean ground truth; "
     "vs_clean: that MSE divided by the same pipeline's clean-image (noise=none) MSE on the same "
-    "background; chamfer_vs_clean: the same ratio for the Chamfer-L2 error of the predicted 3-D body; "
-    "nn_mse / random_mse: the nearest-training-pose and random-training-mask baselines "
-    "(built from the masks the pipeline produced); ratio_nn: mask_mse / nn_mse; train_mask_iou: IoU of "
-    "the masks the self-model learned from; n: jobs averaged (seeds)."
+    "background; mask_mse_pipeline, vs_clean_pipeline, nn_mse_pipeline, ratio_nn_pipeline: the same against "
+    "the masks the job's own pipeline makes from the corrupted test images (the second protocol); "
+    "chamfer_vs_clean, point_mse_vs_clean: the same ratio for the Chamfer-L2 error and the point MSE of the "
+    "predicted 3-D body; nn_mse / random_mse: the nearest-training-pose and random-training-mask baselines "
+    "(built from the masks the pipeline produced); ratio_nn: mask_mse / nn_mse; train_mask_iou, test_mask_iou: "
+    "IoU of the masks the pipeline made of the training images (what the self-model learned from) and of the "
+    "test images; n: jobs averaged."
+)
+CLAIMS_NOTE = (
+    "A claim is a ratio and the range the paper puts it in. Per cell: holds (the whole 95 % interval inside "
+    "the range), fails (the whole interval outside), tie (the interval straddles a bound: not settled at 95 %), "
+    "no interval (one number in all). Ratios between pipelines pair the jobs of each seed pose by pose."
 )
 
 
@@ -65,41 +77,73 @@ def _status_line(df: pd.DataFrame) -> str:
     return f"<p>{len(df)} jobs: {', '.join(parts)}.</p>"
 
 
-def build_figures(df: pd.DataFrame) -> dict[str, bytes]:
+def build_figures(df: pd.DataFrame, tables: StudyTables | None = None) -> dict[str, bytes]:
     """Every figure the sweep's data allows, as PNG bytes, by name."""
+    tables = study_tables(df) if tables is None else tables
     figs = dict(F.mask_mse_figures(df))
-    seg = F.segmentation_figure(T.segmentation_table(df))
+    for make in (P.protocol_curves, P.baseline_bars, P.denoise_bars, P.morphology_bars):
+        figs.update(make(tables.main))
+    figs.update(P.mask_grids(df))
+    seg = F.segmentation_figure(tables.segmentation)
     if seg is not None:
         figs["segmentation"] = seg
-    tasks = F.task_figure(T.task_table(df))
+    tasks = F.task_figure(tables.tasks)
     if tasks is not None:
         figs["tasks"] = tasks
     return {name: F.figure_png(fig) for name, fig in figs.items()}
 
 
-def render_html(df: pd.DataFrame, pngs: dict[str, bytes], sweep_dir: str | os.PathLike | None = None) -> str:
-    """The report page for the gathered table ``df`` and its figures ``pngs``."""
+def _figures(pngs: dict[str, bytes], *prefixes: str) -> list[str]:
+    return [figure_html(n, b) for n, b in pngs.items() if n.startswith(prefixes)]
+
+
+def _seed_line(main: pd.DataFrame) -> str:
+    seeds = sorted({int(n) for n in main["seeds"]})
+    said = f"{seeds[0]}" if len(seeds) == 1 else f"{seeds[0]}-{seeds[-1]}"
+    one = " (one seed: intervals over test poses alone, not over seeds)" if seeds == [1] else ""
+    return f"<p>Seeds per cell: <b>{said}</b>{html.escape(one)}; intervals are 95 % (bootstrap over seeds and " \
+           "test poses within each).</p>"
+
+
+def render_html(df: pd.DataFrame, pngs: dict[str, bytes], sweep_dir: str | os.PathLike | None = None,
+                tables: StudyTables | None = None) -> str:
+    """The report page for the gathered table ``df``, its figures ``pngs`` and its tables (made from ``df``
+    when not given)."""
+    tables = study_tables(df) if tables is None else tables
     sections = []
     problems = df[df["status"] != "ok"]
     if len(problems):
         cols = [c for c in ("job", "status", "error_type", "error", "overrides") if c in problems]
         sections.append(_section("Jobs without results", table_html(problems[cols])))
-    main = T.main_table(df)
+    main = tables.main
+    if not tables.claims.empty:
+        sections.append(_section(
+            "Claims at 95 %", _note(CLAIMS_NOTE), table_html(tables.marks),
+            "<details><summary>every claim in every cell (also claims.csv)</summary>"
+            + table_html(tables.claims) + "</details>"))
     if not main.empty:
-        mse_figs = [figure_html(n, b) for n, b in pngs.items() if n.startswith("mask_mse_")]
-        side = [f"<h3>{html.escape(title)}</h3>" + table_html(T.by_pipeline(main, value))
+        side = [f"<h3>{html.escape(title)}</h3>" + table_html(T.by_pipeline(main, value, interval=True))
                 for value, title in (("mask_mse", "mask MSE by pipeline"),
                                      ("vs_clean", "mask MSE / clean-image mask MSE by pipeline"),
+                                     ("vs_clean_pipeline", "the same against the pipeline's own masks of the "
+                                                           "corrupted test images"),
+                                     ("ratio_nn", "mask MSE / nearest-neighbour baseline by pipeline"),
                                      ("chamfer_vs_clean", "3-D Chamfer error / clean-image Chamfer error "
-                                                          "by pipeline"))
+                                                          "by pipeline"),
+                                     ("point_mse_vs_clean", "3-D point MSE / clean-image point MSE by pipeline"))
                 if value in main]
-        sections.append(_section("Self-model: mask MSE per pipeline and corruption", *side, *mse_figs,
+        sections.append(_section("Self-model: mask MSE per pipeline and corruption", _seed_line(main), *side,
+                                 *_figures(pngs, "level_", "mask_mse_", "baselines", "denoise_bars",
+                                           "morphology_"),
                                  "<h3>all numbers</h3>", table_html(main), _note(MAIN_NOTE)))
-    masks = T.pipeline_mask_table(df)
+    grids = _figures(pngs, "masks_")
+    if grids:
+        sections.append(_section("Masks: image, colour threshold, learned segmenter, truth", *grids))
+    masks = T.pipeline_mask_table(df, main)
     if not masks.empty:
         sections.append(_section("Masks fed to the self-model (IoU against ground truth, per pipeline)",
                                  table_html(masks)))
-    seg = T.segmentation_table(df)
+    seg = tables.segmentation
     if not seg.empty:
         show = seg if seg["job"].nunique() > 1 else seg.drop(columns="job")
         parts = [f"<h3>background: {html.escape(str(bg))}</h3>" + table_html(rows.drop(columns="background"))
@@ -108,7 +152,7 @@ def render_html(df: pd.DataFrame, pngs: dict[str, bytes], sweep_dir: str | os.Pa
             parts.append(figure_html("segmentation", pngs["segmentation"]))
         sections.append(_section("Segmentation: colour threshold against the learned segmenter (Table I)",
                                  _note("IoU and F1 of the robot mask against ground truth."), *parts))
-    den = T.denoise_table(df)
+    den = tables.denoise
     if not den.empty:
         sections.append(_section(
             "Denoising (model=denoise)",
@@ -116,9 +160,9 @@ def render_html(df: pd.DataFrame, pngs: dict[str, bytes], sweep_dir: str | os.Pa
                   "colour-threshold mask of the image against ground truth."),
             table_html(den),
         ))
-    tasks = T.task_table(df)
+    tasks = tables.tasks
     if not tasks.empty:
-        parts = [table_html(tasks)]
+        parts = [table_html(tasks), _note("_lo, _hi: the 95 % interval over seeds (none with one seed).")]
         if "tasks" in pngs:
             parts.append(figure_html("tasks", pngs["tasks"]))
         sections.append(_section("Downstream tasks (trajectory following, damage)", *parts))
@@ -136,17 +180,21 @@ def render_html(df: pd.DataFrame, pngs: dict[str, bytes], sweep_dir: str | os.Pa
 
 
 def write_report(
-    df: pd.DataFrame, out_dir: str | os.PathLike, sweep_dir: str | os.PathLike | None = None
+    df: pd.DataFrame, out_dir: str | os.PathLike, sweep_dir: str | os.PathLike | None = None,
+    tables: StudyTables | None = None,
 ) -> Path:
-    """Write ``report.html``, ``results.csv`` (one row per job), ``summary.csv`` (the main table) and
-    ``figures/<name>.png`` into ``out_dir``; returns the path of ``report.html``."""
+    """Write ``report.html``, ``results.csv`` (one row per job), ``summary.csv`` (the main table, with its
+    intervals), ``claims.csv`` (every claim per cell with its mark) and ``figures/<name>.png`` into
+    ``out_dir``; returns the path of ``report.html``."""
     out = Path(out_dir)
-    pngs = build_figures(df)
+    tables = study_tables(df) if tables is None else tables
+    pngs = build_figures(df, tables)
     for old in (out / "figures").glob("*.png"):
         if old.stem not in pngs:  # a figure an earlier report drew from data that is gone
             old.unlink()
     for name, png in pngs.items():
         atomic_write_bytes(out / "figures" / f"{name}.png", png)
     atomic_write_text(out / "results.csv", df.to_csv(index=False))
-    atomic_write_text(out / "summary.csv", T.main_table(df).to_csv(index=False))
-    return atomic_write_text(out / "report.html", render_html(df, pngs, sweep_dir))
+    atomic_write_text(out / "summary.csv", tables.main.to_csv(index=False))
+    atomic_write_text(out / "claims.csv", tables.claims.to_csv(index=False))
+    return atomic_write_text(out / "report.html", render_html(df, pngs, sweep_dir, tables))

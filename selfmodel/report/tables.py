@@ -11,7 +11,9 @@ import re
 
 import pandas as pd
 
-PIPELINE_ORDER = ("ffksm", "ffksm_denoised", "ours")
+from selfmodel.report.intervals import with_intervals, with_seed_intervals
+
+PIPELINE_ORDER = ("ffksm", "ffksm_denoised", "ours", "ours_nlm", "ours_no_denoise")
 NOISE_ORDER = ("none", "blur", "sp", "gauss", "random")
 # Axes that are shown only when they vary across the jobs of a table (seeds are always averaged). ``camera``
 # (a scene's camera_jitter) is None for other backgrounds: it varies only when two scene jobs differ.
@@ -23,13 +25,21 @@ MAIN_METRICS: dict[str, str] = {
     "test/nn_mask_mse": "nn_mse",
     "test/random_mask_mse": "random_mse",
     "test/mask_mse_ratio_nn": "ratio_nn",
+    # the second protocol: against the masks the job's pipeline makes from the corrupted test images
+    "test/mask_mse_vs_pipeline": "mask_mse_pipeline",
+    "test/nn_mask_mse_vs_pipeline": "nn_mse_pipeline",
+    "test/random_mask_mse_vs_pipeline": "random_mse_pipeline",
     "test/iou": "iou",
     "test/f1": "f1",
     "test/train_mask_iou": "train_mask_iou",
+    "test/test_mask_iou": "test_mask_iou",
     "test/visible_mask_mse": "visible_mask_mse",  # scenes: against the links' visible pixels
     "test/chamfer_l2": "chamfer_l2",
+    "test/point_mse": "point_mse",
     "test/voxel_iou": "voxel_iou",
     "test/ee_error_m": "ee_error_m",
+    "test/n_poses": "poses",
+    "test/n_3d_poses": "poses_3d",
 }
 DENOISE_METRICS = ("psnr_noisy", "psnr", "ssim_noisy", "ssim", "boundary_f1_noisy", "boundary_f1",
                    "iou_noisy", "iou", "f1_noisy", "f1", "detect_accuracy", "images_per_s")
@@ -93,31 +103,51 @@ def aggregate(rows: pd.DataFrame, keys: list[str], metrics: dict[str, str]) -> p
 
 def main_table(df: pd.DataFrame) -> pd.DataFrame:
     """The self-model's results: one row per pipeline x background x corruption x level (x any other varying
-    axis), with ``vs_clean`` = mask MSE / the same pipeline's clean-image mask MSE (noise=none, same
-    background) and, when the jobs scored 3-D morphology, ``chamfer_vs_clean``, the same for the Chamfer-L2
-    error of the predicted body (the paper's 3-D structure error)."""
+    axis), each value the mean over the cell's seeds with its 95 % interval (``_lo``, ``_hi``:
+    :mod:`selfmodel.report.intervals`), ``seeds`` the seeds it has, and the ratios with theirs: ``vs_clean`` =
+    mask MSE / the same pipeline's clean-image mask MSE (noise=none, same background), ``ratio_nn`` = mask MSE /
+    the nearest-neighbour baseline's, the same under the second protocol (``_pipeline``: against the masks the
+    pipeline makes from the corrupted test images), and, when the jobs scored 3-D morphology,
+    ``chamfer_vs_clean`` and ``point_mse_vs_clean`` for the predicted body's Chamfer-L2 and point MSE."""
     rows = ok_rows(df, needs="test/mask_mse")
     extra = _varying(rows, EXTRA_AXES)
     keys = [*extra, "pipeline", "background", "noise", "level"]
     table = aggregate(rows, keys, MAIN_METRICS)
     if table.empty:
         return table
-    same = [*extra, "pipeline", "background"]
-    for value, ratio in (("mask_mse", "vs_clean"), ("chamfer_l2", "chamfer_vs_clean")):
-        if value not in table:
-            continue
-        clean = table[table["noise"] == "none"].groupby(same, dropna=False)[value].mean()
-        ref = table.join(clean.rename("_clean"), on=same)["_clean"]
-        table.insert(table.columns.get_loc(value) + 1, ratio, table[value] / ref)
-    return table
+    return with_intervals(table, rows, keys, [*extra, "pipeline", "background"], df.attrs.get("per_pose", {}))
 
 
-def by_pipeline(main: pd.DataFrame, value: str) -> pd.DataFrame:
+def interval_text(estimate: float, lo: float, hi: float) -> str:
+    """``"0.00674 [0.0061, 0.0072]"`` (4 significant digits; no brackets without an interval, '–' without a value).
+
+    Example:
+        >>> interval_text(1.125, 1.05, 1.2), interval_text(0.5, float("nan"), float("nan"))
+        ('1.125 [1.05, 1.2]', '0.5')
+    """
+    if pd.isna(estimate):
+        return "–"
+    if pd.isna(lo) or pd.isna(hi):
+        return f"{estimate:.4g}"
+    return f"{estimate:.4g} [{lo:.4g}, {hi:.4g}]"
+
+
+def by_pipeline(main: pd.DataFrame, value: str, interval: bool = False) -> pd.DataFrame:
     """One column per pipeline: ``value`` of the main table per background x corruption x level (x any
-    other varying axis), for comparing pipelines side by side."""
+    other varying axis), for comparing pipelines side by side; ``interval``: each cell as text with its 95 %
+    interval (:func:`interval_text`)."""
     if main.empty or value not in main:
         return pd.DataFrame()
     index = [c for c in main.columns if c in (*EXTRA_AXES, "background", "noise", "level")]
+    if interval and f"{value}_lo" in main:
+        text = [interval_text(*v) for v in main[[value, f"{value}_lo", f"{value}_hi"]].itertuples(index=False)]
+        table = main.assign(_text=text).pivot_table(index=index, columns="pipeline", values="_text",
+                                                     aggfunc="first", dropna=False)
+        table = table.dropna(how="all").reset_index()
+        table.columns.name = None
+        pipelines = [c for c in table.columns if c not in index]
+        ordered = sorted(pipelines, key=lambda p: (PIPELINE_ORDER.index(p) if p in PIPELINE_ORDER else 99, p))
+        return sort_axes(table[[*index, *ordered]].fillna("–"))
     table = main.pivot_table(index=index, columns="pipeline", values=value, aggfunc="mean", dropna=False)
     table = table.dropna(how="all").reset_index()
     table.columns.name = None
@@ -153,10 +183,10 @@ def segmentation_table(df: pd.DataFrame) -> pd.DataFrame:
     return table.rename(columns={"iou": "learned_iou", "f1": "learned_f1"})
 
 
-def pipeline_mask_table(df: pd.DataFrame) -> pd.DataFrame:
+def pipeline_mask_table(df: pd.DataFrame, main: pd.DataFrame | None = None) -> pd.DataFrame:
     """IoU of the masks each pipeline fed the self-model (``test/train_mask_iou``) per background x
-    corruption, one column per pipeline."""
-    return by_pipeline(main_table(df), "train_mask_iou")
+    corruption, one column per pipeline (``main``: the main table of ``df``, when already made)."""
+    return by_pipeline(main_table(df) if main is None else main, "train_mask_iou")
 
 
 def denoise_table(df: pd.DataFrame) -> pd.DataFrame:
@@ -168,13 +198,18 @@ def denoise_table(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def task_table(df: pd.DataFrame) -> pd.DataFrame:
-    """Downstream tasks (every ``task/...`` metric: trajectory, damage) per pipeline and condition."""
+    """Downstream tasks (every ``task/...`` metric: trajectory, damage) per pipeline and condition: the mean
+    over seeds, each with its 95 % interval over seeds (``_lo``, ``_hi``; none with one seed)."""
     task_cols = sorted(c for c in df.columns if str(c).startswith("task/"))
     rows = ok_rows(df)
     if task_cols:
         rows = rows[rows[task_cols].notna().any(axis=1)]
     keys = [*_varying(rows, EXTRA_AXES), "pipeline", "background", "noise", "level"]
-    return aggregate(rows, keys, {c: c.removeprefix("task/") for c in task_cols})
+    names = {c: c.removeprefix("task/") for c in task_cols}
+    table = aggregate(rows, keys, names)
+    if table.empty:
+        return table
+    return with_seed_intervals(table.drop(columns=[c for c in table if c.endswith("_std")]), rows, keys, names)
 
 
 def status_counts(df: pd.DataFrame) -> dict[str, int]:

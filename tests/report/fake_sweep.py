@@ -5,7 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import yaml
+
+from selfmodel.ffksm.per_pose import write_per_pose
 
 NOISE = {
     "none": {"_target_": "selfmodel.corrupt.noise.NoCorruption"},
@@ -42,9 +45,11 @@ def write_job(
     hydra_choices: bool = True,
     extra_overrides: tuple[str, ...] = (),
     camera: str | None = None,
+    per_pose: dict | None = None,
 ) -> Path:
     """One job folder: config_resolved.yaml, .hydra/{overrides,hydra,config}.yaml and metrics.json or
-    error.json (neither when both are None: a job that never finished)."""
+    error.json (neither when both are None: a job that never finished); ``per_pose`` ({column: values}) also
+    writes test_per_pose.csv, and each column's mean becomes its ``test/<column>`` in metrics.json."""
     noise_node = dict(NOISE[noise])
     level_key = {"blur": "sigma", "sp": "p", "gauss": "sigma"}.get(noise)
     if level is not None and level_key:
@@ -79,6 +84,10 @@ def write_job(
                    "model": model, "data": "sim", "pipeline": None, "experiment": None}
         (hydra_dir / "hydra.yaml").write_text(yaml.safe_dump({"hydra": {"runtime": {"choices": choices}}}))
     (job_dir / "config_resolved.yaml").write_text(yaml.safe_dump(cfg))
+    if per_pose is not None:
+        write_per_pose(job_dir, per_pose)
+        means = {f"test/{k}": float(np.nanmean(v)) for k, v in per_pose.items()}
+        metrics = {**(metrics or {}), **means}
     if metrics is not None:
         (job_dir / "metrics.json").write_text(json.dumps(metrics))
     if error is not None:

@@ -22,14 +22,15 @@ def test_report_files_and_contents(tmp_path):
     page = make_report(sweep)
     out = sweep / "report"
     assert page == out / "report.html"
-    assert sorted(p.name for p in (out / "figures").iterdir()) == ["mask_mse_sp.png", "segmentation.png",
-                                                                    "tasks.png"]
+    names = ["baselines", "denoise_bars", "level_sp", "mask_mse_sp", "segmentation", "tasks"]
+    assert sorted(p.name for p in (out / "figures").iterdir()) == [f"{n}.png" for n in names]
     text = page.read_text()
     pngs = embedded_pngs(text)
-    assert len(pngs) == 3 and all(p.startswith(b"\x89PNG") for p in pngs)
-    assert pngs[0] == (out / "figures" / "mask_mse_sp.png").read_bytes()
+    assert len(pngs) == len(names) and all(p.startswith(b"\x89PNG") for p in pngs)
+    assert set(pngs) == {(out / "figures" / f"{n}.png").read_bytes() for n in names}
     assert not re.search(r'src="(?!data:)', text)  # self-contained: nothing loaded from elsewhere
     for expected in ("<td>1.125</td>", "<td>0.0054</td>", "<td>4</td>", "CUDA out of memory", "Table I",
+                     "Claims at 95 %", "no interval", "Seeds per cell: <b>1</b>",
                      "background: photos", "<td>0.69</td>", "trajectory_error_m", "<td>0.015</td>",
                      "5 ok", "1 failed",
                      "mask MSE / clean-image mask MSE by pipeline"):
