@@ -1,0 +1,7 @@
+# @package _global_
+# Grid cell: gauss at sigma = 50.0.
+defaults:
+  - override /noise: gauss
+noise:
+  sigma: 50.0
+corruption_name: gauss_50

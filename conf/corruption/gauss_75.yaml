@@ -1,0 +1,7 @@
+# @package _global_
+# Grid cell: gauss at sigma = 75.0.
+defaults:
+  - override /noise: gauss
+noise:
+  sigma: 75.0
+corruption_name: gauss_75
