@@ -138,4 +138,36 @@ def mark_counts(claims: pd.DataFrame) -> pd.DataFrame:
     return out.sort_values("claim", key=lambda s: s.map(order)).reset_index(drop=True)
 
 
-__all__ = ["CLAIMS", "Claim", "claims_table", "mark_counts"]
+CROSSING_RATIOS = (("vs_clean", "clean truth"), ("vs_clean_pipeline", "pipeline masks"), ("chamfer_vs_clean", "3-D"))
+
+
+def crossings(main: pd.DataFrame, pipeline: str = "ffksm", threshold: float = 3.0) -> pd.DataFrame:
+    """Where a pipeline's rise over its clean error reaches ``threshold`` (the paper's 3x), per background,
+    corruption type and protocol: the lowest level whose estimate reaches it (``reached_at``), the lowest whose
+    whole 95 % interval is above it (``settled_at``), the highest level swept (``up_to``) and the rise there;
+    NaN where no level reaches it."""
+    columns = ["pipeline", "background", "noise", "protocol", "reached_at", "settled_at", "up_to", "rise_at_top",
+               "rise_at_top_lo", "rise_at_top_hi", "seeds"]
+    records = []
+    if main.empty:
+        return pd.DataFrame(columns=columns)
+    rows = main[(main["pipeline"] == pipeline) & (main["noise"] != "none")]
+    for (background, noise), cell in rows.groupby(["background", "noise"], sort=True):
+        cell = cell.sort_values("level")
+        for ratio, protocol in CROSSING_RATIOS:
+            if ratio not in cell or cell[ratio].isna().all():
+                continue
+            reached = cell[cell[ratio] >= threshold]
+            settled = cell[cell.get(f"{ratio}_lo", pd.Series(math.nan, index=cell.index)) >= threshold]
+            top = cell.iloc[-1]
+            records.append({
+                "pipeline": pipeline, "background": background, "noise": noise, "protocol": protocol,
+                "reached_at": reached["level"].min() if len(reached) else math.nan,
+                "settled_at": settled["level"].min() if len(settled) else math.nan,
+                "up_to": top["level"], "rise_at_top": top[ratio], "rise_at_top_lo": top.get(f"{ratio}_lo", math.nan),
+                "rise_at_top_hi": top.get(f"{ratio}_hi", math.nan), "seeds": int(cell["seeds"].min()),
+            })
+    return pd.DataFrame(records, columns=columns)
+
+
+__all__ = ["CLAIMS", "Claim", "claims_table", "crossings", "mark_counts"]

@@ -120,7 +120,13 @@ def render_html(df: pd.DataFrame, pngs: dict[str, bytes], sweep_dir: str | os.Pa
         sections.append(_section(
             "Claims at 95 %", _note(CLAIMS_NOTE), table_html(tables.marks),
             "<details><summary>every claim in every cell (also claims.csv)</summary>"
-            + table_html(tables.claims) + "</details>"))
+            + table_html(tables.claims) + "</details>",
+            *(() if tables.crossings.empty else (
+                "<h3>Where FFKSM's rise over its clean error reaches 3x (also crossings.csv)</h3>",
+                _note("reached_at: the lowest level whose estimate is 3x or more; settled_at: the lowest whose whole "
+                      "interval is; up_to: the highest level swept, rise_at_top the rise there (– where none "
+                      "reaches 3x)."),
+                table_html(tables.crossings)))))
     if not main.empty:
         side = [f"<h3>{html.escape(title)}</h3>" + table_html(T.by_pipeline(main, value, interval=True))
                 for value, title in (("mask_mse", "mask MSE by pipeline"),
@@ -184,7 +190,8 @@ def write_report(
     tables: StudyTables | None = None,
 ) -> Path:
     """Write ``report.html``, ``results.csv`` (one row per job), ``summary.csv`` (the main table, with its
-    intervals), ``claims.csv`` (every claim per cell with its mark) and ``figures/<name>.png`` into
+    intervals), ``claims.csv`` (every claim per cell with its mark), ``crossings.csv`` (where FFKSM's rise
+    reaches 3x) and ``figures/<name>.png`` into
     ``out_dir``; returns the path of ``report.html``."""
     out = Path(out_dir)
     tables = study_tables(df) if tables is None else tables
@@ -197,4 +204,5 @@ def write_report(
     atomic_write_text(out / "results.csv", df.to_csv(index=False))
     atomic_write_text(out / "summary.csv", tables.main.to_csv(index=False))
     atomic_write_text(out / "claims.csv", tables.claims.to_csv(index=False))
+    atomic_write_text(out / "crossings.csv", tables.crossings.to_csv(index=False))
     return atomic_write_text(out / "report.html", render_html(df, pngs, sweep_dir, tables))

@@ -90,11 +90,11 @@ def baseline_bars(main: pd.DataFrame) -> dict[str, Figure]:
             values.append(v)
             errs.append(np.zeros((2, 1)) if e is None else e)
         series[label] = (values, np.concatenate(errs, axis=1))
-    fig = new_figure(max(5.0, 1.6 * len(backgrounds) + 2.5), 3.8)
+    fig = new_figure(max(6.5, 1.6 * len(backgrounds) + 2.5), 3.8)
     ax = fig.subplots()
     _bars(ax, backgrounds, series)
     ax.set_ylabel("test mask MSE (clean images)")
-    ax.set_title("Self-models against the nearest-neighbour and random baselines", fontsize=10)
+    ax.set_title("Self-models against the nearest-neighbour and random baselines", fontsize=9)
     ax.legend(fontsize=8)
     return {"baselines": fig}
 

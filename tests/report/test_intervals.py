@@ -147,3 +147,20 @@ def test_report_over_three_seeds_and_its_files_carry_the_same_numbers(tmp_path):
     items = summary_items(tables)
     assert items["ours/white/sp/0.1/vs_clean_hi"] == pytest.approx(ours_sp["vs_clean_hi"])
     assert items["claim/ours_within_1.2/white/sp/0.1/mark"] == "tie"
+
+
+def test_where_ffksms_rise_reaches_3x_under_each_protocol(tmp_path):
+    # a level sweep: against the truth FFKSM rises 2x, 3.5x, 5x at p 0.05, 0.1, 0.2; against its own noisy
+    # masks twice as much (4x, 7x, 10x): the second protocol reaches 3x at a lower level
+    rng = np.random.default_rng(3)
+    base = 0.004 + rng.gamma(4.0, 0.0005, 300)
+    for level, rise in ((None, 1.0), (0.05, 2.0), (0.1, 3.5), (0.2, 5.0)):
+        pipe = 1.0 if level is None else 2.0
+        write_job(tmp_path / f"l{level}", noise="sp" if level else "none", level=level, pipeline="ffksm",
+                  per_pose={"mask_mse": rise * base, "nn_mask_mse": 2 * base,
+                            "mask_mse_vs_pipeline": pipe * rise * base, "nn_mask_mse_vs_pipeline": 2 * base})
+    table = study_tables(gather(tmp_path)).crossings.set_index("protocol")
+    truth, own = table.loc["clean truth"], table.loc["pipeline masks"]
+    assert (truth["reached_at"], truth["settled_at"], truth["up_to"]) == (0.1, 0.1, 0.2)
+    assert truth["rise_at_top"] == pytest.approx(5.0)
+    assert (own["reached_at"], own["settled_at"]) == (0.05, 0.05) and own["rise_at_top"] == pytest.approx(10.0)

@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pandas as pd
 import pytest
 
 from selfmodel.report import make_report
@@ -37,6 +38,14 @@ def test_two_job_multirun_is_gathered(tmp_path):
         assert all(math.isfinite(v) for v in df[key]), key
     assert jobs.loc["none", "test/train_mask_iou"] == 1.0  # clean white background: the colour mask is exact
 
+    assert set(df.attrs["per_pose"]) == set(df["job"])  # every job's test_per_pose.csv was read
     page = make_report(sweep)
     text = page.read_text()
     assert "mask_mse_sp" in text and f"{jobs.loc['sp', 'test/mask_mse']:.4g}" in text
+    summary = pd.read_csv(sweep / "report" / "summary.csv").set_index("noise")
+    # one seed, 8 test poses each: an interval over the poses around every mean, the ratio's too
+    for noise in ("none", "sp"):
+        assert summary.loc[noise, "mask_mse_lo"] <= summary.loc[noise, "mask_mse"] <= summary.loc[noise, "mask_mse_hi"]
+    assert summary.loc["sp", "vs_clean_lo"] < summary.loc["sp", "vs_clean_hi"]
+    assert (summary["seeds"] == 1).all()
+    assert (sweep / "report" / "figures" / "masks_white.png").is_file()  # from the jobs' test_examples.npz
