@@ -51,6 +51,14 @@ OPTION_OF_CLASS: dict[str, dict[str, str]] = {
 LEVEL_KEY: dict[str, str] = {"blur": "sigma", "sp": "p", "gauss": "sigma"}
 
 
+class PerPose(dict):
+    """{job: {column: per-pose values}}, kept in ``df.attrs["per_pose"]``: read, never changed, so every frame
+    derived from the gathered one shares it instead of copying it (pandas deep-copies ``attrs`` on each filter)."""
+
+    def __deepcopy__(self, memo: dict) -> PerPose:
+        return self
+
+
 def _load_yaml(path: Path) -> Any:
     try:
         with open(path, encoding="utf-8") as f:
@@ -263,7 +271,7 @@ def gather(sweep_dir: str | os.PathLike) -> pd.DataFrame:
     first = [c for c in (*INFO[:4], *AXES, *INFO[4:]) if c in df.columns]
     rest = sorted(c for c in df.columns if c not in first)
     df = df[first + rest].reset_index(drop=True)
-    per_pose = {}
+    per_pose = PerPose()
     for job, status in zip(df["job"], df["status"], strict=True):
         columns = read_per_pose(job_folder(root, job)) if status == "ok" else None
         if columns is not None:
