@@ -35,9 +35,9 @@ data:
   fresh_each_epoch: false  # the pipeline segments each training image once; its masks are kept
   progress: false
 trainer:
-  max_steps: 400
-  max_time: "00:00:04:00"  # a cap only: at one thread a step takes ~0.3 s here, so max_steps ends the run
-  val_check_interval: 200
+  max_steps: 300           # the whole quick grid within 30 minutes on 2 cores (docs/study.md)
+  max_time: "00:00:04:00"  # a cap only: at one thread a step takes ~0.2 s here, so max_steps ends the run
+  val_check_interval: 150
   enable_progress_bar: false  # parallel jobs write logs, not terminals
 model:
   module:
