@@ -18,5 +18,7 @@ def test_a_fixed_image_set_is_segmented_once_across_epochs_and_scoring(tmp_path,
     cfg = compose_config(tmp_path, tmp_path / "cache", [
         *TINY, "data.fresh_each_epoch=false", "trainer.max_steps=10", "trainer.val_check_interval=1000"])
     metrics = train(cfg)
-    assert sum(seen) == 40  # every training frame once; the NN baseline reused them all
+    # every training frame once (the NN baseline reuses them all), and each of the 8 test images once (scoring's
+    # second protocol: against the masks the pipeline makes of the test images)
+    assert sum(seen) == 40 + 8
     assert metrics["test/train_mask_iou"] == 1.0
