@@ -10,6 +10,7 @@ fractions: [0.78, 0.02, 0.2]   # train / val / test shares, drawn from the seed 
 workspace_radius: null # metres about the origin holding the robot; null: estimated from the masks
 near: 0.6              # depth range of the rays, metres (FFKSM's)
 far: 1.4
+angle_units: degrees  # the unit of the file's angles: degrees (the format's) or radians
 seed: ${seed}
 batch_size: 32
 eval_batch_size: 32

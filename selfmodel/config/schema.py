@@ -158,6 +158,7 @@ RULES: dict[str, Rule] = {
     "data.variant": Choice("intact", "short_link", "bent_link", "no_end_effector"),
     "data.mask_threshold": FRACTION,
     "data.workspace_radius": Num(0, lo_open=True, null=True),
+    "data.angle_units": Choice("degrees", "radians"),
     # trainer
     "trainer.max_steps": Rule("an integer >= 1, or -1 (no step limit)", lambda v: _is_int(v) and (v >= 1 or v == -1)),
     "trainer.max_epochs": Rule("an integer >= 1, or -1 (no epoch limit)",

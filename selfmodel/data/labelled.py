@@ -8,7 +8,8 @@ Layout::
     DIR/families.csv        optional: index,family   (the condition each frame belongs to)
 
 :func:`read_labelled` checks everything before anything is scored and fails with one line naming the file
-(a missing frame or mask, a mask of another size than its frame, mask values other than 0 and 255, a bad row).
+(a missing frame or mask, a mask of another size than its frame, mask values other than 0 and 255, a bad row,
+and a frame, mask or family row that joints.csv does not list: frames, masks and rows match one to one).
 :func:`write_labelled` writes a set atomically (into a temporary folder renamed at the end) and never over an
 existing one. :class:`LabelledDataModule` serves a folder as a test split, so
 ``evaluate.py model=segmenter ckpt_path=PATH data=labelled data.path=DIR`` scores any segmenter on it, per
@@ -116,7 +117,29 @@ def _read_families(path: Path, indices: np.ndarray) -> list[str] | None:
     missing = [int(i) for i in indices if int(i) not in found]
     if missing:
         raise ValueError(f"{path}: frame {missing[0]} (listed in joints.csv) has no family")
+    unlisted = sorted(set(found) - {int(i) for i in indices})
+    if unlisted:
+        raise ValueError(f"{path}: index {unlisted[0]} has no row in {path.with_name('joints.csv')}; add its row "
+                         "or remove it from families.csv")
     return [found[int(i)] for i in indices]
+
+
+def _check_unlisted(root: Path, indices: np.ndarray) -> None:
+    """Every file in ``frames/`` and ``masks/`` is the PNG of an index of joints.csv (hidden files aside), so no
+    frame or mask on disk is silently left out."""
+    names = {_name(int(i)) for i in indices}
+    for folder in ("frames", "masks"):
+        if not (root / folder).is_dir():
+            continue
+        for entry in sorted((root / folder).iterdir()):
+            if entry.name.startswith(".") or entry.name in names:
+                continue
+            stem = entry.stem
+            if entry.suffix.lower() == ".png" and stem.isdigit() and len(stem) == INDEX_DIGITS:
+                raise ValueError(f"{entry} has no row in {root / 'joints.csv'} (index {int(stem)}); add its row "
+                                 "or remove the file")
+            raise ValueError(f"{entry} is not a frame of this folder: {folder}/ holds NNNNNN.png files named by "
+                             "the indices of joints.csv; remove or rename it")
 
 
 def _read_rgb(path: Path) -> np.ndarray:
@@ -175,6 +198,7 @@ def read_labelled(path: str | os.PathLike, threads: int | None = None) -> Labell
     if not root.is_dir():
         raise FileNotFoundError(f"data.path {root} is not a folder (a labelled folder: frames/, masks/, joints.csv)")
     indices, q = _read_joints(root / "joints.csv")
+    _check_unlisted(root, indices)
     families = _read_families(root / "families.csv", indices)
     n_threads = threads or min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
     pool = ThreadPoolExecutor(max_workers=max(1, n_threads))

@@ -10,7 +10,7 @@ The format (docs/robots.md):
 - ``images`` (N, H, W) float in [0, 1], square, the robot = 1 on 0 (FFKSM inverts its renders; a base in view
   is in the image). The mask *is* the image (>= 0.5), no colour threshold; the frame the pipeline sees is its
   inverse, a black robot on white, as in FFKSM's camera images.
-- ``angles`` (N, DOF) in degrees, 1 to 7 joints.
+- ``angles`` (N, DOF) in degrees, 1 to 7 joints (a file in radians says so: ``data.angle_units=radians``).
 - ``focal`` in pixels of the square image: FFKSM's camera on +x at 1 m looking at the origin, z up.
 - ``poses`` (optional): (4, 4) or (N, 4, 4) camera-to-world of that one camera in NeRF's (OpenGL) convention.
 
@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import io
 import math
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Unpack
@@ -61,21 +60,72 @@ class NpzData:
         return len(self.images)
 
 
-def read_npz(path: str | Path) -> NpzData:
-    """Read and check a SelfSimRobot ``.npz``.
+ANGLE_UNITS = ("degrees", "radians")
+MIN_FRAMES = 3  # one frame each for train, val and test
 
-    Raises:
-        FileNotFoundError / ValueError: one line naming the file and the key at fault (missing key, NaN
-        angles, images outside [0, 1], mismatched counts, non-square images, bad focal or poses).
-    """
-    path = Path(path)
+
+def _numbers(path: Path, key: str, value: np.ndarray, what: str) -> np.ndarray:
+    """``value`` as float64 when its dtype holds real numbers (integers or floats); else one line naming it."""
+    if value.dtype == np.bool_ or not (np.issubdtype(value.dtype, np.integer) or np.issubdtype(value.dtype,
+                                                                                              np.floating)):
+        kind = {"U": "strings", "S": "bytes", "b": "booleans", "c": "complex numbers", "O": "objects"}.get(
+            value.dtype.kind, f"dtype {value.dtype}")
+        raise ValueError(f"{path}: {key} must be numbers ({what}), got {kind} (dtype {value.dtype.str})")
+    return value.astype(np.float64, copy=False)
+
+
+def _load_arrays(path: Path) -> dict[str, np.ndarray]:
+    if path.is_dir():
+        raise ValueError(f"data.path={path} is a folder, not a file (a SelfSimRobot .npz)")
     if not path.is_file():
         raise FileNotFoundError(f"data.path={path}: no such file (a SelfSimRobot .npz)")
+    if path.stat().st_size == 0:
+        raise ValueError(f"data.path={path} is empty (0 bytes), not a SelfSimRobot .npz")
     try:
         with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile) as err:
-        raise ValueError(f"data.path={path} is not a readable .npz ({err})") from None
+            if not hasattr(z, "files"):  # a bare .npy array, not an archive of named arrays
+                raise ValueError("one array, not an archive of named arrays")
+            return {k: z[k] for k in z.files}
+    except Exception as err:  # noqa: BLE001 - any failure to read (zip, zlib, pickle, EOF) means the same here
+        reason = (str(err).strip().splitlines() or [type(err).__name__])[0]
+        raise ValueError(f"data.path={path} is not a readable .npz ({type(err).__name__}: {reason})") from None
+
+
+def _check_angles(path: Path, angles: np.ndarray, units: str) -> np.ndarray:
+    """The angles in degrees, refused when they cannot be what ``units`` says (see :func:`read_npz`)."""
+    if len(angles) and np.ptp(angles, axis=0).max() == 0:
+        raise ValueError(f"{path}: the angles never change (every frame has {angles[0].tolist()}); a self-model "
+                         "needs frames of the arm in different poses")
+    largest = float(np.abs(angles).max()) if angles.size else 0.0
+    if units == "degrees" and largest <= math.pi:
+        raise ValueError(f"{path}: every angle is within +-pi (largest |angle| {largest:.3g}), an arm that barely "
+                         "moves if these were degrees (a real data set spans tens of degrees): they look like "
+                         "radians; if they are, add data.angle_units=radians (the format's unit is degrees)")
+    if units == "radians":
+        if largest > 2 * math.pi:
+            raise ValueError(f"{path}: data.angle_units=radians but the angles reach {largest:.4g}, more than 2 pi: "
+                             "they look like degrees (the format's unit); drop data.angle_units=radians")
+        return np.degrees(angles)
+    return angles
+
+
+def read_npz(path: str | Path, angle_units: str = "degrees") -> NpzData:
+    """Read and check a SelfSimRobot ``.npz``; the angles are returned in degrees whatever ``angle_units``.
+
+    ``angle_units``: what the file's angles are, ``degrees`` (the format's) or ``radians``. Angles that cannot
+    be in that unit are refused: all within +-pi "degrees" (an arm that barely moves: radians, surely), or
+    "radians" beyond 2 pi.
+
+    Raises:
+        FileNotFoundError / ValueError: one line naming the file and what is wrong with it (unreadable or empty,
+        a missing key, values that are not numbers, NaN angles, images outside [0, 1], fewer than 3 frames,
+        mismatched counts, non-square images, no robot pixel or an image that is not inverted, bad focal or
+        poses, angles in another unit than said).
+    """
+    path = Path(path).expanduser()
+    if angle_units not in ANGLE_UNITS:
+        raise ValueError(f"data.angle_units must be degrees or radians, got {angle_units!r}")
+    arrays = _load_arrays(path)
     for key in REQUIRED_KEYS:
         if key not in arrays:
             raise ValueError(f"data.path={path} has no key {key!r}; a SelfSimRobot file holds "
@@ -84,8 +134,11 @@ def read_npz(path: str | Path) -> NpzData:
     angles = np.asarray(arrays["angles"])
     if images.ndim != 3 or images.shape[1] != images.shape[2] or images.shape[1] < 8:
         raise ValueError(f"{path}: images must be (N, H, W) with square frames H = W >= 8, got shape {images.shape}")
-    if not np.issubdtype(images.dtype, np.number) or images.dtype == np.bool_:
-        images = images.astype(np.float32)
+    if len(images) < MIN_FRAMES:
+        raise ValueError(f"{path}: holds {len(images)} frames; a data set needs at least {MIN_FRAMES} (one each "
+                         "for train, val and test)")
+    if images.dtype != np.bool_:
+        images = _numbers(path, "images", images, "floats in [0, 1], robot = 1 on 0")
     images = images.astype(np.float32, copy=False)
     if not np.isfinite(images).all() or images.min() < 0.0 or images.max() > 1.0:
         bad = int(np.flatnonzero(~np.isfinite(images.reshape(len(images), -1)).all(1)
@@ -93,24 +146,36 @@ def read_npz(path: str | Path) -> NpzData:
                                  | (images.reshape(len(images), -1).max(1) > 1))[0])
         raise ValueError(f"{path}: images must be floats in [0, 1] (robot = 1 on 0); image {bad} has values in "
                          f"[{np.nanmin(images[bad]):.4g}, {np.nanmax(images[bad]):.4g}]")
+    robot_share = float((images >= 0.5).mean())
+    if robot_share == 0.0:
+        raise ValueError(f"{path}: no robot pixel (>= 0.5) in any image; the format's images are robot = 1 on 0")
+    if robot_share > 0.5:
+        raise ValueError(f"{path}: {robot_share:.0%} of the pixels are robot (>= 0.5): a dark robot on a light "
+                         "background, it seems; the format's images are robot = 1 on 0 (FFKSM inverts its "
+                         "renders): write 1 - images")
     if angles.ndim != 2 or not 1 <= angles.shape[1] <= 7:
         raise ValueError(f"{path}: angles must be (N, DOF) degrees with 1 to 7 joints, got shape {angles.shape}")
     if len(angles) != len(images):
         raise ValueError(f"{path}: {len(images)} images but {len(angles)} rows of angles; the counts must match")
-    angles = angles.astype(np.float64, copy=False)
+    angles = _numbers(path, "angles", angles, "degrees")
     if not np.isfinite(angles).all():
         row = int(np.flatnonzero(~np.isfinite(angles).all(1))[0])
         raise ValueError(f"{path}: angles row {row} is not finite ({angles[row].tolist()}); every angle must be a "
                          "number of degrees")
-    focal = np.asarray(arrays["focal"], dtype=np.float64)
-    if focal.size != 1 or not np.isfinite(focal).all() or float(focal.reshape(-1)[0]) <= 0:
+    angles = _check_angles(path, angles, angle_units)
+    focal = np.asarray(arrays["focal"])
+    ok = focal.size == 1 and focal.dtype.kind in "iuf" and np.isfinite(focal).all() and float(focal.reshape(-1)[0]) > 0
+    if not ok:
         raise ValueError(f"{path}: focal must be one positive number of pixels, got {arrays['focal']!r}")
+    focal = focal.astype(np.float64)
     poses = arrays.get("poses")
     if poses is not None:
-        poses = np.asarray(poses, dtype=np.float64)
-        if poses.shape not in ((4, 4), (len(images), 4, 4)) or not np.isfinite(poses).all():
+        poses = np.asarray(poses)
+        if poses.dtype.kind not in "iuf" or poses.shape not in ((4, 4), (len(images), 4, 4)) \
+                or not np.isfinite(poses.astype(np.float64)).all():
             raise ValueError(f"{path}: poses must be a finite (4, 4) or ({len(images)}, 4, 4) camera-to-world, "
-                             f"got shape {poses.shape}")
+                             f"got shape {poses.shape} ({poses.dtype.str})")
+        poses = poses.astype(np.float64)
         if poses.ndim == 3 and np.abs(poses - poses[:1]).max() > 1e-6:
             raise ValueError(f"{path}: poses change from frame to frame; one fixed camera is supported")
     return NpzData(images, angles, float(focal.reshape(-1)[0]), poses)
@@ -176,6 +241,7 @@ class NpzDataModule(FileFrameModule):
         fractions: (train, val, test) shares of the frames, drawn from the seed (default 0.78 / 0.02 / 0.2).
         workspace_radius: metres about the origin holding the robot; None: estimated from the masks.
         near, far: depth range of the camera's rays, metres (FFKSM: 0.6 and 1.4).
+        angle_units: the unit of the file's angles, ``degrees`` (the format's) or ``radians``.
         settings: seed, batch sizes, background, noise, ...: :class:`~selfmodel.data.frame_module.FrameSettings`.
     """
 
@@ -190,10 +256,11 @@ class NpzDataModule(FileFrameModule):
         workspace_radius: float | None = None,
         near: float = 0.6,
         far: float = 1.4,
+        angle_units: str = "degrees",
         **settings: Unpack[FrameSettings],
     ) -> None:
-        self.path = Path(path)
-        self.npz = read_npz(self.path)  # validates now: a bad file fails before anything else
+        self.path = Path(path).expanduser()
+        self.npz = read_npz(self.path, angle_units)  # validates now: a bad file fails before anything else
         size = self.npz.images.shape[1]
         super().__init__(size if resolution is None else resolution, **settings)
         if not 0 < near < far:
