@@ -16,6 +16,8 @@ Example:
 
 from __future__ import annotations
 
+import shlex
+import string
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -34,6 +36,39 @@ def _first_line(err: BaseException) -> str:
     return (str(err).strip().splitlines() or [type(err).__name__])[0].strip()
 
 
+#: what Hydra's grammar reads in a value that is not quoted (its lexer's ID and UNQUOTED_CHAR, and blanks)
+UNQUOTED_VALUE_CHARS = frozenset(string.ascii_letters + string.digits + "_-/\\+.$%*@?| \t")
+#: characters that give a value structure (lists, sweeps, functions, dicts, interpolations) when not quoted
+STRUCTURE_CHARS = frozenset("[]{}(),:=")
+
+
+def unreadable_override(word: str, reason: str) -> str:
+    """The line for an override ``word`` that Hydra's grammar could not read (``reason``: its parser's words).
+
+    For ``key=value`` it names the first character Hydra never reads in an unquoted value (non-ASCII letters,
+    ``~``, ``#``, ``&``, a quote, ...) and gives the word with its value quoted, ready to paste into a shell
+    (Hydra reads a quoted value as plain text).
+
+    Example:
+        >>> line = unreadable_override("background.dir=/tmp/фото", "LexerNoViableAltException")
+        >>> print(line.split("quote the value: ")[1].split(" (")[0])
+        'background.dir="/tmp/фото"'
+    """
+    key, sep, value = word.partition("=")
+    if not sep or not key or value[:1] in ("'", '"'):
+        return f"cannot read the override {word!r} ({reason}); overrides are key=value"
+    bad = next((c for c in value if c not in UNQUOTED_VALUE_CHARS and c not in STRUCTURE_CHARS), None)
+    if bad is None:
+        bad = next((c for c in value if c in STRUCTURE_CHARS), None)
+        why = (f"{bad!r} gives a value structure (a list, a sweep, a function)" if bad is not None
+               else f"the value does not parse ({reason})")
+    else:
+        why = f"Hydra reads a value that is not quoted as ASCII letters, digits and _-/+.$%*@?| only, not {bad!r}"
+    hydra_word = f'{key}="{value}"' if '"' not in value else f"{key}='{value}'"
+    return (f"cannot read the override {word!r}: {why}; if it is a path or text, quote the value: "
+            f"{shlex.quote(hydra_word)} (the outer quotes are for the shell, the inner ones for Hydra)")
+
+
 def error_line(err: BaseException) -> str | None:
     """The one line a user reads for ``err``, or None when ``err`` is not a user's mistake (a bug)."""
     if isinstance(err, MissingConfigException):
@@ -44,6 +79,8 @@ def error_line(err: BaseException) -> str | None:
         return f"{head}; allowed: {', '.join(options)}" if options else head
     if isinstance(err, OverrideParseException):
         lines = [line.strip() for line in str(err).splitlines() if line.strip() and "hydra.cc" not in line]
+        if getattr(err, "override", None):
+            return unreadable_override(str(err.override), lines[-1] if lines else type(err).__name__)
         return ": ".join(lines) + " (arguments are key=value overrides, as for train.py)"
     if isinstance(err, HydraException):
         cause = err.__cause__ or err.__context__

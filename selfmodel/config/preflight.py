@@ -25,7 +25,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.core.override_parser.types import Override, ValueType
 from hydra.errors import HydraException
 
-from selfmodel.base.commands import compose_command, error_line
+from selfmodel.base.commands import compose_command, error_line, unreadable_override
 
 MULTIRUN_FLAGS = ("-m", "--multirun")
 ENUMERABLE_SWEEPS = (ValueType.CHOICE_SWEEP, ValueType.SIMPLE_CHOICE_SWEEP, ValueType.RANGE_SWEEP)
@@ -51,7 +51,7 @@ def single_runs(overrides: list[str]) -> list[list[str]]:
             parsed.extend(parser.parse_overrides([word]))
         except HydraException as err:
             reason = (str(err).strip().splitlines() or [type(err).__name__])[0]
-            raise ValueError(f"cannot read the override {word!r} ({reason}); overrides are key=value") from None
+            raise ValueError(unreadable_override(word, reason)) from None
     choices: list[list[str]] = []
     for word, o in zip(overrides, parsed, strict=True):
         if o.is_sweep_override() and o.value_type in ENUMERABLE_SWEEPS:
