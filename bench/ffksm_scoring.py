@@ -38,6 +38,7 @@ from rich.console import Console  # noqa: E402
 from rich.table import Table  # noqa: E402
 
 from selfmodel.base.builders import build_datamodule  # noqa: E402
+from selfmodel.base.locations import cache_root  # noqa: E402
 from selfmodel.ffksm import evaluate as ffksm_evaluate  # noqa: E402
 from selfmodel.ffksm import figures  # noqa: E402
 from selfmodel.ffksm.build import build_ffksm  # noqa: E402
@@ -146,7 +147,7 @@ def main() -> None:
         cfg = compose(config_name="config", overrides=overrides)
     with open_dict(cfg):
         cfg.paths = {"output_dir": str(ROOT / "outputs" / "bench_scoring"),
-                     "cache_dir": os.environ.get("SELFMODEL_CACHE", str(ROOT / ".cache"))}
+                     "cache_dir": cache_root(ROOT / ".cache")}
     dm = build_datamodule(cfg)
     dm.setup()
     module = build_ffksm(cfg, dm, trained=load_checkpoint(args.ckpt, "ffksm"))

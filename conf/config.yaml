@@ -38,7 +38,8 @@ optimized_metric: test/mask_mse
 
 paths:
   output_dir: ${hydra:runtime.output_dir}
-  cache_dir: ${oc.env:SELFMODEL_CACHE,${hydra:runtime.cwd}/.cache}
+  # the render cache: $SELFMODEL_CACHE when set and not blank (~ and $VAR expanded), else .cache in the launch folder
+  cache_dir: ${selfmodel_cache:${hydra:runtime.cwd}/.cache}
 
 hydra:
   # The run records Hydra's .hydra/ itself (selfmodel.run.folder.write_run_config), only once the config was checked

@@ -4,6 +4,11 @@ Rendering is deterministic in (robot variant, model source, camera, resolution, 
 once; backgrounds and corruptions are applied on the fly. A cache file is written atomically, so a killed run
 never leaves a truncated cache behind; a temporary file a kill left behind is removed by the next load.
 
+Before rendering, :func:`check_capacity` compares what the renders will take with what there is: the cache
+file of every split not yet cached against the free space of the cache's disk, and every split's frames against
+the memory available; a render that cannot fit is refused in one line naming the keys to change, instead of
+rendering until the disk or the memory is full.
+
 A cache file is not trusted on load: it must be readable (a truncated or bit-flipped zip fails here, whatever
 the exception), carry the key of the spec it is loaded for (a valid file of another split copied over it is
 refused), hold as many poses as the spec and images of the spec's resolution, and its arrays must hash to the
@@ -15,8 +20,11 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import math
+import shutil
 import sys
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -176,6 +184,85 @@ def cache_key(spec: dict) -> str:
     return hashlib.sha256(blob).hexdigest()[:16]
 
 
+def cache_path(cache_dir: str | Path, spec: dict) -> Path:
+    """The cache file of the renders ``spec`` describes."""
+    return Path(cache_dir) / f"renders-{cache_key(spec)}.npz"
+
+
+NPZ_OVERHEAD = 2048  # bytes of a cache file besides its arrays: zip entries, headers, key and digest
+
+
+def estimated_render_bytes(n: int, resolution: int, n_joints: int, body: bool = False) -> int:
+    """Bytes of the cache file of ``n`` renders at ``resolution`` (RGB, two bit-packed masks, a third with
+    ``body``, joint angles and end-effector positions), as :meth:`RenderSet.to_bytes` writes it."""
+    packed = resolution * math.ceil(resolution / 8)
+    per_frame = 3 * resolution * resolution + (3 if body else 2) * packed + 4 * n_joints + 12
+    return n * per_frame + NPZ_OVERHEAD
+
+
+def in_memory_bytes(n: int, resolution: int, n_joints: int, body: bool = False) -> int:
+    """Bytes ``n`` renders take in memory (masks unpacked, one byte a pixel)."""
+    return n * ((6 if body else 5) * resolution * resolution + 4 * n_joints + 12)
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (``MemAvailable`` of /proc/meminfo); None where unknown."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def human_bytes(n: float) -> str:
+    """``1536`` -> ``1.5 KB`` (powers of 1024)."""
+    for unit in ("bytes", "KB", "MB", "GB"):
+        if n < 1024 or unit == "GB":
+            return f"{n:.0f} {unit}" if unit == "bytes" else f"{n:.1f} {unit}"
+        n /= 1024
+    return f"{n:.1f} TB"
+
+
+class CapacityError(ValueError):
+    """A render that cannot fit the disk of its cache, or the memory (the message names the keys to change)."""
+
+
+def check_capacity(cache_dir: str | Path | None, counts: Mapping[str, int], cached: set[str], resolution: int,
+                   n_joints: int, body: bool = False) -> None:
+    """Refuse, before anything is rendered, renders of ``counts`` (split -> frames; the splits in ``cached``
+    are read from the cache, not rendered) that would not fit: the new cache files on the free space of
+    ``cache_dir``'s disk, or every split's frames (and the largest file being written) in the memory available.
+
+    Raises:
+        CapacityError: one line with the estimate, what is free, and the keys to lower.
+    """
+    todo = {s: n for s, n in counts.items() if s not in cached}
+    if not todo:
+        return
+    n = sum(todo.values())
+    what = f"rendering {n} frames at {resolution}x{resolution} ({', '.join(todo)})"
+    lower = f"lower {', '.join(f'data.n_{s}' for s in todo)} or data.resolution"
+    if cache_dir is not None:
+        need = sum(estimated_render_bytes(k, resolution, n_joints, body) for k in todo.values())
+        probe = Path(cache_dir)
+        while not probe.exists() and probe != probe.parent:
+            probe = probe.parent
+        free = shutil.disk_usage(probe).free
+        if need > free:
+            raise CapacityError(f"{what} needs about {human_bytes(need)} in the render cache {cache_dir}; "
+                                f"{human_bytes(free)} are free there: {lower}, or put the cache on a larger disk "
+                                "(paths.cache_dir=DIR or SELFMODEL_CACHE=DIR)")
+    memory = available_memory()
+    if memory is not None:
+        held = in_memory_bytes(sum(counts.values()), resolution, n_joints, body)
+        need = held + max(estimated_render_bytes(k, resolution, n_joints, body) for k in todo.values())
+        if need > memory:
+            raise CapacityError(f"{what} needs about {human_bytes(need)} of memory; {human_bytes(memory)} are "
+                                f"available: {lower}")
+
+
 def load_or_build(cache_dir: str | Path | None, spec: dict, build) -> tuple[RenderSet, bool]:
     """Load the renders described by ``spec`` from the cache, or ``build()`` and store them.
 
@@ -185,7 +272,7 @@ def load_or_build(cache_dir: str | Path | None, spec: dict, build) -> tuple[Rend
     if cache_dir is None:
         return build(), True
     key = cache_key(spec)
-    path = Path(cache_dir) / f"renders-{key}.npz"
+    path = cache_path(cache_dir, spec)
     if Path(cache_dir).is_dir():
         clean_stale_tmp(Path(cache_dir))
     if path.exists():

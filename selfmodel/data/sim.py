@@ -14,7 +14,8 @@ from typing import Unpack
 import numpy as np
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from selfmodel.data.cache import RenderSet, load_or_build
+from selfmodel.base.locations import expand_location
+from selfmodel.data.cache import RenderSet, cache_path, check_capacity, load_or_build
 from selfmodel.data.frame_module import SPLIT_NAMES, FrameDataModule, FrameSettings
 from selfmodel.data.seeding import sample_seed
 from sim import source_fingerprint
@@ -90,7 +91,9 @@ class SimDataModule(FrameDataModule):
                                          package_dirs or (), ee_body)
         super().__init__(resolution, {"train": n_train, "val": n_val, "test": n_test}, **settings)
         self.variant = variant
-        self.cache_dir = cache_dir
+        if cache_dir is not None and not str(cache_dir).strip():
+            raise ValueError("data.cache_dir is empty: give a folder, or null for no render cache")
+        self.cache_dir = None if cache_dir is None else str(expand_location(cache_dir))  # ~ and $VAR expanded
         self.camera_spec = camera_from_config(camera, "data.camera")  # None: FFKSM's camera
         self.rendered_splits: list[str] = []  # the splits this instance had to render (empty: all cached)
         self._simulator = None
@@ -160,10 +163,15 @@ class SimDataModule(FrameDataModule):
 
     # -- setup and loaders -----------------------------------------------------------------------------------
     def setup(self, stage: str | None = None) -> None:
-        for split in SPLIT_NAMES:
-            if split in self.renders:
-                continue
-            spec = self.render_spec(split)
+        missing = [split for split in SPLIT_NAMES if split not in self.renders]
+        if not missing:
+            return
+        specs = {split: self.render_spec(split) for split in missing}
+        cached = {s for s in missing if self.cache_dir is not None and cache_path(self.cache_dir, specs[s]).is_file()}
+        check_capacity(self.cache_dir, {s: self.counts[s] for s in missing}, cached, self.resolution,
+                       self.n_joints, body=self.renders_scenes)  # before any pose is drawn or rendered
+        for split in missing:
+            spec = specs[split]
             renders, built = load_or_build(
                 self.cache_dir,
                 spec,

@@ -199,7 +199,8 @@ def evaluate_ffksm(module: FFKSMModule, datamodule, out_dir: Path, cfg) -> dict:
         morph, examples = evaluate_morphology(module, datamodule, q, ee, ecfg, occupancy)
         metrics.update(morph)
     n_pic = int(ecfg.n_picture_poses)
-    figures.mask_grid(gt[:n_pic], pred[:n_pic], out_dir / "test_masks.png")
+    if n_pic > 0:  # 0: no picture
+        figures.mask_grid(gt[:n_pic], pred[:n_pic], out_dir / "test_masks.png")
     if examples:
         figures.body_scatter(examples, out_dir / "test_body_3d.png")
     figures.training_curves(out_dir, out_dir / "training_curves.png")

@@ -4,7 +4,10 @@ naming the full key.
 :func:`check_config` runs before a run writes, renders or trains anything. It checks the keys, types, ranges and
 the pipeline's own checks of :func:`selfmodel.config.values.check_values` (steps 1-5 there), and then:
 
-6. the model kind fits the command (``evaluate.py`` of a trainable kind needs ``ckpt_path``); for a training,
+6. the folders the run writes (``paths.output_dir``, the render cache ``paths.cache_dir`` and ``data.cache_dir``)
+   are folders this process may write, or can be made below one
+   (:func:`selfmodel.base.locations.check_writable_folder`);
+7. the model kind fits the command (``evaluate.py`` of a trainable kind needs ``ckpt_path``); for a training,
    the trainer's accelerator exists here, and the kind's own check (:attr:`ModelKind.check`; the self-model's
    downstream tasks' settings, including whether the trajectory's targets are within the arm's reach,
    :mod:`selfmodel.model_kinds.ffksm_tasks`) runs before the training budget is spent.
@@ -26,6 +29,7 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig
 
+from selfmodel.base.locations import FolderError, cache_source, check_writable_folder
 from selfmodel.config.values import ConfigError, check_values, resolved_tree, value_at
 from selfmodel.model_kinds import MODEL_KINDS
 from selfmodel.training.loggers import check_csv_logger, is_csv_logger
@@ -54,6 +58,21 @@ def _check_trainer(tree: dict) -> None:
                           "trainer=default (CPU)")
 
 
+#: the keys of the folders a run writes, checked before any work
+WRITTEN_FOLDERS = ("paths.output_dir", "paths.cache_dir", "data.cache_dir")
+
+
+def _check_locations(tree: dict) -> None:
+    for key in WRITTEN_FOLDERS:
+        value = value_at(tree, key)
+        if value is None:
+            continue
+        try:
+            check_writable_folder(key, str(value), cache_source(str(value)) if "cache" in key else "")
+        except FolderError as err:
+            raise ConfigError(str(err)) from None
+
+
 def unused_by_evaluate(tree: dict) -> tuple[str, ...]:
     """The nodes ``evaluate.py`` does not build (see the module docstring); their CSV loggers' keys checked."""
     skip = ["trainer", "callbacks"]
@@ -77,6 +96,7 @@ def check_config(cfg: DictConfig, command: str = "train") -> None:
     tree = resolved_tree(cfg)
     _check_kind(tree, command)
     check_values(cfg, tree, skip=unused_by_evaluate(tree) if command == "evaluate" else ())
+    _check_locations(tree)
     if command == "train":
         _check_trainer(tree)
         MODEL_KINDS[value_at(tree, "model.kind")].check(cfg)  # e.g. the self-model's tasks, before training

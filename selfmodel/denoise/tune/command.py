@@ -15,7 +15,6 @@ stderr and exit status 2.
 from __future__ import annotations
 
 import inspect
-import os
 import sys
 from pathlib import Path
 
@@ -28,6 +27,7 @@ from torch import nn
 
 from selfmodel.base.builders import build_datamodule
 from selfmodel.base.commands import compose_command, positive_option, run_command
+from selfmodel.base.locations import cache_root
 from selfmodel.config.values import check_values
 from selfmodel.denoise.tune.loss import tune_denoiser
 from selfmodel.denoise.tuned_file import save_tuned
@@ -51,7 +51,7 @@ def checked_options(cfg: DictConfig, choices: dict) -> tuple[DictConfig, dict, d
     opts["out"] = None if cfg.get("out") is None else str(cfg.out)
     with open_dict(cfg):
         cfg.paths.output_dir = str(Path.cwd())
-        cfg.paths.cache_dir = os.environ.get("SELFMODEL_CACHE", str(Path.cwd() / ".cache"))
+        cfg.paths.cache_dir = cache_root(Path.cwd() / ".cache")
     return cfg, opts, choices
 
 
