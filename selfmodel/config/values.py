@@ -317,11 +317,20 @@ def _user_cause(err: BaseException) -> BaseException | None:
     return None
 
 
-def _dry_run(key: str, node: Any) -> None:
+def with_keys(key: str, node: dict, message: str) -> str:
+    """``message`` with every bare parameter name of the node at ``key`` made full (each once): the words of an
+    operation's own check (``NLM patch_size 3 + search_size 21 ...``) naming the config's keys."""
+    for name in sorted((n for n in node if not n.startswith("_")), key=len, reverse=True):
+        message = re.sub(rf"(?<![\w.]){re.escape(name)}\b", f"{key}.{name}", message, count=1)
+    return message
+
+
+def _dry_run(key: str, node: Any) -> Any:
+    """The object the node at ``key`` builds (None: no ``_target_``); its constructor's refusal named by key."""
     if not isinstance(node, dict) or "_target_" not in node:
-        return
+        return None
     try:
-        instantiate(OmegaConf.create(node))
+        return instantiate(OmegaConf.create(node))
     except Exception as err:  # noqa: BLE001 - sorted: user errors get the key, anything else is a bug
         cause = _user_cause(err)
         if cause is None:
@@ -342,11 +351,15 @@ def value_at(tree: dict, key: str) -> Any:
 
 def check_values(
     cfg: DictConfig, tree: dict | None = None, extra_top_level: set[str] = frozenset(), skip: tuple[str, ...] = ()
-) -> None:
+) -> dict[str, Any]:
     """Steps 1-5 of the module docstring: keys, types, ranges and the pipeline's own checks, for a command that
     uses the project's config without training or scoring a model kind (e.g. the denoiser tuning command, whose
     own keys are ``extra_top_level``). The ``_target_`` nodes at or below a key of ``skip`` (nodes the command
-    does not build, or checks itself) are neither imported nor built; the ranges still hold there."""
+    does not build, or checks itself) are neither imported nor built; the ranges still hold there.
+
+    Returns:
+        {full key: the object built dry} of the pipeline's nodes (for the combination checks of
+        :mod:`selfmodel.config.combinations`)."""
     tree = resolved_tree(cfg) if tree is None else tree
     allowed = TOP_LEVEL | set(extra_top_level)
     unknown = sorted(set(tree) - allowed)
@@ -356,13 +369,15 @@ def check_values(
     _check_rules(_flat(tree), _nullable_keys(tree, skip), skip)
     for key, node in _nodes_with_target(tree, skip=skip):
         _check_node(key, node, str(node["_target_"]))
+    built: dict[str, Any] = {}
     for key in DRY_RUN:
         if not _skipped(key, skip):
-            _dry_run(key, value_at(tree, key))
+            built[key] = _dry_run(key, value_at(tree, key))
     grid = {} if _skipped("model.evaluation.grid", skip) else value_at(tree, "model.evaluation.grid") or {}
     for group in ("backgrounds", "corruptions"):
         for name, node in (grid.get(group) or {}).items():
-            _dry_run(f"model.evaluation.grid.{group}.{name}", node)
+            built[f"model.evaluation.grid.{group}.{name}"] = _dry_run(f"model.evaluation.grid.{group}.{name}", node)
     module = value_at(tree, "model.module")
     if value_at(tree, "model.kind") == "segmenter" and isinstance(module, dict) and not _skipped("model.module", skip):
-        _dry_run("model.module", module)
+        built["model.module"] = _dry_run("model.module", module)
+    return {k: v for k, v in built.items() if v is not None}

@@ -81,7 +81,8 @@ def gaussian_blur(x: torch.Tensor, sigma: float, kernel_size: int | None = None)
     if k == 1 or sigma == 0.0:
         return x.clone()
     if k // 2 >= min(x.shape[-2:]):
-        raise ValueError(f"kernel_size {k} too large for an image of size {tuple(x.shape[-2:])}")
+        derived = f" (for sigma {sigma:g}: 2 * ceil(3 sigma) + 1)" if kernel_size is None else ""
+        raise ValueError(f"kernel_size {k}{derived} too large for an image of size {tuple(x.shape[-2:])}")
     return gaussian_blur2d(x, (k, k), (sigma, sigma), border_type="reflect", separable=True)
 
 
@@ -145,9 +146,10 @@ class GaussianBlur(nn.Module):
         super().__init__()
         self.sigma = check_nonnegative("noise.sigma", sigma)
         self.kernel_size = _check_kernel_size(kernel_size, self.sigma, "noise.kernel_size")
+        self._given_kernel = kernel_size is not None  # a refusal says where a derived size came from
 
     def forward(self, x: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
-        return gaussian_blur(x, self.sigma, self.kernel_size)
+        return gaussian_blur(x, self.sigma, self.kernel_size if self._given_kernel else None)
 
 
 class SaltAndPepper(nn.Module):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from selfmodel.config.values import ConfigError, resolved_tree, value_at
@@ -70,9 +71,25 @@ def check_tasks(cfg: DictConfig, tree: dict) -> None:
                 raise ConfigError(f"tasks.damage.detect.{name} must be an integer >= 1, got {v!r}")
 
 
+def check_joint_count(cfg: DictConfig, tree: dict) -> None:
+    """A joint count given in ``model.module.field.n_joints`` is the data's (the robot's, the file's), else one
+    :class:`ConfigError` naming both: the self-model's input is one angle per joint of the data."""
+    given = value_at(tree, "model.module.field.n_joints")
+    if given is None:  # the default: the data's count
+        return
+    data = instantiate(cfg.data, background=None, noise=None)  # no frame is made: the robot or the file's header
+    if int(given) != int(data.n_joints):
+        raise ConfigError(f"model.module.field.n_joints={given} but the data has {data.n_joints} joints "
+                          f"({type(data).__name__}); leave it to the data (model.module.field.n_joints=null) or set "
+                          f"model.module.field.n_joints={data.n_joints}")
+
+
 def check_ffksm(cfg: DictConfig) -> None:
-    """A bad ``tasks.*`` setting fails now, not after training (one :class:`ConfigError` line naming the key)."""
-    check_tasks(cfg, resolved_tree(cfg))
+    """A bad ``tasks.*`` setting, or a joint count that is not the data's, fails now, not after training (one
+    :class:`ConfigError` line naming the key)."""
+    tree = resolved_tree(cfg)
+    check_joint_count(cfg, tree)
+    check_tasks(cfg, tree)
 
 
 def ffksm_tasks(model, datamodule, out_dir: Path, cfg: DictConfig) -> dict:
@@ -80,4 +97,4 @@ def ffksm_tasks(model, datamodule, out_dir: Path, cfg: DictConfig) -> dict:
     return run_configured_tasks(model, cfg, out_dir, simulator=getattr(datamodule, "simulator", None))
 
 
-__all__ = ["arm_reach", "check_ffksm", "check_tasks", "ffksm_tasks"]
+__all__ = ["arm_reach", "check_ffksm", "check_joint_count", "check_tasks", "ffksm_tasks"]

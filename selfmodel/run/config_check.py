@@ -4,10 +4,12 @@ naming the full key.
 :func:`check_config` runs before a run writes, renders or trains anything. It checks the keys, types, ranges and
 the pipeline's own checks of :func:`selfmodel.config.values.check_values` (steps 1-5 there), and then:
 
-6. the folders the run writes (``paths.output_dir``, the render cache ``paths.cache_dir`` and ``data.cache_dir``)
+6. the image operations fit the images: each built stage runs once on images of ``data.resolution``
+   (:func:`selfmodel.config.combinations.check_image_fit`);
+7. the folders the run writes (``paths.output_dir``, the render cache ``paths.cache_dir`` and ``data.cache_dir``)
    are folders this process may write, or can be made below one
    (:func:`selfmodel.base.locations.check_writable_folder`);
-7. the model kind fits the command (``evaluate.py`` of a trainable kind needs ``ckpt_path``); for a training,
+8. the model kind fits the command (``evaluate.py`` of a trainable kind needs ``ckpt_path``); for a training,
    the trainer's accelerator exists here, and the kind's own check (:attr:`ModelKind.check`; the self-model's
    downstream tasks' settings, including whether the trajectory's targets are within the arm's reach,
    :mod:`selfmodel.model_kinds.ffksm_tasks`) runs before the training budget is spent.
@@ -30,6 +32,7 @@ import torch
 from omegaconf import DictConfig
 
 from selfmodel.base.locations import FolderError, cache_source, check_writable_folder
+from selfmodel.config.combinations import check_image_fit
 from selfmodel.config.values import ConfigError, check_values, resolved_tree, value_at
 from selfmodel.model_kinds import MODEL_KINDS
 from selfmodel.training.loggers import check_csv_logger, is_csv_logger
@@ -95,7 +98,8 @@ def check_config(cfg: DictConfig, command: str = "train") -> None:
     ``command`` (``train`` or ``evaluate``); see the module docstring for what is checked."""
     tree = resolved_tree(cfg)
     _check_kind(tree, command)
-    check_values(cfg, tree, skip=unused_by_evaluate(tree) if command == "evaluate" else ())
+    built = check_values(cfg, tree, skip=unused_by_evaluate(tree) if command == "evaluate" else ())
+    check_image_fit(tree, built)  # operations that do not fit the images, before any render
     _check_locations(tree)
     if command == "train":
         _check_trainer(tree)

@@ -28,7 +28,8 @@ from torch import nn
 from selfmodel.base.builders import build_datamodule
 from selfmodel.base.commands import compose_command, positive_option, run_command
 from selfmodel.base.locations import cache_root
-from selfmodel.config.values import check_values
+from selfmodel.config.combinations import check_image_fit
+from selfmodel.config.values import check_values, resolved_tree
 from selfmodel.denoise.tune.loss import tune_denoiser
 from selfmodel.denoise.tuned_file import save_tuned
 from selfmodel.metrics.image import mask_scores, psnr
@@ -105,7 +106,7 @@ def run(argv: list[str]) -> dict:
 def run_config(cfg: DictConfig, opts: dict, choices: dict[str, str], overrides: list[str]) -> dict:
     """Tune as the composed config says (see :func:`run`)."""
     # every value checked, by its full key, before any work (the command's own keys are known)
-    check_values(cfg, extra_top_level={*OPTIONS, "out"})
+    check_image_fit(resolved_tree(cfg), check_values(cfg, extra_top_level={*OPTIONS, "out"}))
     name, noise = choices.get("denoise", "none"), choices.get("noise", "none")
     if name == "none":
         raise ValueError("denoise= is required (e.g. denoise=nlm noise=gauss)")
