@@ -24,6 +24,9 @@ seed: 0
 num_threads: null
 # train.py: resume from this checkpoint; evaluate.py: the checkpoint to score.
 ckpt_path: null
+# A self-model's checkpoint is used only on the robot, joints, camera and data it was trained on. true: also on a
+# damaged variant of that arm (data.variant), to score or fine-tune it on the damage on purpose.
+ckpt_on_damaged: false
 task_name: ${model.kind}
 # Downstream tasks (docs/tasks.md) run on the self-model after it is scored, their task/... keys added to
 # metrics.json: e.g. tasks.run=[trajectory,damage]. tasks.corruptions: only in jobs of these grid cells

@@ -4,6 +4,7 @@ import pytest
 from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint
 
 from selfmodel.training.callbacks import build_callbacks
+from selfmodel.training.checkpoint_writing import StepCheckpoint
 from selfmodel.training.progress import BudgetProgressBar
 from tests.helpers import compose_config
 
@@ -11,7 +12,7 @@ from tests.helpers import compose_config
 def test_default_callbacks_in_order_with_the_checkpoints_in_the_run_folder(tmp_path):
     cfg = compose_config(tmp_path, tmp_path / "cache")
     callbacks = build_callbacks(cfg.callbacks, with_logger=True, progress_bar=True)
-    assert [type(c) for c in callbacks] == [ModelCheckpoint, LearningRateMonitor, BudgetProgressBar]
+    assert [type(c) for c in callbacks] == [StepCheckpoint, LearningRateMonitor, BudgetProgressBar]
     assert callbacks[0].dirpath == str(tmp_path / "checkpoints")
     assert callbacks[0].save_last and callbacks[0].save_top_k == 0
 
@@ -19,7 +20,7 @@ def test_default_callbacks_in_order_with_the_checkpoints_in_the_run_folder(tmp_p
 def test_lr_monitor_needs_a_logger_and_the_bar_a_terminal(tmp_path):
     cfg = compose_config(tmp_path, tmp_path / "cache")
     callbacks = build_callbacks(cfg.callbacks, with_logger=False, progress_bar=False)
-    assert [type(c) for c in callbacks] == [ModelCheckpoint]
+    assert [type(c) for c in callbacks] == [StepCheckpoint]
 
 
 def test_callbacks_none_and_an_added_one(tmp_path):
@@ -30,7 +31,14 @@ def test_callbacks_none_and_an_added_one(tmp_path):
         "monitor: val/mask_mse}",
     ])
     names = [type(c).__name__ for c in build_callbacks(cfg.callbacks, with_logger=True, progress_bar=True)]
-    assert names == ["ModelCheckpoint", "BudgetProgressBar", "EarlyStopping"]
+    assert names == ["StepCheckpoint", "BudgetProgressBar", "EarlyStopping"]
+
+
+def test_a_plain_model_checkpoint_becomes_a_step_checkpoint(tmp_path):
+    cfg = compose_config(tmp_path, tmp_path / "cache", ["callbacks.model_checkpoint._target_="
+                                                        "lightning.pytorch.callbacks.ModelCheckpoint"])
+    (ckpt, *_) = build_callbacks(cfg.callbacks, with_logger=True, progress_bar=True)
+    assert type(ckpt) is StepCheckpoint and isinstance(ckpt, ModelCheckpoint) and ckpt.save_last
 
 
 def test_a_bad_refresh_rate_is_refused():

@@ -1,7 +1,8 @@
 # The Lightning callbacks of a training run, one named entry each (as in lightning-hydra-template). Add one with
 # +callbacks.NAME={_target_: ...}; drop one with ~callbacks.NAME; callbacks=none for none of them.
+# Lightning's ModelCheckpoint, each step's checkpoint written once that step's rows are logged (docs/safety.md)
 model_checkpoint:
-  _target_: lightning.pytorch.callbacks.ModelCheckpoint
+  _target_: selfmodel.training.checkpoint_writing.StepCheckpoint
   dirpath: ${paths.output_dir}/checkpoints   # an interrupted run resumes from last.ckpt here
   save_last: true
   save_top_k: 0

@@ -27,7 +27,7 @@ from hydra.core.global_hydra import GlobalHydra
 from hydra.errors import HydraException, MissingConfigException, OverrideParseException
 from omegaconf import DictConfig, open_dict
 
-from selfmodel.base.errors import user_error
+from selfmodel.base.errors import user_error, user_message
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 
@@ -88,17 +88,19 @@ def error_line(err: BaseException) -> str | None:
         said = lines[0] + (f" {_first_line(cause)}" if cause is not None else "")
         return said + (f"; {lines[1][0].lower()}{lines[1][1:]}" if len(lines) > 1 else "")
     cause = user_error(err)
-    return _first_line(cause) if cause is not None else None
+    return user_message(cause) if cause is not None else None
 
 
-def compose_command(config_name: str, argv: list[str]) -> tuple[DictConfig, dict]:
-    """``conf/<config_name>.yaml`` with the overrides ``argv``; returns (config, the groups' chosen options)."""
+def compose_command(config_name: str, argv: list[str], keep_hydra: bool = False) -> tuple[DictConfig, dict]:
+    """``conf/<config_name>.yaml`` with the overrides ``argv``; returns (config, the groups' chosen options).
+    ``keep_hydra``: the config keeps its ``hydra`` node (the run and sweep folders, ...)."""
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose(config_name=config_name, overrides=list(argv), return_hydra_config=True)
     choices = dict(cfg.hydra.runtime.choices)
-    with open_dict(cfg):
-        del cfg["hydra"]
+    if not keep_hydra:
+        with open_dict(cfg):
+            del cfg["hydra"]
     return cfg, choices
 
 

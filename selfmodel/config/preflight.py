@@ -24,8 +24,10 @@ import sys
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.core.override_parser.types import Override, ValueType
 from hydra.errors import HydraException
+from omegaconf import OmegaConf
 
 from selfmodel.base.commands import compose_command, error_line, unreadable_override
+from selfmodel.base.locations import FolderError, check_writable_folder
 
 MULTIRUN_FLAGS = ("-m", "--multirun")
 ENUMERABLE_SWEEPS = (ValueType.CHOICE_SWEEP, ValueType.SIMPLE_CHOICE_SWEEP, ValueType.RANGE_SWEEP)
@@ -75,8 +77,10 @@ def check_overrides(config_name: str, argv: list[str]) -> str | None:
         return None
     overrides = [a for a in argv if a not in MULTIRUN_FLAGS]
     try:
-        for run in single_runs(overrides):
+        runs = single_runs(overrides)
+        for run in runs:
             compose_command(config_name, run)
+        return output_folder_problem(config_name, runs[0], multirun=any(a in MULTIRUN_FLAGS for a in argv))
     except HydraException as err:
         return error_line(err)
     except Exception as err:  # noqa: BLE001 - a user's mistake inside composition (interpolation, ...) or a bug
@@ -84,6 +88,20 @@ def check_overrides(config_name: str, argv: list[str]) -> str | None:
         if line is None:
             raise
         return line
+
+
+def output_folder_problem(config_name: str, overrides: list[str], multirun: bool) -> str | None:
+    """One line when the folder Hydra would write first (``hydra.run.dir``; ``hydra.sweep.dir`` for a sweep)
+    cannot be a writable folder, else None."""
+    cfg, _ = compose_command(config_name, overrides, keep_hydra=True)
+    key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
+    folder = OmegaConf.select(cfg, key)
+    if folder is None:
+        return None
+    try:
+        check_writable_folder(key, str(folder))
+    except FolderError as err:
+        return str(err)
     return None
 
 

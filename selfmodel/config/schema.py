@@ -142,6 +142,7 @@ RULES: dict[str, Rule] = {
     "seed": Int(0, 2**32 - 1),
     "num_threads": Int(1, null=True),
     "ckpt_path": Text(null=True),
+    "ckpt_on_damaged": Bool(),
     "optimized_metric": Text(null=True),
     # data
     "data.resolution": Int(8),

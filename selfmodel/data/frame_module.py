@@ -22,6 +22,7 @@ parameters too, so every ``data.*`` key is still checked by name and type.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from dataclasses import fields
 from typing import Any, Literal, TypedDict, Unpack
 
 import numpy as np
@@ -105,6 +106,22 @@ def permuted_splits(n: int, counts: dict[str, int], seed: int, stream: int) -> d
     return out
 
 
+def rounded(value: Any, digits: int = 6) -> Any:
+    """Floats (also inside lists and tuples) rounded to ``digits`` decimals, tuples as lists: plain values that
+    compare equal across machines."""
+    if isinstance(value, (list, tuple)):
+        return [rounded(v, digits) for v in value]
+    if isinstance(value, float):
+        return round(value, digits) + 0.0  # no -0.0
+    return value
+
+
+def camera_fingerprint(camera) -> dict:
+    """A camera (``sim.camera.CameraSpec``) as plain numbers, rounded to 1e-6: intrinsics, image size, pose,
+    distortion and depth range (what a self-model's rays are cast from)."""
+    return {f.name: rounded(getattr(camera, f.name)) for f in fields(camera)}
+
+
 class FrameDataModule:
     """The dataset and loaders over ``self.renders`` (split name -> clean :class:`RenderSet`).
 
@@ -115,8 +132,11 @@ class FrameDataModule:
         seed, background, noise, batch_size, eval_batch_size, num_workers, val_subset, motion_cue, progress,
         fresh_each_epoch: :class:`FrameSettings`.
 
-    A subclass fills ``self.renders`` in ``setup`` (called again by every loader: it returns at once when done).
+    A subclass fills ``self.renders`` in ``setup`` (called again by every loader: it returns at once when done),
+    and names its kind of data in ``data_kind`` (part of :meth:`fingerprint`).
     """
+
+    data_kind = "frames"
 
     def __init__(
         self,
@@ -145,6 +165,13 @@ class FrameDataModule:
         self.fresh_each_epoch = fresh_each_epoch
         self._datasets: dict[str, CompositedDataset] = {}
         self.renders: dict[str, RenderSet] = {}
+
+    def fingerprint(self) -> dict:
+        """What a self-model trained on these frames is bound to, as plain values (stored in its checkpoint and
+        compared with the data it is later scored on, ``selfmodel.training.checkpoints.check_same_data``): the
+        kind of data, the joints (their count; names where the data knows them) and the camera. Made without
+        rendering or reading a frame."""
+        return {"data": self.data_kind, "joints": int(self.n_joints), "camera": camera_fingerprint(self.camera)}
 
     @property
     def renders_scenes(self) -> bool:

@@ -33,6 +33,7 @@ import numpy as np
 from torch.utils.data import DataLoader, Subset
 
 from selfmodel.data.cache import RenderSet
+from selfmodel.data.frame_module import camera_fingerprint
 from selfmodel.data.sim import SimDataModule
 from sim.arm import WORKSPACE_RADIUS
 from sim.camera import CameraSpec
@@ -318,6 +319,13 @@ class LabelledDataModule(SimDataModule):
     @property
     def camera(self):
         return CameraSpec().with_resolution(self.resolution)
+
+    data_kind = "labelled"
+
+    def fingerprint(self) -> dict:
+        """The frame modules' fingerprint (a labelled folder has no robot file behind it): joints from joints.csv."""
+        return {"data": self.data_kind, "joints": int(self.labelled.q.shape[1]),
+                "camera": camera_fingerprint(self.camera)}
 
     @property
     def workspace_radius(self) -> float:

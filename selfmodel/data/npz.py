@@ -246,6 +246,7 @@ class NpzDataModule(FileFrameModule):
     """
 
     split_stream = SPLIT_STREAM
+    data_kind = "npz"
     no_simulator = "an npz data set has no simulator: no ground-truth surface points or end-effector"
 
     def __init__(

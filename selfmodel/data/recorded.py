@@ -67,6 +67,7 @@ class RecordedDataModule(FileFrameModule):
     """
 
     split_stream = SPLIT_STREAM
+    data_kind = "recorded"
     no_simulator = "a recording has no simulator: no ground-truth masks, surface points or EE"
 
     def __init__(

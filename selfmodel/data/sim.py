@@ -9,6 +9,9 @@ come from :class:`selfmodel.data.frame_module.FrameDataModule`.
 
 from __future__ import annotations
 
+import hashlib
+import re
+from pathlib import Path
 from typing import Unpack
 
 import numpy as np
@@ -16,14 +19,37 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from selfmodel.base.locations import expand_location
 from selfmodel.data.cache import RenderSet, cache_path, check_capacity, load_or_build
-from selfmodel.data.frame_module import SPLIT_NAMES, FrameDataModule, FrameSettings
+from selfmodel.data.frame_module import SPLIT_NAMES, FrameDataModule, FrameSettings, rounded
 from selfmodel.data.seeding import sample_seed
 from sim import source_fingerprint
 from sim.arm import ArmSimulator
 from sim.camera_file import camera_from_config
-from sim.robot import RobotOptions, check_virtual_frame, options_from_config, robot_fingerprint
+from sim.robot import ARM_XML, RobotOptions, check_virtual_frame, options_from_config, robot_fingerprint
+from sim.robot_files import robot_file_text
 
-__all__ = ["SPLIT_NAMES", "SimDataModule", "render_poses"]
+__all__ = ["SPLIT_NAMES", "SimDataModule", "render_poses", "robot_digest"]
+
+_ASSET = re.compile(r'(?:filename|file)="([^"]+)"')
+
+
+def robot_digest(options: RobotOptions) -> str:
+    """A short hash of the robot a simulator builds, by content (where its files are plays no part): the robot
+    file (the project's arm.xml, or the URDF / MJCF with each mesh it names replaced by the mesh's own hash),
+    and the options that change its silhouettes (the rest pose, the base in the mask). The damage variant is
+    left out: it is a fingerprint entry of its own."""
+    if options.is_default_arm:
+        text = ARM_XML.read_text()
+    else:
+        text = robot_file_text(options.path, options.package_dirs)
+
+        def mesh(match: re.Match) -> str:
+            path = Path(match.group(1))
+            return f'file="{hashlib.sha256(path.read_bytes()).hexdigest()}"' if path.is_file() else match.group(0)
+
+        text = _ASSET.sub(mesh, text)
+    digest = hashlib.sha256(text.encode())
+    digest.update(repr((options.rest, options.mask_base, options.joints)).encode())
+    return digest.hexdigest()[:16]
 
 
 def render_poses(simulator, q: np.ndarray, progress: bool = True, label: str = "rendering") -> RenderSet:
@@ -129,6 +155,22 @@ class SimDataModule(FrameDataModule):
     @property
     def camera(self):
         return self.simulator.camera
+
+    data_kind = "sim"
+
+    def fingerprint(self) -> dict:
+        """:meth:`FrameDataModule.fingerprint` with the robot: its content hash and file, its joints by name, their
+        limits, and the damage variant."""
+        sim = self.simulator
+        default = self.robot.is_default_arm
+        return {
+            **super().fingerprint(),
+            "robot": robot_digest(self.robot),
+            "robot_file": "the project's arm (sim/arm.xml)" if default else Path(self.robot.path).name,
+            "joints": [str(n) for n in sim.joint_names],
+            "joint_limits": rounded(np.asarray(sim.joint_limits, dtype=float).tolist()),
+            "variant": self.variant,
+        }
 
     @property
     def workspace_radius(self) -> float:

@@ -59,7 +59,9 @@ class ModelKind:
     that would fail only after training; ``tasks(model, datamodule, out_dir, cfg) -> {"task/...": value}``.
     ``scorer(cfg, checkpoint) -> nn.Module`` (optional): the model ``evaluate.py`` scores, built from the
     checkpoint without the kind's training module (no Lightning); it checks ``model.module`` against the
-    checkpoint itself, so the config check leaves that node to it.
+    checkpoint itself, so the config check leaves that node to it. ``bound_to_data``: the model is of one robot
+    seen by one camera (the self-model), so its checkpoint is scored, resumed or fine-tuned only on the data it
+    was trained on (``selfmodel.training.checkpoints.check_same_data``); a segmenter is meant for other frames.
     """
 
     name: str
@@ -69,6 +71,7 @@ class ModelKind:
     check_path: str = "selfmodel.model_kinds:no_check"
     tasks_path: str = "selfmodel.model_kinds:no_tasks"
     scorer_path: str | None = None
+    bound_to_data: bool = False
 
     @property
     def build(self) -> Callable:
@@ -95,7 +98,7 @@ MODEL_KINDS: dict[str, ModelKind] = {
     "ffksm": ModelKind(
         "ffksm", True, "selfmodel.ffksm.build:build_ffksm", "selfmodel.ffksm.evaluate:evaluate_ffksm",
         check_path="selfmodel.model_kinds.ffksm_tasks:check_ffksm",
-        tasks_path="selfmodel.model_kinds.ffksm_tasks:ffksm_tasks",
+        tasks_path="selfmodel.model_kinds.ffksm_tasks:ffksm_tasks", bound_to_data=True,
     ),
     "segmenter": ModelKind(
         "segmenter", True, "selfmodel.segment.build:build_segmenter", "selfmodel.segment.evaluate:evaluate_segmenter",

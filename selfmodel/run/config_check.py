@@ -26,6 +26,7 @@ It sits just below the runner: it knows the model kinds (and imports only the ki
 
 from __future__ import annotations
 
+from fnmatch import fnmatchcase
 from pathlib import Path
 
 import torch
@@ -61,19 +62,28 @@ def _check_trainer(tree: dict) -> None:
                           "trainer=default (CPU)")
 
 
-#: the keys of the folders a run writes, checked before any work
-WRITTEN_FOLDERS = ("paths.output_dir", "paths.cache_dir", "data.cache_dir")
+#: the keys of the folders a run writes (fnmatch patterns of full keys), checked before any work
+WRITTEN_FOLDERS = ("paths.output_dir", "paths.cache_dir", "data.cache_dir", "callbacks.*.dirpath", "logger.*.save_dir")
 
 
-def _check_locations(tree: dict) -> None:
-    for key in WRITTEN_FOLDERS:
+def _check_locations(tree: dict, command: str) -> None:
+    keys = [k for k in _flat_keys(tree) if any(fnmatchcase(k, p) for p in WRITTEN_FOLDERS)]
+    for key in keys:
+        if command == "evaluate" and key.startswith("callbacks."):
+            continue  # scoring makes no checkpoint
         value = value_at(tree, key)
-        if value is None:
+        if not isinstance(value, str):
             continue
         try:
             check_writable_folder(key, str(value), cache_source(str(value)) if "cache" in key else "")
         except FolderError as err:
             raise ConfigError(str(err)) from None
+
+
+def _flat_keys(node, prefix: str = "") -> list[str]:
+    if not isinstance(node, dict):
+        return [prefix]
+    return [k for name, v in node.items() for k in _flat_keys(v, f"{prefix}.{name}" if prefix else str(name))]
 
 
 def unused_by_evaluate(tree: dict) -> tuple[str, ...]:
@@ -100,7 +110,7 @@ def check_config(cfg: DictConfig, command: str = "train") -> None:
     _check_kind(tree, command)
     built = check_values(cfg, tree, skip=unused_by_evaluate(tree) if command == "evaluate" else ())
     check_image_fit(tree, built)  # operations that do not fit the images, before any render
-    _check_locations(tree)
+    _check_locations(tree, command)
     if command == "train":
         _check_trainer(tree)
         MODEL_KINDS[value_at(tree, "model.kind")].check(cfg)  # e.g. the self-model's tasks, before training

@@ -1,10 +1,11 @@
 """The Lightning callbacks of a training run: the project's own, and those of the ``callbacks`` config group.
 
-- :class:`ConfigInCheckpoint` writes the model kind and the resolved config into every checkpoint
-  (:mod:`selfmodel.training.checkpoints` reads them back);
+- :class:`ConfigInCheckpoint` writes the model kind, the resolved config and the data's fingerprint into every
+  checkpoint (:mod:`selfmodel.training.checkpoints` reads them back);
 - :class:`FiniteGuard` stops training at the first non-finite loss or parameter (the guards against NaN:
   :mod:`selfmodel.base.finite`);
-- :func:`build_callbacks` instantiates the ``callbacks`` group.
+- :func:`build_callbacks` instantiates the ``callbacks`` group (a plain ``ModelCheckpoint`` there becomes a
+  :class:`~selfmodel.training.checkpoint_writing.StepCheckpoint`, whose checkpoints wait for their step's rows).
 
 Only training imports this module (and Lightning): ``evaluate.py`` scores without either.
 """
@@ -13,22 +14,24 @@ from __future__ import annotations
 
 import lightning as L
 import torch
-from lightning.pytorch.callbacks import LearningRateMonitor, ProgressBar
+from lightning.pytorch.callbacks import LearningRateMonitor, ModelCheckpoint, ProgressBar
 from omegaconf import DictConfig
 
 from selfmodel.base.builders import instantiate_optional
 from selfmodel.base.finite import NonFiniteError, describe_non_finite
+from selfmodel.training.checkpoint_writing import StepCheckpoint
 from selfmodel.training.checkpoints import CHECKPOINT_KEY
 
 
 class ConfigInCheckpoint(L.Callback):
-    """Stores the model kind and the resolved config in every checkpoint, so a checkpoint rebuilds itself."""
+    """Stores the model kind, the resolved config and the fingerprint of the data trained on (the robot, joints,
+    camera and kind of data) in every checkpoint, so a checkpoint rebuilds itself and knows what it models."""
 
-    def __init__(self, kind: str, config: dict) -> None:
-        self.kind, self.config = kind, config
+    def __init__(self, kind: str, config: dict, fingerprint: dict | None = None) -> None:
+        self.kind, self.config, self.fingerprint = kind, config, fingerprint
 
     def on_save_checkpoint(self, trainer: L.Trainer, pl_module: L.LightningModule, checkpoint: dict) -> None:
-        checkpoint[CHECKPOINT_KEY] = {"kind": self.kind, "config": self.config}
+        checkpoint[CHECKPOINT_KEY] = {"kind": self.kind, "config": self.config, "fingerprint": self.fingerprint}
 
 
 def _learning_rate(trainer: L.Trainer) -> float | None:
@@ -92,5 +95,8 @@ def build_callbacks(node: DictConfig | None, with_logger: bool, progress_bar: bo
             continue
         if isinstance(callback, ProgressBar) and not progress_bar:
             continue
+        if type(callback) is ModelCheckpoint:  # the same callback, its step checkpoints after their step's rows
+            callback.__class__ = StepCheckpoint
+            callback._due = None
         out.append(callback)
     return out

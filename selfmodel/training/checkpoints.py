@@ -1,8 +1,12 @@
 """The project's checkpoints: what they carry besides the weights, how they are read back, and whether one fits
 the network the config builds.
 
-Every checkpoint written by ``train.py`` holds, under :data:`CHECKPOINT_KEY`, the model kind and the run's
-resolved config (written by :class:`selfmodel.training.callbacks.ConfigInCheckpoint`), so a checkpoint rebuilds itself.
+Every checkpoint written by ``train.py`` holds, under :data:`CHECKPOINT_KEY`, the model kind, the run's
+resolved config and the fingerprint of the data it was trained on (the robot, its joints and their limits, the
+damage variant, the camera, the kind of data: ``FrameDataModule.fingerprint``), written by
+:class:`selfmodel.training.callbacks.ConfigInCheckpoint`, so a checkpoint rebuilds itself and knows what it is a
+model of. :func:`check_same_data` refuses, in one line naming ``ckpt_path`` and what differs, to score or resume a
+model of one robot on the data of another.
 A checkpoint whose network does not fit the one configured is refused with one line naming the override that
 matches it, instead of the framework's list of tensor size mismatches; one whose weights are not finite is
 refused too. A leaf module (only the finite guards, another leaf, below it).
@@ -43,6 +47,112 @@ def load_checkpoint(path: str | Path, kind: str) -> dict:
 def checkpoint_config(ckpt: dict) -> dict:
     """The resolved config of the run that wrote ``ckpt`` (a checkpoint from :func:`load_checkpoint`)."""
     return ckpt[CHECKPOINT_KEY]["config"]
+
+
+#: the config keys of the data that say the same as a fingerprint entry (the comparison of a checkpoint written
+#: without a fingerprint), and the overrides that give the checkpoint's own data back
+DATA_KEYS = {"data": "_target_", "robot": "robot", "joints": "joints", "variant": "variant", "camera": "camera",
+             "resolution": "resolution"}
+
+
+def _said(entry: str, a, b) -> str:
+    if entry == "robot_file":
+        return ""
+    if entry == "joints" and isinstance(a, list) and isinstance(b, list):
+        return f"joints: {len(a)} in the checkpoint ({', '.join(a)}), {len(b)} here ({', '.join(b)})"
+    if entry == "camera" and isinstance(a, dict) and isinstance(b, dict):
+        size_a, size_b = (a.get("width"), a.get("height")), (b.get("width"), b.get("height"))
+        if size_a != size_b and _same_camera(_scaled(a, size_b), b):
+            return f"camera: {size_a[0]}x{size_a[1]} px in the checkpoint, {size_b[0]}x{size_b[1]} here"
+        keys = [k for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+        return "camera: " + ", ".join(f"{k} {a.get(k)} in the checkpoint, {b.get(k)} here" for k in keys)
+    return f"{entry.replace('_', ' ')}: {a} in the checkpoint, {b} here"
+
+
+def _scaled(camera: dict, size: tuple) -> dict:
+    """``camera`` (a fingerprint's) with its image scaled to ``size``: the same camera at another resolution."""
+    sx, sy = size[0] / camera["width"], size[1] / camera["height"]
+    out = dict(camera, width=size[0], height=size[1])
+    for key, scale in (("fx", sx), ("cx", sx), ("fy", sy), ("cy", sy)):
+        out[key] = camera[key] * scale
+    return out
+
+
+def _same_camera(a: dict, b: dict, tol: float = 1e-5) -> bool:
+    """Two cameras (fingerprints) equal up to the rounding of their numbers."""
+    def close(x, y) -> bool:
+        if isinstance(x, list) and isinstance(y, list):
+            return len(x) == len(y) and all(close(u, v) for u, v in zip(x, y, strict=True))
+        if isinstance(x, (int, float)) and isinstance(y, (int, float)):
+            return abs(x - y) <= tol * max(1.0, abs(x), abs(y))
+        return x == y
+    return set(a) == set(b) and all(close(a[k], b[k]) for k in a)
+
+
+def _value(v) -> str:
+    """A value as a command-line override writes it (None: null)."""
+    return "null" if v is None else str(v).replace(" ", "")
+
+
+def _fix(entry: str, saved_data: Mapping, a, b) -> str:
+    """The override that gives the data the checkpoint was trained on back, for a differing ``entry``."""
+    if entry == "data":
+        return f"data={a}"
+    if entry in ("robot", "joints", "joint_limits"):  # the robot file (and its joints) of the checkpoint
+        joints = saved_data.get("joints")
+        return f"data.robot={_value(saved_data.get('robot'))}" + (f" data.joints={_value(joints)}" if joints else "")
+    if entry == "variant":
+        return f"data.variant={a}"
+    if entry == "camera" and isinstance(a, dict) and isinstance(b, dict) \
+            and _same_camera(_scaled(a, (b["width"], b["height"])), b):
+        return f"data.resolution={a['width']}"
+    if entry in ("camera", "resolution"):
+        return f"data.{entry}={_value(saved_data.get(entry))}"
+    return ""
+
+
+def data_differences(saved: Mapping, here: Mapping) -> dict[str, tuple]:
+    """{entry: (checkpoint's, here)} of two data fingerprints (``robot_file`` only names the robot)."""
+    return {k: (saved.get(k), here.get(k)) for k in sorted(set(saved) | set(here))
+            if k != "robot_file" and saved.get(k) != here.get(k)}
+
+
+def check_same_data(ckpt: dict, here: Mapping, here_config: Mapping, path, allow_variant: bool = False,
+                    doing: str = "scored") -> None:
+    """Refuse, in one ``ValueError`` line naming ``ckpt_path`` and every difference, a checkpoint whose data
+    fingerprint is not ``here`` (the data the run would score or train on).
+
+    Args:
+        ckpt: a checkpoint from :func:`load_checkpoint`.
+        here: the fingerprint of this run's data (``FrameDataModule.fingerprint``).
+        here_config: this run's resolved ``data`` node (compared instead, for a checkpoint written without a
+            fingerprint).
+        allow_variant: a damage variant other than the checkpoint's is allowed (``ckpt_on_damaged=true``: the
+            damage experiment scores an intact arm's model on its damaged variant); nothing else may differ.
+        doing: what the run would have done (``scored``, ``trained``).
+    """
+    meta = ckpt[CHECKPOINT_KEY]
+    saved_data = dict((meta.get("config") or {}).get("data") or {})
+    saved = meta.get("fingerprint")
+    if saved is None:  # a checkpoint written before fingerprints: its data config says as much as it can
+        saved = {k: saved_data.get(v) for k, v in DATA_KEYS.items()}
+        here = {k: here_config.get(v) for k, v in DATA_KEYS.items()}
+    diff = data_differences(saved, here)
+    if allow_variant:
+        diff.pop("variant", None)
+    if not diff:
+        return
+    if "robot" in diff:  # named by its file, and by its content where the names agree (an edited file)
+        names = [fp.get("robot_file") or fp.get("robot") for fp in (saved, here)]
+        if names[0] == names[1]:
+            names = [f"{name} (content {fp.get('robot')})" for name, fp in zip(names, (saved, here), strict=True)]
+        diff["robot"] = tuple(names)
+    said = "; ".join(s for s in (_said(k, *v) for k, v in diff.items()) if s)
+    fixes = " ".join(dict.fromkeys(f for f in (_fix(k, saved_data, *v) for k, v in diff.items()) if f))
+    damaged = " (or ckpt_on_damaged=true to use it on a damaged variant on purpose)" if set(diff) == {"variant"} \
+        else ""
+    raise ValueError(f"ckpt_path={path} was trained on other data than this run's ({said}); nothing was {doing}: "
+                     f"use it on the data it was trained on ({fixes}){damaged}")
 
 
 def _flat(values: Mapping, prefix: str = "") -> dict:

@@ -3,14 +3,14 @@ fit time; Lightning's mid-epoch loader warning becomes one explaining line."""
 
 import csv
 
-import lightning as L
 import pytest
 
 from selfmodel.run.train import train
+from selfmodel.training import checkpoint_writing
 from selfmodel.training.history import MID_EPOCH_NOTE
 from tests.helpers import TINY, compose_config
 
-RealCheckpoint = L.pytorch.callbacks.ModelCheckpoint
+RealCheckpoint = checkpoint_writing.StepCheckpoint
 
 
 class KilledError(RuntimeError):
@@ -25,6 +25,7 @@ class CheckpointThenKill(RealCheckpoint):
         super().__init__(**kwargs)
 
     def on_train_batch_start(self, trainer, *args, **kwargs) -> None:
+        super().on_train_batch_start(trainer, *args, **kwargs)  # the checkpoint of the step before
         if trainer.global_step == 4:
             raise KilledError("killed after the checkpoint of step 4")
 
@@ -38,7 +39,7 @@ def test_a_killed_and_resumed_run_keeps_its_whole_history_and_total_time(tmp_pat
     cache = tmp_path / "cache"
     whole = train(compose_config(tmp_path / "whole", cache, TINY))
     with monkeypatch.context() as m:
-        m.setattr(L.pytorch.callbacks, "ModelCheckpoint", CheckpointThenKill)
+        m.setattr(checkpoint_writing, "StepCheckpoint", CheckpointThenKill)
         with pytest.raises(KilledError):
             train(compose_config(tmp_path / "killed", cache, TINY))
     assert not (tmp_path / "killed" / "metrics.json").exists()

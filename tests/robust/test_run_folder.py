@@ -68,9 +68,10 @@ def test_a_moved_run_folder_is_recognised_and_re_run_keeps_history_and_total_tim
     moved = tmp_path / "moved"
     shutil.copytree(out, moved)
     cfg = compose_config(moved, cache, TINY)
-    assert cli.finished_metrics(cfg, moved) == json.loads((out / "metrics.json").read_text())  # a sweep skips it
+    assert cli.finished_metrics(cfg, moved) == json.loads((out / "metrics.json").read_text())  # a re-run skips it
+    (moved / "metrics.json").unlink()  # as if killed after its last checkpoint, before its results
     rows = _csv_rows(moved)
-    again = train(cfg)  # outside a sweep: resumes from its last checkpoint (at max_steps: nothing to fit)
+    again = train(cfg)  # resumes from its last checkpoint (at max_steps: nothing to fit)
     assert again["train/steps"] == metrics["train/steps"]
     assert again["time/fit_s"] >= metrics["time/fit_s"]  # the total, not the last part only
     assert again["test/mask_mse"] == pytest.approx(metrics["test/mask_mse"], rel=1e-5)
