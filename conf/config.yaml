@@ -24,6 +24,9 @@ seed: 0
 num_threads: null
 # train.py: resume from this checkpoint; evaluate.py: the checkpoint to score.
 ckpt_path: null
+# A self-model's checkpoint is used only on the robot, joints, camera and data it was trained on. true: also on a
+# damaged variant of that arm (data.variant), to score or fine-tune it on the damage on purpose.
+ckpt_on_damaged: false
 task_name: ${model.kind}
 # Downstream tasks (docs/tasks.md) run on the self-model after it is scored, their task/... keys added to
 # metrics.json: e.g. tasks.run=[trajectory,damage]. tasks.corruptions: only in jobs of these grid cells
@@ -38,7 +41,8 @@ optimized_metric: test/mask_mse
 
 paths:
   output_dir: ${hydra:runtime.output_dir}
-  cache_dir: ${oc.env:SELFMODEL_CACHE,${hydra:runtime.cwd}/.cache}
+  # the render cache: $SELFMODEL_CACHE when set and not blank (~ and $VAR expanded), else .cache in the launch folder
+  cache_dir: ${selfmodel_cache:${hydra:runtime.cwd}/.cache}
 
 hydra:
   # The run records Hydra's .hydra/ itself (selfmodel.run.folder.write_run_config), only once the config was checked

@@ -142,6 +142,7 @@ RULES: dict[str, Rule] = {
     "seed": Int(0, 2**32 - 1),
     "num_threads": Int(1, null=True),
     "ckpt_path": Text(null=True),
+    "ckpt_on_damaged": Bool(),
     "optimized_metric": Text(null=True),
     # data
     "data.resolution": Int(8),
@@ -158,6 +159,7 @@ RULES: dict[str, Rule] = {
     "data.variant": Choice("intact", "short_link", "bent_link", "no_end_effector"),
     "data.mask_threshold": FRACTION,
     "data.workspace_radius": Num(0, lo_open=True, null=True),
+    "data.angle_units": Choice("degrees", "radians"),
     # trainer
     "trainer.max_steps": Rule("an integer >= 1, or -1 (no step limit)", lambda v: _is_int(v) and (v >= 1 or v == -1)),
     "trainer.max_epochs": Rule("an integer >= 1, or -1 (no epoch limit)",

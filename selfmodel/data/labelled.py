@@ -10,7 +10,8 @@ Layout::
                             camera; in index order they are in time order)
 
 :func:`read_labelled` checks everything before anything is scored and fails with one line naming the file
-(a missing frame or mask, a mask of another size than its frame, mask values other than 0 and 255, a bad row).
+(a missing frame or mask, a mask of another size than its frame, mask values other than 0 and 255, a bad row,
+and a frame, mask or family row that joints.csv does not list: frames, masks and rows match one to one).
 :func:`write_labelled` writes a set atomically (into a temporary folder renamed at the end) and never over an
 existing one. :class:`LabelledDataModule` serves a folder as a test split, so
 ``evaluate.py model=segmenter ckpt_path=PATH data=labelled data.path=DIR`` scores any segmenter on it, per
@@ -34,7 +35,7 @@ import numpy as np
 from torch.utils.data import DataLoader, Subset
 
 from selfmodel.data.cache import RenderSet
-from selfmodel.data.frame_module import SPLIT_NAMES, permuted_splits, split_counts
+from selfmodel.data.frame_module import SPLIT_NAMES, camera_fingerprint, permuted_splits, split_counts
 from selfmodel.data.sim import SimDataModule
 from sim.arm import WORKSPACE_RADIUS
 from sim.camera import CameraSpec
@@ -134,10 +135,10 @@ def _read_labels(path: Path, indices: np.ndarray, column: str) -> list[str] | No
     missing = [int(i) for i in indices if int(i) not in found]
     if missing:
         raise ValueError(f"{path}: frame {missing[0]} (listed in joints.csv) has no {column}")
-    known = {int(i) for i in indices}
-    unknown = sorted(i for i in found if i not in known)
-    if unknown:
-        raise ValueError(f"{path}: index {unknown[0]} is not a frame of joints.csv")
+    unlisted = sorted(set(found) - {int(i) for i in indices})
+    if unlisted:
+        raise ValueError(f"{path}: index {unlisted[0]} has no row in {path.with_name('joints.csv')}; add its row "
+                         f"or remove it from {path.name}")
     return [found[int(i)] for i in indices]
 
 
@@ -147,6 +148,24 @@ def _read_recordings(path: Path, indices: np.ndarray) -> np.ndarray | None:
         return None
     ids = {name: k for k, name in enumerate(dict.fromkeys(names))}
     return np.array([ids[name] for name in names], np.int32)
+
+
+def _check_unlisted(root: Path, indices: np.ndarray) -> None:
+    """Every file in ``frames/`` and ``masks/`` is the PNG of an index of joints.csv (hidden files aside), so no
+    frame or mask on disk is silently left out."""
+    names = {_name(int(i)) for i in indices}
+    for folder in ("frames", "masks"):
+        if not (root / folder).is_dir():
+            continue
+        for entry in sorted((root / folder).iterdir()):
+            if entry.name.startswith(".") or entry.name in names:
+                continue
+            stem = entry.stem
+            if entry.suffix.lower() == ".png" and stem.isdigit() and len(stem) == INDEX_DIGITS:
+                raise ValueError(f"{entry} has no row in {root / 'joints.csv'} (index {int(stem)}); add its row "
+                                 "or remove the file")
+            raise ValueError(f"{entry} is not a frame of this folder: {folder}/ holds NNNNNN.png files named by "
+                             "the indices of joints.csv; remove or rename it")
 
 
 def _read_rgb(path: Path) -> np.ndarray:
@@ -205,6 +224,7 @@ def read_labelled(path: str | os.PathLike, threads: int | None = None) -> Labell
     if not root.is_dir():
         raise FileNotFoundError(f"data.path {root} is not a folder (a labelled folder: frames/, masks/, joints.csv)")
     indices, q = _read_joints(root / "joints.csv")
+    _check_unlisted(root, indices)
     families = _read_labels(root / "families.csv", indices, "family")
     recordings = _read_recordings(root / "recordings.csv", indices)
     n_threads = threads or min(4, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
@@ -375,6 +395,13 @@ class LabelledDataModule(SimDataModule):
     @property
     def camera(self):
         return CameraSpec().with_resolution(self.resolution)
+
+    data_kind = "labelled"
+
+    def fingerprint(self) -> dict:
+        """The frame modules' fingerprint (a labelled folder has no robot file behind it): joints from joints.csv."""
+        return {"data": self.data_kind, "joints": int(self.labelled.q.shape[1]),
+                "camera": camera_fingerprint(self.camera)}
 
     @property
     def workspace_radius(self) -> float:

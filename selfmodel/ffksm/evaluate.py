@@ -250,7 +250,8 @@ def evaluate_ffksm(module: FFKSMModule, datamodule, out_dir: Path, cfg) -> dict:
         shown = len(images)
         write_examples(out_dir, (images.permute(0, 2, 3, 1).clamp(0, 1) * 255).round().to(torch.uint8).numpy(),
                        test_masks[:shown, 0].numpy(), gt[:shown, 0].bool().numpy(), pred[:shown, 0].numpy())
-    figures.mask_grid(gt[:n_pic], pred[:n_pic], out_dir / "test_masks.png")
+    if n_pic > 0:  # 0: no picture
+        figures.mask_grid(gt[:n_pic], pred[:n_pic], out_dir / "test_masks.png")
     if examples:
         figures.body_scatter(examples, out_dir / "test_body_3d.png")
     figures.training_curves(out_dir, out_dir / "training_curves.png")

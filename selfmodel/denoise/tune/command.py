@@ -15,7 +15,6 @@ stderr and exit status 2.
 from __future__ import annotations
 
 import inspect
-import os
 import sys
 from pathlib import Path
 
@@ -28,7 +27,9 @@ from torch import nn
 
 from selfmodel.base.builders import build_datamodule
 from selfmodel.base.commands import compose_command, positive_option, run_command
-from selfmodel.config.values import check_values
+from selfmodel.base.locations import cache_root
+from selfmodel.config.combinations import check_image_fit
+from selfmodel.config.values import check_values, resolved_tree
 from selfmodel.denoise.tune.loss import tune_denoiser
 from selfmodel.denoise.tuned_file import save_tuned
 from selfmodel.metrics.image import mask_scores, psnr
@@ -51,7 +52,7 @@ def checked_options(cfg: DictConfig, choices: dict) -> tuple[DictConfig, dict, d
     opts["out"] = None if cfg.get("out") is None else str(cfg.out)
     with open_dict(cfg):
         cfg.paths.output_dir = str(Path.cwd())
-        cfg.paths.cache_dir = os.environ.get("SELFMODEL_CACHE", str(Path.cwd() / ".cache"))
+        cfg.paths.cache_dir = cache_root(Path.cwd() / ".cache")
     return cfg, opts, choices
 
 
@@ -105,7 +106,7 @@ def run(argv: list[str]) -> dict:
 def run_config(cfg: DictConfig, opts: dict, choices: dict[str, str], overrides: list[str]) -> dict:
     """Tune as the composed config says (see :func:`run`)."""
     # every value checked, by its full key, before any work (the command's own keys are known)
-    check_values(cfg, extra_top_level={*OPTIONS, "out"})
+    check_image_fit(resolved_tree(cfg), check_values(cfg, extra_top_level={*OPTIONS, "out"}))
     name, noise = choices.get("denoise", "none"), choices.get("noise", "none")
     if name == "none":
         raise ValueError("denoise= is required (e.g. denoise=nlm noise=gauss)")
