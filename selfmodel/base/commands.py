@@ -56,7 +56,8 @@ def unreadable_override(word: str, reason: str) -> str:
     """
     key, sep, value = word.partition("=")
     if not sep or not key or value[:1] in ("'", '"'):
-        return f"cannot read the override {word!r} ({reason}); overrides are key=value"
+        return (f"cannot read the override {word!r} ({reason}); arguments are key=value overrides, as for "
+                "train.py")
     bad = next((c for c in value if c not in UNQUOTED_VALUE_CHARS and c not in STRUCTURE_CHARS), None)
     if bad is None:
         bad = next((c for c in value if c in STRUCTURE_CHARS), None)
