@@ -20,6 +20,7 @@ from selfmodel.ffksm import figures
 from selfmodel.ffksm.module import FFKSMModule
 from selfmodel.ffksm.occupancy import OccupancyGrid, ScoringOccupancy
 from selfmodel.ffksm.render import alpha_from_density
+from selfmodel.ffksm.tip import chain_tip, field_occupancy
 from selfmodel.metrics.mask import mask_f1, mask_iou, mask_mse
 from selfmodel.metrics.shape import chamfer_l2, links_occupancy, voxel_grid, voxel_iou
 
@@ -115,9 +116,14 @@ def evaluate_morphology(
     sim = datamodule.simulator
     radius = float(datamodule.workspace_radius)
     grid = voxel_grid(radius, int(ecfg.voxel_resolution))
-    rows = {"chamfer_l2": [], "point_mse": [], "voxel_iou": [], "ee_error_m": [], "empty": []}
+    rows = {"chamfer_l2": [], "point_mse": [], "voxel_iou": [], "ee_error_m": [], "ee_farthest_error_m": [],
+            "empty": []}
     examples = []
     n = min(int(ecfg.n_3d_poses), len(q))
+    body = field_occupancy(module.field, module.renderer.activation, float(ecfg.density_threshold), occupancy)
+    limits = torch.tensor(np.array(sim.joint_limits), dtype=torch.float32)
+    spacing = 2 * radius / int(ecfg.voxel_resolution)
+    in_ball = grid[grid.norm(dim=1) <= radius + spacing]  # the tip's grid: only the workspace can hold the arm
     for k in track(range(n), description="3-D morphology", transient=True):
         qk = q[k]
         occ = predicted_occupancy(module, qk, grid, float(ecfg.density_threshold), occupancy)
@@ -129,14 +135,18 @@ def evaluate_morphology(
         rows["point_mse"].append(point_mse)
         rows["voxel_iou"].append(voxel_iou(occ, gt_occ))
         rows["empty"].append(float(len(pred_pts) == 0))
-        # The predicted end-effector: the occupied point farthest from the shoulder (the origin).
-        tip = pred_pts[pred_pts.norm(dim=1).argmax()] if len(pred_pts) else torch.zeros(3)
+        # The predicted end-effector: the tip of the chain (selfmodel.ffksm.tip); beside it the occupied point
+        # farthest from the shoulder (the origin).
+        tip = chain_tip(body, qk, in_ball, spacing, limits).tip
+        farthest = pred_pts[pred_pts.norm(dim=1).argmax()] if len(pred_pts) else torch.zeros(3)
         rows["ee_error_m"].append(float((tip - ee[k]).norm()))
+        rows["ee_farthest_error_m"].append(float((farthest - ee[k]).norm()))
         if k < 2:
             examples.append((pred_pts.numpy(), surface.numpy()))
     out = {f"test/{key}": float(np.mean(v)) for key, v in rows.items() if key != "empty"}
     out["test/empty_prediction_frac"] = float(np.mean(rows["empty"]))
     out["test/n_3d_poses"] = n
+    out["test/ee_reach_m"] = float(ee[:n].norm(dim=1).max())  # the true tip's largest distance from the shoulder
     return out, examples
 
 
