@@ -8,17 +8,23 @@ spiral:
   turns: 2.0
   n_waypoints: 24
   axis: x                     # x points at the camera: circles in the image plane
-steps: 40                     # gradient steps per waypoint (warm-started from the previous one)
-first_steps: 100              # steps at the first waypoint, from `restarts` random poses
-restarts: 4
-lr: 0.1                       # Adam on the joint angles, radians; decays tenfold over each waypoint
+restarts: 4                   # random poses the first waypoint is solved from
 rest_weight: 1.0e-5           # m^2 per rad^2: resolves the arm's redundancy towards the straight pose
-estimate:                     # the differentiable end-effector (selfmodel.tasks.trajectory.SoftEndEffector)
-  spacing: 0.015              # query grid, metres (cost goes as spacing^-2)
-  slab: 0.025                 # |y| half-thickness of the query set in the frame of joints 0 and 1
-  r_min: 0.05
-  beta: 200.0                 # 1/m, soft argmax on distance from the shoulder
+steps: 40                     # farthest: gradient steps per waypoint (warm-started from the previous one)
+first_steps: 100              # farthest: steps at the first waypoint
+lr: 0.1                       # farthest: Adam on the joint angles, radians; decays tenfold over each waypoint
+estimate:
+  # chain: the tip of the chain and the joints' axes found from the field, inverse kinematics through them
+  # (selfmodel/tasks/chain_ik.py); farthest: the soft farthest occupied point, gradient descent through the
+  # field (selfmodel.tasks.trajectory.SoftEndEffector)
+  method: chain
   threshold: 0.5              # occupancy threshold on alpha, as in model.evaluation.density_threshold
-  softness: 0.4               # the gate opens from threshold - softness to threshold + softness
+  resolution: 48              # chain: grid cells across the workspace
+  relinearize: 4              # chain: times per waypoint the tip and axes are found again at the new pose
+  spacing: 0.015              # farthest: query grid, metres (cost goes as spacing^-2)
+  slab: 0.025                 # farthest: |y| half-thickness of the query set in the frame of joints 0 and 1
+  r_min: 0.05                 # farthest
+  beta: 200.0                 # farthest: 1/m, soft argmax on distance from the shoulder
+  softness: 0.4               # farthest: the gate opens from threshold - softness to threshold + softness
 floor_restarts: 8             # the simulator's own IK (the floor), random restarts where warm starts fail
 seed: 0

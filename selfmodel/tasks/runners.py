@@ -16,10 +16,13 @@ from omegaconf import DictConfig, OmegaConf
 
 from selfmodel.base.atomic import atomic_write_json
 from selfmodel.base.builders import build_datamodule
+from selfmodel.tasks.chain_ik import ChainEndEffector, follow_chain
 from selfmodel.tasks.damage import detect_damage, recover
 from selfmodel.tasks.figures import damage_figure, trajectory_figure
 from selfmodel.tasks.settings import configured_task_configs
-from selfmodel.tasks.trajectory import SoftEndEffector, follow_trajectory, ik_floor, spiral
+from selfmodel.tasks.trajectory import SoftEndEffector, follow_trajectory, ik_floor, joint_bounds, spiral
+
+CHAIN_KEYS = ("resolution", "relinearize")  # estimate settings of the chain only
 
 
 def _plain(cfg) -> dict:
@@ -35,10 +38,23 @@ def run_trajectory(model, simulator, cfg) -> tuple[dict, dict]:
     started = time.perf_counter()
     targets = spiral(**{**c["spiral"], "centre": tuple(c["spiral"]["centre"])})
     activation = getattr(getattr(model, "renderer", None), "activation", "relu")
-    ee = SoftEndEffector(model.field, float(simulator.workspace[1]), activation=activation, **c["estimate"])
-    res = follow_trajectory(ee, simulator, targets, steps=c["steps"], first_steps=c["first_steps"], lr=c["lr"],
-                            restarts=c["restarts"], rest_weight=c["rest_weight"],
-                            generator=torch.Generator().manual_seed(int(c["seed"])))
+    estimate = dict(c["estimate"])
+    method = estimate.pop("method", "chain")
+    chain = {key: estimate.pop(key) for key in CHAIN_KEYS if key in estimate}
+    generator = torch.Generator().manual_seed(int(c["seed"]))
+    radius = float(simulator.workspace[1])
+    if method == "chain":
+        lo, hi = joint_bounds(simulator)
+        ee = ChainEndEffector.of_field(model.field, radius, torch.stack([lo, hi], 1), activation,
+                                       float(estimate["threshold"]), int(chain["resolution"]))
+        res = follow_chain(ee, simulator, targets, relinearize=int(chain["relinearize"]), restarts=c["restarts"],
+                           rest_weight=c["rest_weight"], generator=generator)
+    elif method == "farthest":
+        ee = SoftEndEffector(model.field, radius, activation=activation, **estimate)
+        res = follow_trajectory(ee, simulator, targets, steps=c["steps"], first_steps=c["first_steps"], lr=c["lr"],
+                                restarts=c["restarts"], rest_weight=c["rest_weight"], generator=generator)
+    else:
+        raise ValueError(f"estimate.method must be chain or farthest, got {method!r}")
     follow_s = time.perf_counter() - started
     floor = ik_floor(simulator, targets, restarts=c["floor_restarts"],
                      generator=torch.Generator().manual_seed(int(c["seed"]) + 1))

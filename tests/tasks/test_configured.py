@@ -28,6 +28,7 @@ def test_train_runs_the_configured_tasks_into_metrics_json(tmp_path):
         *TINY, "corruption=sp_10", "tasks.run=[trajectory,damage]", "tasks.corruptions=[sp_10]",
         "+tasks.trajectory.spiral.n_waypoints=2", "+tasks.trajectory.steps=2", "+tasks.trajectory.first_steps=2",
         "+tasks.trajectory.restarts=1", "+tasks.trajectory.floor_restarts=1", "+tasks.trajectory.estimate.spacing=0.03",
+        "+tasks.trajectory.estimate.resolution=16", "+tasks.trajectory.estimate.relinearize=1",
         "+tasks.damage.detect.n_calibration=4", "+tasks.damage.detect.n_intact=2", "+tasks.damage.detect.n_damaged=2",
         "+tasks.damage.detect.window=1", "+tasks.damage.recover.frames=[2]", "+tasks.damage.recover.max_steps=1",
         "+tasks.damage.recover.batch_size=2", "+tasks.damage.n_test=2",

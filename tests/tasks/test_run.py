@@ -23,7 +23,8 @@ def checkpoint(tmp_path_factory):
 
 def test_trajectory_command_writes_its_keys_and_figure(checkpoint, tmp_path):
     rc = main(["task=trajectory", f"ckpt_path={checkpoint}", f"out_dir={tmp_path}", "spiral.n_waypoints=3",
-               "steps=3", "first_steps=3", "restarts=2", "estimate.spacing=0.03"])
+               "steps=3", "first_steps=3", "restarts=2", "estimate.spacing=0.03",
+               "estimate.resolution=16", "estimate.relinearize=1"])
     assert rc == 0
     metrics = json.loads((tmp_path / "task_trajectory.json").read_text())
     for key in ("task/trajectory_error_m", "task/trajectory_error_max_m", "task/trajectory_floor_m"):

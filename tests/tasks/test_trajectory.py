@@ -111,3 +111,21 @@ def test_following_refuses_unreachable_targets_and_bad_settings(arm):
         follow_trajectory(fk, arm, torch.tensor([[0.0, 0.0, 0.4]]))
     with pytest.raises(ValueError, match="steps must be an int >= 1"):
         follow_trajectory(fk, arm, spiral(n_waypoints=3), steps=0)
+
+
+def test_following_with_the_chain_of_a_perfect_field_tracks_within_a_centimetre(arm):
+    from selfmodel.tasks.chain_ik import ChainEndEffector, follow_chain
+
+    field = OracleArmField(2000.0)
+
+    def occupied(points, q):
+        sigma, _ = field(points[None].expand(len(q), -1, -1), q)
+        return sigma > 0
+
+    lo, hi = (torch.tensor(np.array(arm.joint_limits), dtype=torch.float32)[:, k] for k in (0, 1))
+    ee = ChainEndEffector(occupied, float(arm.workspace[1]), torch.stack([lo, hi], 1), resolution=40)
+    res = follow_chain(ee, arm, spiral(n_waypoints=5, turns=0.5), relinearize=3, restarts=2)
+    assert res["error_mean"] < 0.01
+    assert float(res["model_error"].mean()) < 0.01  # it also knows where it put the tip
+    with pytest.raises(ValueError, match="relinearize must be an int >= 1"):
+        follow_chain(ee, arm, spiral(n_waypoints=2), relinearize=0)
