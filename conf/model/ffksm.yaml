@@ -23,8 +23,14 @@ module:
     density_bias: -3.0
   renderer:
     num_samples: 24
+    # where a ray's samples go: uniform (stratified over the workspace sphere's chord) | occupied (spread over
+    # the cells the occupancy grid calls occupied, found by marching the chord in march_steps bins; needs
+    # occupancy.enabled). The silhouette sums the samples, so a chord through the arm shorter than their
+    # spacing is missed: even the exact body scores 0.26x NN with 24 uniform samples (bench/ffksm_sampling.py)
+    sampling: uniform
+    march_steps: 64
     workspace_radius: null   # null: the simulator's workspace sphere
-    mode: ffksm              # ffksm (sum of alpha * visibility) | nerf (transmittance)
+    mode: ffksm              # ffksm (sum of alpha * visibility) | max (the largest of them) | nerf (transmittance)
     activation: softplus     # density activation: softplus | relu (FFKSM's)
     clamp: true
     # none: FFKSM's raw sum while training, which asks every robot ray for a sum of exactly 1 | straight_through:

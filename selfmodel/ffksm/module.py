@@ -23,6 +23,7 @@ from sim.camera import CameraSpec
 from sim.camera_file import camera_from_mapping
 
 EMPTY_SIGMA = -1e4  # the raw density of a skipped sample: relu and softplus give exactly 0 (float32)
+SAMPLINGS = ("uniform", "occupied")
 
 
 class FFKSMModule(L.LightningModule):
@@ -93,13 +94,24 @@ class FFKSMModule(L.LightningModule):
         self.save_hyperparameters(ignore=["pipeline"])
         occ = Occupancy(**dataclass_settings(Occupancy, occupancy, "model.module.occupancy", "an occupancy setting"))
         self.occupancy = occ if occ.start is not None else replace(occ, start=warmup_steps)
+        sampling = (renderer or {}).get("sampling", "uniform")
+        if sampling == "occupied" and not occ.enabled:
+            raise ValueError("model.module.renderer.sampling=occupied places the samples with the training grid: "
+                             "it needs model.module.occupancy.enabled=true")
         self.cam = CameraSpec() if camera is None else camera_from_mapping(camera, "model.module.camera")
         self.field = FFKSMField(**(field or {}))
         composite = dict(renderer or {})
+        self.sampling = composite.pop("sampling", "uniform")
+        if self.sampling not in SAMPLINGS:
+            raise ValueError(f"model.module.renderer.sampling must be one of {SAMPLINGS}, got {self.sampling!r}")
         self.sampler = SphereSampler(
-            composite.pop("num_samples", 24), composite.pop("workspace_radius", 0.35), self.cam.near, self.cam.far
+            composite.pop("num_samples", 24), composite.pop("workspace_radius", 0.35), self.cam.near, self.cam.far,
+            composite.pop("march_steps", 64),
         )
         self.renderer = SilhouetteRenderer(**composite)
+        if self.sampling == "occupied" and self.renderer.mode == "nerf":
+            raise ValueError("model.module.renderer.sampling=occupied needs renderer.mode=ffksm or max (the nerf "
+                             "mode's sample spacing enters its opacity); use sampling=uniform")
         self.pipeline = pipeline if pipeline is not None else MaskPipeline()
         self.train_pipeline = train_pipeline
         origins, dirs = self.cam.rays()
@@ -144,16 +156,27 @@ class FFKSMModule(L.LightningModule):
         jitter: bool,
         occupancy: OccupancyGrid | None = None,
         keep_rays: torch.Tensor | None = None,
+        fallback: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Silhouette values at pixel indices ``idx`` (P, R) of poses ``q`` (P, n_joints), static parts on.
 
         Jittered renders are training renders, saturated as the renderer's ``train_clamp`` says. With
         ``occupancy`` (a grid of this field, :mod:`selfmodel.ffksm.occupancy`) the field is evaluated only at
         samples the grid calls occupied, and at every sample of the rays where ``keep_rays`` (P, R) bool is
-        True; the others get zero density (they add nothing to the pixel).
+        True; the others get zero density (they add nothing to the pixel). With ``renderer.sampling=occupied``
+        the grid also places the samples: each ray's depths are spread over its occupied cells
+        (:func:`selfmodel.ffksm.samplers.occupied_depths`), a ray with none is 0, except the ``fallback``
+        (P, R) rays, which keep uniform depths over the whole workspace.
         """
+        occupied = None
+        if occupancy is not None and self.sampling == "occupied":
+            def occupied(points: torch.Tensor) -> torch.Tensor:
+                frame = self.field.query_points(points.reshape(len(q), -1, 3), q)
+                return occupancy(frame).reshape(points.shape[:-1])
+
         samples = self.sampler(
-            self.ray_origins[idx], self.ray_dirs[idx], generator=self.generator if jitter else None, jitter=jitter
+            self.ray_origins[idx], self.ray_dirs[idx], generator=self.generator if jitter else None, jitter=jitter,
+            occupied=occupied, fallback=fallback,
         )
         if samples.empty:  # no ray meets the workspace: all 0, the field is not evaluated
             pred = samples.scatter(None)
@@ -162,6 +185,8 @@ class FFKSMModule(L.LightningModule):
         points = samples.points.reshape(p, r_max * s, 3)
         if occupancy is None:
             sigma, vis = self.field(points, q)
+        elif occupied is not None:  # the samples lie in occupied cells already (or on a fallback ray)
+            sigma, vis = self._field_where_occupied(points, q, samples.valid, None, samples.valid)
         else:
             whole = None if keep_rays is None else samples.valid & torch.gather(keep_rays, 1, samples.order)
             sigma, vis = self._field_where_occupied(points, q, samples.valid, occupancy, whole)
@@ -174,21 +199,24 @@ class FFKSMModule(L.LightningModule):
         points: torch.Tensor,
         q: torch.Tensor,
         valid: torch.Tensor,
-        occupancy: OccupancyGrid,
+        occupancy: OccupancyGrid | None,
         whole: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """The field's (sigma, vis) (P, N) at world ``points`` (P, N, 3), evaluated only where ``occupancy``
-        (in the field's own frame) may be dense and the ray is real (``valid`` (P, r_max), N = r_max * S), and
-        at every sample of the rays where ``whole`` (P, r_max) is True; elsewhere sigma = EMPTY_SIGMA (zero
-        density under relu and softplus) and vis = 0. The kept samples of all poses go through the field in
-        one call (:meth:`FFKSMField.forward_points`)."""
+        (in the field's own frame; None: everywhere) may be dense and the ray is real (``valid`` (P, r_max),
+        N = r_max * S), and at every sample of the rays where ``whole`` (P, r_max) is True; elsewhere sigma =
+        EMPTY_SIGMA (zero density under relu and softplus) and vis = 0. The kept samples of all poses go through
+        the field in one call (:meth:`FFKSMField.forward_points`)."""
         p, n, _ = points.shape
         per_ray = n // valid.shape[1]
         frame = self.field.query_points(points, q)
-        keep = occupancy(frame)
-        if whole is not None:
-            keep |= whole.repeat_interleave(per_ray, dim=1)
-        keep &= valid.repeat_interleave(per_ray, dim=1)
+        if occupancy is None:  # only the rays' validity decides
+            keep = valid.repeat_interleave(per_ray, dim=1)
+        else:
+            keep = occupancy(frame)
+            if whole is not None:
+                keep |= whole.repeat_interleave(per_ray, dim=1)
+            keep &= valid.repeat_interleave(per_ray, dim=1)
         sigma = points.new_full((p, n), EMPTY_SIGMA)
         vis = points.new_zeros((p, n))
         pose, col = keep.nonzero(as_tuple=True)
@@ -213,6 +241,9 @@ class FFKSMModule(L.LightningModule):
         """
         hp = self.hparams
         use_c2f = hp.eval_coarse_to_fine if coarse_to_fine is None else coarse_to_fine
+        if occupancy is None and self.sampling == "occupied":  # the samples need a grid to lie in
+            sc = self.occupancy.scoring
+            occupancy = self.occupancy_grid(q, sc.resolution, sc.threshold, sc.dilation)
 
         def render(q_part: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
             return self.render_rays(q_part, idx, jitter=False, occupancy=occupancy)
@@ -229,7 +260,7 @@ class FFKSMModule(L.LightningModule):
         (:func:`selfmodel.ffksm.occupancy.occupancy_grid`, with the renderer's density activation)."""
         return occupancy_grid(self.field, q_ref, float(self.sampler.radius), resolution, threshold, dilation,
                               self.renderer.activation, self.hparams.render_chunk_points,
-                              visibility=self.renderer.mode == "ffksm")
+                              visibility=self.renderer.mode != "nerf")
 
     # -- training ------------------------------------------------------------------------------------------
     def on_fit_start(self) -> None:
@@ -319,7 +350,8 @@ class FFKSMModule(L.LightningModule):
         target = torch.gather(masks.flatten(1), 1, idx)
         grid = self._training_grid(q, self.global_step)
         keep_rays = target > 0.5 if grid is not None and self.occupancy.keep_robot_rays else None
-        pred = self.render_rays(q, idx, jitter=True, occupancy=grid, keep_rays=keep_rays)
+        fallback = target > 0.5 if grid is not None and self.sampling == "occupied" else None
+        pred = self.render_rays(q, idx, jitter=True, occupancy=grid, keep_rays=keep_rays, fallback=fallback)
         loss = (weights * (pred - target) ** 2).mean()
         self._guard_collapse(pred.detach(), target, q, idx)
         self.log("train/loss", loss, prog_bar=True, batch_size=len(q))

@@ -11,6 +11,7 @@ import torch
 from torch import nn
 
 DENSITY_ACTIVATIONS = {"relu": torch.relu, "softplus": torch.nn.functional.softplus}
+RENDER_MODES = ("ffksm", "max", "nerf")
 
 
 def density(sigma: torch.Tensor, activation: str = "relu") -> torch.Tensor:
@@ -55,6 +56,25 @@ def ffksm_composite(
     return pixel + (clamped - pixel).detach() if straight_through else clamped
 
 
+def max_composite(sigma: torch.Tensor, vis_logit: torch.Tensor, activation: str = "relu") -> torch.Tensor:
+    """The silhouette as whether the ray meets the body: the largest alpha * visibility over its samples.
+
+    Unlike FFKSM's sum, it does not grow with the number of samples that fall inside the body, so it stays the
+    same function of the field however the samples are placed (``sampling=occupied`` packs them into the
+    occupied cells), and only a body with alpha near 1 renders as robot.
+
+    Args:
+        sigma, vis_logit: (..., S) raw field outputs along each ray.
+    Returns:
+        (...,) silhouette values in [0, 1].
+
+    Example:
+        >>> max_composite(torch.tensor([[-1e4, 5.0, -1e4]]), torch.full((1, 3), 10.0), "softplus").round(decimals=3)
+        tensor([0.9930])
+    """
+    return (alpha_from_density(sigma, activation=activation) * torch.sigmoid(vis_logit)).amax(-1)
+
+
 def nerf_composite(
     sigma: torch.Tensor, depths: torch.Tensor, density_scale: float = 100.0, activation: str = "relu"
 ) -> torch.Tensor:
@@ -72,7 +92,8 @@ class SilhouetteRenderer(nn.Module):
     """Composites the field's raw outputs along each ray into a silhouette value.
 
     Args:
-        mode: ``ffksm`` (sum of alpha * visibility) or ``nerf`` (transmittance compositing).
+        mode: ``ffksm`` (sum of alpha * visibility), ``max`` (the largest of them: :func:`max_composite`) or
+            ``nerf`` (transmittance compositing).
         clamp: clamp FFKSM sums to [0, 1] outside training.
         density_scale: per-metre density scale of the ``nerf`` mode.
         activation: density activation, ``relu`` (FFKSM) or ``softplus`` (never loses its gradient).
@@ -99,8 +120,8 @@ class SilhouetteRenderer(nn.Module):
         if train_clamp not in ("none", "straight_through"):
             raise ValueError(f"renderer train_clamp must be 'none' or 'straight_through', got {train_clamp!r}")
         self.train_clamp = train_clamp
-        if mode not in ("ffksm", "nerf"):
-            raise ValueError(f"renderer mode must be 'ffksm' or 'nerf', got {mode!r}")
+        if mode not in RENDER_MODES:
+            raise ValueError(f"renderer mode must be one of {RENDER_MODES}, got {mode!r}")
         self.mode = mode
         self.clamp = clamp
         self.density_scale = density_scale
@@ -126,6 +147,8 @@ class SilhouetteRenderer(nn.Module):
         """
         if self.mode == "nerf":
             return nerf_composite(sigma, depths, self.density_scale, self.activation)
+        if self.mode == "max":
+            return max_composite(sigma, vis_logit, self.activation)
         if training:
             clamp_now = straight = self.train_clamp == "straight_through"
         else:

@@ -6,8 +6,17 @@ about.
   weights that keep the loss an unbiased estimate of the full-image mean (:func:`dilate_masks` grows the focus).
 - :func:`sphere_segment`: the part of each ray inside the workspace sphere, clipped to [near, far].
 - :func:`stratified_depths`: one depth per equal bin of that segment, jittered in training, centred otherwise.
-- :class:`SphereSampler`: the two together for a batch of poses' rays, keeping only the rays that hit
-  (:class:`RaySamples` packs them per pose and scatters rendered values back).
+- :func:`occupied_depths`: the same depths spread over only the part of the segment an occupancy grid calls
+  occupied (``sampling=occupied``).
+- :class:`SphereSampler`: these for a batch of poses' rays, keeping only the rays that hit (that meet the sphere,
+  or with an occupancy grid an occupied cell) (:class:`RaySamples` packs them per pose and scatters rendered
+  values back).
+
+Why occupied depths: FFKSM's silhouette sums the field's samples along a ray, so a ray whose chord through the
+arm is shorter than the samples' spacing is black or white by chance. With 24 samples over the workspace
+sphere's chord (about 2 cm apart) even the arm's exact body renders at 0.28x the nearest-neighbour baseline's
+error, at 64 samples still 0.11x (``bench/ffksm_sampling.py``); the same 24 samples over the ~10 cm a ray spends
+in occupied cells are 4 mm apart.
 
 Rays come from the camera (:meth:`sim.camera.CameraSpec.rays`); composing samples into pixels is
 :mod:`selfmodel.ffksm.render`'s job.
@@ -15,6 +24,7 @@ Rays come from the camera (:meth:`sim.camera.CameraSpec.rays`); composing sample
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -87,6 +97,49 @@ def stratified_depths(
     return t_near[..., None] + (t_far - t_near)[..., None] * frac
 
 
+def occupied_depths(
+    t_near: torch.Tensor,
+    t_far: torch.Tensor,
+    occupied: torch.Tensor,
+    num_samples: int,
+    generator: torch.Generator | None = None,
+    jitter: bool = True,
+) -> torch.Tensor:
+    """Stratified depths over the occupied part of [t_near, t_far]: the segment is cut into M equal bins,
+    ``occupied`` (..., M) says which may hold the body, and ``num_samples`` depths are spread evenly over those
+    bins laid end to end (inverse-CDF sampling of the occupied bins), jittered or centred. A segment with no
+    occupied bin gets :func:`stratified_depths`' depths.
+
+    Args:
+        t_near, t_far: (...,) segment bounds.
+        occupied: (..., M) bool.
+    Returns:
+        (..., num_samples) depths, increasing along the last dimension.
+
+    Example:
+        >>> occ = torch.tensor([[False, True, True, False]])
+        >>> occupied_depths(torch.tensor([0.0]), torch.tensor([4.0]), occ, 4, jitter=False).tolist()
+        [[1.25, 1.75, 2.25, 2.75]]
+    """
+    m = occupied.shape[-1]
+    w = occupied.to(t_near.dtype)
+    none = w.sum(-1, keepdim=True) == 0
+    w = torch.where(none, torch.ones_like(w), w)
+    cdf = torch.cumsum(w, -1)
+    total = cdf[..., -1:]
+    shape = (*t_near.shape, num_samples)
+    bins = torch.arange(num_samples, dtype=t_near.dtype, device=t_near.device)
+    if jitter:
+        u = torch.rand(shape, generator=generator, dtype=t_near.dtype, device=t_near.device)
+    else:
+        u = torch.full(shape, 0.5, dtype=t_near.dtype, device=t_near.device)
+    target = (bins + u) / num_samples * total  # positions along the occupied bins laid end to end, in bins
+    idx = torch.searchsorted(cdf.contiguous(), target.contiguous(), right=True).clamp_(max=m - 1)
+    before = torch.gather(cdf, -1, idx) - torch.gather(w, -1, idx)
+    frac = ((target - before) / torch.gather(w, -1, idx).clamp_min(1e-12)).clamp_(0.0, 1.0)
+    return t_near[..., None] + (t_far - t_near)[..., None] * (idx.to(t_near.dtype) + frac) / m
+
+
 @dataclass
 class RaySamples:
     """The sample points of the rays that hit, packed per pose (hits first, up to the longest count).
@@ -132,13 +185,17 @@ class SphereSampler(nn.Module):
         (torch.Size([1, 1, 8, 3]), [[True, False]])
     """
 
-    def __init__(self, num_samples: int = 24, radius: float = 0.35, near: float = 0.6, far: float = 1.4) -> None:
+    def __init__(self, num_samples: int = 24, radius: float = 0.35, near: float = 0.6, far: float = 1.4,
+                 march_steps: int = 64) -> None:
         super().__init__()
         if num_samples < 2:
             raise ValueError(f"num_samples must be >= 2, got {num_samples}")
+        if march_steps < 2:
+            raise ValueError(f"march_steps must be >= 2, got {march_steps}")
         self.num_samples = num_samples
         self.radius = radius
         self.near, self.far = near, far
+        self.march_steps = march_steps
 
     def forward(
         self,
@@ -146,15 +203,35 @@ class SphereSampler(nn.Module):
         dirs: torch.Tensor,
         generator: torch.Generator | None = None,
         jitter: bool = True,
+        occupied: Callable[[torch.Tensor], torch.Tensor] | None = None,
+        fallback: torch.Tensor | None = None,
     ) -> RaySamples:
-        """Samples of the rays ``origins``, ``dirs`` (P, R, 3) of P poses; see :class:`RaySamples`."""
+        """Samples of the rays ``origins``, ``dirs`` (P, R, 3) of P poses; see :class:`RaySamples`.
+
+        With ``occupied`` (world points (P, R, M, 3) -> (P, R, M) bool, e.g. an occupancy grid of the field)
+        each segment is marched in ``march_steps`` bins and its depths spread over the occupied ones
+        (:func:`occupied_depths`); a ray with none is a miss (rendered 0 without the field), except where
+        ``fallback`` (P, R) bool is True: those keep :func:`stratified_depths` over the whole segment (a
+        training ray on the robot that the grid misses still teaches the field).
+        """
         centre = torch.zeros(3, dtype=origins.dtype, device=origins.device)
         t0, t1, hit = sphere_segment(origins, dirs, centre, self.radius, self.near, self.far)
         p, s = hit.shape[0], self.num_samples
+        if occupied is not None and hit.any():
+            m = self.march_steps
+            mid = stratified_depths(t0, t1, m, jitter=False)
+            occ = occupied(origins[:, :, None, :] + dirs[:, :, None, :] * mid[..., None]) & hit[..., None]
+            any_occ = occ.any(-1)
+            depths = occupied_depths(t0, t1, occ, s, generator=generator, jitter=jitter)
+            if fallback is not None:
+                hit = hit & (any_occ | fallback)
+            else:
+                hit = any_occ
         if not hit.any():
             none = torch.zeros(p, 0, dtype=torch.long, device=hit.device)
             return RaySamples(origins.new_zeros(p, 0, s, 3), origins.new_zeros(p, 0, s), none, none.bool(), hit)
-        depths = stratified_depths(t0, t1, s, generator=generator, jitter=jitter)  # (P, R, S)
+        if occupied is None:
+            depths = stratified_depths(t0, t1, s, generator=generator, jitter=jitter)  # (P, R, S)
         # Keep only rays that hit: pack them per pose up to the longest count, keeping the per-pose layout.
         counts = hit.sum(1)
         r_max = int(counts.max())
