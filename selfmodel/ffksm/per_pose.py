@@ -41,7 +41,7 @@ COLUMNS: tuple[str, ...] = (
     "mask_mse_vs_pipeline", "nn_mask_mse_vs_pipeline", "random_mask_mse_vs_pipeline",
     "visible_mask_mse",
     # 3-D, the first n_3d_poses test poses
-    "chamfer_l2", "point_mse", "voxel_iou", "ee_error_m",
+    "chamfer_l2", "point_mse", "voxel_iou", "ee_error_m", "ee_farthest_error_m",
 )
 
 

@@ -1,7 +1,7 @@
 """One writer per run folder: the lock a run holds on its folder while it works (``RUN/.run.lock``).
 
-Why: two trainings started into one folder both ran, interleaving their CSV rows and writing ``last.ckpt`` and
-``last-v1.ckpt``. The lock is a file holding its holder's record (pid, host, start time, command) and an exclusive
+Why: without it two trainings started into one folder both run, interleaving their CSV rows and writing
+``last.ckpt`` and ``last-v1.ckpt``. The lock is a file holding its holder's record (pid, host, start time, command) and an exclusive
 ``flock`` on it, which the kernel releases when the holder ends however it ends (``kill -9`` included). So:
 
 - a second run into a folder whose lock is held is refused in one line naming the holder
@@ -12,6 +12,8 @@ Why: two trainings started into one folder both ran, interleaving their CSV rows
   every :data:`HEARTBEAT_S`; its record counts as held until it has not been refreshed for :data:`STALE_AFTER_S`.
 
 The lock is released, and its file removed, when the run ends (returns, fails, or is stopped by a signal).
+The processes of one multi-process training (DDP: Lightning starts ranks 1.. as copies of the command, each with
+its rank in the environment) are one run: rank 0 holds the lock, the others write into the folder under it.
 
 Example:
     >>> with folder_lock("/tmp/run", "train"):  # doctest: +SKIP
@@ -39,6 +41,19 @@ from selfmodel.run.folder import FolderInUseError
 LOCK_FILE = ".run.lock"
 HEARTBEAT_S = 60.0
 STALE_AFTER_S = 15 * 60.0  # a record of another host not refreshed for this long: its holder is gone
+
+
+#: environment variables that say a process's rank in a multi-process training (Lightning, torchrun, SLURM)
+RANK_VARIABLES = ("RANK", "LOCAL_RANK", "SLURM_PROCID")
+
+
+def secondary_rank() -> bool:
+    """Whether this process is a rank other than 0 of a multi-process training."""
+    for name in RANK_VARIABLES:
+        with contextlib.suppress(ValueError):
+            if int(os.environ.get(name, "0")) != 0:
+                return True
+    return False
 
 
 class FolderLockedError(FolderInUseError):
@@ -139,6 +154,9 @@ def folder_lock(out_dir: str | os.PathLike, command: str) -> Iterator[Path]:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise named(err, out_dir) from err
+    if secondary_rank():  # rank 0 of this training holds the lock
+        yield out_dir / LOCK_FILE
+        return
     fd = _acquire(out_dir, command)
     path = out_dir / LOCK_FILE
     stop = threading.Event()

@@ -10,8 +10,8 @@ history is on disk.
   validation row after the validation that follows them) and the loggers are flushed with it
   (:class:`selfmodel.training.history.RunHistory`). A ``kill -9`` at any point then leaves a checkpoint whose
   steps' rows are all on disk, and the resumed run writes the rest: no row is lost for good. (Lightning's own
-  order wrote the checkpoint of a step before that step's validation: a kill in between resumed past the
-  validation, whose row was never written.)
+  order writes the checkpoint of a step before that step's validation: a kill in between resumes past the
+  validation, whose row is never written.)
 - :func:`as_the_step_ended`: a checkpoint written at the start of a step says the loop's state as it was when
   the step before ended (Lightning has already counted the next batch as ready then), so Lightning resumes it as
   a checkpoint of a finished step: after it, without running its validation again. Lightning counts the logged

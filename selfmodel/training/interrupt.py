@@ -1,7 +1,7 @@
 """A training stopped by a signal ends as an unfinished run: its checkpoint written, a non-zero exit, resumable.
 
 Why: Lightning turns SIGTERM (what a SLURM cluster sends on preemption or at a time limit) into ``SystemExit``
-with no code, so the process exited 0 with no ``metrics.json`` and a sweep counted it as a success. Here
+with no code, so the process would exit 0 with no ``metrics.json`` and a sweep would count it as a success. Here
 :class:`StopOnSignal` takes the stop signals for the length of the fit: SIGTERM, SIGINT (Ctrl-C), SIGHUP (the
 terminal closed), SIGUSR1 and SIGUSR2 (a cluster's warning before a time limit; SIGUSR2 is submitit's),
 SIGXCPU (a CPU-time limit), SIGPWR. A signal is noted by its handler and acted on at the next whole step (the

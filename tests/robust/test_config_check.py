@@ -32,7 +32,7 @@ UNSEEN = [
     (["denoise=auto", "denoise.gauss.search_size=4"], r"^denoise.gauss.search_size must be an odd integer"),
     (["denoise=auto", "+denoise.gauss.radius=2"], r"^denoise.gauss.radius is not a setting of NLM"),
     (["+model.module.field.depth=3"], r"^model.module.field.depth is not a setting of FFKSMField"),
-    (["model.module.renderer.mode=fancy"], r"^model.module.renderer.mode must be one of ffksm, nerf"),
+    (["model.module.renderer.mode=fancy"], r"^model.module.renderer.mode must be one of ffksm, max, nerf"),
     (["model.module.lr_final=-1"], r"^model.module.lr_final must be a number > 0"),
     (["model.module.focus_fraction=2"], r"^model.module.focus_fraction must be in \[0, 1\]"),
     (["data.batch_size=0"], r"^data.batch_size must be an integer >= 1, got 0$"),

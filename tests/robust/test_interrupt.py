@@ -4,6 +4,7 @@ and the others a cluster or a user sends) writes a checkpoint at the next whole 
 exits non-zero, and a job of ``hydra/launcher=submitit_local`` that is preempted resumes on its requeue."""
 
 import csv
+import os
 import signal
 import subprocess
 import sys
@@ -71,8 +72,11 @@ def test_an_ignored_signal_stays_ignored(tmp_path):
 
 
 def _cli(cwd: Path, *args: str, script: str = "train.py", timeout: int = 600) -> subprocess.CompletedProcess:
+    # the test callbacks (tests.robust.signals) importable in a launcher's workers too, which do not start from
+    # the script's folder
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
     return subprocess.run([sys.executable, str(ROOT / script), *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=timeout)
+                          timeout=timeout, env=env)
 
 
 def test_a_sigtermed_run_exits_143_with_one_line_and_the_same_command_resumes(tmp_path, whole):

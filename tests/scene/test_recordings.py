@@ -137,7 +137,7 @@ def test_recordings_csv_is_read_checked_and_split(tmp_path):
     with pytest.raises(ValueError, match=r"recordings.csv: frame 5 \(listed in joints.csv\) has no recording"):
         read_labelled(path)
     csv.write_text("index,recording\n0,a\n1,a\n2,a\n3,b\n4,b\n5,b\n9,c\n")
-    with pytest.raises(ValueError, match=r"recordings.csv: index 9 is not a frame of joints.csv"):
+    with pytest.raises(ValueError, match=r"recordings.csv: index 9 has no row in .*joints.csv"):
         read_labelled(path)
     csv.write_text("index,recording\n0,a\n0,a\n1,a\n2,a\n3,b\n4,b\n5,b\n")
     with pytest.raises(ValueError, match=r"recordings.csv line 3: index 0 is listed twice"):

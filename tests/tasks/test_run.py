@@ -58,7 +58,7 @@ def test_bad_arguments_fail_with_one_line(checkpoint, tmp_path, capsys):
     assert main(["task=walk"]) == 2
     assert "Could not find 'task/walk'; allowed: damage, trajectory" in _one_line(capsys)
     assert main(["walk"]) == 2
-    assert "Error parsing override 'walk'" in _one_line(capsys)
+    assert "cannot read the override 'walk'" in _one_line(capsys)
     assert main([]) == 2
     assert "task trajectory needs ckpt_path=PATH" in _one_line(capsys)
     assert main(["task=trajectory", f"ckpt_path={tmp_path / 'none.ckpt'}"]) == 2
