@@ -1,8 +1,9 @@
 """One writer per run folder: the lock a run holds on its folder while it works (``RUN/.run.lock``).
 
 Why: without it two trainings started into one folder both run, interleaving their CSV rows and writing
-``last.ckpt`` and ``last-v1.ckpt``. The lock is a file holding its holder's record (pid, host, start time, command) and an exclusive
-``flock`` on it, which the kernel releases when the holder ends however it ends (``kill -9`` included). So:
+``last.ckpt`` and ``last-v1.ckpt``. The lock is a file holding its holder's record (pid, host, start time,
+command) and an exclusive ``flock`` on it, which the kernel releases when the holder ends however it ends
+(``kill -9`` included). So:
 
 - a second run into a folder whose lock is held is refused in one line naming the holder
   (:class:`FolderLockedError`), and writes nothing;
