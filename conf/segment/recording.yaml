@@ -3,7 +3,7 @@
 # (model.module.recording_rounds). Frames without a recording are segmented alone.
 _target_: selfmodel.segment.recording.recording_segmenter
 ckpt_path: default   # "default": the shipped one (python train.py model=segmenter_recording); or your checkpoint
-passes: 2            # segmentation passes; each pass's masks clean the next pass's plate
+passes: 1            # segmentation passes; each pass's masks clean the next pass's plate (2: docs/recordings.md)
 window: 24           # frames a background plate is taken from
 stride: 4            # frames in a row that share one plate
 exclusion_px: 3      # a pass's masks, dilated by this, are left out of the next pass's plate

@@ -311,10 +311,13 @@ def evaluate_segmenter(
     single = None
     if isinstance(net, SegmenterNet) and net.motion == "plate":
         # The recording cue: every recording of the test split segmented as a whole, then scored frame by frame.
-        recorder = RecordingSegmenter(net, **recording_settings(ev))
+        # At least two passes are run, so the second pass's ablation row is there whatever the configured count.
+        settings = recording_settings(ev)
+        passes = int(settings.get("passes", RecordingSegmenter.default_passes))
+        recorder = RecordingSegmenter(net, **{**settings, "passes": max(passes, 2)})
         masks = recording_masks(recorder, datamodule.test_dataloader(), datamodule.recordings("test"), denoiser,
                                 per_pass)
-        learned: nn.Module = PrecomputedMasks(masks)
+        learned: nn.Module = PrecomputedMasks(per_pass[passes - 1] if per_pass else masks)
         # beside it: the shipped single-frame segmenter on the same frames
         single = scoring_segmenter(TrainedSegmenter(load_segmenter_net(DEFAULT_CHECKPOINT)), ev)
     else:

@@ -48,7 +48,9 @@ class RecordingSegmenter(nn.Module):
         chunk: frames per network call.
     """
 
-    def __init__(self, net: SegmenterNet, passes: int = 2, window: int = 24, stride: int = 4,
+    default_passes = 1
+
+    def __init__(self, net: SegmenterNet, passes: int = default_passes, window: int = 24, stride: int = 4,
                  exclusion_px: int = 3, chunk: int | None = 16) -> None:
         super().__init__()
         if net.motion != "plate":
@@ -115,8 +117,8 @@ def plate_threshold(images: torch.Tensor, threshold: float = 0.12, window: int =
     return ((images - plate).abs().amax(dim=1, keepdim=True) > threshold).float()
 
 
-def recording_segmenter(ckpt_path: str = "default", passes: int = 2, window: int = 24, stride: int = 4,
-                        exclusion_px: int = 3) -> RecordingSegmenter:
+def recording_segmenter(ckpt_path: str = "default", passes: int = RecordingSegmenter.default_passes,
+                        window: int = 24, stride: int = 4, exclusion_px: int = 3) -> RecordingSegmenter:
     """``segment=recording``: the recording-cue network of ``ckpt_path`` (``default``: the shipped one, trained
     by ``python train.py model=segmenter_recording``) as a :class:`RecordingSegmenter`."""
     path = DEFAULT_RECORDING_CHECKPOINT if str(ckpt_path) == "default" else ckpt_path

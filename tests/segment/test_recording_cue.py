@@ -12,7 +12,7 @@ from selfmodel.metrics.mask import mask_iou
 from selfmodel.segment.module import SegmenterModule
 from selfmodel.segment.net import SegmenterNet, plate_features
 from selfmodel.segment.prior import perturbed_prior
-from selfmodel.segment.recording import RecordingSegmenter
+from selfmodel.segment.recording import RecordingSegmenter, recording_segmenter
 
 SIZE = 24
 
@@ -124,3 +124,19 @@ def test_each_pass_is_kept_and_a_single_frame_is_segmented_alone(trained):
         RecordingSegmenter(SegmenterNet(pe_bands=0, width=4))
     with pytest.raises(ValueError, match="segment.passes must be an integer >= 1"):
         RecordingSegmenter(trained, passes=0)
+
+
+def test_the_shipped_recording_segmenter_loads_and_finds_a_moving_dark_arm_on_a_still_room():
+    # segment=recording's default checkpoint: a recording-cue network, segmenting a whole recording in one pass
+    seg = recording_segmenter()
+    assert seg.net.motion == "plate" and seg.passes == 1
+    g = torch.Generator().manual_seed(0)
+    room = 0.55 + 0.2 * torch.rand(1, 3, 64, 64, generator=g)
+    frames, truth = room.repeat(12, 1, 1, 1), torch.zeros(12, 1, 64, 64)
+    for i in range(12):  # a dark bar sweeping across a still, textured room
+        x = 8 + 4 * i
+        frames[i, :, 20:44, x : x + 6] = 0.08
+        truth[i, :, 20:44, x : x + 6] = 1
+    masks = seg.segment_recording(frames)
+    assert masks.shape == truth.shape
+    assert mask_iou(masks, truth) > 0.5

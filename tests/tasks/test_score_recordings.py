@@ -43,7 +43,8 @@ def folder(tmp_path_factory):
 def test_every_recording_is_scored_by_stage_and_the_long_one_gets_the_loop(folder, tmp_path):
     path, ckpt = folder
     out = tmp_path / "scored"
-    assert main([f"data.path={path}", f"segment.ckpt_path={ckpt}", f"out_dir={out}", "loop.min_frames=15",
+    assert main([f"data.path={path}", f"segment.ckpt_path={ckpt}", "segment.passes=2", f"out_dir={out}",
+                 "loop.min_frames=15",
                  "loop.minutes=0.05", "model.module.recording_rounds=[0.5]", *SMALL_MODEL]) == 0
     rows = list(csv.DictReader((out / "recordings.csv").open()))
     stages = {(r["recording"], r["stage"]) for r in rows}
