@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import json
 import math
-import struct
 import subprocess
 import sys
 import zipfile
@@ -38,32 +37,18 @@ from sim.arm import ArmSimulator  # noqa: E402
 from sim.camera import CameraSpec  # noqa: E402
 from sim.camera_file import save_camera  # noqa: E402
 from sim.robot import RobotOptions  # noqa: E402
-
-
-def _box_stl(path: Path, lo, hi) -> None:
-    """A binary STL of an axis-aligned box (corners ``lo``, ``hi``, millimetres)."""
-    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    c = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
-    tris = [(a, b, cc) for a, b, cc, _ in quads] + [(a, cc, d) for a, _, cc, d in quads]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "wb") as f:
-        f.write(b"\0" * 80 + struct.pack("<I", len(tris)))
-        for t in tris:
-            p = c[list(t)]
-            n = np.cross(p[1] - p[0], p[2] - p[0])
-            f.write(struct.pack("<12fH", *(n / (np.linalg.norm(n) or 1)), *p.flatten(), 0))
+from sim.stl import write_box_stl  # noqa: E402
 
 
 def write_menagerie_arm(folder: Path) -> Path:
     """A 5-DOF arm in MuJoCo Menagerie's MJCF style: ``meshdir``, default classes, STL meshes in mm."""
     assets = folder / "assets"
-    _box_stl(assets / "base.stl", (-45, -45, -60), (45, 45, 0))
-    _box_stl(assets / "shoulder.stl", (-25, -25, -20), (25, 25, 25))
-    _box_stl(assets / "upper.stl", (-16, -20, 0), (16, 20, 110))
-    _box_stl(assets / "fore.stl", (-14, -18, 0), (14, 18, 90))
-    _box_stl(assets / "wrist.stl", (-18, -18, -15), (18, 18, 15))
-    _box_stl(assets / "hand.stl", (-12, -24, 0), (12, 24, 60))
+    write_box_stl(assets / "base.stl", (-45, -45, -60), (45, 45, 0))
+    write_box_stl(assets / "shoulder.stl", (-25, -25, -20), (25, 25, 25))
+    write_box_stl(assets / "upper.stl", (-16, -20, 0), (16, 20, 110))
+    write_box_stl(assets / "fore.stl", (-14, -18, 0), (14, 18, 90))
+    write_box_stl(assets / "wrist.stl", (-18, -18, -15), (18, 18, 15))
+    write_box_stl(assets / "hand.stl", (-12, -24, 0), (12, 24, 60))
     xml = folder / "desk5.xml"
     xml.write_text("""<mujoco model="desk5">
   <compiler angle="radian" meshdir="assets" autolimits="true"/>

@@ -13,12 +13,9 @@ Sets (the project's renderer, robot and base = 1 on 0, angles in degrees, FFKSM'
 from __future__ import annotations
 
 import json
-import struct
 import subprocess
 import sys
 from pathlib import Path
-
-import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -26,31 +23,18 @@ sys.path.insert(0, str(ROOT))
 from selfmodel.data.export_npz import export_arrays  # noqa: E402
 from selfmodel.data.npz import write_npz  # noqa: E402
 from selfmodel.data.sim import SimDataModule  # noqa: E402
-
-
-def _box_stl(path: Path, lo, hi) -> None:
-    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    c = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
-    tris = [(a, b, cc) for a, b, cc, _ in quads] + [(a, cc, d) for a, _, cc, d in quads]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "wb") as f:
-        f.write(b"\0" * 80 + struct.pack("<I", len(tris)))
-        for t in tris:
-            p = c[list(t)]
-            n = np.cross(p[1] - p[0], p[2] - p[0])
-            f.write(struct.pack("<12fH", *(n / (np.linalg.norm(n) or 1)), *p.flatten(), 0))
+from sim.stl import write_box_stl  # noqa: E402
 
 
 def write_urdf_arm(folder: Path) -> Path:
     """An FFKSM-like printed arm as a ROS package (meshes in mm): pedestal, turret, links 0.08 / 0.12 / 0.07 m."""
     pkg = folder / "ffksm_like"
     mm = 1000.0
-    _box_stl(pkg / "meshes" / "pedestal.stl", (-40, -40, 0), (40, 40, 220))
-    _box_stl(pkg / "meshes" / "turret.stl", (-20, -24, -20), (20, 24, 20))
-    _box_stl(pkg / "meshes" / "l1.stl", (-14, -18, 0), (14, 18, 0.08 * mm))
-    _box_stl(pkg / "meshes" / "l2.stl", (-13, -17, 0), (13, 17, 0.12 * mm))
-    _box_stl(pkg / "meshes" / "l3.stl", (-12, -22, 0), (12, 22, 0.07 * mm))
+    write_box_stl(pkg / "meshes" / "pedestal.stl", (-40, -40, 0), (40, 40, 220))
+    write_box_stl(pkg / "meshes" / "turret.stl", (-20, -24, -20), (20, 24, 20))
+    write_box_stl(pkg / "meshes" / "l1.stl", (-14, -18, 0), (14, 18, 0.08 * mm))
+    write_box_stl(pkg / "meshes" / "l2.stl", (-13, -17, 0), (13, 17, 0.12 * mm))
+    write_box_stl(pkg / "meshes" / "l3.stl", (-12, -22, 0), (12, 22, 0.07 * mm))
     inertial = ('<inertial><mass value="0.05"/><inertia ixx="1e-5" iyy="1e-5" izz="1e-5" ixy="0" ixz="0" '
                 'iyz="0"/></inertial>')
 

@@ -121,6 +121,32 @@ def binary_stl_bytes(triangles: np.ndarray) -> bytes:
     return b"\0" * HEADER_BYTES + struct.pack("<I", len(tris)) + records.tobytes()
 
 
+#: a box's six faces as corner indices (corner k takes x, y, z from bits 2, 1, 0 of k), counter-clockwise seen
+#: from outside
+BOX_FACES = ((0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3))
+
+
+def write_box_stl(path: str | os.PathLike, lo, hi) -> Path:
+    """Write the axis-aligned box with corners ``lo`` < ``hi`` (3 numbers each, in the file's own unit) as a
+    binary STL of 12 outward-facing triangles, atomically; returns the path. The meshes of the small robot
+    files that tests and benchmarks write.
+
+    Example:
+        >>> import tempfile
+        >>> path = write_box_stl(Path(tempfile.mkdtemp()) / "link.stl", (-10, -10, 0), (10, 10, 80))
+        >>> read_stl(path).shape, path.stat().st_size
+        ((12, 3, 3), 684)
+    """
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    if lo.shape != (3,) or hi.shape != (3,) or not (hi > lo).all():
+        raise ValueError(f"a box needs corners lo < hi (3 numbers each), got {lo.tolist()} and {hi.tolist()}")
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    faces = [(a, b, c) for a, b, c, _ in BOX_FACES] + [(a, c, d) for a, _, c, d in BOX_FACES]
+    path = Path(path)
+    atomic_write_bytes(path, binary_stl_bytes(corners[np.array(faces)]))
+    return path
+
+
 def mesh_cache_dir() -> Path:
     """Where binary copies of ASCII STLs are kept (see the module docstring)."""
     if explicit := os.environ.get("SELFMODEL_MESH_CACHE"):

@@ -4,10 +4,11 @@ arm whose first joint is a pitch."""
 
 from __future__ import annotations
 
-import struct
 from pathlib import Path
 
 import numpy as np
+
+from sim.stl import write_box_stl as write_box
 
 INERTIAL = ('<inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/>'
             "</inertial>")
@@ -15,19 +16,9 @@ INERTIAL = ('<inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4" izz="1e
 
 def write_box_stl(path: Path, half: tuple[float, float, float], offset=(0.0, 0.0, 0.0)) -> Path:
     """A binary STL of an axis-aligned box (half sizes, metres) centred at ``offset``."""
-    hx, hy, hz = half
-    c = np.array([[sx * hx, sy * hy, sz * hz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) + offset
-    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
-    tris = [(a, b, cc) for a, b, cc, d in quads] + [(a, cc, d) for a, b, cc, d in quads]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "wb") as f:
-        f.write(b"\0" * 80 + struct.pack("<I", len(tris)))
-        for t in tris:
-            p = c[list(t)]
-            n = np.cross(p[1] - p[0], p[2] - p[0])
-            n = n / (np.linalg.norm(n) or 1.0)
-            f.write(struct.pack("<12fH", *n, *p.flatten(), 0))
-    return path
+    centre, half = np.asarray(offset, float), np.asarray(half, float)
+    return write_box(path, centre - half, centre + half)
+
 
 
 def two_dof_urdf(path: Path) -> Path:
