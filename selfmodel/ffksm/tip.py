@@ -35,7 +35,9 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+import numpy as np
 import torch
+from scipy import ndimage
 
 from selfmodel.ffksm.occupancy import OccupancyGrid
 from selfmodel.ffksm.render import alpha_from_density
@@ -214,6 +216,29 @@ def _centroids(parts: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
     return (parts.to(points.dtype) @ points) / counts
 
 
+def largest_component(points: torch.Tensor, spacing: float) -> torch.Tensor:
+    """The largest 26-connected piece of ``points`` (M, 3), points of a grid of ``spacing``: what a joint carries
+    is one rigid piece, while a learned field's specks that flicker with the joint elsewhere (at the base, the
+    shoulder) are apart from it.
+
+    Example:
+        >>> pts = torch.tensor([[0.0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [0.9, 0, 0]])
+        >>> largest_component(pts, 0.1).tolist()
+        [[0.0, 0.0, 0.0], [0.10000000149011612, 0.0, 0.0], [0.20000000298023224, 0.0, 0.0]]
+    """
+    if len(points) < 2:
+        return points
+    cells = torch.round((points - points.min(0).values) / spacing).long().numpy()
+    volume = np.zeros(cells.max(0) + 1, dtype=bool)
+    volume[tuple(cells.T)] = True
+    labels, n = ndimage.label(volume, structure=np.ones((3, 3, 3), dtype=bool))
+    if n <= 1:
+        return points
+    of_point = labels[tuple(cells.T)]
+    largest = np.bincount(of_point)[1:].argmax() + 1
+    return points[torch.from_numpy(of_point == largest)]
+
+
 def _cap(points: torch.Tensor, pivot: torch.Tensor, direction: torch.Tensor, depth: float) -> torch.Tensor:
     """The centre of the cap of ``points`` (M, 3) within ``depth`` of their farthest reach along
     ``direction`` from ``pivot``, put at that reach."""
@@ -247,7 +272,7 @@ def chain_tip(occupancy: OccupancyFn, q: torch.Tensor, points: torch.Tensor, spa
             axis, moving = axes[j]
         if axis is None or axis.moving_points < min_points or axis.radius < 2.0 * spacing:
             continue
-        carried = points[moving]
+        carried = largest_component(points[moving], spacing)
         # towards the distal half of what the joint carries: near the joint the part is cut by what stays
         dist = (carried - axis.pivot).norm(dim=1)
         direction = carried[dist >= 0.5 * float(dist.max())].mean(0) - axis.pivot
@@ -311,7 +336,7 @@ def turn_chain(tip: torch.Tensor, axes: Sequence[JointAxis | None], delta: torch
 
     Example:
         >>> ax = JointAxis(torch.zeros(3), torch.tensor([0.0, 0.0, 1.0]), 0.1, 0.0, 10)
-        >>> turn_chain(torch.tensor([0.1, 0.0, 0.0]), [ax], torch.tensor([math.pi / 2])).round(decimals=6)
+        >>> turn_chain(torch.tensor([0.1, 0.0, 0.0]), [ax], torch.tensor([math.pi / 2])).round(decimals=6) + 0.0
         tensor([0.0000, 0.1000, 0.0000])
     """
     out = tip.expand(*delta.shape[:-1], 3)
