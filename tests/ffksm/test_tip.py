@@ -104,3 +104,22 @@ def test_the_chain_s_axes_move_the_tip_as_the_arm_does(arm):
         moved = turn_chain(tip, axes, delta)
         true = fk((q0 + delta)[None].double())[0].float()
         assert float((moved - true).norm()) < 0.015
+
+
+def test_a_speck_that_flickers_with_the_last_joint_at_the_base_does_not_pull_the_tip_there(arm):
+    """A learned field's still parts come and go a little with a distal joint: here a speck beside the base is
+    in the body only for some values of the last joint. What that joint carries is then two pieces, and the tip
+    comes from the link's piece, not from the speck far from it."""
+    points, spacing = grid_of(arm)
+    lim = torch.tensor(np.array(arm.joint_limits), dtype=torch.float32)
+    exact = oracle_body()
+
+    def flickering(pts: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+        speck = (pts - torch.tensor([0.05, 0.05, -0.02])).abs().amax(dim=1) <= 0.6 * spacing  # one cell
+        on = (torch.sin(5.0 * q[:, 3]) > 0)[:, None]  # the speck appears at some values of joint 3 only
+        return exact(pts, q) | (on & speck[None])
+
+    q = torch.from_numpy(arm.sample_valid_poses(12, rng=7)).float()
+    errors = [float((chain_tip(flickering, qk, points, spacing, lim).tip - fk(qk[None].double())[0].float()).norm())
+              for qk in q]
+    assert np.mean(errors) < 0.01 and np.max(errors) < 0.03
