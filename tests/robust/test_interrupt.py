@@ -42,8 +42,18 @@ def whole(tmp_path_factory):
 
 
 @pytest.mark.parametrize("name", ["SIGTERM", "SIGINT", "SIGHUP", "SIGUSR1", "SIGUSR2", "SIGXCPU"])
-def test_a_stop_signal_checkpoints_the_step_and_the_run_resumes_from_it(tmp_path, whole, name, capsys):
+def test_a_stop_signal_checkpoints_the_step_and_the_run_resumes_from_it(tmp_path, whole, name):
     signum = signal.Signals[name]
+    # the signal's default action whatever the runner was started with (nohup ignores SIGHUP, a background job of
+    # a non-interactive shell SIGINT); that an ignored signal stays ignored is the next test
+    previous = signal.signal(signum, signal.SIG_DFL)
+    try:
+        _stop_and_resume(tmp_path, whole, name, signum)
+    finally:
+        signal.signal(signum, previous)
+
+
+def _stop_and_resume(tmp_path, whole, name: str, signum: signal.Signals) -> None:
     cfg = compose_config(tmp_path / "run", tmp_path / "cache", [*SMALL, callback("stop", "SignalAt", signum=name,
                                                                                  step=3, once=tmp_path / "sent")])
     with pytest.raises(TrainingInterrupted) as info:
