@@ -30,7 +30,6 @@ from rich.table import Table
 from selfmodel.base.atomic import atomic_write_json
 from selfmodel.base.errors import USER_ERRORS, TrainingInterrupted, user_error, user_message
 from selfmodel.config.preflight import preflight  # noqa: F401 - the entry points' check, re-exported
-from selfmodel.run.common import finished_metrics  # noqa: F401 - re-exported: what a sweep skips
 from selfmodel.run.folder import FolderInUseError, holds_results, same_run, write_hydra_record
 from selfmodel.run.sweep_status import record_failure
 from selfmodel.run.terminal import configure_run_output

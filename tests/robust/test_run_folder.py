@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from selfmodel.run import cli
+from selfmodel.run.common import finished_metrics
 from selfmodel.run.config_check import ConfigError
 from selfmodel.run.evaluate import evaluate
 from selfmodel.run.folder import FolderInUseError, config_identity, folder_identity, strict_metrics, write_metrics
@@ -68,7 +68,7 @@ def test_a_moved_run_folder_is_recognised_and_re_run_keeps_history_and_total_tim
     moved = tmp_path / "moved"
     shutil.copytree(out, moved)
     cfg = compose_config(moved, cache, TINY)
-    assert cli.finished_metrics(cfg, moved) == json.loads((out / "metrics.json").read_text())  # a re-run skips it
+    assert finished_metrics(cfg, moved) == json.loads((out / "metrics.json").read_text())  # a re-run skips it
     (moved / "metrics.json").unlink()  # as if killed after its last checkpoint, before its results
     rows = _csv_rows(moved)
     again = train(cfg)  # resumes from its last checkpoint (at max_steps: nothing to fit)
