@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
+import pytest
 from hydra import compose, initialize_config_dir
 from hydra.core.global_hydra import GlobalHydra
 from hydra.core.hydra_config import HydraConfig
@@ -39,16 +44,33 @@ TINY = [
 ]
 
 
-def compose_config(out_dir: Path, cache_dir: Path, overrides: list[str] = ()) -> DictConfig:
+def compose_config(out_dir: Path, cache_dir: Path | None, overrides: list[str] = ()) -> DictConfig:
+    """The config as train.py composes it, writing into ``out_dir``; ``cache_dir`` None: the cache location
+    conf/config.yaml resolves."""
     GlobalHydra.instance().clear()
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = compose(config_name="config", overrides=list(overrides), return_hydra_config=True)
     HydraConfig().set_config(cfg)
     with open_dict(cfg):
         cfg.paths.output_dir = str(out_dir)
-        cfg.paths.cache_dir = str(cache_dir)
+        if cache_dir is not None:
+            cfg.paths.cache_dir = str(cache_dir)
         del cfg["hydra"]
     return cfg
+
+
+@contextmanager
+def mounted_tmpfs(folder: Path, options: str, why: str) -> Iterator[Path]:
+    """``folder`` as a tmpfs mounted with ``options`` (``size=2m``, ``ro,size=1m``) for the ``with`` block, unmounted
+    after; the test is skipped (saying ``why`` it needs one) where this process cannot mount (not root)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(folder)],
+                                           capture_output=True).returncode != 0:
+        pytest.skip(f"needs {why} (mounting a tmpfs)")
+    try:
+        yield folder
+    finally:
+        subprocess.run(["umount", str(folder)], check=False)
 
 
 def small_ffksm(dm, **kw):

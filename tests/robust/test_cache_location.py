@@ -11,38 +11,22 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hydra import compose, initialize_config_dir
-from hydra.core.global_hydra import GlobalHydra
-from hydra.core.hydra_config import HydraConfig
-from omegaconf import open_dict
 
 from selfmodel.base.locations import cache_root, expand_location
 from selfmodel.data import cache as cache_module
 from selfmodel.data.cache import estimated_render_bytes
 from selfmodel.data.sim import SimDataModule
 from selfmodel.run.config_check import ConfigError, check_config
-from tests.helpers import CONF_DIR, TINY
+from tests.helpers import TINY, compose_config, mounted_tmpfs
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def _compose(out_dir: Path, overrides=()):
-    """The config as train.py composes it, the cache location left to conf/config.yaml."""
-    GlobalHydra.instance().clear()
-    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        cfg = compose(config_name="config", overrides=list(overrides), return_hydra_config=True)
-    HydraConfig().set_config(cfg)
-    with open_dict(cfg):
-        cfg.paths.output_dir = str(out_dir)
-        del cfg["hydra"]
-    return cfg
 
 
 @pytest.mark.parametrize("value", ["", "   "])
 def test_an_empty_selfmodel_cache_is_unset(tmp_path, monkeypatch, value):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("SELFMODEL_CACHE", value)
-    cfg = _compose(tmp_path / "run")
+    cfg = compose_config(tmp_path / "run", None)
     assert cfg.paths.cache_dir == str(tmp_path / ".cache")  # not "", which put the renders at /renders
     assert cfg.data.cache_dir == str(tmp_path / ".cache" / "renders")
 
@@ -53,7 +37,7 @@ def test_home_variables_and_relative_locations_are_expanded(tmp_path, monkeypatc
     for value, expected in (("~/x", tmp_path / "home" / "x"), ("$HOME/y", tmp_path / "home" / "y"),
                             ("rel/z", tmp_path / "rel" / "z"), ("a/../b", tmp_path / "b")):
         monkeypatch.setenv("SELFMODEL_CACHE", value)
-        assert _compose(tmp_path / "run").paths.cache_dir == str(expected)
+        assert compose_config(tmp_path / "run", None).paths.cache_dir == str(expected)
     assert expand_location("~/q") == tmp_path / "home" / "q"
     assert cache_root("/default") == str(tmp_path / "b")
     monkeypatch.delenv("SELFMODEL_CACHE")
@@ -70,13 +54,13 @@ def test_a_cache_location_that_is_a_file_is_refused_before_any_work(tmp_path, mo
     monkeypatch.chdir(tmp_path)
     (tmp_path / "afile").write_text("x")
     monkeypatch.setenv("SELFMODEL_CACHE", str(tmp_path / "afile"))
-    cfg = _compose(tmp_path / "run", TINY)
+    cfg = compose_config(tmp_path / "run", None, TINY)
     with pytest.raises(ConfigError, match=r"^paths.cache_dir: .*afile \(from SELFMODEL_CACHE\) is a file, not a "
                                           r"folder") as info:
         check_config(cfg, "train")
     assert "\n" not in str(info.value)
     monkeypatch.delenv("SELFMODEL_CACHE")
-    cfg = _compose(tmp_path / "run", [*TINY, f"data.cache_dir={tmp_path / 'afile' / 'renders'}"])
+    cfg = compose_config(tmp_path / "run", None, [*TINY, f"data.cache_dir={tmp_path / 'afile' / 'renders'}"])
     with pytest.raises(ConfigError, match=r"^data.cache_dir: .*afile is a file, not a folder"):
         check_config(cfg, "train")
     assert not (tmp_path / "run").exists()
@@ -138,12 +122,7 @@ def test_only_the_splits_not_cached_count_against_the_disk(tmp_path, monkeypatch
 
 
 def test_a_small_real_disk_refuses_the_render_up_front(tmp_path):
-    disk = tmp_path / "disk"
-    disk.mkdir()
-    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(disk)],
-                                           capture_output=True).returncode != 0:
-        pytest.skip("needs a 2 MB file system (mounting a tmpfs)")
-    try:
+    with mounted_tmpfs(tmp_path / "disk", "size=2m", "a 2 MB file system") as disk:
         res = subprocess.run([sys.executable, str(ROOT / "train.py"), *TINY, "data.n_train=4000", "logger=none",
                               f"paths.cache_dir={disk}", f"hydra.run.dir={tmp_path / 'run'}"],
                              capture_output=True, text=True, cwd=tmp_path, timeout=600)
@@ -151,5 +130,3 @@ def test_a_small_real_disk_refuses_the_render_up_front(tmp_path):
         last = res.stderr.strip().splitlines()[-1]
         assert last.startswith("error: rendering 4016 frames at 32x32") and "MB are free there" in last, last
         assert shutil.disk_usage(disk).used < 2**20  # nothing was rendered into it
-    finally:
-        subprocess.run(["umount", str(disk)], check=False)

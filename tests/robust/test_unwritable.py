@@ -16,7 +16,7 @@ from selfmodel.base.errors import user_message
 from selfmodel.run import cli
 from selfmodel.run.config_check import ConfigError, check_config
 from selfmodel.run.train import train
-from tests.helpers import TINY, compose_config
+from tests.helpers import TINY, compose_config, mounted_tmpfs
 
 ROOT = Path(__file__).resolve().parents[2]
 NO_DAC = ["--bounding-set=-dac_override,-dac_read_search", "--inh-caps=-dac_override,-dac_read_search"]
@@ -71,17 +71,10 @@ def test_a_render_cache_that_cannot_be_written_is_refused_before_any_work(tmp_pa
 
 
 def test_a_run_folder_on_a_read_only_file_system_is_one_line(tmp_path):
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(ro)],
-                                           capture_output=True).returncode != 0:
-        pytest.skip("needs a read-only file system (mounting a tmpfs)")
-    try:
+    with mounted_tmpfs(tmp_path / "ro", "ro,size=1m", "a read-only file system") as ro:
         res = _train_cli(tmp_path, f"paths.cache_dir={tmp_path / 'cache'}", f"hydra.run.dir={ro / 'run'}")
         assert _last(res) == (f"error: hydra.run.dir: {ro / 'run'}: {ro} is on a read-only file system; choose a "
                               "folder on a writable disk (hydra.run.dir=DIR)")
-    finally:
-        subprocess.run(["umount", str(ro)], check=False)
 
 
 def test_a_run_folder_that_is_a_file_is_one_line(tmp_path):
