@@ -384,6 +384,10 @@ class LabelledDataModule(SimDataModule):
     def simulator(self):
         raise AttributeError("a labelled folder has no simulator")
 
+    def virtual_frame(self):
+        """Unknown: a folder carries no kinematics (the self-model checks the joint convention on its frames)."""
+        return None
+
     @property
     def n_joints(self) -> int:
         return int(self.labelled.q.shape[1])

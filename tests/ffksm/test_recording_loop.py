@@ -14,10 +14,13 @@ from selfmodel.ffksm.module import FFKSMModule
 from selfmodel.ffksm.recording_loop import RecordingRounds
 from selfmodel.metrics.mask import mask_iou
 from selfmodel.pipeline import MaskPipeline
+from selfmodel.run.train import train
 from selfmodel.segment.color import color_threshold_mask
+from selfmodel.segment.net import SegmenterNet
 from selfmodel.training.lightning_data import TrainingData
 from sim import ArmSimulator
 from sim.camera_file import camera_to_mapping
+from tests.helpers import TINY, compose_config
 
 
 class NoisyRecordingSegmenter(nn.Module):
@@ -101,3 +104,41 @@ def test_rounds_fire_once_each_at_their_share():
     assert late.due(0.8) and not late.due(0.9)  # a resumed run past both shares: one round, not two
     with pytest.raises(ValueError, match="recording_rounds must be increasing shares in"):
         RecordingRounds([0.7, 0.2])
+
+
+def _tiny_recording_segmenter(path) -> str:
+    """A small untrained segmenter of recordings saved as a checkpoint (the loop's code path, cheap)."""
+    torch.manual_seed(0)
+    net = SegmenterNet(pe_bands=0, width=4, depth=2, motion="plate")
+    hparams = {"pe_bands": 0, "motion_cue": False, "motion_input": "diff", "width": 4, "depth": 2,
+               "recording_cue": True}
+    torch.save({"hyper_parameters": hparams, "state_dict": {f"net.{k}": v for k, v in net.state_dict().items()}},
+               path)
+    return str(path)
+
+
+def test_train_py_learns_from_a_recordings_frames_and_joints_never_its_masks(tmp_path):
+    """``train.py pipeline=ours_recording data=labelled data.path=REC`` (the documented command, the virtual
+    frame decided on the data): the same recording with its masks wiped trains the same self-model bit for bit,
+    and the masks it has score the run."""
+    with ArmSimulator(resolution=32) as sim:
+        q = sim.sample_valid_poses(40, 1)
+        out = [sim.render(x) for x in q]
+    frames = np.stack([o.rgb for o in out])
+    masks = np.stack([o.robot_mask for o in out])
+    ckpt = _tiny_recording_segmenter(tmp_path / "rec.ckpt")
+    states, metrics = [], []
+    for name, kept in (("labelled", masks), ("wiped", np.zeros_like(masks))):
+        folder = write_labelled(tmp_path / name, frames, kept, q.astype(np.float32), None, [0] * len(q))
+        run = tmp_path / f"run_{name}"
+        tiny = [o for o in TINY if not o.startswith(("data.n_", "data.val_subset"))]  # the folder sets the sizes
+        cfg = compose_config(run, tmp_path / "cache", [
+            *tiny, "pipeline=ours_recording", "data=labelled", f"data.path={folder}", f"segment.ckpt_path={ckpt}",
+            "model.module.recording_rounds=[0.5]"])
+        metrics.append(train(cfg))
+        state = torch.load(run / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)["state_dict"]
+        states.append({k: v for k, v in state.items() if k.startswith("field.")})
+    assert states[0].keys() == states[1].keys() and states[0]
+    assert all(torch.equal(states[0][k], states[1][k]) for k in states[0])
+    assert metrics[0]["test/mask_mse"] != metrics[1]["test/mask_mse"]  # the folder's masks are what scores it
+    assert 0.0 <= metrics[0]["train/round0_mask_iou"] <= 1.0

@@ -16,7 +16,7 @@ from sim import ArmSimulator
 
 SMALL_MODEL = ["model.module.field.width=16", "model.module.field.num_frequencies=4",
                "model.module.renderer.num_samples=8", "model.module.rays_per_image=32", "model.module.warmup_steps=2",
-               "model.module.field.virtual_frame_prior=true", "data.resolution=32", "data.batch_size=8"]
+               "data.resolution=32", "data.batch_size=8"]  # virtual_frame_prior: auto, as a user gets it
 
 
 @pytest.fixture(scope="module")
