@@ -6,6 +6,8 @@
 # a self-model (model=ffksm sets [0.8, 0.1, 0.1]; the folder's masks only score it).
 _target_: selfmodel.data.labelled.LabelledDataModule
 path: ???              # the folder (mandatory)
+robot: null            # the robot file the folder shows (sim/arm.xml: the project's arm): its 3-D body and
+                       # end-effector score the self-model (voxel IoU, end-effector error); never trained on
 resolution: 100        # frames are centre-cropped to a square and area-resized to this
 seed: ${seed}
 batch_size: 32

@@ -327,7 +327,9 @@ class LabelledDataModule(SimDataModule):
     frames are served from memory in this process (``num_workers`` is for the corruption). ``families`` (from
     ``families.csv``, of the test split's frames) lets scorers report each condition on its own
     (:meth:`family_loaders`); ``recordings.csv`` gives every split's frames their recording
-    (:meth:`recordings`).
+    (:meth:`recordings`). ``robot`` (a robot file, ``sim/arm.xml`` for the project's arm) names the arm the folder
+    shows: its simulated 3-D body and end-effector for the frames' joint angles then score the self-model (voxel
+    IoU, Chamfer, end-effector error); it changes what is scored, never what is learned.
     """
 
     supports_grid = False  # composited backgrounds need white-wall renders, not labelled photographs
@@ -338,9 +340,10 @@ class LabelledDataModule(SimDataModule):
         apply_noise: bool = False, recording_cue: bool = False, plate_window: int = 24,
         fractions: tuple[float, float, float] | None = None, fresh_each_epoch: bool = True,
         labelled: LabelledSet | None = None, n_train: int | None = None, n_val: int | None = None,
-        n_test: int | None = None,
+        n_test: int | None = None, robot: str | None = None,
     ) -> None:
         super().__init__(variant="intact", resolution=resolution, n_train=1, n_val=1, n_test=1, seed=seed,
+                         robot=robot,
                          cache_dir=None, background=None, noise=noise if apply_noise else None,
                          batch_size=batch_size,
                          eval_batch_size=eval_batch_size, num_workers=num_workers if apply_noise else 0,
@@ -357,6 +360,10 @@ class LabelledDataModule(SimDataModule):
         self.path = Path(path) if path is not None else Path("frames")
         # checked now: a bad folder fails before anything is scored
         self.labelled = labelled if labelled is not None else read_labelled(self.path)
+        self.scored_robot = robot is not None
+        if self.scored_robot and self.simulator.n_joints != self.n_joints:
+            raise ValueError(f"data.robot {robot} has {self.simulator.n_joints} joints, {self.path / 'joints.csv'} "
+                             f"{self.n_joints}: name the robot file the folder was recorded with")
         n = len(self.labelled)
         if fractions is None:
             self.split_indices = {"train": np.zeros(0, np.int64), "val": np.zeros(0, np.int64),
@@ -382,7 +389,9 @@ class LabelledDataModule(SimDataModule):
 
     @property
     def simulator(self):
-        raise AttributeError("a labelled folder has no simulator")
+        if not getattr(self, "scored_robot", False):
+            raise AttributeError("a labelled folder has no simulator (data.robot names one for 3-D scoring)")
+        return super().simulator
 
     def virtual_frame(self):
         """Unknown: a folder carries no kinematics (the self-model checks the joint convention on its frames)."""
@@ -419,8 +428,14 @@ class LabelledDataModule(SimDataModule):
         for split, idx in self.split_indices.items():
             self.renders[split] = RenderSet(
                 q=self.labelled.q[idx], rgb=frames[idx], robot_mask=masks[idx], geometry_mask=masks[idx],
-                ee=np.full((len(idx), 3), np.nan, np.float32), recording=None if ids is None else ids[idx],
+                ee=self._end_effectors(self.labelled.q[idx]), recording=None if ids is None else ids[idx],
             )
+
+    def _end_effectors(self, q: np.ndarray) -> np.ndarray:
+        """(N, 3) the robot's end-effector at each pose with ``data.robot``, else NaN (not known)."""
+        if not self.scored_robot:
+            return np.full((len(q), 3), np.nan, np.float32)
+        return np.stack([self.simulator.end_effector(x) for x in q]).astype(np.float32).reshape(len(q), 3)
 
     def dataset(self, split: str, motion_cue: bool | None = None):
         if self.counts.get(split, 0) == 0:

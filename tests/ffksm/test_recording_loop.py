@@ -21,6 +21,7 @@ from selfmodel.training.lightning_data import TrainingData
 from sim import ArmSimulator
 from sim.camera_file import camera_to_mapping
 from tests.helpers import TINY, compose_config
+from tests.sim.robots import two_dof_mjcf
 
 
 class NoisyRecordingSegmenter(nn.Module):
@@ -119,8 +120,8 @@ def _tiny_recording_segmenter(path) -> str:
 
 def test_train_py_learns_from_a_recordings_frames_and_joints_never_its_masks(tmp_path):
     """``train.py pipeline=ours_recording data=labelled data.path=REC`` (the documented command, the virtual
-    frame decided on the data): the same recording with its masks wiped trains the same self-model bit for bit,
-    and the masks it has score the run."""
+    frame decided on the data): the same recording with its masks wiped (and no ``data.robot``) trains the same
+    self-model bit for bit; the masks it has score the run, and ``data.robot`` adds the 3-D scores."""
     with ArmSimulator(resolution=32) as sim:
         q = sim.sample_valid_poses(40, 1)
         out = [sim.render(x) for x in q]
@@ -128,13 +129,13 @@ def test_train_py_learns_from_a_recordings_frames_and_joints_never_its_masks(tmp
     masks = np.stack([o.robot_mask for o in out])
     ckpt = _tiny_recording_segmenter(tmp_path / "rec.ckpt")
     states, metrics = [], []
-    for name, kept in (("labelled", masks), ("wiped", np.zeros_like(masks))):
+    for name, kept, robot in (("labelled", masks, ["data.robot=sim/arm.xml"]), ("wiped", np.zeros_like(masks), [])):
         folder = write_labelled(tmp_path / name, frames, kept, q.astype(np.float32), None, [0] * len(q))
         run = tmp_path / f"run_{name}"
         tiny = [o for o in TINY if not o.startswith(("data.n_", "data.val_subset"))]  # the folder sets the sizes
         cfg = compose_config(run, tmp_path / "cache", [
             *tiny, "pipeline=ours_recording", "data=labelled", f"data.path={folder}", f"segment.ckpt_path={ckpt}",
-            "model.module.recording_rounds=[0.5]"])
+            "model.module.recording_rounds=[0.5]", *robot])
         metrics.append(train(cfg))
         state = torch.load(run / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)["state_dict"]
         states.append({k: v for k, v in state.items() if k.startswith("field.")})
@@ -142,3 +143,13 @@ def test_train_py_learns_from_a_recordings_frames_and_joints_never_its_masks(tmp
     assert all(torch.equal(states[0][k], states[1][k]) for k in states[0])
     assert metrics[0]["test/mask_mse"] != metrics[1]["test/mask_mse"]  # the folder's masks are what scores it
     assert 0.0 <= metrics[0]["train/round0_mask_iou"] <= 1.0
+    assert 0.0 <= metrics[0]["test/voxel_iou"] <= 1.0 and metrics[0]["test/ee_error_m"] >= 0.0
+    assert "test/voxel_iou" not in metrics[1]
+
+
+def test_a_robot_file_with_other_joints_than_the_folder_is_refused_in_one_line(tmp_path):
+    q = np.zeros((3, 4), np.float32)
+    folder = write_labelled(tmp_path / "set", np.zeros((3, 8, 8, 3), np.uint8), np.zeros((3, 8, 8), bool), q)
+    two = two_dof_mjcf(tmp_path / "two.xml")
+    with pytest.raises(ValueError, match=r"data.robot .*two.xml has 2 joints, .*joints.csv 4: name the robot file"):
+        LabelledDataModule(str(folder), robot=str(two), fractions=(0.8, 0.1, 0.1))
