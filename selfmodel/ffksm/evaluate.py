@@ -54,19 +54,39 @@ def pipeline_masks(
 
 
 @torch.no_grad()
-def test_pipeline_masks(module: FFKSMModule, loader, n_images: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
+def test_pipeline_masks(
+    module: FFKSMModule, loader, n_images: int = 0, recordings: np.ndarray | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
     """The masks the pipeline makes from the corrupted test images of ``loader`` (the second scoring
-    protocol's reference), and the first ``n_images`` of those images.
+    protocol's reference), and the first ``n_images`` of those images. With ``recordings`` ((N,) the test
+    frames' recording ids) and a pipeline that segments recordings, each recording's test frames are segmented
+    as a whole, as its training frames were, and everything comes in index order; otherwise frame by frame, in
+    the loader's order.
 
     Returns:
         masks (N, 1, H, W) bool, images (min(n_images, N), C, H, W) in [0, 1].
     """
-    masks, images, kept = [], [], 0
+    whole = recordings is not None and module.pipeline.segments_recordings
+    masks, images, index, kept = [], [], [], 0
     for batch in loader:
+        if whole:
+            images.append(batch["image"])
+            index.append(torch.as_tensor(batch["index"]).long())
+            continue
         masks.append(module.masks_from_images(batch).bool())
         if kept < n_images:
             images.append(batch["image"][: n_images - kept])
             kept += len(images[-1])
+    if whole:
+        index = torch.cat(index)
+        order = torch.argsort(index)
+        frames, index = torch.cat(images)[order], index[order]
+        ids = torch.as_tensor(np.asarray(recordings)).long()[index]
+        out = torch.zeros(len(frames), 1, *frames.shape[2:], dtype=torch.bool)
+        for r in torch.unique(ids).tolist():
+            rows = torch.nonzero(ids == r).flatten()
+            out[rows] = module.pipeline.segment_recording(frames[rows].to(module.device)).cpu() > 0.5
+        return out, frames[:n_images]
     first = torch.cat(images) if images else torch.zeros(0)
     return torch.cat(masks), first
 
@@ -213,7 +233,9 @@ def evaluate_ffksm(module: FFKSMModule, datamodule, out_dir: Path, cfg) -> dict:
     rand_idx = torch.randint(0, len(train_q), (len(q),), generator=g)
     n_pic = int(ecfg.n_picture_poses)
     # the second protocol's reference: the pipeline's masks of the corrupted test images
-    test_masks, images = test_pipeline_masks(module, datamodule.loader("test", batch_size=step), n_pic)
+    recordings = getattr(datamodule, "recordings", None)
+    test_masks, images = test_pipeline_masks(module, datamodule.loader("test", batch_size=step), n_pic,
+                                             None if recordings is None else recordings("test"))
     per_pose = {
         "mask_mse": mask_mse(pred, gt),
         "nn_mask_mse": mask_mse(train_masks[nn_idx].float(), gt),

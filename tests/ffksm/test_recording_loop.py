@@ -10,6 +10,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from selfmodel.data.labelled import LabelledDataModule, write_labelled
+from selfmodel.ffksm import evaluate as ffksm_evaluate
 from selfmodel.ffksm.module import FFKSMModule
 from selfmodel.ffksm.recording_loop import RecordingRounds
 from selfmodel.metrics.mask import mask_iou
@@ -153,3 +154,35 @@ def test_a_robot_file_with_other_joints_than_the_folder_is_refused_in_one_line(t
     two = two_dof_mjcf(tmp_path / "two.xml")
     with pytest.raises(ValueError, match=r"data.robot .*two.xml has 2 joints, .*joints.csv 4: name the robot file"):
         LabelledDataModule(str(folder), robot=str(two), fractions=(0.8, 0.1, 0.1))
+
+
+def test_the_second_protocol_segments_each_test_recording_as_a_whole():
+    """The pipeline's masks of the test frames (``test/mask_mse_vs_pipeline``): a segmenter of recordings gets
+    each recording's frames together and in index order, whatever order the batches come in."""
+
+    class Recorder(nn.Module):
+        segments_recordings = True
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.seen: list[list[int]] = []
+
+        def forward(self, image, reference=None):
+            raise AssertionError("a recording must not be segmented frame by frame")
+
+        def segment_recording(self, images, prior=None, rounds=None):
+            self.seen.append([round(float(v) * 10) for v in images[:, 0, 0, 0]])
+            return (images[:, :1] > 0.25).float()
+
+    class Module:
+        device = torch.device("cpu")
+
+        def __init__(self, segmenter) -> None:
+            self.pipeline = MaskPipeline(segmenter=segmenter)
+
+    frames = (torch.arange(6, dtype=torch.float32) / 10).reshape(6, 1, 1, 1).expand(6, 3, 2, 2).contiguous()
+    batches = [{"image": frames[k : k + 2], "index": torch.arange(k, k + 2)} for k in (4, 0, 2)]
+    rec = Recorder()
+    masks, shown = ffksm_evaluate.test_pipeline_masks(Module(rec), batches, 1, np.array([0, 1, 0, 1, 0, 1]))
+    assert rec.seen == [[0, 2, 4], [1, 3, 5]]
+    assert masks[:, 0, 0, 0].tolist() == [False, False, False, True, True, True] and shown.shape[0] == 1
