@@ -27,6 +27,7 @@ from selfmodel.ffksm import figures
 from selfmodel.ffksm.module import FFKSMModule
 from selfmodel.ffksm.occupancy import OccupancyGrid, ScoringOccupancy
 from selfmodel.ffksm.per_pose import write_examples, write_per_pose
+from selfmodel.ffksm.recording_loop import segment_training_recordings, uses_recordings
 from selfmodel.ffksm.render import alpha_from_density
 from selfmodel.ffksm.tip import chain_tip, field_occupancy
 from selfmodel.metrics.mask import mask_f1, mask_iou, mask_mse
@@ -95,7 +96,8 @@ def training_masks(module: FFKSMModule, datamodule) -> tuple[torch.Tensor, torch
     """The pipeline's masks of every training frame (the nearest-neighbour baseline's masks), like
     :func:`pipeline_masks` over the training split; when the self-model's memo kept all of them (a frozen
     pipeline after a training run that saw every frame of epoch 0), taken from it and the renders without
-    making a single image.
+    making a single image. Training frames in recordings, scored apart from the run that trained on them, get
+    each recording's first-round masks (segmented as a whole, no prior).
 
     Returns:
         q (N, J), pipeline masks (N, 1, H, W) bool, ground-truth masks (N, 1, H, W) bool.
@@ -104,6 +106,11 @@ def training_masks(module: FFKSMModule, datamodule) -> tuple[torch.Tensor, torch
     kept = None if module.train_pipeline else module.train_masks.first(len(q))
     if kept is not None and kept.shape[1:] == gt.shape[1:]:
         return q, kept, gt.bool()
+    if uses_recordings(module, datamodule):  # scored apart from its training: each recording's first-round masks
+        segment_training_recordings(module, datamodule, with_prior=False)
+        kept = module.train_masks.first(len(q))
+        if kept is not None:
+            return q, kept, gt.bool()
     return pipeline_masks(module, datamodule.loader("train", batch_size=256), training_split=True)
 
 

@@ -15,9 +15,9 @@ from selfmodel.ffksm.module import FFKSMModule
 from selfmodel.ffksm.recording_loop import RecordingRounds
 from selfmodel.metrics.mask import mask_iou
 from selfmodel.pipeline import MaskPipeline
+from selfmodel.run.evaluate import evaluate
 from selfmodel.run.train import train
 from selfmodel.segment.color import color_threshold_mask
-from selfmodel.segment.net import SegmenterNet
 from selfmodel.training.lightning_data import TrainingData
 from sim import ArmSimulator
 from sim.camera_file import camera_to_mapping
@@ -108,17 +108,6 @@ def test_rounds_fire_once_each_at_their_share():
         RecordingRounds([0.7, 0.2])
 
 
-def _tiny_recording_segmenter(path) -> str:
-    """A small untrained segmenter of recordings saved as a checkpoint (the loop's code path, cheap)."""
-    torch.manual_seed(0)
-    net = SegmenterNet(pe_bands=0, width=4, depth=2, motion="plate")
-    hparams = {"pe_bands": 0, "motion_cue": False, "motion_input": "diff", "width": 4, "depth": 2,
-               "recording_cue": True}
-    torch.save({"hyper_parameters": hparams, "state_dict": {f"net.{k}": v for k, v in net.state_dict().items()}},
-               path)
-    return str(path)
-
-
 def test_train_py_learns_from_a_recordings_frames_and_joints_never_its_masks(tmp_path):
     """``train.py pipeline=ours_recording data=labelled data.path=REC`` (the documented command, the virtual
     frame decided on the data): the same recording with its masks wiped (and no ``data.robot``) trains the same
@@ -128,16 +117,14 @@ def test_train_py_learns_from_a_recordings_frames_and_joints_never_its_masks(tmp
         out = [sim.render(x) for x in q]
     frames = np.stack([o.rgb for o in out])
     masks = np.stack([o.robot_mask for o in out])
-    ckpt = _tiny_recording_segmenter(tmp_path / "rec.ckpt")
     states, metrics = [], []
+    tiny = [o for o in TINY if not o.startswith(("data.n_", "data.val_subset"))]  # the folder sets the sizes
     for name, kept, robot in (("labelled", masks, ["data.robot=sim/arm.xml"]), ("wiped", np.zeros_like(masks), [])):
         folder = write_labelled(tmp_path / name, frames, kept, q.astype(np.float32), None, [0] * len(q))
         run = tmp_path / f"run_{name}"
-        tiny = [o for o in TINY if not o.startswith(("data.n_", "data.val_subset"))]  # the folder sets the sizes
-        cfg = compose_config(run, tmp_path / "cache", [
-            *tiny, "pipeline=ours_recording", "data=labelled", f"data.path={folder}", f"segment.ckpt_path={ckpt}",
-            "model.module.recording_rounds=[0.5]", *robot])
-        metrics.append(train(cfg))
+        overrides = [*tiny, "pipeline=ours_recording", "data=labelled", f"data.path={folder}",
+                     "model.module.recording_rounds=[0.5]", *robot]  # the shipped segmenter of recordings
+        metrics.append(train(compose_config(run, tmp_path / "cache", overrides)))
         state = torch.load(run / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)["state_dict"]
         states.append({k: v for k, v in state.items() if k.startswith("field.")})
     assert states[0].keys() == states[1].keys() and states[0]
@@ -146,6 +133,12 @@ def test_train_py_learns_from_a_recordings_frames_and_joints_never_its_masks(tmp
     assert 0.0 <= metrics[0]["train/round0_mask_iou"] <= 1.0
     assert 0.0 <= metrics[0]["test/voxel_iou"] <= 1.0 and metrics[0]["test/ee_error_m"] >= 0.0
     assert "test/voxel_iou" not in metrics[1]
+    # scored apart from its training (evaluate.py): the training frames' masks are the recording's first round
+    scored = evaluate(compose_config(tmp_path / "scored", tmp_path / "cache", [
+        *overrides[:-1], f"data.path={tmp_path / 'labelled'}", "data.robot=sim/arm.xml",
+        f"ckpt_path={tmp_path / 'run_labelled' / 'checkpoints' / 'last.ckpt'}"]))
+    assert scored["test/train_mask_iou"] == pytest.approx(metrics[0]["train/round0_mask_iou"], abs=1e-6)
+    assert scored["test/mask_mse"] == pytest.approx(metrics[0]["test/mask_mse"], rel=1e-5)
 
 
 def test_a_robot_file_with_other_joints_than_the_folder_is_refused_in_one_line(tmp_path):
