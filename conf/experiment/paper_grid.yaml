@@ -19,7 +19,7 @@ hydra:
       # the first key varies slowest: every cell is done for all pipelines and backgrounds before the next,
       # the clean and strongest reference levels first, so a sweep cut short still compares the pipelines
       corruption: clean,sp_10,gauss_25,blur_2
-      background: white,clutter,scene
+      background: white,clutter,scene_recording
       pipeline: ffksm,ffksm_denoised,ours
 
 data:

@@ -19,7 +19,7 @@ hydra:
       # in paper_grid's order (corruption slowest), seed added last, so varying fastest: every cell a sweep cut
       # short has finished holds its three seeds
       corruption: clean,sp_10,gauss_25,blur_2,sp_05,gauss_15,blur_1
-      background: white,clutter,scene
+      background: white,clutter,scene_recording
       pipeline: ffksm,ffksm_denoised,ours,ours_no_denoise
       seed: 0,1,2
 

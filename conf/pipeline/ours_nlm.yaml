@@ -4,7 +4,5 @@
 defaults:
   - override /denoise: auto
   - override /denoise/gauss: nlm
-  - override /segment: learned
-segment:
-  ckpt_path: default
+  - override /segment: recording
 pipeline_name: ours_nlm

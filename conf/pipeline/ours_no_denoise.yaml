@@ -3,7 +3,5 @@
 # its own method).
 defaults:
   - override /denoise: none
-  - override /segment: learned
-segment:
-  ckpt_path: default
+  - override /segment: recording
 pipeline_name: ours_no_denoise

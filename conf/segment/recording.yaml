@@ -1,8 +1,10 @@
 # The segmenter of recordings: each recording segmented as a whole, in passes against its background plate
 # (selfmodel/segment/recording.py), with the self-model's silhouettes as prior in the self-model's loop
-# (model.module.recording_rounds). Frames without a recording are segmented alone.
+# (model.module.recording_rounds). Frames without a recording go to the single-frame segmenter (frame_ckpt_path).
 _target_: selfmodel.segment.recording.recording_segmenter
 ckpt_path: default   # "default": the shipped one (python train.py model=segmenter_recording); or your checkpoint
+frame_ckpt_path: default  # frames without a recording: this single-frame segmenter (default: segment=learned's
+                          # shipped one, the same masks); null: the recording network with an empty plate
 passes: 1            # segmentation passes; each pass's masks clean the next pass's plate (2: docs/recordings.md)
 window: 24           # frames a background plate is taken from
 stride: 4            # frames in a row that share one plate

@@ -47,6 +47,8 @@ OPTION_OF_CLASS: dict[str, dict[str, str]] = {
     "data": {"SimDataModule": "sim", "RecordedDataModule": "recorded", "NpzDataModule": "npz",
              "LabelledDataModule": "labelled"},
 }
+# The background options rendered as 3-D scenes (a scene job's camera is an axis of its own).
+SCENE_BACKGROUNDS: tuple[str, ...] = ("scene", "scene_recording")
 # The config key of each corruption's level (paper units: blur sigma in px, sp p, gauss sigma in 0-255).
 LEVEL_KEY: dict[str, str] = {"blur": "sigma", "sp": "p", "gauss": "sigma"}
 
@@ -173,7 +175,7 @@ def job_axes(overrides: dict[str, str], choices: dict, cfg: dict) -> dict[str, A
         return _option_from_config(group, _node(cfg, group))
 
     axes: dict[str, Any] = {g: option(g) for g in ("data", "background", "noise", "denoise", "segment")}
-    axes["camera"] = _scene_camera(overrides, cfg) if axes["background"] == "scene" else None
+    axes["camera"] = _scene_camera(overrides, cfg) if axes["background"] in SCENE_BACKGROUNDS else None
     noise = axes["noise"]
     if noise == "none":
         axes["level"] = 0.0

@@ -73,8 +73,9 @@ def segmenter_net_from(ckpt: dict, where: str) -> SegmenterNet:
     return net.eval()
 
 
-def load_segmenter_net(ckpt_path: str | os.PathLike) -> SegmenterNet:
-    """The :class:`SegmenterNet` of the segmenter checkpoint at ``ckpt_path``, weights loaded, in eval mode.
+def load_segmenter_net(ckpt_path: str | os.PathLike, key: str = "segment.ckpt_path") -> SegmenterNet:
+    """The :class:`SegmenterNet` of the segmenter checkpoint at ``ckpt_path``, weights loaded, in eval mode
+    (``key``: the setting that named it, for the error messages).
 
     Raises:
         FileNotFoundError: no file at ``ckpt_path``.
@@ -83,15 +84,15 @@ def load_segmenter_net(ckpt_path: str | os.PathLike) -> SegmenterNet:
     path = resolve_checkpoint(ckpt_path)
     if not path.is_file():
         raise FileNotFoundError(
-            f"segment.ckpt_path {path} does not exist (train one: python train.py model=segmenter)"
+            f"{key} {path} does not exist (train one: python train.py model=segmenter)"
         )
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as err:  # noqa: BLE001 - any unpickling failure means the same to the user
         raise ValueError(
-            f"segment.ckpt_path {path} is not a readable checkpoint ({type(err).__name__})"
+            f"{key} {path} is not a readable checkpoint ({type(err).__name__})"
         ) from err
-    return segmenter_net_from(ckpt, f"segment.ckpt_path {path}")
+    return segmenter_net_from(ckpt, f"{key} {path}")
 
 
 class TrainedSegmenter(nn.Module):
@@ -131,10 +132,11 @@ class LearnedSegmenter(TrainedSegmenter):
 
     Args:
         ckpt_path: checkpoint written by ``python train.py model=segmenter`` (``default``: the shipped one).
+        key: the setting that named it (error messages name it).
     """
 
-    def __init__(self, ckpt_path: str | os.PathLike) -> None:
-        super().__init__(load_segmenter_net(ckpt_path))
+    def __init__(self, ckpt_path: str | os.PathLike, key: str = "segment.ckpt_path") -> None:
+        super().__init__(load_segmenter_net(ckpt_path, key))
         self.ckpt_path = str(ckpt_path)
 
 

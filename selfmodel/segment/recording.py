@@ -12,8 +12,10 @@ stays while the arm moves. :class:`RecordingSegmenter` segments the frames of on
    first masks): every pass also reads the prior.
 
 The network is a :class:`~selfmodel.segment.net.SegmenterNet` trained with the recording cue
-(``model=segmenter_recording``), in inference form. A single frame (no recording) gets an empty plate with
-support 0 and falls back on the frame alone.
+(``model=segmenter_recording``), in inference form. Frames without a recording (single images, data that is
+not in recordings) go to ``frames``, the single-frame segmenter (``segment=learned``'s shipped one by default:
+the same masks as ``segment=learned``), or, with ``frames`` None, through the recording network with an empty
+plate of support 0.
 
 Example:
     >>> from selfmodel.segment.net import SegmenterNet
@@ -30,7 +32,7 @@ from torch import nn
 
 from selfmodel.background.plate import background_plate
 from selfmodel.segment.inference import InferenceSegmenterNet
-from selfmodel.segment.learned import DEFAULT_CHECKPOINT, load_segmenter_net
+from selfmodel.segment.learned import DEFAULT_CHECKPOINT, LearnedSegmenter, load_segmenter_net
 from selfmodel.segment.net import SegmenterNet, logits_to_mask
 
 #: the shipped recording-cue segmenter (``segment=recording``'s ``ckpt_path: default``)
@@ -46,13 +48,15 @@ class RecordingSegmenter(nn.Module):
         window: frames each background plate is taken from; stride: frames in a row that share one plate.
         exclusion_px: a pass's masks are dilated by this before they are left out of the next plate.
         chunk: frames per network call.
+        frames: the segmenter of frames without a recording (``forward(image) -> (B, 1, H, W)``), or None.
     """
 
     default_passes = 1
 
     def __init__(self, net: SegmenterNet, passes: int = default_passes, window: int = 24, stride: int = 4,
-                 exclusion_px: int = 3, chunk: int | None = 16) -> None:
+                 exclusion_px: int = 3, chunk: int | None = 16, frames: nn.Module | None = None) -> None:
         super().__init__()
+        self.frames = frames
         if net.motion != "plate":
             raise ValueError(f"a recording segmenter needs a network trained with the recording cue, this one has "
                              f"motion={net.motion!r}")
@@ -69,7 +73,10 @@ class RecordingSegmenter(nn.Module):
 
     @torch.no_grad()
     def forward(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
-        """Masks (B, 1, H, W) of single frames (B, 3, H, W): no recording, an empty plate."""
+        """Masks (B, 1, H, W) of single frames (B, 3, H, W), no recording: ``frames``' masks, else the recording
+        network's with an empty plate."""
+        if self.frames is not None:
+            return self.frames(image)
         b, _, h, w = image.shape
         return logits_to_mask(self.net(image, image.new_zeros(b, 4, h, w)))
 
@@ -86,7 +93,7 @@ class RecordingSegmenter(nn.Module):
         if images.ndim != 4 or images.shape[1] != 3:
             raise ValueError(f"a recording must be (N, 3, H, W), got {tuple(images.shape)}")
         if len(images) < 2:
-            return self(images)
+            return self(images)  # one frame is no recording
         exclude = None
         masks = None
         for _ in range(self.passes):
@@ -118,11 +125,15 @@ def plate_threshold(images: torch.Tensor, threshold: float = 0.12, window: int =
 
 
 def recording_segmenter(ckpt_path: str = "default", passes: int = RecordingSegmenter.default_passes,
-                        window: int = 24, stride: int = 4, exclusion_px: int = 3) -> RecordingSegmenter:
+                        window: int = 24, stride: int = 4, exclusion_px: int = 3,
+                        frame_ckpt_path: str | None = "default") -> RecordingSegmenter:
     """``segment=recording``: the recording-cue network of ``ckpt_path`` (``default``: the shipped one, trained
-    by ``python train.py model=segmenter_recording``) as a :class:`RecordingSegmenter`."""
+    by ``python train.py model=segmenter_recording``) as a :class:`RecordingSegmenter`; frames without a
+    recording go to the single-frame segmenter of ``frame_ckpt_path`` (``default``: ``segment=learned``'s
+    shipped one; None: the recording network with an empty plate)."""
     path = DEFAULT_RECORDING_CHECKPOINT if str(ckpt_path) == "default" else ckpt_path
-    return RecordingSegmenter(load_segmenter_net(path), passes, window, stride, exclusion_px)
+    frames = None if frame_ckpt_path is None else LearnedSegmenter(frame_ckpt_path, "segment.frame_ckpt_path")
+    return RecordingSegmenter(load_segmenter_net(path), passes, window, stride, exclusion_px, frames=frames)
 
 
 __all__ = ["DEFAULT_RECORDING_CHECKPOINT", "RecordingSegmenter", "plate_threshold", "recording_segmenter"]

@@ -126,6 +126,6 @@ def test_pipeline_ours_routes_gaussian_noise_to_the_iftsvm_guided_nlm(tmp_path):
         assert torch.allclose(out, IFTSVMGuidedNLM()(y, det.level), atol=1e-6)
     assert not torch.allclose(out, NLM(search_size=7)(y, det.level), atol=1e-3)
     no_filter = compose_config(tmp_path, tmp_path, ["pipeline=ours_no_denoise"])
-    assert isinstance(instantiate(no_filter.denoise), Identity) and no_filter.segment.ckpt_path == "default"
+    assert isinstance(instantiate(no_filter.denoise), Identity) and no_filter.segment.frame_ckpt_path == "default"
     with pytest.raises(Exception, match=r"pick one with denoise/gauss=nlm\|nlm_iftsvm, got 'nlm'"):
         instantiate(compose_config(tmp_path, tmp_path, ["denoise=auto", "denoise.gauss=nlm"]).denoise)

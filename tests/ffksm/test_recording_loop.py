@@ -109,7 +109,7 @@ def test_rounds_fire_once_each_at_their_share():
 
 
 def test_train_py_learns_from_a_recordings_frames_and_joints_never_its_masks(tmp_path):
-    """``train.py pipeline=ours_recording data=labelled data.path=REC`` (the documented command, the virtual
+    """``train.py pipeline=ours data=labelled data.path=REC`` (the documented command, the virtual
     frame decided on the data): the same recording with its masks wiped (and no ``data.robot``) trains the same
     self-model bit for bit; the masks it has score the run, and ``data.robot`` adds the 3-D scores."""
     with ArmSimulator(resolution=32) as sim:
@@ -122,7 +122,7 @@ def test_train_py_learns_from_a_recordings_frames_and_joints_never_its_masks(tmp
     for name, kept, robot in (("labelled", masks, ["data.robot=sim/arm.xml"]), ("wiped", np.zeros_like(masks), [])):
         folder = write_labelled(tmp_path / name, frames, kept, q.astype(np.float32), None, [0] * len(q))
         run = tmp_path / f"run_{name}"
-        overrides = [*tiny, "pipeline=ours_recording", "data=labelled", f"data.path={folder}",
+        overrides = [*tiny, "pipeline=ours", "data=labelled", f"data.path={folder}",
                      "model.module.recording_rounds=[0.5]", *robot]  # the shipped segmenter of recordings
         metrics.append(train(compose_config(run, tmp_path / "cache", overrides)))
         state = torch.load(run / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)["state_dict"]

@@ -21,6 +21,8 @@ BACKGROUND = {
     "white": {"_target_": "selfmodel.background.composited.WhiteBackground", "value": 1.0},
     "clutter": {"_target_": "selfmodel.background.composited.ProceduralBackground", "families": "mixed"},
     "scene": {"_target_": "selfmodel.background.scene.SceneBackground", "families": "mixed", "camera_jitter": "none"},
+    "scene_recording": {"_target_": "selfmodel.background.scene.SceneBackground", "families": "mixed",
+                        "camera_jitter": "none", "recording_frames": 2000, "shared_scene": True},
 }
 DENOISE = {"none": "selfmodel.denoise.Identity", "auto": "selfmodel.denoise.detect.AutoDenoiser",
            "median": "selfmodel.denoise.Median"}

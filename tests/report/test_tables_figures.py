@@ -129,6 +129,16 @@ def test_figures_skip_what_is_missing(tmp_path):
     assert heights == {"colour threshold": [0.31, 0.16, 0.19], "learned": [0.81, 0.67, 0.69]}
 
 
+def test_a_one_scene_recording_is_its_own_background_with_a_camera(tmp_path):
+    for name, background in (("w", "white"), ("s", "scene"), ("r", "scene_recording")):
+        write_job(tmp_path / name, background=background, camera=None if background == "white" else "none",
+                  noise="none", pipeline="ours", extra_overrides=(f"background={background}",),
+                  metrics=ffksm_metrics(0.005))
+    df = gather(tmp_path).set_index("job")
+    assert df["background"].to_dict() == {"r": "scene_recording", "s": "scene", "w": "white"}
+    assert df.loc["r", "camera"] == "none" and df.loc["s", "camera"] == "none" and pd.isna(df.loc["w", "camera"])
+
+
 def test_scene_jobs_are_kept_apart_by_their_camera(tmp_path):
     # ours on the white wall and in scenes with the configured camera and with one fixed camera: the two scene
     # settings are two rows, each its own clean reference; a white+scene sweep of one setting shows no column.

@@ -47,6 +47,7 @@ UNSEEN = [
     (["background=clutter", "background.families=moon"], r"^background.families"),
     (["background=images", "background.dir=/nonexistent/photos"], r"/nonexistent/photos"),
     (["segment=learned", "segment.ckpt_path=/nonexistent.ckpt"], r"^segment.ckpt_path"),
+    (["pipeline=ours", "segment.frame_ckpt_path=/nonexistent.ckpt"], r"^segment.frame_ckpt_path /nonexistent.ckpt"),
     (["model=segmenter", "model.module.depth=9"], r"^model.module.depth must be an integer in \[1, 4\], got 9$"),
     (["model=segmenter", "model.module.motion_input=sum"], r"^model.module.motion_input must be one of diff"),
     (["model=segmenter", "+model.module.dropout=0.1"], r"^model.module.dropout is not a setting of SegmenterModule"),

@@ -4,15 +4,18 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 import torch
 
 from selfmodel.background.plate import background_plate
 from selfmodel.metrics.mask import mask_iou
+from selfmodel.segment.learned import LearnedSegmenter
 from selfmodel.segment.module import SegmenterModule
 from selfmodel.segment.net import SegmenterNet, plate_features
 from selfmodel.segment.prior import perturbed_prior
 from selfmodel.segment.recording import RecordingSegmenter, recording_segmenter
+from sim import ArmSimulator
 
 SIZE = 24
 
@@ -140,3 +143,15 @@ def test_the_shipped_recording_segmenter_loads_and_finds_a_moving_dark_arm_on_a_
     masks = seg.segment_recording(frames)
     assert masks.shape == truth.shape
     assert mask_iou(masks, truth) > 0.5
+
+
+def test_frames_without_a_recording_get_the_single_frame_segmenters_masks_exactly():
+    """segment=recording on single images (white wall, clutter): segment=learned's shipped masks, bit for bit;
+    with frame_ckpt_path=None the recording network reads an empty plate instead."""
+    with ArmSimulator(resolution=48) as sim:
+        frames = torch.from_numpy(np.stack([sim.render(q).rgb for q in sim.sample_valid_poses(4, 3)]))
+    images = frames.permute(0, 3, 1, 2).float() / 255
+    learned = LearnedSegmenter("default")(images)
+    assert torch.equal(recording_segmenter()(images), learned)
+    alone = recording_segmenter(frame_ckpt_path=None)
+    assert alone.frames is None and not torch.equal(alone(images), learned)
