@@ -36,7 +36,8 @@ data:
   progress: false
 trainer:
   max_steps: 300           # the whole quick grid within 30 minutes on 2 cores (docs/study.md)
-  max_time: "00:00:04:00"  # a cap only: at one thread a step takes ~0.2 s here, so max_steps ends the run
+  max_time: "00:00:08:00"  # a cap only: max_steps ends the run (a step ~0.2 s at one thread; ours in a scene
+                           # recording also re-segments its 2,000 frames twice, ~100 s each)
   val_check_interval: 150
   enable_progress_bar: false  # parallel jobs write logs, not terminals
 model:
