@@ -6,7 +6,7 @@ detect:
   n_calibration: 512          # intact held-out frames that set the threshold (64: ~1.4 % false alarms, docs/tasks.md)
   n_intact: 32                # intact stream before the switch (false alarms are counted here)
   n_damaged: 32               # damaged stream after the switch
-  k: 4.0                      # threshold = mean + k * std of the calibration window means (3: ~0.1 % false alarms)
+  k: 4.0                      # threshold = mean + k * std of the calibration window means (3: 0.1 % false alarms, docs/tasks.md)
   window: 4                   # frames averaged per decision
   metric: mse                 # mse | iou (1 - IoU: does not shrink when damage removes robot pixels)
 recover:
