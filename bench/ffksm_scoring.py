@@ -47,8 +47,8 @@ from selfmodel.ffksm.evaluate import (  # noqa: E402
     evaluate_morphology,
     nearest_pose_indices,
     pipeline_masks,
-    reference_poses,
 )
+from selfmodel.ffksm.occupancy import reference_poses  # noqa: E402
 from selfmodel.metrics.mask import mask_mse  # noqa: E402
 from selfmodel.training.checkpoints import load_checkpoint  # noqa: E402
 

@@ -41,9 +41,9 @@ from selfmodel.ffksm.evaluate import (  # noqa: E402
     evaluate_morphology,
     nearest_pose_indices,
     pipeline_masks,
-    reference_poses,
     scoring_occupancy,
 )
+from selfmodel.ffksm.occupancy import reference_poses  # noqa: E402
 from selfmodel.metrics.mask import mask_mse  # noqa: E402
 from selfmodel.training.lightning_data import TrainingData  # noqa: E402
 

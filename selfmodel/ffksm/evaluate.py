@@ -25,7 +25,7 @@ from rich.progress import track
 from selfmodel.base.checks import dataclass_settings
 from selfmodel.ffksm import figures
 from selfmodel.ffksm.module import FFKSMModule
-from selfmodel.ffksm.occupancy import OccupancyGrid, ScoringOccupancy
+from selfmodel.ffksm.occupancy import OccupancyGrid, ScoringOccupancy, reference_poses
 from selfmodel.ffksm.per_pose import write_examples, write_per_pose
 from selfmodel.ffksm.recording_loop import segment_training_recordings, uses_recordings
 from selfmodel.ffksm.render import alpha_from_density
@@ -112,21 +112,6 @@ def training_masks(module: FFKSMModule, datamodule) -> tuple[torch.Tensor, torch
         if kept is not None:
             return q, kept, gt.bool()
     return pipeline_masks(module, datamodule.loader("train", batch_size=256), training_split=True)
-
-
-def reference_poses(q: torch.Tensor, n: int) -> torch.Tensor:
-    """``n`` poses spread evenly through ``q`` (N, J) (all of them when N <= n): the poses an occupancy grid
-    of the field is made at (:func:`selfmodel.ffksm.occupancy.occupancy_grid`).
-
-    Example:
-        >>> reference_poses(torch.arange(10.0)[:, None], 3)[:, 0].tolist()
-        [0.0, 4.0, 9.0]
-    """
-    if n < 1:
-        raise ValueError(f"model.module.occupancy.scoring.poses must be >= 1, got {n}")
-    if len(q) <= n:
-        return q
-    return q[torch.linspace(0, len(q) - 1, n).round().long()]
 
 
 def nearest_pose_indices(train_q: torch.Tensor, test_q: torch.Tensor) -> torch.Tensor:

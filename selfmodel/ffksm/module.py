@@ -12,7 +12,7 @@ from selfmodel.ffksm.convention import check_convention
 from selfmodel.ffksm.field import FFKSMField
 from selfmodel.ffksm.images import render_silhouettes
 from selfmodel.ffksm.memo import MaskMemo
-from selfmodel.ffksm.occupancy import Occupancy, OccupancyGrid, occupancy_grid
+from selfmodel.ffksm.occupancy import Occupancy, OccupancyGrid, occupancy_grid, reference_poses
 from selfmodel.ffksm.recording_loop import RecordingRounds, segment_training_recordings, uses_recordings
 from selfmodel.ffksm.render import SilhouetteRenderer
 from selfmodel.ffksm.samplers import SphereSampler, sample_pixels
@@ -258,6 +258,20 @@ class FFKSMModule(L.LightningModule):
         return render_silhouettes(render, q, self.cam.height, self.cam.width,
                                   hp.render_chunk_points // self.sampler.num_samples, use_c2f,
                                   hp.coarse_threshold, hp.coarse_dilation)
+
+    @torch.no_grad()
+    def silhouettes_of_poses(self, q: torch.Tensor, chunk: int = 64) -> torch.Tensor:
+        """Silhouettes (N, 1, H, W) in [0, 1] for many poses ``q`` (N, n_joints), e.g. a recording's joint angles
+        for the recording loop's prior: rendered ``chunk`` at a time, skipping empty space with one occupancy grid
+        of the field made at poses spread through ``q`` (``model.module.occupancy.scoring``, as scoring does;
+        every sample when it is disabled)."""
+        grid = self.occupancy.scoring
+        occupancy = None
+        if grid.enabled and len(q):
+            occupancy = self.occupancy_grid(reference_poses(q, grid.poses), grid.resolution, grid.threshold,
+                                            grid.dilation)
+        parts = [self.render_images(q[s : s + chunk], occupancy=occupancy) for s in range(0, len(q), chunk)]
+        return torch.cat(parts).clamp(0, 1) if parts else q.new_zeros(0, 1, self.cam.height, self.cam.width)
 
     @torch.no_grad()
     def occupancy_grid(

@@ -158,6 +158,21 @@ class OccupancyGrid(nn.Module):
 
 
 @torch.no_grad()
+def reference_poses(q: torch.Tensor, n: int) -> torch.Tensor:
+    """``n`` poses spread evenly through ``q`` (N, J) (all of them when N <= n): the poses an occupancy grid
+    of the field is made at (:func:`selfmodel.ffksm.occupancy.occupancy_grid`).
+
+    Example:
+        >>> reference_poses(torch.arange(10.0)[:, None], 3)[:, 0].tolist()
+        [0.0, 4.0, 9.0]
+    """
+    if n < 1:
+        raise ValueError(f"model.module.occupancy.scoring.poses must be >= 1, got {n}")
+    if len(q) <= n:
+        return q
+    return q[torch.linspace(0, len(q) - 1, n).round().long()]
+
+
 def occupancy_grid(
     field: nn.Module,
     q_ref: torch.Tensor,

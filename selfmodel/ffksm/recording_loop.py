@@ -67,7 +67,7 @@ def segment_training_recordings(module, datamodule, with_prior: bool) -> float |
     try:
         for r in torch.unique(ids_t).tolist():
             idx = torch.nonzero(ids_t == r).flatten()
-            prior = module.render_images(q[idx].to(module.device)).cpu().clamp(0, 1) if with_prior else None
+            prior = module.silhouettes_of_poses(q[idx].to(module.device)).cpu() if with_prior else None
             masks[idx] = module.pipeline.segment_recording(images[idx].to(module.device), prior=prior).cpu()
     finally:
         module.train(was_training)

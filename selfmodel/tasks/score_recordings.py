@@ -93,7 +93,7 @@ def score_recordings(cfg: DictConfig) -> dict[str, float]:
             for k, iou in enumerate(model.round_ious):
                 rows.append({"recording": r, "stage": f"training_round{k}", "iou": iou, "f1": None,
                              "frames": len(model.train_masks)})
-            prior = model.render_images(torch.from_numpy(labelled.q[idx.numpy()])).clamp(0, 1)
+            prior = model.silhouettes_of_poses(torch.from_numpy(labelled.q[idx.numpy()]))
             masks = pipeline.segment_recording(images[idx], prior=prior)
             stages["final"] = masks
         final[idx] = masks

@@ -6,9 +6,9 @@ import pytest
 import torch
 from torch import nn
 
-from selfmodel.ffksm.evaluate import predicted_occupancy, reference_poses
+from selfmodel.ffksm.evaluate import predicted_occupancy
 from selfmodel.ffksm.field import FFKSMField, rotate_into_virtual_frame, rotate_out_of_virtual_frame
-from selfmodel.ffksm.occupancy import OccupancyGrid, cell_centres, dilate_grid, occupancy_grid
+from selfmodel.ffksm.occupancy import OccupancyGrid, cell_centres, dilate_grid, occupancy_grid, reference_poses
 from selfmodel.ffksm.samplers import sample_pixels
 from selfmodel.ffksm.static import StaticParts
 from selfmodel.metrics.shape import voxel_grid
@@ -187,3 +187,29 @@ def test_flat_field_without_gradient_equals_the_flat_field_with_it(injection):
     torch.testing.assert_close(v0, v1.detach(), rtol=0, atol=1e-6)
     with torch.no_grad(), pytest.raises(ValueError, match="sorted"):
         field.forward_points(pts, pose.flip(0), q)
+
+
+def test_silhouettes_of_many_poses_skip_empty_space_with_one_grid(tiny_datamodule):
+    """The recording loop's prior: the ball field's silhouettes for many poses, chunk by chunk with one scoring
+    grid made from them, equal the coarse-to-fine render of every pose at a fraction of its points; with
+    scoring's grid disabled, every sample is evaluated."""
+    dm = tiny_datamodule
+    q = torch.from_numpy(dm.renders["test"].q[:5])
+    m = small_ffksm(dm)
+    m.field = BallField()
+    reference = m.render_images(q).clamp(0, 1)
+    asked = m.field.points
+    m.field.points = 0
+    many = m.silhouettes_of_poses(q, chunk=2)
+    assert many.shape == reference.shape and float(reference.max()) > 0.9
+    assert (many - reference).abs().max() < 1e-6
+    rendered = m.field.points
+    m.field.points = 0
+    sc = m.occupancy.scoring
+    m.occupancy_grid(reference_poses(q, sc.poses), sc.resolution, sc.threshold, sc.dilation)
+    skipped = rendered - m.field.points  # the renders' points, without the grid's own
+    assert skipped < 0.2 * asked
+    off = small_ffksm(dm, occupancy=dict(scoring=dict(enabled=False)))
+    off.field = BallField()
+    assert (off.silhouettes_of_poses(q, chunk=2) - reference).abs().max() < 1e-6
+    assert off.field.points > 4 * skipped  # every sample of every pose
