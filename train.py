@@ -10,7 +10,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from selfmodel.run.cli import preflight, run_entry
+from selfmodel.run.cli import run_entry, start_entry_point
 from selfmodel.run.train import train
 
 
@@ -21,5 +21,5 @@ def main(cfg: DictConfig) -> float | None:
 
 
 if __name__ == "__main__":
-    preflight("config")  # a bad override: one line and exit 2, before Hydra's own report
+    start_entry_point("config")  # a bad override: one line and exit 2, before Hydra's own report
     main()

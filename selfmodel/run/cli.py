@@ -9,13 +9,14 @@ does nothing and exits 0 (:func:`selfmodel.run.common.run_folder`).
 In a sweep (Hydra multirun) a job that fails writes ``error.json`` into its folder and the sweep goes on; a job
 whose folder already holds ``metrics.json`` for the same resolved config is skipped, so re-running a sweep with
 the same ``hydra.sweep.dir`` fills in only what is missing. A job stopped by a signal stops the whole sweep when
-its jobs run in this process (the basic launcher: the signal was for the process); in a launcher's worker, the
-sweep goes on and counts it as failed.
+its jobs run in this process (the basic launcher, joblib with one job: the signal was for the process); in a
+launcher's worker, the sweep goes on and counts it as failed.
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
 import signal
 import sys
 import traceback
@@ -29,7 +30,7 @@ from rich.table import Table
 
 from selfmodel.base.atomic import atomic_write_json
 from selfmodel.base.errors import USER_ERRORS, TrainingInterrupted, user_error, user_message
-from selfmodel.config.preflight import preflight  # noqa: F401 - the entry points' check, re-exported
+from selfmodel.config.preflight import preflight
 from selfmodel.run.folder import FolderInUseError, holds_results, same_run, write_hydra_record
 from selfmodel.run.sweep_status import record_failure
 from selfmodel.run.terminal import configure_run_output
@@ -76,8 +77,24 @@ class RunEndedEarlyError(RuntimeError):
     """The run ended before it finished without saying why (a ``SystemExit`` with no error code inside it)."""
 
 
+#: the entry point's process id, set before Hydra starts: a sweep job compares it with its own process
+LAUNCHER_PID_ENV = "SELFMODEL_LAUNCHER_PID"
+
+
+def start_entry_point(config_name: str) -> None:
+    """What the entry points do before Hydra starts: check the overrides (a bad one: one line and exit 2, before
+    Hydra's own report) and mark this process as the launcher, so that a sweep job can tell whether it runs in
+    it (the basic launcher, or joblib with one job) or in a worker (:func:`_jobs_in_this_process`)."""
+    preflight(config_name)
+    os.environ[LAUNCHER_PID_ENV] = str(os.getpid())
+
+
 def _jobs_in_this_process() -> bool:
-    """Whether the sweep's jobs run one after another in this process (Hydra's basic launcher)."""
+    """Whether the sweep's jobs run one after another in the launcher's own process: the process the entry
+    point marked (:func:`start_entry_point`), else Hydra's basic launcher."""
+    marked = os.environ.get(LAUNCHER_PID_ENV)
+    if marked is not None:
+        return marked == str(os.getpid())
     try:
         choices = HydraConfig.get().runtime.choices
     except ValueError:

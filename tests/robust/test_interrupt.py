@@ -105,14 +105,18 @@ def test_a_sigtermed_run_exits_143_with_one_line_and_the_same_command_resumes(tm
     assert (run / "metrics.json").is_file() and _train_rows(run) == _train_rows(whole[0])
 
 
-def test_a_sweep_with_a_sigtermed_job_exits_non_zero_and_its_rerun_finishes(tmp_path):
+@pytest.mark.parametrize("launcher", [[], ["hydra/launcher=joblib", "hydra.launcher.n_jobs=1"]],
+                         ids=["basic", "joblib_one_job"])
+def test_a_sweep_with_a_sigtermed_job_exits_non_zero_and_its_rerun_finishes(tmp_path, launcher):
+    """Jobs that run in the launcher's own process: the signal was for the sweep, so no further job starts."""
     sweep = tmp_path / "sweep"
     args = ["-m", *SMALL, "logger=csv", f"paths.cache_dir={tmp_path / 'cache'}", f"hydra.sweep.dir={sweep}",
-            "noise=sp", "noise.p=0.05,0.1", callback("stop", "SignalAt", signum="SIGTERM", step=2,
-                                                     once=tmp_path / "sent")]
+            *launcher, "noise=sp", "noise.p=0.05,0.1",
+            callback("stop", "SignalAt", signum="SIGTERM", step=2, once=tmp_path / "sent")]
     first = _cli(tmp_path, *args)
     assert first.returncode == 143, first.stderr[-3000:]
     assert "stopped by SIGTERM" in first.stderr.strip().splitlines()[-1]
+    assert "the sweep goes on" not in first.stderr and not list(sweep.glob("*/metrics.json"))
     second = _cli(tmp_path, *args)
     assert second.returncode == 0, second.stderr[-3000:]
     jobs = sorted(p.parent for p in sweep.glob("*/metrics.json"))
