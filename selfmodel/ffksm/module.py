@@ -128,7 +128,9 @@ class FFKSMModule(L.LightningModule):
         self._generator: torch.Generator | None = None
         self._low_steps = 0
         self.train_masks = MaskMemo()  # the pipeline's masks of training frames (not in checkpoints)
-        self._train_grid: OccupancyGrid | None = None  # remade from the field while training (not in checkpoints)
+        # remade from the field while training: held in a dict, outside the module tree, so that it is never
+        # saved (a resumed run has none until its next step makes one)
+        self._grid_holder: dict[str, OccupancyGrid] = {}
         self._recent_q: torch.Tensor | None = None
 
     # -- helpers -------------------------------------------------------------------------------------------
@@ -284,6 +286,14 @@ class FFKSMModule(L.LightningModule):
                               visibility=self.renderer.mode != "nerf")
 
     # -- training ------------------------------------------------------------------------------------------
+    #: state a checkpoint may hold that the module never restores (a training grid saved inside the checkpoint)
+    TRANSIENT_STATE = ("_train_grid.",)
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        state = checkpoint.get("state_dict", {})
+        for key in [k for k in state if k.startswith(self.TRANSIENT_STATE)]:
+            del state[key]
+
     def on_fit_start(self) -> None:
         self.train_masks.clear()  # its masks are by index: a new fit may be on other frames
         if self._trainer is not None and getattr(self.trainer, "datamodule", None) is not None:
@@ -406,14 +416,16 @@ class FFKSMModule(L.LightningModule):
         self._recent_q = recent[: cfg.poses]
         if step < cfg.start:
             return None
-        if self._train_grid is None or (step - cfg.start) % cfg.every == 0:
-            self._train_grid = self.occupancy_grid(self._recent_q, cfg.resolution, cfg.threshold, cfg.dilation)
-            self.log("train/occupied_cells", self._train_grid.fraction, batch_size=len(q))
+        grid = self._grid_holder.get("training")
+        if grid is None or (step - cfg.start) % cfg.every == 0:
+            grid = self._grid_holder["training"] = self.occupancy_grid(self._recent_q, cfg.resolution, cfg.threshold,
+                                                                     cfg.dilation)
+            self.log("train/occupied_cells", grid.fraction, batch_size=len(q))
         # A field dense nowhere (collapsed, or not grown yet) gives an empty grid; without keep_robot_rays it would
         # skip every sample, robot rays too, so that nothing could ever grow: then every sample is evaluated.
-        if self._train_grid.fraction == 0 and not cfg.keep_robot_rays:
+        if grid.fraction == 0 and not cfg.keep_robot_rays:
             return None
-        return self._train_grid
+        return grid
 
     def _guard_collapse(
         self, pred: torch.Tensor, target: torch.Tensor, q: torch.Tensor, idx: torch.Tensor

@@ -190,7 +190,8 @@ def hparam_mismatch_message(path, saved: dict, configured: dict, keys: Iterable[
 def check_resumable(module: nn.Module, ckpt: dict, path) -> None:
     """Refuse, in one line, a checkpoint whose weights do not fit ``module`` (another width, depth, ...)."""
     ours = module.state_dict()
-    theirs = ckpt.get("state_dict", {})
+    transient = tuple(getattr(module, "TRANSIENT_STATE", ()))  # saved, never restored (the module drops it)
+    theirs = {k: v for k, v in ckpt.get("state_dict", {}).items() if not (transient and k.startswith(transient))}
     # an empty buffer is a placeholder whose size is known only once filled (the self-model's static pixels,
     # selfmodel.ffksm.static), so it takes whatever size the checkpoint holds
     fits = set(ours) == set(theirs) and all(ours[k].shape == theirs[k].shape or ours[k].numel() == 0 for k in ours)

@@ -1,5 +1,6 @@
 """Empty-space skipping: the occupancy grid of a field, and renders that skip its empty cells."""
 
+import csv
 from types import SimpleNamespace
 
 import pytest
@@ -8,11 +9,14 @@ from torch import nn
 
 from selfmodel.ffksm.evaluate import predicted_occupancy
 from selfmodel.ffksm.field import FFKSMField, rotate_into_virtual_frame, rotate_out_of_virtual_frame
+from selfmodel.ffksm.module import FFKSMModule
 from selfmodel.ffksm.occupancy import OccupancyGrid, cell_centres, dilate_grid, occupancy_grid, reference_poses
 from selfmodel.ffksm.samplers import sample_pixels
 from selfmodel.ffksm.static import StaticParts
 from selfmodel.metrics.shape import voxel_grid
 from selfmodel.run.config_check import ConfigError, check_config
+from selfmodel.run.train import train
+from selfmodel.training.checkpoints import check_resumable
 from tests.helpers import TINY, compose_config, small_ffksm
 
 
@@ -213,3 +217,24 @@ def test_silhouettes_of_many_poses_skip_empty_space_with_one_grid(tiny_datamodul
     off.field = BallField()
     assert (off.silhouettes_of_poses(q, chunk=2) - reference).abs().max() < 1e-6
     assert off.field.points > 4 * skipped  # every sample of every pose
+
+
+def test_the_training_grid_is_never_saved_and_a_saved_one_is_dropped_on_resume(tmp_path):
+    """The grid remade while training is not in the checkpoint; a checkpoint that holds one still resumes."""
+    out = tmp_path / "run"
+    cfg = compose_config(out, tmp_path / "cache", [*TINY, "model.module.occupancy.start=2",
+                                                   "model.module.occupancy.every=2"])
+    train(cfg)
+    ckpt = torch.load(out / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
+    assert not [k for k in ckpt["state_dict"] if "grid" in k]
+    with open(out / "csv" / "metrics.csv", newline="") as f:
+        assert any(row.get("train/occupied_cells") for row in csv.DictReader(f))  # a grid was made and used
+    hp = {k: v for k, v in ckpt["hyper_parameters"].items() if k != "pipeline"}
+    module = FFKSMModule(**hp)
+    ckpt["state_dict"]["_train_grid.occupied"] = torch.ones(24, 24, 24, dtype=torch.bool)
+    check_resumable(module, ckpt, "last.ckpt")
+    module.on_load_checkpoint(ckpt)
+    module.load_state_dict(ckpt["state_dict"])
+    ckpt["state_dict"]["field.extra"] = torch.zeros(3)
+    with pytest.raises(ValueError, match="another network"):
+        check_resumable(module, ckpt, "last.ckpt")
