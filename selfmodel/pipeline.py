@@ -56,6 +56,17 @@ class MaskPipeline(nn.Module):
             return self.segmenter.segment_recording(den.clamp(0, 1), prior=prior, rounds=rounds)
         return torch.cat([self.segmenter(den[i : i + chunk]) for i in range(0, len(den), chunk)])
 
+    @torch.no_grad()
+    def segment_recordings(self, images: torch.Tensor, recording: torch.Tensor, prior=None) -> torch.Tensor:
+        """Masks (N, 1, H, W) of frames (N, 3, H, W) from several recordings, each recording (``recording``: (N,)
+        ids, its frames in time order) segmented as a whole by :meth:`segment_recording`. ``prior``: None, or
+        ``prior(rows) -> (len(rows), 1, H, W)``, the prior silhouettes of the frames at ``rows``."""
+        masks = torch.zeros(len(images), 1, *images.shape[2:])
+        for r in torch.unique(recording).tolist():
+            rows = torch.nonzero(recording == r).flatten()
+            masks[rows] = self.segment_recording(images[rows], prior=None if prior is None else prior(rows)).cpu()
+        return masks
+
     def forward(self, image: torch.Tensor, reference: torch.Tensor | None = None) -> torch.Tensor:
         if not all_finite(image):
             raise ValueError("input images contain NaN or infinite values; expected finite values in [0, 1]")

@@ -435,7 +435,7 @@ class LabelledDataModule(SimDataModule):
         """(N, 3) the robot's end-effector at each pose with ``data.robot``, else NaN (not known)."""
         if not self.scored_robot:
             return np.full((len(q), 3), np.nan, np.float32)
-        return np.stack([self.simulator.end_effector(x) for x in q]).astype(np.float32).reshape(len(q), 3)
+        return np.array([self.simulator.end_effector(x) for x in q], np.float32).reshape(len(q), 3)
 
     def dataset(self, split: str, motion_cue: bool | None = None):
         if self.counts.get(split, 0) == 0:

@@ -83,11 +83,7 @@ def test_pipeline_masks(
         order = torch.argsort(index)
         frames, index = torch.cat(images)[order], index[order]
         ids = torch.as_tensor(np.asarray(recordings)).long()[index]
-        out = torch.zeros(len(frames), 1, *frames.shape[2:], dtype=torch.bool)
-        for r in torch.unique(ids).tolist():
-            rows = torch.nonzero(ids == r).flatten()
-            out[rows] = module.pipeline.segment_recording(frames[rows].to(module.device)).cpu() > 0.5
-        return out, frames[:n_images]
+        return module.pipeline.segment_recordings(frames.to(module.device), ids) > 0.5, frames[:n_images]
     first = torch.cat(images) if images else torch.zeros(0)
     return torch.cat(masks), first
 

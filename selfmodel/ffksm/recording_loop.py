@@ -61,14 +61,15 @@ def segment_training_recordings(module, datamodule, with_prior: bool) -> float |
     ids = datamodule.recordings("train")
     images, q, index = training_frames(datamodule)
     ids_t = torch.as_tensor(ids).long()[index]
-    masks = torch.zeros(len(images), 1, *images.shape[2:])
+    images = images.to(module.device)
+
+    def silhouettes(rows: torch.Tensor) -> torch.Tensor:
+        return module.silhouettes_of_poses(q[rows].to(module.device)).cpu()
+
     was_training = module.training
     module.eval()
     try:
-        for r in torch.unique(ids_t).tolist():
-            idx = torch.nonzero(ids_t == r).flatten()
-            prior = module.silhouettes_of_poses(q[idx].to(module.device)).cpu() if with_prior else None
-            masks[idx] = module.pipeline.segment_recording(images[idx].to(module.device), prior=prior).cpu()
+        masks = module.pipeline.segment_recordings(images, ids_t, silhouettes if with_prior else None)
     finally:
         module.train(was_training)
     for k in range(len(index)):

@@ -179,3 +179,17 @@ def test_the_second_protocol_segments_each_test_recording_as_a_whole():
     masks, shown = ffksm_evaluate.test_pipeline_masks(Module(rec), batches, 1, np.array([0, 1, 0, 1, 0, 1]))
     assert rec.seen == [[0, 2, 4], [1, 3, 5]]
     assert masks[:, 0, 0, 0].tolist() == [False, False, False, True, True, True] and shown.shape[0] == 1
+
+
+def test_a_held_out_folder_with_data_robot_has_its_end_effectors(tmp_path):
+    """data.robot on a folder that is all test frames (its training split empty): every frame's end-effector is
+    the robot's own for its joint angles."""
+    with ArmSimulator(resolution=16) as sim:
+        q = sim.sample_valid_poses(3, 2)
+        frames = np.stack([sim.render(x).rgb for x in q])
+        tips = np.stack([sim.end_effector(x) for x in q])
+    folder = write_labelled(tmp_path / "set", frames, np.zeros((3, 16, 16), bool), q.astype(np.float32))
+    dm = LabelledDataModule(str(folder), resolution=16, robot="sim/arm.xml", progress=False)
+    dm.setup()
+    assert len(dm.renders["train"].ee) == 0
+    assert np.allclose(dm.renders["test"].ee, tips, atol=1e-6)
