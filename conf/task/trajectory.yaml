@@ -21,6 +21,8 @@ estimate:
   threshold: 0.5              # occupancy threshold on alpha, as in model.evaluation.density_threshold
   resolution: 48              # chain: grid cells across the workspace
   relinearize: 4              # chain: times per waypoint the tip and axes are found again at the new pose
+  retry_tolerance: 0.005      # chain: metres; a waypoint the self-model believes missed by more is also solved
+                              # from `restarts` random poses (null: warm starts only)
   spacing: 0.015              # farthest: query grid, metres (cost goes as spacing^-2)
   slab: 0.025                 # farthest: |y| half-thickness of the query set in the frame of joints 0 and 1
   r_min: 0.05                 # farthest

@@ -85,37 +85,52 @@ def solve_local(tip: torch.Tensor, axes: list, q: torch.Tensor, target: torch.Te
 def _reach(ee: ChainEndEffector, q: torch.Tensor, target: torch.Tensor, relinearize: int, tolerance: float,
            lo: torch.Tensor, hi: torch.Tensor, rest: torch.Tensor, rest_weight: float) -> tuple[torch.Tensor,
                                                                                               torch.Tensor]:
-    """Move from ``q`` towards ``target`` (see the module docstring); (pose, the self-model's tip there)."""
+    """Move from ``q`` towards ``target`` (see the module docstring); (pose, the self-model's tip there): the
+    pose of those visited that the self-model believes closest, so a step the local model gets wrong is undone."""
     tip, axes = ee.locate(q)
+    best_q, best_tip, best = q, tip, float((tip - target).norm())
     for _ in range(relinearize):
-        if float((tip - target).norm()) <= tolerance:
+        if best <= tolerance:
             break
         q, _ = solve_local(tip, axes, q, target, lo, hi, rest, rest_weight)
         tip, axes = ee.locate(q)
-    return q, tip
+        if float((tip - target).norm()) < best:
+            best_q, best_tip, best = q, tip, float((tip - target).norm())
+    return best_q, best_tip
 
 
 def follow_chain(ee: ChainEndEffector, simulator, targets: torch.Tensor, relinearize: int = 4,
                  restarts: int = 4, tolerance: float = 1e-3, rest_weight: float = 1e-5,
-                 rest_pose: tuple[float, ...] | None = None, generator: torch.Generator | None = None) -> dict:
+                 rest_pose: tuple[float, ...] | None = None, retry_tolerance: float | None = 5e-3,
+                 generator: torch.Generator | None = None) -> dict:
     """Follow ``targets`` (T, 3) with the chain ``ee``; the first waypoint from ``restarts`` random poses (the
-    one the self-model believes closest is kept), each later one from the previous solution. Returns
-    :func:`~selfmodel.tasks.trajectory.score_poses`' dict with ``predicted``, the self-model's tip at each pose."""
+    one the self-model believes closest is kept), each later one from the previous solution and, where the
+    self-model believes that ends farther than ``retry_tolerance`` m from the target (None: never), from
+    ``restarts`` random poses as well (a warm start can sit in a fold of the arm's workspace it cannot leave
+    locally). Returns :func:`~selfmodel.tasks.trajectory.score_poses`' dict with ``predicted``, the self-model's
+    tip at each pose."""
     for name, value, minimum in (("relinearize", relinearize, 1), ("restarts", restarts, 1)):
         if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
             raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
+    if retry_tolerance is not None and (isinstance(retry_tolerance, bool) or not isinstance(retry_tolerance, (
+            int, float)) or not retry_tolerance > 0):
+        raise ValueError(f"estimate.retry_tolerance must be a positive distance in metres or null, "
+                         f"got {retry_tolerance!r}")
     lo, hi = joint_bounds(simulator)
     targets = check_reachable(targets, straight_reach(simulator))
     rest = torch.zeros(len(lo)) if rest_pose is None else torch.as_tensor(rest_pose, dtype=torch.float32)
     g = generator if generator is not None else torch.Generator().manual_seed(0)
+
+    def believed(qt: tuple[torch.Tensor, torch.Tensor]) -> float:
+        return float((qt[1] - target).norm())
+
     qs, preds = [], []
     for k, target in enumerate(targets):
-        if k == 0:
+        tried = [] if k == 0 else [_reach(ee, qs[-1], target, relinearize, tolerance, lo, hi, rest, rest_weight)]
+        if k == 0 or (retry_tolerance is not None and believed(tried[0]) > retry_tolerance):
             starts = torch.rand(restarts, len(lo), generator=g) * (hi - lo) + lo
-            tried = [_reach(ee, s, target, relinearize, tolerance, lo, hi, rest, rest_weight) for s in starts]
-            q, tip = min(tried, key=lambda qt: float((qt[1] - target).norm()))
-        else:
-            q, tip = _reach(ee, qs[-1], target, relinearize, tolerance, lo, hi, rest, rest_weight)
+            tried += [_reach(ee, s, target, relinearize, tolerance, lo, hi, rest, rest_weight) for s in starts]
+        q, tip = min(tried, key=believed)
         qs.append(q)
         preds.append(tip)
     return score_poses(simulator, torch.stack(qs), targets, predicted=torch.stack(preds))

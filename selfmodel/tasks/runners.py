@@ -22,7 +22,7 @@ from selfmodel.tasks.figures import damage_figure, trajectory_figure
 from selfmodel.tasks.settings import configured_task_configs
 from selfmodel.tasks.trajectory import SoftEndEffector, follow_trajectory, ik_floor, joint_bounds, spiral
 
-CHAIN_KEYS = ("resolution", "relinearize")  # estimate settings of the chain only
+CHAIN_KEYS = ("resolution", "relinearize", "retry_tolerance")  # estimate settings of the chain only
 
 
 def _plain(cfg) -> dict:
@@ -48,7 +48,8 @@ def run_trajectory(model, simulator, cfg) -> tuple[dict, dict]:
         ee = ChainEndEffector.of_field(model.field, radius, torch.stack([lo, hi], 1), activation,
                                        float(estimate["threshold"]), int(chain["resolution"]))
         res = follow_chain(ee, simulator, targets, relinearize=int(chain["relinearize"]), restarts=c["restarts"],
-                           rest_weight=c["rest_weight"], generator=generator)
+                           rest_weight=c["rest_weight"], retry_tolerance=chain.get("retry_tolerance"),
+                           generator=generator)
     elif method == "farthest":
         ee = SoftEndEffector(model.field, radius, activation=activation, **estimate)
         res = follow_trajectory(ee, simulator, targets, steps=c["steps"], first_steps=c["first_steps"], lr=c["lr"],

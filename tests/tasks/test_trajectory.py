@@ -129,3 +129,27 @@ def test_following_with_the_chain_of_a_perfect_field_tracks_within_a_centimetre(
     assert float(res["model_error"].mean()) < 0.01  # it also knows where it put the tip
     with pytest.raises(ValueError, match="relinearize must be an int >= 1"):
         follow_chain(ee, arm, spiral(n_waypoints=2), relinearize=0)
+
+
+def test_a_warm_start_the_chain_cannot_leave_is_retried_from_random_poses(arm):
+    from selfmodel.tasks.chain_ik import ChainEndEffector, follow_chain
+
+    field = OracleArmField(2000.0)
+
+    def occupied(points, q):
+        sigma, _ = field(points[None].expand(len(q), -1, -1), q)
+        return sigma > 0
+
+    lo, hi = (torch.tensor(np.array(arm.joint_limits), dtype=torch.float32)[:, k] for k in (0, 1))
+    ee = ChainEndEffector(occupied, float(arm.workspace[1]), torch.stack([lo, hi], 1), resolution=32)
+    poses = torch.rand(6, 4, generator=torch.Generator().manual_seed(3)) * (hi - lo) + lo
+    targets = torch.from_numpy(np.stack([arm.end_effector(q.double().numpy()) for q in poses])).float()  # reachable
+    warm = follow_chain(ee, arm, targets, relinearize=3, restarts=2, retry_tolerance=None)
+    retried = follow_chain(ee, arm, targets, relinearize=3, restarts=2, retry_tolerance=0.005)
+    assert warm["error_max"] > 0.03  # far-apart waypoints: a warm start ends in a fold
+    assert retried["error_max"] < 0.01
+    assert float(retried["model_error"].max()) < 0.01
+    with pytest.raises(ValueError, match="retry_tolerance must be a positive distance"):
+        follow_chain(ee, arm, targets[:1], retry_tolerance=0.0)
+    with pytest.raises(ValueError, match="retry_tolerance must be a positive distance"):
+        follow_chain(ee, arm, targets[:1], retry_tolerance="near")
