@@ -3,6 +3,7 @@ conventions: ``python train.py data.robot=FILE data.camera=CAMERA`` with the def
 
     python bench/robots_3d.py make DIR --wheel pybullet-*.whl   # robot files, cameras, DIR/robots.json
     python bench/robots_3d.py train DIR [--only NAME] [extra overrides]   # trains each, prints the table
+    python bench/robots_3d.py tip DIR [--only NAME] [--poses N]   # the tip of the chain on each exact body
 
 Robots (``make``):
 - ``xarm6``: UFactory's xArm 6 from pybullet_data (``pip download --no-deps pybullet``: only ``pybullet_data/xarm``
@@ -29,10 +30,13 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from selfmodel.ffksm.tip import chain_tip  # noqa: E402
+from selfmodel.metrics.shape import links_occupancy, voxel_grid  # noqa: E402
 from sim.arm import ArmSimulator  # noqa: E402
 from sim.camera import CameraSpec  # noqa: E402
 from sim.camera_file import save_camera  # noqa: E402
@@ -124,10 +128,7 @@ def make(out: Path, wheel: Path) -> None:
         "menagerie5": {"robot": str(write_menagerie_arm(out / "desk5"))},
     }
     for name, opts in robots.items():
-        options = RobotOptions(path=opts["robot"], package_dirs=tuple(opts.get("package_dirs", ())),
-                               joints=None if "joints" not in opts else tuple(opts["joints"]),
-                               joint_limits=None if "joint_limits" not in opts else tuple(opts["joint_limits"]))
-        with ArmSimulator(robot=options) as sim:
+        with ArmSimulator(robot=robot_options(opts)) as sim:
             radius = float(sim.workspace[1])
             reach = float(np.linalg.norm(sim.end_effector(np.clip(np.zeros(sim.n_joints), *sim.joint_limits.T))))
             opts["camera"] = str(save_camera(camera_for(radius), out / f"{name}_camera.yaml"))
@@ -173,13 +174,54 @@ def train(out: Path, extra: list[str]) -> None:
               f"{r[5] / r[7]:.1%} | {r[6] * 100:.1f} cm |")
 
 
+def robot_options(opts: dict) -> RobotOptions:
+    return RobotOptions(path=opts["robot"], package_dirs=tuple(opts.get("package_dirs", ())),
+                        joints=None if "joints" not in opts else tuple(opts["joints"]),
+                        joint_limits=None if "joint_limits" not in opts else tuple(opts["joint_limits"]))
+
+
+def tip(out: Path, args: list[str]) -> None:
+    """The tip of the chain on each robot's exact body (``links_occupancy``) against the simulator's tip, on the
+    scoring grid (48 cells across the workspace), without and with the zoom on small distal links."""
+    robots = json.loads((out / "robots.json").read_text())
+    only = args[args.index("--only") + 1].split(",") if "--only" in args else None
+    n = int(args[args.index("--poses") + 1]) if "--poses" in args else 20
+    print("| robot | zoom | mean | median | at most | tip from joint (count) |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for name, opts in robots.items():
+        if only is not None and name not in only:
+            continue
+        with ArmSimulator(robot=robot_options(opts)) as sim:
+            radius = float(sim.workspace[1])
+            limits = torch.tensor(np.array(sim.joint_limits), dtype=torch.float32)
+            grid = voxel_grid(radius, 48)
+            spacing = 2 * radius / 48
+            points = grid[grid.norm(dim=1) <= radius + spacing]
+
+            def exact(pts: torch.Tensor, q: torch.Tensor, sim=sim) -> torch.Tensor:
+                return torch.stack([torch.from_numpy(links_occupancy(sim, qk.numpy(), pts.numpy())) for qk in q])
+
+            q = torch.from_numpy(sim.sample_valid_poses(n, rng=0)).float()
+            for zoom in (1, 4):
+                errors, joints = [], []
+                for qk in q:
+                    est = chain_tip(exact, qk, points, spacing, limits, zoom=zoom)
+                    errors.append(float((est.tip - torch.from_numpy(sim.end_effector(qk.numpy()))).norm()))
+                    joints.append(est.joint)
+                counts = ", ".join(f"{j}: {joints.count(j)}" for j in sorted(set(joints), key=str))
+                print(f"| {name} | {zoom} | {np.mean(errors) * 100:.1f} cm | {np.median(errors) * 100:.1f} cm | "
+                      f"{np.max(errors) * 100:.1f} cm | {counts} |", flush=True)
+
+
 if __name__ == "__main__":
-    if len(sys.argv) < 3 or sys.argv[1] not in ("make", "train"):
+    if len(sys.argv) < 3 or sys.argv[1] not in ("make", "train", "tip"):
         raise SystemExit(__doc__)
     folder = Path(sys.argv[2])
     if sys.argv[1] == "make":
         if "--wheel" not in sys.argv:
             raise SystemExit("make needs --wheel PATH (a pybullet wheel: pip download --no-deps pybullet)")
         make(folder, Path(sys.argv[sys.argv.index("--wheel") + 1]))
+    elif sys.argv[1] == "tip":
+        tip(folder, sys.argv[3:])
     else:
         train(folder, sys.argv[3:])

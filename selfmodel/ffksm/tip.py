@@ -250,7 +250,8 @@ def _cap(points: torch.Tensor, pivot: torch.Tensor, direction: torch.Tensor, dep
 
 def chain_tip(occupancy: OccupancyFn, q: torch.Tensor, points: torch.Tensor, spacing: float, limits: torch.Tensor,
               offsets: Sequence[float] = TIP_OFFSETS, min_points: int = 8, refine: int = 4,
-              axes: Sequence[tuple[JointAxis | None, torch.Tensor | None]] | None = None) -> TipEstimate:
+              axes: Sequence[tuple[JointAxis | None, torch.Tensor | None]] | None = None, zoom: int = 4,
+              first_joint: int = 0) -> TipEstimate:
     """The tip of the chain at pose ``q`` (J,) (see the module docstring).
 
     Args:
@@ -261,11 +262,16 @@ def chain_tip(occupancy: OccupancyFn, q: torch.Tensor, points: torch.Tensor, spa
         min_points: the fewest grid points a joint must move to place the tip (fewer: the joint before).
         refine: the cap is found again on a grid ``refine`` times finer within 2 coarse cells of it.
         axes: every joint's (axis, what it moves) at ``q`` when already found (:func:`chain_axes`).
+        zoom: when the tip comes from a joint before the last, the joints after it are looked for again on a
+            grid ``zoom`` times finer over what that joint carries (1: not): a long arm's wrist and flange are a
+            few cells of a grid over its whole workspace, too few to show their joints' turns.
+        first_joint: the earliest joint the tip may come from (with a ``points`` set that is no workspace grid,
+            e.g. the zoomed one, the joints before it cannot be told).
     """
     body = occupancy(points, q[None])[0]
     if not bool(body.any()):
         return TipEstimate(torch.zeros(3, dtype=points.dtype), None, None)
-    for j in reversed(range(len(q))):
+    for j in reversed(range(first_joint, len(q))):
         if axes is None:
             axis, moving = joint_axis(occupancy, q, j, points, limits, offsets, body, min_points, 2.0 * spacing)
         else:
@@ -273,6 +279,11 @@ def chain_tip(occupancy: OccupancyFn, q: torch.Tensor, points: torch.Tensor, spa
         if axis is None or axis.moving_points < min_points or axis.radius < 2.0 * spacing:
             continue
         carried = largest_component(points[moving], spacing)
+        if zoom > 1 and j < len(q) - 1:
+            reach = _swept(occupancy, q, points, body, limits, offsets, range(j + 1, len(q)), carried)
+            finer = _zoomed_tip(occupancy, q, reach, spacing, limits, offsets, min_points, refine, j + 1, zoom)
+            if finer is not None:
+                return finer
         # towards the distal half of what the joint carries: near the joint the part is cut by what stays
         dist = (carried - axis.pivot).norm(dim=1)
         direction = carried[dist >= 0.5 * float(dist.max())].mean(0) - axis.pivot
@@ -284,8 +295,47 @@ def chain_tip(occupancy: OccupancyFn, q: torch.Tensor, points: torch.Tensor, spa
         if refine > 1:
             tip = _refined_cap(occupancy, q, j, tip, axis, direction, spacing, limits, offsets, refine)
         return TipEstimate(tip, j, axis)
+    if first_joint > 0:
+        return TipEstimate(torch.zeros(3, dtype=points.dtype), None, None)
     pts = points[body]
     return TipEstimate(pts[pts.norm(dim=1).argmax()], None, None)
+
+
+ZOOM_MAX_POINTS = 60_000  # the zoomed grid's size at most (its spacing grows to stay within it)
+
+
+def _swept(occupancy: OccupancyFn, q: torch.Tensor, points: torch.Tensor, body: torch.Tensor, limits: torch.Tensor,
+           offsets: Sequence[float], joints: range, carried: torch.Tensor) -> torch.Tensor:
+    """``carried`` (M, 3) and the points of ``points`` that ``joints`` move the body through at their other
+    values (each alone): where the parts of those joints are while the tip's search turns them."""
+    swept = [carried]
+    for k in joints:
+        values = joint_values(q, k, offsets, limits)
+        if len(values) < 2:
+            continue
+        poses = q[None].repeat(len(values), 1)
+        poses[:, k] = values
+        swept.append(points[moving_parts(body, occupancy(points, poses)).any(0)])
+    return torch.cat(swept)
+
+
+def _zoomed_tip(occupancy: OccupancyFn, q: torch.Tensor, region: torch.Tensor, spacing: float,
+                limits: torch.Tensor, offsets: Sequence[float], min_points: int, refine: int, first_joint: int,
+                zoom: int) -> TipEstimate | None:
+    """:func:`chain_tip` from the joints from ``first_joint`` on, on a grid ``zoom`` times finer over the box of
+    ``region`` (points of the grid of ``spacing``: where those joints' parts go, :func:`_swept`) and two coarse
+    cells about it; None where none of those joints shows on it either."""
+    lo = region.min(0).values - 2 * spacing
+    hi = region.max(0).values + 2 * spacing
+    volume = float(torch.prod(hi - lo))
+    fine = max(spacing / zoom, (volume / ZOOM_MAX_POINTS) ** (1 / 3))
+    if fine >= spacing:
+        return None
+    axes = [torch.arange(float(a), float(b) + fine / 2, fine, dtype=region.dtype) for a, b in zip(lo, hi, strict=True)]
+    grid = torch.stack(torch.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    est = chain_tip(occupancy, q, grid, fine, limits, offsets, min_points, refine, zoom=1,
+                    first_joint=first_joint)
+    return est if est.joint is not None else None
 
 
 def _refined_cap(occupancy: OccupancyFn, q: torch.Tensor, joint: int, tip: torch.Tensor, axis: JointAxis,

@@ -123,3 +123,21 @@ def test_a_speck_that_flickers_with_the_last_joint_at_the_base_does_not_pull_the
     errors = [float((chain_tip(flickering, qk, points, spacing, lim).tip - fk(qk[None].double())[0].float()).norm())
               for qk in q]
     assert np.mean(errors) < 0.01 and np.max(errors) < 0.03
+
+
+def test_a_grid_too_coarse_for_the_last_link_zooms_in_on_what_the_joint_before_carries(arm):
+    # 24 cells across the workspace (2.2 cm): the last link is too few cells to show its joint's turn, as a
+    # long arm's wrist is on the default grid
+    points, spacing = grid_of(arm, 24)
+    lim = torch.tensor(np.array(arm.joint_limits), dtype=torch.float32)
+    q = torch.from_numpy(arm.sample_valid_poses(10, rng=3)).float()
+    occupied = oracle_body()
+    errors = {}
+    for zoom in (1, 4):
+        ests = [chain_tip(occupied, qk, points, spacing, lim, zoom=zoom) for qk in q]
+        true = fk(q.double()).float()
+        errors[zoom] = np.mean([float((e.tip - t).norm()) for e, t in zip(ests, true, strict=True)])
+        if zoom == 4:
+            assert all(e.joint == 3 for e in ests)
+    assert errors[1] > 0.008  # placed from the joint before: the cap of the last two links
+    assert errors[4] < 0.004
