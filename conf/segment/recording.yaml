@@ -9,3 +9,8 @@ passes: 1            # segmentation passes; each pass's masks clean the next pas
 window: 24           # frames a background plate is taken from
 stride: 4            # frames in a row that share one plate
 exclusion_px: 3      # a pass's masks, dilated by this, are left out of the next pass's plate
+adapt_steps: 0       # > 0: a copy of the network fine-tuned this many steps on the recording's confident pixels
+                     # segments it once more (selfmodel/segment/adapt.py; measured in docs/recordings.md)
+adapt_low: 0.1       # a first-pass probability of arm at or below this is a background label
+adapt_high: 0.9      # at or above this, an arm label
+adapt_lr: 3.0e-4     # Adam's learning rate of the fine-tuning

@@ -170,7 +170,8 @@ def recording_masks(
     """Masks (N, 1, H, W) of every frame of ``loader`` (its batches' ``index`` 0..N-1), each recording
     (``recording``: (N,) ids, frames in time order) segmented as a whole by ``segmenter``, after ``denoiser``;
     frames without a recording (``recording`` None) alone. ``rounds``: filled with every pass's masks (keys 0,
-    1, ...) and the plain plate's threshold baseline (``plate_threshold``)."""
+    1, ...), the adapted network's (``adapted``, with ``segmenter.adapt_steps``) and the plain plate's threshold
+    baseline (``plate_threshold``)."""
     images = torch.cat([batch["image"] for batch in loader])
     if denoiser is not None:
         images = torch.cat([denoiser(images[i : i + 64]).clamp(0, 1) for i in range(0, len(images), 64)])
@@ -178,12 +179,13 @@ def recording_masks(
         return torch.cat([segmenter(images[i : i + 64]) for i in range(0, len(images), 64)])
     ids = torch.as_tensor(np.asarray(recording)).long()
     out = torch.zeros(len(images), 1, *images.shape[2:])
-    extra = {k: torch.zeros_like(out) for k in [*range(segmenter.passes), "plate_threshold"]}
+    keys: list[int | str] = [*range(segmenter.passes), *(["adapted"] if segmenter.adapt_steps else [])]
+    extra = {k: torch.zeros_like(out) for k in [*keys, "plate_threshold"]}
     for r in torch.unique(ids).tolist():
         idx = torch.nonzero(ids == r).flatten()
         kept: list[torch.Tensor] = []
         out[idx] = segmenter.segment_recording(images[idx], rounds=kept)
-        for k, m in enumerate(kept):
+        for k, m in zip(keys, kept, strict=True):
             extra[k][idx] = m
         extra["plate_threshold"][idx] = plate_threshold(images[idx], window=segmenter.window,
                                                         stride=segmenter.stride)
@@ -257,11 +259,11 @@ def scoring_segmenter(model: nn.Module, evaluation: Mapping[str, Any] | None = N
     return scorer if threads is None else AtThreads(scorer, threads)
 
 
-def recording_settings(evaluation: Mapping[str, Any] | None) -> dict[str, int]:
+def recording_settings(evaluation: Mapping[str, Any] | None) -> dict[str, float]:
     """The recording segmenter's settings from ``model.evaluation.recording`` (passes, window, stride,
-    exclusion_px; absent keys: :class:`RecordingSegmenter`'s defaults)."""
+    exclusion_px, adapt_steps, adapt_low, adapt_high, adapt_lr; absent keys: :class:`RecordingSegmenter`'s defaults)."""
     node = dict((evaluation or {}).get("recording") or {})
-    allowed = ("passes", "window", "stride", "exclusion_px")
+    allowed = ("passes", "window", "stride", "exclusion_px", "adapt_steps", "adapt_low", "adapt_high", "adapt_lr")
     unknown = sorted(set(node) - set(allowed))
     if unknown:
         raise ValueError(f"model.evaluation.recording.{unknown[0]} is not a setting; allowed: {', '.join(allowed)}")
@@ -317,7 +319,8 @@ def evaluate_segmenter(
         recorder = RecordingSegmenter(net, **{**settings, "passes": max(passes, 2)})
         masks = recording_masks(recorder, datamodule.test_dataloader(), datamodule.recordings("test"), denoiser,
                                 per_pass)
-        learned: nn.Module = PrecomputedMasks(per_pass[passes - 1] if per_pass else masks)
+        last = "adapted" if recorder.adapt_steps else passes - 1
+        learned: nn.Module = PrecomputedMasks(per_pass[last] if per_pass else masks)
         # beside it: the shipped single-frame segmenter on the same frames
         single = scoring_segmenter(TrainedSegmenter(load_segmenter_net(DEFAULT_CHECKPOINT)), ev)
     else:

@@ -9,7 +9,9 @@ stays while the arm moves. :class:`RecordingSegmenter` segments the frames of on
 2. pass k > 1: the plate again, leaving out the pixels the previous pass called arm (dilated by
    ``exclusion_px``), and the frame segmented against that cleaner plate;
 3. with ``prior`` (the self-model's silhouettes for the frames' joint angles, e.g. after fitting it to the
-   first masks): every pass also reads the prior.
+   first masks): every pass also reads the prior;
+4. with ``adapt_steps`` > 0: a copy of the network fine-tuned on the first pass's confident pixels
+   (:mod:`selfmodel.segment.adapt`) segments the recording once more, against the first pass's plate.
 
 The network is a :class:`~selfmodel.segment.net.SegmenterNet` trained with the recording cue
 (``model=segmenter_recording``), in inference form. Frames without a recording (single images, data that is
@@ -31,6 +33,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from selfmodel.background.plate import background_plate
+from selfmodel.segment.adapt import adapt_to_recording, confident_labels
 from selfmodel.segment.inference import InferenceSegmenterNet
 from selfmodel.segment.learned import DEFAULT_CHECKPOINT, LearnedSegmenter, load_segmenter_net
 from selfmodel.segment.net import SegmenterNet, logits_to_mask
@@ -49,22 +52,36 @@ class RecordingSegmenter(nn.Module):
         exclusion_px: a pass's masks are dilated by this before they are left out of the next plate.
         chunk: frames per network call.
         frames: the segmenter of frames without a recording (``forward(image) -> (B, 1, H, W)``), or None.
+        adapt_steps: steps of fine-tuning on the recording's confident pixels (0: none); adapt_low,
+            adapt_high: the probabilities of arm at or below / at or above which a pixel is a label; adapt_lr:
+            the fine-tuning's learning rate.
     """
 
     default_passes = 1
 
     def __init__(self, net: SegmenterNet, passes: int = default_passes, window: int = 24, stride: int = 4,
-                 exclusion_px: int = 3, chunk: int | None = 16, frames: nn.Module | None = None) -> None:
+                 exclusion_px: int = 3, chunk: int | None = 16, frames: nn.Module | None = None,
+                 adapt_steps: int = 0, adapt_low: float = 0.1, adapt_high: float = 0.9,
+                 adapt_lr: float = 3e-4) -> None:
         super().__init__()
         self.frames = frames
         if net.motion != "plate":
             raise ValueError(f"a recording segmenter needs a network trained with the recording cue, this one has "
                              f"motion={net.motion!r}")
         for name, value, lo in (("passes", passes, 1), ("window", window, 1), ("stride", stride, 1),
-                                ("exclusion_px", exclusion_px, 0)):
+                                ("exclusion_px", exclusion_px, 0), ("adapt_steps", adapt_steps, 0)):
             if isinstance(value, bool) or int(value) != value or value < lo:
                 raise ValueError(f"segment.{name} must be an integer >= {lo}, got {value!r}")
+        if not 0.0 <= adapt_low < adapt_high <= 1.0:
+            raise ValueError(f"segment.adapt_low and segment.adapt_high must satisfy 0 <= low < high <= 1, got "
+                             f"{adapt_low!r} and {adapt_high!r}")
+        if isinstance(adapt_lr, bool) or not isinstance(adapt_lr, (int, float)) or not 0 < adapt_lr < 1:
+            raise ValueError(f"segment.adapt_lr must be a number in (0, 1), got {adapt_lr!r}")
         self.net = InferenceSegmenterNet(net.eval(), chunk)
+        self.trained = net  # the network itself, which adaptation copies and fine-tunes
+        self.chunk = chunk
+        self.adapt_steps, self.adapt_low, self.adapt_high = int(adapt_steps), float(adapt_low), float(adapt_high)
+        self.adapt_lr = float(adapt_lr)
         self.passes, self.window, self.stride, self.exclusion_px = int(passes), int(window), int(stride), int(
             exclusion_px)
 
@@ -95,14 +112,25 @@ class RecordingSegmenter(nn.Module):
         if len(images) < 2:
             return self(images)  # one frame is no recording
         exclude = None
-        masks = None
+        first: tuple[torch.Tensor, torch.Tensor] | None = None  # the first pass's plates and logits
         for _ in range(self.passes):
             plate, support = background_plate(images, exclude, self.window, self.stride)
-            masks = logits_to_mask(self.net(images, torch.cat([plate, support], dim=1), prior))
+            plates = torch.cat([plate, support], dim=1)
+            logits = self.net(images, plates, prior)
+            first = first or (plates, logits)
+            masks = logits_to_mask(logits)
             if rounds is not None:
                 rounds.append(masks)
             k = self.exclusion_px
             exclude = (F.max_pool2d(masks, 2 * k + 1, stride=1, padding=k) > 0.5) if k else masks > 0.5
+        if self.adapt_steps:
+            plates, logits = first
+            label, known = confident_labels(logits.softmax(dim=1)[:, 1:], self.adapt_low, self.adapt_high, prior)
+            tuned = adapt_to_recording(self.trained, images, plates, label, known, prior, self.adapt_steps,
+                                       lr=self.adapt_lr)
+            masks = logits_to_mask(InferenceSegmenterNet(tuned, self.chunk)(images, plates, prior))
+            if rounds is not None:
+                rounds.append(masks)
         return masks
 
 
@@ -126,14 +154,16 @@ def plate_threshold(images: torch.Tensor, threshold: float = 0.12, window: int =
 
 def recording_segmenter(ckpt_path: str = "default", passes: int = RecordingSegmenter.default_passes,
                         window: int = 24, stride: int = 4, exclusion_px: int = 3,
-                        frame_ckpt_path: str | None = "default") -> RecordingSegmenter:
+                        frame_ckpt_path: str | None = "default", adapt_steps: int = 0, adapt_low: float = 0.1,
+                        adapt_high: float = 0.9, adapt_lr: float = 3e-4) -> RecordingSegmenter:
     """``segment=recording``: the recording-cue network of ``ckpt_path`` (``default``: the shipped one, trained
     by ``python train.py model=segmenter_recording``) as a :class:`RecordingSegmenter`; frames without a
     recording go to the single-frame segmenter of ``frame_ckpt_path`` (``default``: ``segment=learned``'s
     shipped one; None: the recording network with an empty plate)."""
     path = DEFAULT_RECORDING_CHECKPOINT if str(ckpt_path) == "default" else ckpt_path
     frames = None if frame_ckpt_path is None else LearnedSegmenter(frame_ckpt_path, "segment.frame_ckpt_path")
-    return RecordingSegmenter(load_segmenter_net(path), passes, window, stride, exclusion_px, frames=frames)
+    return RecordingSegmenter(load_segmenter_net(path), passes, window, stride, exclusion_px, frames=frames,
+                              adapt_steps=adapt_steps, adapt_low=adapt_low, adapt_high=adapt_high, adapt_lr=adapt_lr)
 
 
 __all__ = ["DEFAULT_RECORDING_CHECKPOINT", "RecordingSegmenter", "plate_threshold", "recording_segmenter"]
