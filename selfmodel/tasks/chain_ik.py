@@ -55,7 +55,8 @@ class ChainEndEffector:
         q = q.detach().float()
         body = self.occupancy(self.points, q[None])[0]
         found = chain_axes(self.occupancy, q, self.points, self.spacing, self.limits, body=body)
-        est = chain_tip(self.occupancy, q, self.points, self.spacing, self.limits, axes=found)
+        # zoom=1: the local chain model turns this tip about these axes, so both come from the same grid
+        est = chain_tip(self.occupancy, q, self.points, self.spacing, self.limits, axes=found, zoom=1)
         return est.tip, [axis for axis, _ in found]
 
 

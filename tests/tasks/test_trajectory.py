@@ -8,6 +8,7 @@ import torch
 from selfmodel.ffksm.evaluate import predicted_occupancy
 from selfmodel.ffksm.field import rotate_into_virtual_frame
 from selfmodel.metrics.shape import voxel_grid
+from selfmodel.tasks.chain_ik import ChainEndEffector, follow_chain
 from selfmodel.tasks.trajectory import (
     SoftEndEffector,
     ee_query_points,
@@ -113,17 +114,20 @@ def test_following_refuses_unreachable_targets_and_bad_settings(arm):
         follow_trajectory(fk, arm, spiral(n_waypoints=3), steps=0)
 
 
-def test_following_with_the_chain_of_a_perfect_field_tracks_within_a_centimetre(arm):
-    from selfmodel.tasks.chain_ik import ChainEndEffector, follow_chain
-
+def _perfect_chain(arm, resolution: int) -> ChainEndEffector:
+    """The chain of a perfect field of the arm (the oracle's links as a density)."""
     field = OracleArmField(2000.0)
 
     def occupied(points, q):
         sigma, _ = field(points[None].expand(len(q), -1, -1), q)
         return sigma > 0
 
-    lo, hi = (torch.tensor(np.array(arm.joint_limits), dtype=torch.float32)[:, k] for k in (0, 1))
-    ee = ChainEndEffector(occupied, float(arm.workspace[1]), torch.stack([lo, hi], 1), resolution=40)
+    limits = torch.tensor(np.array(arm.joint_limits), dtype=torch.float32)
+    return ChainEndEffector(occupied, float(arm.workspace[1]), limits, resolution=resolution)
+
+
+def test_following_with_the_chain_of_a_perfect_field_tracks_within_a_centimetre(arm):
+    ee = _perfect_chain(arm, 40)
     res = follow_chain(ee, arm, spiral(n_waypoints=5, turns=0.5), relinearize=3, restarts=2)
     assert res["error_mean"] < 0.01
     assert float(res["model_error"].mean()) < 0.01  # it also knows where it put the tip
@@ -132,16 +136,8 @@ def test_following_with_the_chain_of_a_perfect_field_tracks_within_a_centimetre(
 
 
 def test_a_warm_start_the_chain_cannot_leave_is_retried_from_random_poses(arm):
-    from selfmodel.tasks.chain_ik import ChainEndEffector, follow_chain
-
-    field = OracleArmField(2000.0)
-
-    def occupied(points, q):
-        sigma, _ = field(points[None].expand(len(q), -1, -1), q)
-        return sigma > 0
-
-    lo, hi = (torch.tensor(np.array(arm.joint_limits), dtype=torch.float32)[:, k] for k in (0, 1))
-    ee = ChainEndEffector(occupied, float(arm.workspace[1]), torch.stack([lo, hi], 1), resolution=32)
+    ee = _perfect_chain(arm, 32)
+    lo, hi = ee.limits[:, 0], ee.limits[:, 1]
     poses = torch.rand(6, 4, generator=torch.Generator().manual_seed(3)) * (hi - lo) + lo
     targets = torch.from_numpy(np.stack([arm.end_effector(q.double().numpy()) for q in poses])).float()  # reachable
     warm = follow_chain(ee, arm, targets, relinearize=3, restarts=2, retry_tolerance=None)
