@@ -33,7 +33,7 @@ from selfmodel.segment.color import ColorThresholdSegmenter
 from selfmodel.segment.inference import AtThreads, InferenceSegmenter
 from selfmodel.segment.learned import DEFAULT_CHECKPOINT, TrainedSegmenter, load_segmenter_net
 from selfmodel.segment.net import SegmenterNet
-from selfmodel.segment.recording import RecordingSegmenter, plate_threshold
+from selfmodel.segment.recording import DEFAULT_FRAME_SHARE, RecordingSegmenter, plate_threshold
 from selfmodel.segment.visualize import save_segmentation_grid
 
 
@@ -261,9 +261,11 @@ def scoring_segmenter(model: nn.Module, evaluation: Mapping[str, Any] | None = N
 
 def recording_settings(evaluation: Mapping[str, Any] | None) -> dict[str, float]:
     """The recording segmenter's settings from ``model.evaluation.recording`` (passes, window, stride,
-    exclusion_px, adapt_steps, adapt_low, adapt_high, adapt_lr; absent keys: :class:`RecordingSegmenter`'s defaults)."""
+    exclusion_px, adapt_steps, adapt_low, adapt_high, adapt_lr, frame_share; absent keys:
+    :class:`RecordingSegmenter`'s defaults)."""
     node = dict((evaluation or {}).get("recording") or {})
-    allowed = ("passes", "window", "stride", "exclusion_px", "adapt_steps", "adapt_low", "adapt_high", "adapt_lr")
+    allowed = ("passes", "window", "stride", "exclusion_px", "adapt_steps", "adapt_low", "adapt_high", "adapt_lr",
+               "frame_share")
     unknown = sorted(set(node) - set(allowed))
     if unknown:
         raise ValueError(f"model.evaluation.recording.{unknown[0]} is not a setting; allowed: {', '.join(allowed)}")
@@ -314,15 +316,16 @@ def evaluate_segmenter(
     if isinstance(net, SegmenterNet) and net.motion == "plate":
         # The recording cue: every recording of the test split segmented as a whole, then scored frame by frame.
         # At least two passes are run, so the second pass's ablation row is there whatever the configured count.
-        settings = recording_settings(ev)
+        settings = {"frame_share": DEFAULT_FRAME_SHARE, **recording_settings(ev)}  # as segment=recording's
         passes = int(settings.get("passes", RecordingSegmenter.default_passes))
-        recorder = RecordingSegmenter(net, **{**settings, "passes": max(passes, 2)})
+        frame_net = load_segmenter_net(DEFAULT_CHECKPOINT)  # blended in with frame_share, and scored beside
+        recorder = RecordingSegmenter(net, **{**settings, "passes": max(passes, 2)}, frame_net=frame_net)
         masks = recording_masks(recorder, datamodule.test_dataloader(), datamodule.recordings("test"), denoiser,
                                 per_pass)
         last = "adapted" if recorder.adapt_steps else passes - 1
         learned: nn.Module = PrecomputedMasks(per_pass[last] if per_pass else masks)
         # beside it: the shipped single-frame segmenter on the same frames
-        single = scoring_segmenter(TrainedSegmenter(load_segmenter_net(DEFAULT_CHECKPOINT)), ev)
+        single = scoring_segmenter(TrainedSegmenter(frame_net), ev)
     else:
         learned = scoring_segmenter(model, ev)
     segmenters = {"learned": learned, "color": ColorThresholdSegmenter(threshold)}

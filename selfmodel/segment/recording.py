@@ -10,7 +10,9 @@ stays while the arm moves. :class:`RecordingSegmenter` segments the frames of on
    ``exclusion_px``), and the frame segmented against that cleaner plate;
 3. with ``prior`` (the self-model's silhouettes for the frames' joint angles, e.g. after fitting it to the
    first masks): every pass also reads the prior;
-4. with ``adapt_steps`` > 0: a copy of the network fine-tuned on the first pass's confident pixels
+4. with ``frame_share`` > 0, every pass's probability of arm is that share of a single-frame network's (the same
+   for every pass) plus the rest of the recording network's: the two err in different places;
+5. with ``adapt_steps`` > 0: a copy of the network fine-tuned on the first pass's confident pixels
    (:mod:`selfmodel.segment.adapt`) segments the recording once more, against the first pass's plate.
 
 The network is a :class:`~selfmodel.segment.net.SegmenterNet` trained with the recording cue
@@ -40,6 +42,8 @@ from selfmodel.segment.net import SegmenterNet, logits_to_mask
 
 #: the shipped recording-cue segmenter (``segment=recording``'s ``ckpt_path: default``)
 DEFAULT_RECORDING_CHECKPOINT = DEFAULT_CHECKPOINT.with_name("segmenter_recording.ckpt")
+#: ``segment=recording``'s share of the single-frame segmenter's probability (docs/recordings.md measures it)
+DEFAULT_FRAME_SHARE = 0.4
 
 
 class RecordingSegmenter(nn.Module):
@@ -55,6 +59,8 @@ class RecordingSegmenter(nn.Module):
         adapt_steps: steps of fine-tuning on the recording's confident pixels (0: none); adapt_low,
             adapt_high: the probabilities of arm at or below / at or above which a pixel is a label; adapt_lr:
             the fine-tuning's learning rate.
+        frame_net: a single-frame :class:`SegmenterNet` (no cue) whose probabilities blend in with
+            ``frame_share`` in [0, 1) (0: the recording network alone).
     """
 
     default_passes = 1
@@ -62,7 +68,7 @@ class RecordingSegmenter(nn.Module):
     def __init__(self, net: SegmenterNet, passes: int = default_passes, window: int = 24, stride: int = 4,
                  exclusion_px: int = 3, chunk: int | None = 16, frames: nn.Module | None = None,
                  adapt_steps: int = 0, adapt_low: float = 0.1, adapt_high: float = 0.9,
-                 adapt_lr: float = 3e-4) -> None:
+                 adapt_lr: float = 3e-4, frame_net: SegmenterNet | None = None, frame_share: float = 0.0) -> None:
         super().__init__()
         self.frames = frames
         if net.motion != "plate":
@@ -77,6 +83,12 @@ class RecordingSegmenter(nn.Module):
                              f"{adapt_low!r} and {adapt_high!r}")
         if isinstance(adapt_lr, bool) or not isinstance(adapt_lr, (int, float)) or not 0 < adapt_lr < 1:
             raise ValueError(f"segment.adapt_lr must be a number in (0, 1), got {adapt_lr!r}")
+        if isinstance(frame_share, bool) or not isinstance(frame_share, (int, float)) or not 0 <= frame_share < 1:
+            raise ValueError(f"segment.frame_share must be a number in [0, 1), got {frame_share!r}")
+        if frame_share and (frame_net is None or frame_net.motion != "none"):
+            raise ValueError("segment.frame_share > 0 needs a single-frame network (segment.frame_ckpt_path)")
+        self.frame_share = float(frame_share)
+        self.frame_net = InferenceSegmenterNet(frame_net.eval(), chunk) if self.frame_share else None
         self.net = InferenceSegmenterNet(net.eval(), chunk)
         self.trained = net  # the network itself, which adaptation copies and fine-tunes
         self.chunk = chunk
@@ -97,6 +109,11 @@ class RecordingSegmenter(nn.Module):
         b, _, h, w = image.shape
         return logits_to_mask(self.net(image, image.new_zeros(b, 4, h, w)))
 
+    def _blend(self, logits: torch.Tensor, frame_prob: torch.Tensor | None) -> torch.Tensor:
+        """The probability of arm (N, 1, H, W) from the recording network's logits and the single-frame one's."""
+        prob = logits.softmax(dim=1)[:, 1:]
+        return prob if frame_prob is None else (1 - self.frame_share) * prob + self.frame_share * frame_prob
+
     @torch.no_grad()
     def segment_recording(
         self, images: torch.Tensor, prior: torch.Tensor | None = None, rounds: list | None = None
@@ -112,23 +129,25 @@ class RecordingSegmenter(nn.Module):
         if len(images) < 2:
             return self(images)  # one frame is no recording
         exclude = None
-        first: tuple[torch.Tensor, torch.Tensor] | None = None  # the first pass's plates and logits
+        frame_prob = None if self.frame_net is None else self.frame_net(images).softmax(dim=1)[:, 1:]
+        first: tuple[torch.Tensor, torch.Tensor] | None = None  # the first pass's plates and probabilities
         for _ in range(self.passes):
             plate, support = background_plate(images, exclude, self.window, self.stride)
             plates = torch.cat([plate, support], dim=1)
-            logits = self.net(images, plates, prior)
-            first = first or (plates, logits)
-            masks = logits_to_mask(logits)
+            prob = self._blend(self.net(images, plates, prior), frame_prob)
+            first = first or (plates, prob)
+            masks = (prob > 0.5).to(images.dtype)
             if rounds is not None:
                 rounds.append(masks)
             k = self.exclusion_px
             exclude = (F.max_pool2d(masks, 2 * k + 1, stride=1, padding=k) > 0.5) if k else masks > 0.5
         if self.adapt_steps:
-            plates, logits = first
-            label, known = confident_labels(logits.softmax(dim=1)[:, 1:], self.adapt_low, self.adapt_high, prior)
+            plates, prob = first
+            label, known = confident_labels(prob, self.adapt_low, self.adapt_high, prior)
             tuned = adapt_to_recording(self.trained, images, plates, label, known, prior, self.adapt_steps,
                                        lr=self.adapt_lr)
-            masks = logits_to_mask(InferenceSegmenterNet(tuned, self.chunk)(images, plates, prior))
+            prob = self._blend(InferenceSegmenterNet(tuned, self.chunk)(images, plates, prior), frame_prob)
+            masks = (prob > 0.5).to(images.dtype)
             if rounds is not None:
                 rounds.append(masks)
         return masks
@@ -155,15 +174,22 @@ def plate_threshold(images: torch.Tensor, threshold: float = 0.12, window: int =
 def recording_segmenter(ckpt_path: str = "default", passes: int = RecordingSegmenter.default_passes,
                         window: int = 24, stride: int = 4, exclusion_px: int = 3,
                         frame_ckpt_path: str | None = "default", adapt_steps: int = 0, adapt_low: float = 0.1,
-                        adapt_high: float = 0.9, adapt_lr: float = 3e-4) -> RecordingSegmenter:
+                        adapt_high: float = 0.9, adapt_lr: float = 3e-4,
+                        frame_share: float = DEFAULT_FRAME_SHARE) -> RecordingSegmenter:
     """``segment=recording``: the recording-cue network of ``ckpt_path`` (``default``: the shipped one, trained
     by ``python train.py model=segmenter_recording``) as a :class:`RecordingSegmenter`; frames without a
     recording go to the single-frame segmenter of ``frame_ckpt_path`` (``default``: ``segment=learned``'s
-    shipped one; None: the recording network with an empty plate)."""
+    shipped one; None: the recording network with an empty plate), and with ``frame_share`` > 0 its
+    probabilities blend into every pass of a recording."""
     path = DEFAULT_RECORDING_CHECKPOINT if str(ckpt_path) == "default" else ckpt_path
     frames = None if frame_ckpt_path is None else LearnedSegmenter(frame_ckpt_path, "segment.frame_ckpt_path")
+    if frames is None and frame_share:
+        raise ValueError(f"segment.frame_share={frame_share} blends in the single-frame segmenter: set "
+                         f"segment.frame_share=0 with segment.frame_ckpt_path=null")
     return RecordingSegmenter(load_segmenter_net(path), passes, window, stride, exclusion_px, frames=frames,
-                              adapt_steps=adapt_steps, adapt_low=adapt_low, adapt_high=adapt_high, adapt_lr=adapt_lr)
+                              adapt_steps=adapt_steps, adapt_low=adapt_low, adapt_high=adapt_high, adapt_lr=adapt_lr,
+                              frame_net=None if frames is None else frames.net, frame_share=frame_share)
 
 
-__all__ = ["DEFAULT_RECORDING_CHECKPOINT", "RecordingSegmenter", "plate_threshold", "recording_segmenter"]
+__all__ = ["DEFAULT_FRAME_SHARE", "DEFAULT_RECORDING_CHECKPOINT", "RecordingSegmenter", "plate_threshold",
+           "recording_segmenter"]

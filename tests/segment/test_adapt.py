@@ -83,3 +83,26 @@ def test_scoring_keeps_the_adapted_pass_beside_the_plain_ones():
     assert recording_settings({"recording": {"adapt_steps": 20, "adapt_lr": 1e-3}})["adapt_steps"] == 20
     with pytest.raises(ValueError, match="model.evaluation.recording.adapt is not a setting"):
         recording_settings({"recording": {"adapt": 1}})
+
+
+def _constant_net(arm_logit: float, motion: str = "none") -> SegmenterNet:
+    """A network whose every pixel has logits (0, arm_logit): probability of arm sigmoid(arm_logit)."""
+    net = SegmenterNet(pe_bands=1, width=4, depth=1, motion=motion).eval()
+    with torch.no_grad():
+        net.head.weight.zero_()
+        net.head.bias.copy_(torch.tensor([0.0, arm_logit]))
+    return net
+
+
+def test_a_frame_share_blends_the_single_frame_networks_probability_into_every_pass():
+    # recording network: p = sigmoid(-1) = 0.269; single-frame network: p = sigmoid(2) = 0.881
+    net, frame_net = _constant_net(-1.0, "plate"), _constant_net(2.0)
+    images, _ = _toy_recording()
+    for share, arm in ((0.0, 0.0), (0.3, 0.0), (0.4, 1.0)):  # 0.6 * 0.269 + 0.4 * 0.881 = 0.514 > 0.5
+        seg = RecordingSegmenter(net, passes=2, frame_net=frame_net, frame_share=share)
+        masks = seg.segment_recording(images)
+        assert torch.equal(masks, torch.full_like(masks, arm)), share
+    with pytest.raises(ValueError, match=r"segment.frame_share must be a number in \[0, 1\)"):
+        RecordingSegmenter(net, frame_net=frame_net, frame_share=1.0)
+    with pytest.raises(ValueError, match="needs a single-frame network"):
+        RecordingSegmenter(net, frame_share=0.4)

@@ -153,5 +153,7 @@ def test_frames_without_a_recording_get_the_single_frame_segmenters_masks_exactl
     images = frames.permute(0, 3, 1, 2).float() / 255
     learned = LearnedSegmenter("default")(images)
     assert torch.equal(recording_segmenter()(images), learned)
-    alone = recording_segmenter(frame_ckpt_path=None)
+    alone = recording_segmenter(frame_ckpt_path=None, frame_share=0)
     assert alone.frames is None and not torch.equal(alone(images), learned)
+    with pytest.raises(ValueError, match="segment.frame_share=0 with segment.frame_ckpt_path=null"):
+        recording_segmenter(frame_ckpt_path=None)
