@@ -263,8 +263,8 @@ def chain_tip(occupancy: OccupancyFn, q: torch.Tensor, points: torch.Tensor, spa
         refine: the cap is found again on a grid ``refine`` times finer within 2 coarse cells of it.
         axes: every joint's (axis, what it moves) at ``q`` when already found (:func:`chain_axes`).
         zoom: when the tip comes from a joint before the last, the joints after it are looked for again on a
-            grid ``zoom`` times finer over what that joint carries (1: not): a long arm's wrist and flange are a
-            few cells of a grid over its whole workspace, too few to show their joints' turns.
+            grid ``zoom`` times finer over where their parts go as they turn (1: not): a long arm's wrist and
+            flange are a few cells of a grid over its whole workspace, too few to show their joints' turns.
         first_joint: the earliest joint the tip may come from (with a ``points`` set that is no workspace grid,
             e.g. the zoomed one, the joints before it cannot be told).
     """

@@ -95,8 +95,9 @@ def _reach(ee: ChainEndEffector, q: torch.Tensor, target: torch.Tensor, relinear
             break
         q, _ = solve_local(tip, axes, q, target, lo, hi, rest, rest_weight)
         tip, axes = ee.locate(q)
-        if float((tip - target).norm()) < best:
-            best_q, best_tip, best = q, tip, float((tip - target).norm())
+        miss = float((tip - target).norm())
+        if miss < best:
+            best_q, best_tip, best = q, tip, miss
     return best_q, best_tip
 
 
